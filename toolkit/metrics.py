@@ -1,0 +1,130 @@
+"""Episode metrics, with the JSON names of the command-line contract.
+
+Definitions (``docs/metrics.md`` has the full table):
+
+* ``captured``: the AUV came within ``capture_radius`` of the true target before ``t_max``;
+  ``tracking_time_s`` is the first such sub-sample time (``null`` if never).
+* ``collision``: at some sub-sample the AUV's distance to an obstacle's true centre was below
+  that obstacle's safety radius. ``success = captured and not collision``.
+* ``min_clearance_m``: minimum over sub-samples and obstacles of centre distance minus radius
+  (``null`` without obstacles).
+* ``deadlock``: before capture, the AUV's best distance to the target did not improve by
+  ``deadlock_min_progress_m`` over some window of ``deadlock_window_s`` seconds.
+* ``max_accel_mps2``, ``max_yaw_rate_radps``: largest ``|dV/dt|``, ``|dpsi/dt|`` of the
+  vehicle (reached right after each command, since both lags decay within a step).
+* ``path_length_m``: length of the sub-sampled true path.
+* ``step_time_ms_median`` / ``_max``: planner compute time per step (wall clock; excluded from
+  determinism checks).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from toolkit.scenarios.spec import ScenarioSpec
+
+#: Fields that vary from run to run on the same inputs (wall-clock timings).
+TIMING_FIELDS = ("step_time_ms_median", "step_time_ms_max", "step_time_ms_p95")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeMetrics:
+    scenario: str
+    planner: str
+    solver: str | None
+    seed: int
+    success: bool
+    captured: bool
+    collision: bool
+    deadlock: bool
+    tracking_time_s: float | None
+    min_clearance_m: float | None
+    max_accel_mps2: float
+    max_yaw_rate_radps: float
+    path_length_m: float
+    steps: int
+    final_time_s: float
+    solver_failures: int
+    solver_max_consecutive_failures: int
+    step_time_ms_median: float
+    step_time_ms_p95: float
+    step_time_ms_max: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def with_solver(self, solver: str | None) -> EpisodeMetrics:
+        d = self.to_dict()
+        d["solver"] = solver
+        return EpisodeMetrics(**d)
+
+
+def detect_deadlock(
+    t: np.ndarray, dist: np.ndarray, *, window_s: float, min_progress_m: float
+) -> bool:
+    """True if the running-best distance ``dist`` failed to improve by ``min_progress_m``
+    within some window of ``window_s`` seconds (``t``, ``dist``: sub-sampled, shape (n,))."""
+    if t.size == 0 or t[-1] - t[0] < window_s:
+        return False
+    best = np.minimum.accumulate(dist)
+    idx = np.searchsorted(t, t - window_s, side="left")
+    valid = t - t[0] >= window_s
+    return bool(np.any(valid & (best[idx] - best < min_progress_m)))
+
+
+def compute_metrics(
+    *,
+    scenario: ScenarioSpec,
+    planner: str,
+    seed: int,
+    sub_t: np.ndarray,
+    sub_xy: np.ndarray,
+    sub_dist_target: np.ndarray,
+    sub_clearance: np.ndarray,
+    captured_at: float | None,
+    collided: bool,
+    yaw_rates: np.ndarray,
+    accels: np.ndarray,
+    step_ms: np.ndarray,
+    steps: int,
+    solver_failures: int = 0,
+    max_consecutive_solver_failures: int = 0,
+) -> EpisodeMetrics:
+    """Metrics of one episode from its sub-sampled series (shapes: ``(n,)``, ``(n, 2)``,
+    ``(n,)``, ``(n, M)``) and per-step rates (``(steps,)``)."""
+    captured = captured_at is not None
+    seg = np.diff(sub_xy, axis=0)
+    path = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) if len(seg) else 0.0
+    clear = float(sub_clearance.min()) if sub_clearance.size else None
+    dl = detect_deadlock(
+        sub_t,
+        sub_dist_target,
+        window_s=scenario.deadlock_window_s,
+        min_progress_m=scenario.deadlock_min_progress_m,
+    )
+    step_ms = np.asarray(step_ms, dtype=float)
+    return EpisodeMetrics(
+        scenario=scenario.id,
+        planner=planner,
+        solver=None,
+        seed=seed,
+        success=bool(captured and not collided),
+        captured=captured,
+        collision=bool(collided),
+        deadlock=dl,
+        tracking_time_s=captured_at,
+        min_clearance_m=clear,
+        max_accel_mps2=float(np.max(accels)) if accels.size else 0.0,
+        max_yaw_rate_radps=float(np.max(yaw_rates)) if yaw_rates.size else 0.0,
+        path_length_m=path,
+        steps=int(steps),
+        final_time_s=float(sub_t[-1]),
+        solver_failures=int(solver_failures),
+        solver_max_consecutive_failures=int(max_consecutive_solver_failures),
+        step_time_ms_median=float(np.median(step_ms)) if step_ms.size else 0.0,
+        step_time_ms_p95=float(np.percentile(step_ms, 95)) if step_ms.size else 0.0,
+        step_time_ms_max=float(np.max(step_ms)) if step_ms.size else 0.0,
+    )

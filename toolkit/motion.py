@@ -1,0 +1,131 @@
+"""Moving points (targets and obstacles): constant-acceleration, piecewise and circular.
+
+Each model is a frozen pydantic model (so it validates straight from a scenario file) with a
+vectorised :meth:`state` giving true position, velocity and acceleration at times ``t``.
+Positions in m, velocities in m/s, accelerations in m/s^2; in files, angles in degrees.
+
+The piecewise form covers the paper's Tables 6-7 (each segment restarts from its own stated
+initial position, velocity and acceleration: the tables' rows are not continuous and we do
+not make them so). The circular form covers Table 8.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Vec2 = tuple[float, float]
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class ConstantAcceleration(_Frozen):
+    """``p(t) = p0 + v0 t + a t^2 / 2`` from ``t = 0``."""
+
+    kind: Literal["constant-acceleration"] = "constant-acceleration"
+    position: Vec2
+    velocity: Vec2 = (0.0, 0.0)
+    acceleration: Vec2 = (0.0, 0.0)
+
+    def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """True state at times ``t`` (s): arrays of shape ``t.shape + (2,)``."""
+        t = np.asarray(t, dtype=float)[..., None]
+        p0, v0, a = (np.asarray(v, dtype=float) for v in (self.position, self.velocity, self.acceleration))
+        return p0 + v0 * t + 0.5 * a * t**2, v0 + a * t, np.broadcast_to(a, t.shape[:-1] + (2,)).copy()
+
+
+class Segment(_Frozen):
+    """One piece of a piecewise motion: constant acceleration from ``t_start``."""
+
+    t_start: float = Field(ge=0.0)
+    position: Vec2
+    velocity: Vec2 = (0.0, 0.0)
+    acceleration: Vec2 = (0.0, 0.0)
+
+
+class Piecewise(_Frozen):
+    """Piecewise constant-acceleration motion; segment ``i`` holds on ``[t_i, t_{i+1})``."""
+
+    kind: Literal["piecewise"] = "piecewise"
+    segments: tuple[Segment, ...] = Field(min_length=1)
+
+    @field_validator("segments")
+    @classmethod
+    def _ordered(cls, segs: tuple[Segment, ...]) -> tuple[Segment, ...]:
+        if segs[0].t_start != 0.0:
+            raise ValueError(f"the first segment must start at t_start = 0, got {segs[0].t_start}")
+        for a, b in zip(segs, segs[1:], strict=False):
+            if not b.t_start > a.t_start:
+                raise ValueError(f"segment start times must increase, got {a.t_start} then {b.t_start}")
+        return segs
+
+    def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        starts = np.array([s.t_start for s in self.segments])
+        idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(starts) - 1)
+        P = np.array([s.position for s in self.segments])[idx]
+        V = np.array([s.velocity for s in self.segments])[idx]
+        A = np.array([s.acceleration for s in self.segments])[idx]
+        tau = (t - starts[idx])[..., None]
+        return P + V * tau + 0.5 * A * tau**2, V + A * tau, A
+
+
+class Circular(_Frozen):
+    """Uniform circular motion ``p = c + r [cos th, sin th]``, ``th = th0 + omega t``.
+
+    Table 8 of the paper (``x = 50 sin(t/10)``, ``y = 50 cos(t/10)``) is ``centre = (0, 0)``,
+    ``radius = 50``, ``phase_deg = 90``, ``angular_rate_deg_s = -5.7296`` (-0.1 rad/s).
+    """
+
+    kind: Literal["circular"] = "circular"
+    centre: Vec2 = (0.0, 0.0)
+    radius: float = Field(gt=0.0)
+    phase_deg: float = 0.0
+    angular_rate_deg_s: float
+
+    def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        w = np.deg2rad(self.angular_rate_deg_s)
+        th = np.deg2rad(self.phase_deg) + w * t
+        c, s = np.cos(th)[..., None], np.sin(th)[..., None]
+        u = np.concatenate([c, s], axis=-1)
+        n = np.concatenate([-s, c], axis=-1)
+        p = np.asarray(self.centre, dtype=float) + self.radius * u
+        return p, self.radius * w * n, -self.radius * w**2 * u
+
+
+MovingPoint = Annotated[ConstantAcceleration | Piecewise | Circular, Field(discriminator="kind")]
+
+
+def infer_kind(data: Any) -> Any:
+    """Fill in ``kind`` from the fields present, so that files need not state it."""
+    if isinstance(data, dict) and "kind" not in data:
+        data = dict(data)
+        if "segments" in data:
+            data["kind"] = "piecewise"
+        elif "radius" in data and "angular_rate_deg_s" in data:
+            data["kind"] = "circular"
+        else:
+            data["kind"] = "constant-acceleration"
+    return data
+
+
+class Obstacle(_Frozen):
+    """A moving obstacle: a moving point with a safety radius (m, > 0)."""
+
+    motion: MovingPoint
+    radius: float = Field(default=1.0, gt=0.0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _flatten(cls, data: Any) -> Any:
+        # Files write the motion fields beside `radius`; gather them into `motion`.
+        if isinstance(data, dict) and "motion" not in data:
+            data = dict(data)
+            radius = data.pop("radius", 1.0)
+            return {"motion": infer_kind(data), "radius": radius}
+        return data

@@ -1,0 +1,129 @@
+"""The optimisation contract shared by the cost (``toolkit.cost``) and every solver (``solvers``).
+
+``toolkit`` defines *what* is minimised and what a result looks like; ``solvers`` defines *how*.
+The planner in ``toolkit.planners`` only sees a :class:`Minimizer` callable, so it never imports
+``solvers`` (imports flow ``toolkit`` <- ``solvers`` <- ``studies``).
+
+The shape follows ``scipy.optimize``: one result type for every method, with the fields
+``x, fun, success, status, message, nit, nfev`` plus the wall time of the solve.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: ``OptimizeResult.status`` codes, shared by every solver.
+STATUS_OK = 0  #: the method finished its own schedule / converged
+STATUS_BUDGET = 1  #: stopped because the budget ran out (the best point so far is returned)
+STATUS_FAILED = 2  #: numerical failure, infeasibility or a solver error; ``x`` is a fallback
+
+
+@runtime_checkable
+class Problem(Protocol):
+    """A bounded minimisation problem over a real vector of dimension ``d``.
+
+    The contract every solver relies on:
+
+    * ``bounds`` is a pair ``(lower, upper)`` of arrays of shape ``(d,)`` with
+      ``lower <= upper``, all finite.
+    * ``evaluate(X)`` takes ``X`` of shape ``(B, d)`` and returns the objective of each row,
+      shape ``(B,)``. It must be deterministic. A non-finite value marks an infeasible or
+      failed point; solvers treat it as ``+inf`` and never raise because of it.
+
+    Richer problems (exact gradients, symbolic graphs) expose more methods; solvers that need
+    them check for them and report a clear failure when they are missing.
+    """
+
+    @property
+    def bounds(self) -> tuple[FloatArray, FloatArray]: ...
+
+    def evaluate(self, X: FloatArray) -> FloatArray: ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class Budget:
+    """Compute budget for one solve. ``None`` means "no limit of this kind".
+
+    Parameters
+    ----------
+    max_evals : int or None
+        Maximum number of objective evaluations (rows passed to ``Problem.evaluate``).
+    max_iters : int or None
+        Maximum number of iterations, in the solver's own sense (documented per solver).
+    max_time_s : float or None
+        Wall-clock limit in seconds. Checked between iterations, so it can be overshot by
+        one iteration; it breaks bit-reproducibility and is off by default.
+    """
+
+    max_evals: int | None = None
+    max_iters: int | None = None
+    max_time_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("max_evals", "max_iters"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
+                raise ValueError(f"Budget.{name}: must be a positive integer or None, got {v!r}")
+        t = self.max_time_s
+        if t is not None and not (isinstance(t, int | float) and math.isfinite(t) and t > 0):
+            raise ValueError(f"Budget.max_time_s: must be a positive finite number, got {t!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class OptimizeResult:
+    """Result of one solve; the same type for every method (cf. ``scipy.optimize``).
+
+    Attributes
+    ----------
+    x : ndarray, shape (d,)
+        Best point found (inside the bounds). On failure, the fallback point.
+    fun : float
+        Objective at ``x`` (``inf`` if nothing finite was found).
+    success : bool
+        True when ``x`` is a usable, finite solution.
+    status : int
+        ``STATUS_OK``, ``STATUS_BUDGET`` or ``STATUS_FAILED``.
+    message : str
+        Human-readable reason for stopping.
+    nit : int
+        Iterations performed (solver-specific meaning, documented per solver).
+    nfev : int
+        Objective evaluations performed.
+    wall_time_s : float
+        Wall time of the solve, seconds (excluded from any determinism check).
+    method : str
+        Registered name of the solver that produced this result.
+    extra : dict
+        Solver-specific statistics (e.g. acceptance rate, IPOPT return status).
+    """
+
+    x: FloatArray
+    fun: float
+    success: bool
+    status: int
+    message: str
+    nit: int
+    nfev: int
+    wall_time_s: float = 0.0
+    method: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Minimizer(Protocol):
+    """What a planner needs from a solver: ``minimize(problem, x0, budget=..., rng=...)``."""
+
+    def __call__(
+        self,
+        problem: Problem,
+        x0: FloatArray,
+        *,
+        budget: Budget | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> OptimizeResult: ...

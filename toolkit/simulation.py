@@ -1,0 +1,287 @@
+"""The episode loop: scenario -> sensor -> trackers -> planner -> vehicle -> metrics.
+
+One planner step every ``dt``. Within a step the true vehicle (Eq. 1) is integrated on
+``SimConfig.substeps`` sub-intervals (each with the closed-form lags and a Simpson panel,
+:func:`toolkit.vehicle.rollout`); collisions, capture, clearance and path length are evaluated
+on those sub-samples, so a fast crossing between two planner steps is not missed.
+
+Randomness: one ``numpy.random.SeedSequence(seed)`` is split into independent streams for the
+obstacle sensor, the target sensor and the planner, so the same seed gives bit-identical
+trajectories, and a noiseless sensor draws nothing.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from toolkit.metrics import EpisodeMetrics, compute_metrics
+from toolkit.ops import NUMPY, wrap_angle
+from toolkit.planners.base import Command, Observation, Planner
+from toolkit.scenarios.spec import ScenarioSpec
+from toolkit.sensor import measure
+from toolkit.vehicle import VehicleState, initial_rates, rollout
+
+
+class SimConfig(BaseModel):
+    """Simulator settings (not part of a scenario)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    substeps: int = Field(default=10, ge=1, description="true-vehicle sub-intervals per dt")
+    stop_on_collision: bool | None = Field(
+        default=None, description="override the scenario's stop_on_collision"
+    )
+
+
+@dataclass(frozen=True)
+class _EmptyTrack:
+    """The view of zero tracked objects (a scenario without obstacles)."""
+
+    @dataclass(frozen=True)
+    class _Arrays:
+        position: np.ndarray
+        position_cov: np.ndarray
+        velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+        acceleration: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    def step(self, z: np.ndarray) -> None:
+        del z
+
+    def estimate(self) -> Any:
+        return self._Arrays(np.zeros((0, 2)), np.zeros((0, 2, 2)))
+
+    def predict(self, n: int) -> Any:
+        return self._Arrays(np.zeros((0, n + 1, 2)), np.zeros((0, n + 1, 2, 2)))
+
+
+@dataclass
+class Episode:
+    """Everything an episode produced: per-step rows, per-step planner infos and metrics."""
+
+    scenario: ScenarioSpec
+    planner: str
+    seed: int
+    rows: dict[str, list[float]]
+    infos: list[dict[str, Any]]
+    metrics: EpisodeMetrics
+
+
+def _true_positions(points: list[Any], t: np.ndarray) -> np.ndarray:
+    """True positions of moving points at times ``t``: shape (len(points), len(t), 2)."""
+    if not points:
+        return np.zeros((0, t.size, 2))
+    return np.stack([p.state(t)[0] for p in points])
+
+
+def run_episode(
+    scenario: ScenarioSpec,
+    planner: Planner,
+    *,
+    tracker_config: Any = None,
+    seed: int = 0,
+    sim: SimConfig | None = None,
+) -> Episode:
+    """Simulate one episode.
+
+    Parameters
+    ----------
+    scenario : ScenarioSpec
+        The validated scenario.
+    planner : Planner
+        Any object with ``reset(rng=...)`` and ``plan(obs) -> Command``.
+    tracker_config : toolkit.tracking.TrackerConfig, optional
+        How target and obstacles are tracked (the planner sees only tracked estimates);
+        default ``TrackerConfig()``.
+    seed : int
+        Episode seed (>= 0).
+    sim : SimConfig, optional
+        Simulator settings.
+    """
+    from toolkit.tracking import TrackerConfig, make_tracker
+
+    if not (isinstance(seed, int | np.integer) and seed >= 0):
+        raise ValueError(f"run_episode: seed must be a non-negative integer, got {seed!r}")
+    sim = sim or SimConfig()
+    tracker_config = tracker_config or TrackerConfig()
+    stop_on_collision = (
+        scenario.stop_on_collision if sim.stop_on_collision is None else sim.stop_on_collision
+    )
+    dt, n_steps, K = scenario.dt, scenario.n_steps, sim.substeps
+    params = scenario.auv.params
+    obstacles = [o.motion for o in scenario.obstacles]
+    radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
+    M = len(obstacles)
+
+    ss_obs, ss_tgt, ss_plan = np.random.SeedSequence(int(seed)).spawn(3)
+    rng_obs, rng_tgt = np.random.default_rng(ss_obs), np.random.default_rng(ss_tgt)
+    planner.reset(rng=np.random.default_rng(ss_plan))
+
+    noise = scenario.sensor
+    target_track = make_tracker(tracker_config, n_objects=1, dt=dt, noise_std=noise.target_std)
+    obs_track: Any = (
+        make_tracker(tracker_config, n_objects=M, dt=dt, noise_std=noise.noise_std)
+        if M
+        else _EmptyTrack()
+    )
+
+    auv = scenario.auv.initial_state
+    rows: dict[str, list[float]] = {}
+    infos: list[dict[str, Any]] = []
+
+    def add(name: str, value: float) -> None:
+        rows.setdefault(name, []).append(float(value))
+
+    # Sub-sampled time series for the metrics (times, AUV xy, distances).
+    sub_t = [0.0]
+    sub_xy = [auv.position]
+    tgt0 = _true_positions([scenario.target], np.array([0.0]))[:, 0]
+    obs0 = _true_positions(obstacles, np.array([0.0]))[:, 0]
+    sub_dist_tgt = [float(np.hypot(*(auv.position - tgt0[0])))]
+    sub_clear = [np.hypot(*(auv.position - obs0).T) - radii if M else np.zeros(0)]
+    yaw_rates: list[float] = []
+    accels: list[float] = []
+    step_ms: list[float] = []
+    solver_failures = 0
+    max_consecutive_failures = 0
+
+    t = 0.0
+    z_tgt = measure(tgt0, noise.target_std, rng_tgt)
+    z_obs = measure(obs0, noise.noise_std, rng_obs)
+    target_track.step(z_tgt)
+    obs_track.step(z_obs)
+    captured_at: float | None = None
+    collided = False
+    steps = 0
+    for k in range(n_steps):
+        obs = Observation(
+            t=t,
+            dt=dt,
+            auv=auv,
+            vehicle=params,
+            target=target_track,
+            obstacles=obs_track,
+            obstacle_radii=radii,
+        )
+        t0 = time.perf_counter()
+        cmd: Command = planner.plan(obs)
+        step_ms.append((time.perf_counter() - t0) * 1e3)
+        psi_c, v_c = float(cmd.psi_c), float(cmd.v_c)
+        if not (np.isfinite(psi_c) and np.isfinite(v_c)):
+            # A planner that returns NaN must not crash the episode: hold heading and speed.
+            psi_c, v_c = auv.psi, auv.v
+        info = dict(cmd.info)
+        # Optimising planners report `solver_failures` (cumulative) and
+        # `solver_consecutive_failures`; the metrics keep the total and the longest run.
+        if "solver_failures" in info:
+            solver_failures = max(solver_failures, int(info["solver_failures"]))
+        if "solver_consecutive_failures" in info:
+            max_consecutive_failures = max(
+                max_consecutive_failures, int(info["solver_consecutive_failures"])
+            )
+        infos.append(info)
+
+        est_t = target_track.estimate()
+        est_o = obs_track.estimate()
+        add("t", t)
+        add("auv_x", auv.x)
+        add("auv_y", auv.y)
+        add("auv_heading_deg", np.rad2deg(auv.psi))
+        add("auv_speed", auv.v)
+        add("cmd_heading_deg", np.rad2deg(float(wrap_angle(NUMPY, psi_c))))
+        add("cmd_speed", v_c)
+        tp = _true_positions([scenario.target], np.array([t]))[0, 0]
+        add("target_x", tp[0])
+        add("target_y", tp[1])
+        add("target_meas_x", z_tgt[0, 0])
+        add("target_meas_y", z_tgt[0, 1])
+        add("target_est_x", est_t.position[0, 0])
+        add("target_est_y", est_t.position[0, 1])
+        op = _true_positions(obstacles, np.array([t]))[:, 0]
+        for i in range(M):
+            add(f"obs{i}_x", op[i, 0])
+            add(f"obs{i}_y", op[i, 1])
+            add(f"obs{i}_meas_x", z_obs[i, 0])
+            add(f"obs{i}_meas_y", z_obs[i, 1])
+            add(f"obs{i}_est_x", est_o.position[i, 0])
+            add(f"obs{i}_est_y", est_o.position[i, 1])
+
+        r, a = initial_rates(auv, psi_c, v_c, params)
+        yaw_rates.append(abs(r))
+        accels.append(abs(a))
+
+        # True vehicle over the step, sampled at K sub-times.
+        px, py, ps, vv = rollout(
+            NUMPY,
+            auv.x,
+            auv.y,
+            auv.psi,
+            auv.v,
+            psi_c,
+            v_c,
+            dt=dt / K,
+            n_steps=K,
+            params=params,
+            substeps=2,
+        )
+        ts = t + dt * np.arange(1, K + 1) / K
+        xy = np.stack([px, py], axis=-1)
+        d_tgt = np.hypot(*(xy - _true_positions([scenario.target], ts)[0]).T)
+        if M:
+            rel = xy[None, :, :] - _true_positions(obstacles, ts)
+            clear = np.hypot(rel[..., 0], rel[..., 1]) - radii[:, None]
+        else:
+            clear = np.zeros((0, K))
+        steps = k + 1
+        for j in range(K):
+            sub_t.append(float(ts[j]))
+            sub_xy.append(xy[j])
+            sub_dist_tgt.append(float(d_tgt[j]))
+            sub_clear.append(clear[:, j])
+        if M and np.any(clear < 0):
+            collided = True
+        hit = np.nonzero(d_tgt <= scenario.capture_radius)[0]
+        if hit.size:
+            captured_at = float(ts[hit[0]])
+        auv = VehicleState(
+            x=float(px[-1]), y=float(py[-1]), psi=float(wrap_angle(NUMPY, ps[-1])), v=float(vv[-1])
+        )
+        t = (k + 1) * dt
+        if captured_at is not None or (collided and stop_on_collision):
+            break
+        tgt_t = _true_positions([scenario.target], np.array([t]))[:, 0]
+        obs_t = _true_positions(obstacles, np.array([t]))[:, 0]
+        z_tgt = measure(tgt_t, noise.target_std, rng_tgt)
+        z_obs = measure(obs_t, noise.noise_std, rng_obs)
+        target_track.step(z_tgt)
+        obs_track.step(z_obs)
+
+    metrics = compute_metrics(
+        scenario=scenario,
+        planner=planner.name,
+        seed=int(seed),
+        sub_t=np.asarray(sub_t),
+        sub_xy=np.asarray(sub_xy),
+        sub_dist_target=np.asarray(sub_dist_tgt),
+        sub_clearance=np.asarray(sub_clear).reshape(len(sub_t), M),
+        captured_at=captured_at,
+        collided=collided,
+        yaw_rates=np.asarray(yaw_rates),
+        accels=np.asarray(accels),
+        step_ms=np.asarray(step_ms),
+        steps=steps,
+        solver_failures=solver_failures,
+        max_consecutive_solver_failures=max_consecutive_failures,
+    )
+    return Episode(
+        scenario=scenario,
+        planner=planner.name,
+        seed=int(seed),
+        rows=rows,
+        infos=infos,
+        metrics=metrics,
+    )

@@ -1,0 +1,272 @@
+"""The AUV model of the paper's Section 2: Eq. (1) lags and the Eq. (3) field-of-view bound.
+
+Eq. (1), with the heading error wrapped and a physical yaw-rate limit ``r_max``::
+
+    dx/dt   = V cos(psi)             dy/dt = V sin(psi)
+    dV/dt   = (V_c - V) / tau_v
+    dpsi/dt = clip(wrap(psi_c - psi) / tau_psi, -r_max, r_max)
+
+Integration scheme (stated once, used by the simulator *and* by the planners' predictions):
+with the commands held constant over a step, the speed and heading lags have exact closed-form
+solutions (the saturated heading lag is a ramp followed by an exponential, see
+:func:`heading_error`). Position is the integral of ``V(t) [cos psi(t), sin psi(t)]`` and is
+computed by composite Simpson quadrature with ``substeps`` panels per step, on those exact
+``V(t)``, ``psi(t)``. The simulator uses many panels; the planners' N-step predictions use a
+few (a named parameter). The formulas are written against :mod:`toolkit.ops`, so the same
+code builds CasADi graphs for MPC.
+
+The vehicle's own state is known exactly (no navigation error).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from toolkit.ops import NUMPY, wrap_angle
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleParams:
+    """Parameters of the Eq. (1) vehicle. SI units, radians.
+
+    Parameters
+    ----------
+    cruise_speed : float
+        Nominal commanded speed, m/s.
+    max_speed : float
+        Commanded speeds are clipped to ``[0, max_speed]``, m/s.
+    tau_v, tau_psi : float
+        Time constants of the speed and heading lags, s (> 0).
+    max_yaw_rate : float
+        Physical yaw-rate limit ``r_max``, rad/s (> 0).
+    fov : float
+        Sonar horizontal field of view (Eq. 3), rad, in (0, 2 pi].
+    """
+
+    cruise_speed: float = 1.0
+    max_speed: float = 2.0
+    tau_v: float = 1.0
+    tau_psi: float = 1.0
+    max_yaw_rate: float = np.deg2rad(30.0)
+    fov: float = np.deg2rad(120.0)
+
+    def __post_init__(self) -> None:
+        for name in ("max_speed", "tau_v", "tau_psi", "max_yaw_rate", "fov"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"VehicleParams.{name}: must be finite and > 0, got {v!r}")
+        if not (np.isfinite(self.cruise_speed) and 0 <= self.cruise_speed <= self.max_speed):
+            raise ValueError(
+                f"VehicleParams.cruise_speed: must be in [0, max_speed={self.max_speed}], "
+                f"got {self.cruise_speed!r}"
+            )
+        if self.fov > 2 * np.pi + 1e-12:
+            raise ValueError(f"VehicleParams.fov: must be <= 2 pi rad, got {self.fov!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleState:
+    """Planar AUV state: position (m, earth frame), heading (rad from +x, CCW), speed (m/s)."""
+
+    x: float
+    y: float
+    psi: float
+    v: float
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self.x, self.y])
+
+
+def heading_error(xp: Any, e0: Any, t: Any, tau: float, rate_max: float) -> Any:
+    """Remaining heading error ``e(t) = psi_c - psi(t)`` of the saturated Eq. (1) lag.
+
+    Solves ``de/dt = -clip(e / tau, -r, r)`` exactly: a ramp at the rate limit until
+    ``|e| = r tau`` (time ``t1 = max(0, (|e0| - r tau) / r)``), then exponential decay::
+
+        e(t) = (e0 - sign(e0) r min(t, t1)) * exp(-max(t - t1, 0) / tau)
+
+    Branch-free (only ``fmin``/``fmax``), so it is smooth enough for CasADi except at the
+    switching time.
+
+    Parameters
+    ----------
+    e0 : array_like
+        Initial wrapped heading error, rad; broadcasts with ``t``.
+    t : array_like
+        Times since the command was applied, s (>= 0).
+    tau : float
+        Heading time constant, s.
+    rate_max : float
+        Yaw-rate limit, rad/s.
+    """
+    t1 = xp.fmax((xp.fabs(e0) - rate_max * tau) / rate_max, 0.0)
+    return (e0 - xp.sign(e0) * rate_max * xp.fmin(t, t1)) * xp.exp(-xp.fmax(t - t1, 0.0) / tau)
+
+
+@cache
+def _simpson_weights(n_steps: int, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Node times (in units of the step) and the cumulative Simpson weight matrix.
+
+    Returns ``tn`` of shape ``(n_nodes,)`` with ``n_nodes = 2 n_steps substeps + 1`` and ``W`` of
+    shape ``(n_steps, n_nodes)`` such that ``(W @ f) * dt`` integrates ``f`` from 0 to each step
+    end.
+    """
+    if n_steps < 1 or substeps < 1:
+        raise ValueError(f"n_steps and substeps must be >= 1, got {n_steps}, {substeps}")
+    n_nodes = 2 * n_steps * substeps + 1
+    tn = np.arange(n_nodes) / (2.0 * substeps)
+    W = np.zeros((n_steps, n_nodes))
+    panel = np.array([1.0, 4.0, 1.0]) / (6.0 * substeps)
+    for j in range(n_steps):
+        for p in range((j + 1) * substeps):
+            W[j, 2 * p : 2 * p + 3] += panel
+    tn.setflags(write=False)
+    W.setflags(write=False)
+    return tn, W
+
+
+def rollout(
+    xp: Any,
+    x: Any,
+    y: Any,
+    psi: Any,
+    v: Any,
+    psi_c: Any,
+    v_c: Any,
+    *,
+    dt: float,
+    n_steps: int,
+    params: VehicleParams,
+    substeps: int = 1,
+) -> tuple[Any, Any, Any, Any]:
+    """Predict the Eq. (1) vehicle ``n_steps`` steps ahead under constant commands.
+
+    With the numpy backend every argument broadcasts; the output gains a trailing axis of
+    length ``n_steps`` (the states at ``t = dt, 2 dt, ..., n_steps dt``). With the CasADi backend
+    pass scalar symbols; the outputs are ``(n_steps, 1)`` column expressions.
+
+    Parameters
+    ----------
+    x, y : array_like
+        Current position, m.
+    psi, v : array_like
+        Current heading (rad) and speed (m/s).
+    psi_c, v_c : array_like
+        Commanded heading (rad) and speed (m/s); ``v_c`` is clipped to ``[0, max_speed]``.
+    dt : float
+        Step, s (> 0).
+    n_steps : int
+        Number of steps to predict (>= 1).
+    params : VehicleParams
+        Vehicle parameters.
+    substeps : int
+        Simpson panels per step for the position quadrature.
+
+    Returns
+    -------
+    px, py, psi_n, v_n
+        Positions (m), headings (rad, unwrapped continuation of ``psi``) and speeds (m/s) at
+        the step ends.
+    """
+    if not dt > 0:
+        raise ValueError(f"rollout: dt must be > 0, got {dt!r}")
+    tn, W = _simpson_weights(n_steps, substeps)
+    v_c = xp.fmin(xp.fmax(v_c, 0.0), params.max_speed)
+    e0 = wrap_angle(xp, psi_c - psi)
+    if xp is NUMPY:
+        t = tn * dt
+        e0_, v0_, vc_, psi_ = (np.asarray(a)[..., None] for a in (e0, v, v_c, psi))
+        psi_t = psi_ + e0_ - heading_error(xp, e0_, t, params.tau_psi, params.max_yaw_rate)
+        v_t = vc_ + (v0_ - vc_) * np.exp(-t / params.tau_v)
+        fx = v_t * np.cos(psi_t)
+        fy = v_t * np.sin(psi_t)
+        px = np.asarray(x)[..., None] + (fx @ W.T) * dt
+        py = np.asarray(y)[..., None] + (fy @ W.T) * dt
+        ends = 2 * substeps * np.arange(1, n_steps + 1)
+        return px, py, psi_t[..., ends], v_t[..., ends]
+    import casadi as ca
+
+    t = ca.DM(tn * dt)
+    psi_t = psi + e0 - heading_error(xp, e0, t, params.tau_psi, params.max_yaw_rate)
+    v_t = v_c + (v - v_c) * ca.exp(-t / params.tau_v)
+    Wd = ca.DM(W) * dt
+    px = x + ca.mtimes(Wd, v_t * ca.cos(psi_t))
+    py = y + ca.mtimes(Wd, v_t * ca.sin(psi_t))
+    ends = [int(i) for i in 2 * substeps * np.arange(1, n_steps + 1)]
+    return px, py, psi_t[ends], v_t[ends]
+
+
+def step(
+    state: VehicleState, psi_c: float, v_c: float, dt: float, params: VehicleParams, substeps: int
+) -> VehicleState:
+    """Advance the true vehicle one step ``dt`` under constant commands (Eq. 1)."""
+    px, py, ps, vv = rollout(
+        NUMPY,
+        state.x,
+        state.y,
+        state.psi,
+        state.v,
+        psi_c,
+        v_c,
+        dt=dt,
+        n_steps=1,
+        params=params,
+        substeps=substeps,
+    )
+    return VehicleState(
+        x=float(px[0]), y=float(py[0]), psi=float(wrap_angle(NUMPY, ps[0])), v=float(vv[0])
+    )
+
+
+def initial_rates(state: VehicleState, psi_c: float, v_c: float, params: VehicleParams) -> tuple:
+    """Yaw rate (rad/s) and acceleration (m/s^2) right after the commands are applied.
+
+    Both lags decay monotonically within a step, so these are the step's largest magnitudes.
+    """
+    e0 = float(wrap_angle(NUMPY, psi_c - state.psi))
+    r = float(np.clip(e0 / params.tau_psi, -params.max_yaw_rate, params.max_yaw_rate))
+    a = (float(np.clip(v_c, 0.0, params.max_speed)) - state.v) / params.tau_v
+    return r, a
+
+
+def fov_heading_window(
+    auv_xy: np.ndarray, target_xy: np.ndarray, fov: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (3) read as a heading window: headings that keep the target inside the sonar's FOV.
+
+    The paper's Eq. (3) bounds the yaw rate so that the tracked target stays within the
+    sonar's horizontal field of view ``alpha``. We state it on the heading itself: the heading
+    at the next step must lie within ``alpha / 2`` of the bearing to the target's (predicted)
+    position, i.e. ``psi in [beta - alpha/2, beta + alpha/2]``. Dividing the distance from the
+    current heading to that window by the step gives the paper's yaw-rate bounds.
+
+    Parameters
+    ----------
+    auv_xy : ndarray, shape (..., 2)
+        AUV position, m.
+    target_xy : ndarray, shape (..., 2)
+        Target position (predicted for the next step), m.
+    fov : float
+        Field of view ``alpha``, rad.
+
+    Returns
+    -------
+    lo, hi : ndarray
+        Window bounds, rad (``hi - lo = fov``; not wrapped).
+    """
+    d = np.asarray(target_xy, dtype=float) - np.asarray(auv_xy, dtype=float)
+    beta = np.arctan2(d[..., 1], d[..., 0])
+    return beta - fov / 2.0, beta + fov / 2.0
+
+
+def clamp_to_fov(psi_c: float, lo: float, hi: float) -> float:
+    """Project a commanded heading into the FOV window ``[lo, hi]`` (angles compared wrapped)."""
+    centre = 0.5 * (lo + hi)
+    half = 0.5 * (hi - lo)
+    off = float(wrap_angle(NUMPY, psi_c - centre))
+    return float(wrap_angle(NUMPY, centre + np.clip(off, -half, half)))
