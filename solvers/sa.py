@@ -1,0 +1,558 @@
+"""Simulated annealing, the paper's Algorithm 2 (Section 3.3), registered as ``"sa"``.
+
+Algorithm 2 of the paper, step by step, and how it is implemented here:
+
+1. Set ``T0``, ``Tf``, ``T = T0``; take an initial solution ``X0`` and compute ``J(X0)``.
+   The paper draws ``X0`` at random; here the default is the caller's ``x0`` (``start="x0"``),
+   because the planner warm-starts from the previous step's solution. ``start="random"``
+   gives the paper's choice. ``J(X0)`` is the first row of the first evaluation batch.
+2. Cool: ``T <- lambda * T`` (``cooling = lambda`` in (0, 1)). Level ``k = 1..K`` runs at
+   ``T_k = T0 * lambda**k``; ``K`` is the first ``k`` with ``T_k <= Tf`` (step 6).
+3. Perturb the current solution within a neighbourhood: proposals are
+   ``X + delta``, ``delta`` uniform (default) or Gaussian with standard deviation
+   ``scale * (upper - lower) * (T_k / T0) ** scale_decay`` per coordinate, then **clipped** into
+   the bounds (clipping, not reflection, so that optima on a bound — a zero repulsion gain, the
+   top speed — are reached exactly).
+4. Metropolis: accept if ``dJ < 0``, else with probability ``exp(-dJ / T)``. Implemented as
+   ``J_new <= J_cur - T * log(1 - u)``, ``u ~ U[0, 1)``, which is the same rule, needs no
+   ``exp`` overflow guard and treats ``J = +inf`` without NaNs.
+5. Repeat steps 3-4 ``L`` times per level.
+6. Stop when ``T <= Tf``. The best point ever evaluated is returned.
+
+Two readings of the inner loop are offered (``variant``):
+
+``"batch"`` (default)
+    The paper's own description of its inner loop: "At each temperature of cooling, random
+    disturbance produces several new solutions, calculates the corresponding objective function
+    value of each new solution, and finds the optimal solution at this temperature." Each level
+    draws ``L`` proposals around the current point of every chain, evaluates all
+    ``n_chains * L`` of them in **one** ``problem.evaluate`` call, and applies the Metropolis
+    rule to the best proposal of the level. One call per level keeps the planner's real-time
+    loop cheap (16 calls for the default schedule).
+``"sequential"``
+    The classic reading: ``L`` proposals per level, each drawn around the current point and
+    accepted or rejected before the next one (one evaluate call per proposal, vectorised
+    across chains).
+
+Random numbers for a solve are drawn up front in one call per block of levels (one block for
+the default schedule), so the per-level Python work is a handful of numpy operations.
+
+Budget semantics: ``max_evals`` counts rows passed to ``problem.evaluate``; the schedule is
+truncated so that ``nfev <= max_evals`` exactly (a last level may have fewer than ``L``
+proposals per chain). ``max_iters`` caps the number of temperature levels; ``nit`` is the
+number of levels run. ``max_time_s`` is checked after every level.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from toolkit.optim import (
+    STATUS_BUDGET,
+    STATUS_FAILED,
+    STATUS_OK,
+    Budget,
+    FloatArray,
+    OptimizeResult,
+    Problem,
+)
+
+from ._objective import ObjectiveError, as_plus_inf, evaluate_rows
+from ._options import check_choice, check_int, check_real
+from .registry import register
+
+#: Random numbers drawn per block of levels, at most (bounds the memory of long schedules).
+_BLOCK_NUMBERS = 1 << 18
+_SQRT3 = math.sqrt(3.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SAOptions:
+    """Options of the simulated annealing (Algorithm 2). The paper gives no values.
+
+    The defaults give ``K = 16`` temperature levels (``1 * 0.64**16 <= 1e-3 < 1 * 0.64**15``)
+    of ``L = 110`` proposals: 1,760 evaluations in 16 batch calls. 16 calls of a ~60 us
+    vectorised cost fit the planner's ~1 ms per-step budget; 110 proposals per level in a
+    4-to-6-dimensional search space (speed plus one repulsion gain per obstacle) give a dense
+    enough best-of-level sample that the schedule reaches the global minimum of 2-D Rastrigin
+    and Himmelblau (see ``tests/solvers/test_sa.py``).
+
+    Attributes
+    ----------
+    T0 : float
+        Initial temperature, in units of the objective (> 0). Default 1.0.
+    Tf : float
+        End temperature, ``0 < Tf <= T0``. Default 1e-3.
+    cooling : float
+        The paper's lambda, ``T <- cooling * T`` per level, in (0, 1). Default 0.64.
+    L : int
+        Proposals per chain and temperature level (the paper's inner iterations). Default 110.
+    scale : float
+        Neighbourhood size at ``T0``: standard deviation of a proposal step as a fraction of
+        each bound's width (> 0). Default 0.1.
+    scale_decay : float
+        The neighbourhood shrinks with temperature as ``(T / T0) ** scale_decay`` (>= 0;
+        0 keeps it fixed). Default 0.5: with the default schedule the last level searches
+        ``sqrt(0.64**16) = 2.8 %`` of the initial neighbourhood, which refines the answer.
+    variant : {"batch", "sequential"}
+        Inner-loop reading (module docstring). Default ``"batch"``.
+    n_chains : int
+        Independent chains, annealed in parallel in the same evaluate calls (>= 1). Default 1.
+        Each chain costs ``L`` evaluations per level.
+    start : {"x0", "random"}
+        Initial solution: the caller's ``x0`` (default; the planner warm-starts) or a uniform
+        random point per chain (the paper's Step 1).
+    proposal : {"uniform", "normal"}
+        Distribution of a proposal step, both with standard deviation
+        ``scale * width * (T/T0)**scale_decay``. Default ``"uniform"`` (a box of half-width
+        ``sqrt(3)`` std): drawing uniforms is about 4x cheaper than normals, which matters at
+        ~1 ms per solve; the two reach the same optima on the test problems.
+    """
+
+    T0: float = 1.0
+    Tf: float = 1e-3
+    cooling: float = 0.64
+    L: int = 110
+    scale: float = 0.1
+    scale_decay: float = 0.5
+    variant: Literal["batch", "sequential"] = "batch"
+    n_chains: int = 1
+    start: Literal["x0", "random"] = "x0"
+    proposal: Literal["uniform", "normal"] = "uniform"
+
+    def __post_init__(self) -> None:
+        check_real(self, "T0", low=0.0, low_open=True)
+        check_real(self, "Tf", low=0.0, low_open=True)
+        if self.Tf > self.T0:
+            raise ValueError(f"SAOptions.Tf: must be <= T0={self.T0!r}, got {self.Tf!r}")
+        check_real(self, "cooling", low=0.0, high=1.0, low_open=True, high_open=True)
+        check_int(self, "L", low=1)
+        check_real(self, "scale", low=0.0, low_open=True)
+        check_real(self, "scale_decay", low=0.0)
+        check_choice(self, "variant", ("batch", "sequential"))
+        check_int(self, "n_chains", low=1)
+        check_choice(self, "start", ("x0", "random"))
+        check_choice(self, "proposal", ("uniform", "normal"))
+
+    @property
+    def n_levels(self) -> int:
+        """Number of temperature levels ``K``: the first ``k >= 1`` with ``T0 lambda^k <= Tf``."""
+        k = math.log(self.Tf / self.T0) / math.log(self.cooling)
+        # The tolerance keeps an exact power (Tf = T0 * lambda**k) from rounding up to k + 1.
+        return max(1, math.ceil(k - 1e-9))
+
+    def temperatures(self) -> FloatArray:
+        """Temperatures of the levels, ``T0 * cooling**k`` for ``k = 1..K``; shape ``(K,)``."""
+        return self.T0 * self.cooling ** np.arange(1, self.n_levels + 1, dtype=np.float64)
+
+    @property
+    def schedule_evals(self) -> int:
+        """Evaluations of the full schedule, ``K * L * n_chains``."""
+        return self.n_levels * self.L * self.n_chains
+
+
+@register(
+    "sa",
+    options=SAOptions,
+    stochastic=True,
+    summary="simulated annealing, the paper's Algorithm 2 (batch or sequential inner loop)",
+)
+def solve_sa(
+    problem: Problem,
+    x0: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    budget: Budget,
+    rng: np.random.Generator,
+    options: SAOptions,
+) -> OptimizeResult:
+    """Minimise ``problem`` by simulated annealing (Algorithm 2); see the module docstring.
+
+    Parameters
+    ----------
+    problem : Problem
+        Bounded problem with batch ``evaluate``: ``(B, d) -> (B,)``.
+    x0 : ndarray, shape (d,)
+        Start point, already clipped into the bounds by :func:`solvers.minimize`.
+    lower, upper : ndarray, shape (d,)
+        Validated bounds.
+    budget : Budget
+        ``max_evals`` (rows), ``max_iters`` (temperature levels), ``max_time_s``.
+    rng : numpy.random.Generator
+        The only source of randomness.
+    options : SAOptions
+        Schedule and variant.
+
+    Returns
+    -------
+    OptimizeResult
+        ``nit`` = temperature levels run; ``extra`` holds ``variant``, ``n_chains``,
+        ``levels_planned``, ``T_final``, ``acceptance_rate`` (fraction of Metropolis tests that
+        moved the chain), ``uphill_acceptance_rate`` (fraction that moved it to a worse point)
+        and ``n_calls`` (evaluate calls).
+    """
+    return _anneal(problem, x0, lower, upper, budget, rng, options, vector_chains=False)
+
+
+def _anneal(
+    problem: Problem,
+    x0: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    budget: Budget,
+    rng: np.random.Generator,
+    o: SAOptions,
+    *,
+    vector_chains: bool,
+) -> OptimizeResult:
+    d = x0.shape[0]
+    C = o.n_chains
+    L = o.L
+    width = upper - lower
+    temps = o.temperatures()
+    K = temps.shape[0]
+
+    # Plan the levels the budget allows: per-chain proposals left, and levels.
+    k_cap = K if budget.max_iters is None else min(K, budget.max_iters)
+    props_left = k_cap * L if budget.max_evals is None else min(k_cap * L, budget.max_evals // C)
+    k_run = -(-props_left // L)  # ceil
+    if k_run == 0:
+        return OptimizeResult(
+            x=x0.copy(),
+            fun=math.inf,
+            success=False,
+            status=STATUS_BUDGET,
+            message=f"max_evals={budget.max_evals} is smaller than n_chains={C}: nothing evaluated",
+            nit=0,
+            nfev=0,
+            extra={"variant": o.variant, "n_chains": C, "levels_planned": K, "n_calls": 0},
+        )
+
+    if o.start == "random":
+        starts = lower + rng.random((C, d)) * width  # (C, d)
+    else:
+        starts = np.broadcast_to(x0, (C, d))
+    # Neighbourhood std per level and coordinate, (k_run, d).
+    std = (o.scale * width) * ((temps[:k_run] / o.T0) ** o.scale_decay)[:, None]
+    t_end = None if budget.max_time_s is None else time.perf_counter() + budget.max_time_s
+
+    run = _run_sequential if o.variant == "sequential" else _run_batch
+    if run is _run_batch and C == 1 and not vector_chains:
+        run = _run_batch_single
+    state = _State(starts)
+    try:
+        run(problem, state, lower, upper, rng, o, temps, std, k_run, props_left, t_end)
+    except ObjectiveError as exc:
+        x_fb, f_fb = state.best()
+        if not math.isfinite(f_fb):
+            x_fb = x0
+        return OptimizeResult(
+            x=np.array(x_fb, dtype=np.float64),
+            fun=f_fb,
+            success=False,
+            status=STATUS_FAILED,
+            message=f"{exc} (at temperature level {state.nit})",
+            nit=state.nit,
+            nfev=state.nfev,
+            extra=state.extra(o, K, temps),
+        )
+
+    x_best, f_best = state.best()
+    completed = state.nit == K and state.nfev == o.schedule_evals
+    if not math.isfinite(f_best):
+        status, success = STATUS_FAILED, False
+        message = f"no finite objective value in {state.nfev} evaluations"
+        x_best = x0
+    elif completed:
+        status, success = STATUS_OK, True
+        message = f"annealing schedule completed: {K} levels down to T={temps[-1]:.3g}"
+    else:
+        status, success = STATUS_BUDGET, True
+        evals_bind = budget.max_evals is not None and budget.max_evals // C < k_cap * L
+        why = "max_time_s" if state.timed_out else ("max_evals" if evals_bind else "max_iters")
+        message = (
+            f"budget ({why}) reached after {state.nit} of {K} levels, {state.nfev} evaluations"
+        )
+    return OptimizeResult(
+        x=np.array(x_best, dtype=np.float64),
+        fun=f_best,
+        success=success,
+        status=status,
+        message=message,
+        nit=state.nit,
+        nfev=state.nfev,
+        extra=state.extra(o, K, temps),
+    )
+
+
+class _State:
+    """Mutable per-solve bookkeeping (current/best points), shared by the loop variants."""
+
+    __slots__ = (
+        "cur",
+        "fbest",
+        "fcur",
+        "n_acc",
+        "n_calls",
+        "n_tests",
+        "n_up",
+        "nfev",
+        "nit",
+        "timed_out",
+        "xbest",
+    )
+
+    def __init__(self, starts: FloatArray) -> None:
+        C = starts.shape[0]
+        self.cur = np.ascontiguousarray(starts.T)  # (d, C): coordinates first, see _run_batch
+        self.fcur = np.full(C, np.inf)
+        self.xbest = self.cur.copy()
+        self.fbest = np.full(C, np.inf)
+        self.nit = 0
+        self.nfev = 0
+        self.n_calls = 0
+        self.n_acc = 0
+        self.n_up = 0
+        self.n_tests = 0
+        self.timed_out = False
+
+    def best(self) -> tuple[FloatArray, float]:
+        c = int(np.argmin(self.fbest))
+        return self.xbest[:, c], float(self.fbest[c])
+
+    def extra(self, o: SAOptions, K: int, temps: FloatArray) -> dict[str, object]:
+        tests = max(self.n_tests, 1)
+        return {
+            "variant": o.variant,
+            "n_chains": o.n_chains,
+            "levels_planned": K,
+            "T_final": float(temps[max(self.nit, 1) - 1]),
+            "acceptance_rate": self.n_acc / tests,
+            "uphill_acceptance_rate": self.n_up / tests,
+            "n_calls": self.n_calls,
+        }
+
+
+def _draw_block(
+    rng: np.random.Generator,
+    o: SAOptions,
+    temps: FloatArray,
+    std: FloatArray,
+    k0: int,
+    k1: int,
+    per_level_tests: int,
+) -> tuple[FloatArray, FloatArray]:
+    """Proposal steps and Metropolis thresholds for levels ``k0..k1-1`` in one or two rng calls.
+
+    Returns
+    -------
+    delta : ndarray, shape (k1 - k0, d, C, L)
+        Proposal steps (units of x). Level 0's first proposal of every chain is zero, so the
+        first evaluated row is the start point itself (Algorithm 2, Step 1: ``J(X0)``).
+    thresh : ndarray, shape (k1 - k0, per_level_tests, C)
+        ``-T_k * log(1 - u)``: a move to ``J_new`` is accepted iff ``J_new <= J_cur + thresh``,
+        i.e. with probability ``min(1, exp(-(J_new - J_cur) / T_k))``.
+    """
+    nk = k1 - k0
+    d = std.shape[1]
+    C, L = o.n_chains, o.L
+    n_delta = nk * d * C * L
+    n_u = nk * per_level_tests * C
+    s = std[k0:k1, :, None, None]
+    if o.proposal == "uniform":
+        r = rng.random(n_delta + n_u)
+        delta = r[:n_delta].reshape(nk, d, C, L) * (2.0 * _SQRT3 * s) - _SQRT3 * s
+        u = r[n_delta:]
+    else:
+        delta = rng.standard_normal((nk, d, C, L)) * s
+        u = rng.random(n_u)
+    if k0 == 0:
+        delta[0, :, :, 0] = 0.0
+    thresh = (-temps[k0:k1, None, None]) * np.log1p(-u).reshape(nk, per_level_tests, C)
+    return delta, thresh
+
+
+def _block_levels(o: SAOptions, d: int) -> int:
+    return max(1, _BLOCK_NUMBERS // (d * o.n_chains * o.L))
+
+
+def _run_batch_single(
+    problem: Problem,
+    s: _State,
+    lower: FloatArray,
+    upper: FloatArray,
+    rng: np.random.Generator,
+    o: SAOptions,
+    temps: FloatArray,
+    std: FloatArray,
+    k_run: int,
+    props_left: int,
+    t_end: float | None,
+) -> None:
+    """Batch variant for one chain with scalar bookkeeping (the planner's hot path).
+
+    Bitwise identical to :func:`_run_batch` with ``n_chains == 1`` (tested).
+    """
+    evaluate = problem.evaluate
+    d = lower.shape[0]
+    lo = lower[:, None]
+    hi = upper[:, None]
+    L = o.L
+    blk = _block_levels(o, d)
+    cur = s.cur[:, 0]
+    fcur = math.inf
+    xbest = cur
+    fbest = math.inf
+    n_acc = n_up = n_tests = 0
+    delta = thresh = np.empty(0)
+    k0 = 0
+    try:
+        for k in range(k_run):
+            if k % blk == 0:
+                k0 = k
+                delta, thresh = _draw_block(rng, o, temps, std, k, min(k + blk, k_run), 1)
+            n = min(L, props_left)
+            props_left -= n
+            # Coordinates-first layout (d, n): the broadcast runs along the long axis.
+            P = delta[k - k0, :, 0, :n] + cur[:, None]
+            np.maximum(P, lo, out=P)
+            np.minimum(P, hi, out=P)
+            s.nit = k + 1
+            s.nfev += n
+            s.n_calls += 1
+            f = evaluate_rows(evaluate, P.T, n)
+            j = int(f.argmin())
+            fb = float(f[j])
+            if not math.isfinite(fb):  # NaN or -inf won argmin: map non-finite to +inf
+                f = as_plus_inf(f)
+                j = int(f.argmin())
+                fb = float(f[j])
+            n_tests += 1
+            if fb <= fcur + float(thresh[k - k0, 0, 0]):
+                n_acc += 1
+                if fb > fcur:
+                    n_up += 1
+                cur = P[:, j]
+                fcur = fb
+                if fb < fbest:
+                    fbest = fb
+                    xbest = cur
+            if t_end is not None and time.perf_counter() > t_end:
+                s.timed_out = True
+                break
+    finally:
+        s.xbest = np.array(xbest, dtype=np.float64).reshape(d, 1)
+        s.fbest = np.array([fbest])
+        s.n_acc, s.n_up, s.n_tests = n_acc, n_up, n_tests
+
+
+def _run_batch(
+    problem: Problem,
+    s: _State,
+    lower: FloatArray,
+    upper: FloatArray,
+    rng: np.random.Generator,
+    o: SAOptions,
+    temps: FloatArray,
+    std: FloatArray,
+    k_run: int,
+    props_left: int,
+    t_end: float | None,
+) -> None:
+    """Batch variant, chains vectorised: one evaluate call of ``n_chains * n`` rows per level."""
+    evaluate = problem.evaluate
+    d = lower.shape[0]
+    C, L = o.n_chains, o.L
+    lo = lower[:, None, None]
+    hi = upper[:, None, None]
+    chains = np.arange(C)
+    blk = _block_levels(o, d)
+    delta = thresh = np.empty(0)
+    k0 = 0
+    for k in range(k_run):
+        if k % blk == 0:
+            k0 = k
+            delta, thresh = _draw_block(rng, o, temps, std, k, min(k + blk, k_run), 1)
+        n = min(L, props_left)
+        props_left -= n
+        P = delta[k - k0, :, :, :n] + s.cur[:, :, None]  # (d, C, n)
+        np.maximum(P, lo, out=P)
+        np.minimum(P, hi, out=P)
+        s.nit = k + 1
+        s.nfev += C * n
+        s.n_calls += 1
+        f = evaluate_rows(evaluate, P.reshape(d, C * n).T, C * n).reshape(C, n)
+        j = f.argmin(axis=1)
+        fb = f[chains, j]
+        if not np.isfinite(fb).all():
+            f = as_plus_inf(f)
+            j = f.argmin(axis=1)
+            fb = f[chains, j]
+        xb = P[:, chains, j]  # (d, C)
+        acc = fb <= s.fcur + thresh[k - k0, 0]
+        s.n_acc += int(acc.sum())
+        s.n_up += int((acc & (fb > s.fcur)).sum())
+        s.n_tests += C
+        s.cur = np.where(acc, xb, s.cur)
+        s.fcur = np.where(acc, fb, s.fcur)
+        better = fb < s.fbest
+        s.fbest = np.where(better, fb, s.fbest)
+        s.xbest = np.where(better, xb, s.xbest)
+        if t_end is not None and time.perf_counter() > t_end:
+            s.timed_out = True
+            break
+
+
+def _run_sequential(
+    problem: Problem,
+    s: _State,
+    lower: FloatArray,
+    upper: FloatArray,
+    rng: np.random.Generator,
+    o: SAOptions,
+    temps: FloatArray,
+    std: FloatArray,
+    k_run: int,
+    props_left: int,
+    t_end: float | None,
+) -> None:
+    """Sequential variant: each proposal is drawn around the current point, chains vectorised."""
+    evaluate = problem.evaluate
+    d = lower.shape[0]
+    C, L = o.n_chains, o.L
+    lo = lower[:, None]
+    hi = upper[:, None]
+    blk = _block_levels(o, d)
+    delta = thresh = np.empty(0)
+    k0 = 0
+    for k in range(k_run):
+        if k % blk == 0:
+            k0 = k
+            delta, thresh = _draw_block(rng, o, temps, std, k, min(k + blk, k_run), L)
+        n = min(L, props_left)
+        props_left -= n
+        s.nit = k + 1
+        for i in range(n):
+            P = delta[k - k0, :, :, i] + s.cur  # (d, C)
+            np.maximum(P, lo, out=P)
+            np.minimum(P, hi, out=P)
+            s.nfev += C
+            s.n_calls += 1
+            f = as_plus_inf(evaluate_rows(evaluate, P.T, C))
+            acc = f <= s.fcur + thresh[k - k0, i]
+            s.n_acc += int(acc.sum())
+            s.n_up += int((acc & (f > s.fcur)).sum())
+            s.n_tests += C
+            s.cur = np.where(acc, P, s.cur)
+            s.fcur = np.where(acc, f, s.fcur)
+            better = f < s.fbest
+            s.fbest = np.where(better, f, s.fbest)
+            s.xbest = np.where(better, P, s.xbest)
+        if t_end is not None and time.perf_counter() > t_end:
+            s.timed_out = True
+            break
