@@ -1,0 +1,1 @@
+"""Micro-benchmarks of our implementations against peer libraries (``auvoa bench``)."""
