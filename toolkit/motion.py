@@ -11,6 +11,7 @@ not make them so). The circular form covers Table 8.
 
 from __future__ import annotations
 
+import itertools
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -34,8 +35,14 @@ class ConstantAcceleration(_Frozen):
     def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """True state at times ``t`` (s): arrays of shape ``t.shape + (2,)``."""
         t = np.asarray(t, dtype=float)[..., None]
-        p0, v0, a = (np.asarray(v, dtype=float) for v in (self.position, self.velocity, self.acceleration))
-        return p0 + v0 * t + 0.5 * a * t**2, v0 + a * t, np.broadcast_to(a, t.shape[:-1] + (2,)).copy()
+        p0, v0, a = (
+            np.asarray(v, dtype=float) for v in (self.position, self.velocity, self.acceleration)
+        )
+        return (
+            p0 + v0 * t + 0.5 * a * t**2,
+            v0 + a * t,
+            np.broadcast_to(a, (*t.shape[:-1], 2)).copy(),
+        )
 
 
 class Segment(_Frozen):
@@ -58,9 +65,11 @@ class Piecewise(_Frozen):
     def _ordered(cls, segs: tuple[Segment, ...]) -> tuple[Segment, ...]:
         if segs[0].t_start != 0.0:
             raise ValueError(f"the first segment must start at t_start = 0, got {segs[0].t_start}")
-        for a, b in zip(segs, segs[1:], strict=False):
+        for a, b in itertools.pairwise(segs):
             if not b.t_start > a.t_start:
-                raise ValueError(f"segment start times must increase, got {a.t_start} then {b.t_start}")
+                raise ValueError(
+                    f"segment start times must increase, got {a.t_start} then {b.t_start}"
+                )
         return segs
 
     def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

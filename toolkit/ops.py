@@ -2,7 +2,7 @@
 
 Formulas that must be evaluated both numerically (over a batch of candidates, for simulated
 annealing) and symbolically (for CasADi MPC and exact derivatives) are written once against
-this small namespace: ``sin, cos, exp, sqrt, fabs, fmin, fmax, sign, atan2, where``.
+this small namespace: ``sin, cos, exp, log, log1p, sqrt, fabs, fmin, fmax, sign, atan2, where``.
 
 ``NUMPY`` broadcasts numpy arrays. ``casadi_ops()`` returns the CasADi equivalents; it imports
 CasADi lazily so that importing ``toolkit`` stays fast.
@@ -21,6 +21,8 @@ NUMPY = SimpleNamespace(
     sin=np.sin,
     cos=np.cos,
     exp=np.exp,
+    log=np.log,
+    log1p=np.log1p,
     sqrt=np.sqrt,
     fabs=np.abs,
     fmin=np.minimum,
@@ -42,6 +44,8 @@ def casadi_ops() -> Any:
         sin=ca.sin,
         cos=ca.cos,
         exp=ca.exp,
+        log=ca.log,
+        log1p=ca.log1p,
         sqrt=ca.sqrt,
         fabs=ca.fabs,
         fmin=ca.fmin,

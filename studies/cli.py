@@ -1,0 +1,190 @@
+"""The ``auvoa`` command line.
+
+Bad input (a malformed file, an unknown name, a NaN, a non-positive step) exits with status 2
+and one line on stderr naming the file, the field and the value; nothing is written. Heavy
+libraries are imported only by the subcommand that needs them, so ``auvoa --help`` is fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return v
+
+
+# --------------------------------------------------------------------------- scenarios
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from toolkit.scenarios import ids, make
+
+    for sid in ids():
+        desc = make(sid).description
+        print(f"{sid:18s} {desc}")
+    return 0
+
+
+# --------------------------------------------------------------------------- run
+def _summary(m: dict[str, Any]) -> str:
+    def f(v: Any, unit: str = "", fmt: str = ".3f") -> str:
+        return "-" if v is None else f"{v:{fmt}}{unit}"
+
+    outcome = "SUCCESS" if m["success"] else ("COLLISION" if m["collision"] else "NOT CAPTURED")
+    lines = [
+        f"scenario {m['scenario']}  planner {m['planner']}"
+        + (f"  solver {m['solver']}" if m["solver"] else "")
+        + f"  seed {m['seed']}",
+        f"  outcome            {outcome}" + ("  (deadlock detected)" if m["deadlock"] else ""),
+        f"  tracking time      {f(m['tracking_time_s'], ' s')}",
+        f"  min clearance      {f(m['min_clearance_m'], ' m')}",
+        f"  max yaw rate       {f(m['max_yaw_rate_radps'], ' rad/s')}",
+        f"  max acceleration   {f(m['max_accel_mps2'], ' m/s^2')}",
+        f"  path length        {f(m['path_length_m'], ' m', '.2f')}",
+        f"  steps              {m['steps']}",
+        f"  step time          median {m['step_time_ms_median']:.3f} ms, max {m['step_time_ms_max']:.3f} ms",
+    ]
+    if m.get("solver_failures"):
+        lines.append(f"  solver failures    {m['solver_failures']}")
+    return "\n".join(lines)
+
+
+def run_one(
+    scenario: str,
+    *,
+    planner: str | None,
+    solver: str | None,
+    config: str | None,
+    sets: Sequence[str],
+    seed: int,
+) -> tuple[Any, dict[str, Any], str]:
+    """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML)."""
+    from studies.factory import make_planner
+    from studies.runconfig import resolve, resolved_config_toml
+    from toolkit.simulation import run_episode
+
+    res = resolve(scenario, planner=planner, solver=solver, config_file=config, sets=sets)
+    pl, cfg, solver_name = make_planner(
+        res.planner, res.planner_params, solver=res.solver, solver_options=res.solver_options
+    )
+    ep = run_episode(res.scenario, pl, tracker_config=res.tracker, seed=seed, sim=res.sim)
+    metrics = ep.metrics.with_solver(solver_name).to_dict()
+    toml = resolved_config_toml(res, cfg, solver_name, seed, {"auvoa_version": _version()})
+    return ep, metrics, toml
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("auvoa")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from studies.episode_io import write_episode
+
+    ep, metrics, toml = run_one(
+        args.scenario,
+        planner=args.planner,
+        solver=args.solver,
+        config=args.config,
+        sets=args.set,
+        seed=args.seed,
+    )
+    if args.out:
+        write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
+    if args.json:
+        print(json.dumps(metrics, allow_nan=False))
+    else:
+        print(_summary(metrics))
+        if args.out:
+            print(
+                f"  wrote              {args.out}/metrics.json, trajectory.csv, config.toml, path.png"
+            )
+    return 0
+
+
+# --------------------------------------------------------------------------- main
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="auvoa",
+        description="Dynamic obstacle avoidance for AUVs: the SCD-SAPF method, its baselines, "
+        "optimisers and studies.",
+    )
+    p.add_argument("--version", action="version", version="auvoa (see pip show auvoa)")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    s = sub.add_parser("scenarios", help="list the registered scenario ids")
+    s.set_defaults(func=cmd_scenarios)
+
+    r = sub.add_parser("run", help="simulate one episode and report its metrics")
+    r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
+    r.add_argument("--planner", help="planner name (tapf, scd-sapf); default tapf")
+    r.add_argument("--solver", help="solver for optimising planners (default sa)")
+    r.add_argument("--seed", type=_nonneg_int, default=0, help="episode seed (default 0)")
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a parameter: planner.k_rep=10, solver.L=50, tracker.model=cv, "
+        "sim.substeps=20, or a scenario field (sensor.noise_std=0.3, obstacles.0.radius=2)",
+    )
+    r.add_argument(
+        "--config", help="TOML config with [scenario] [planner] [solver] [tracker] [sim]"
+    )
+    r.add_argument(
+        "--out", help="directory for metrics.json, trajectory.csv, config.toml, path.png"
+    )
+    r.add_argument(
+        "--json", action="store_true", help="print exactly one JSON object (the metrics)"
+    )
+    r.set_defaults(func=cmd_run)
+
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return p
+
+
+#: Further subcommands register themselves here: each takes the subparsers object.
+_EXTRA_COMMANDS: list[Callable[[Any], None]] = []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as exc:  # ConfigError and the library's argument checks
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        sys.stderr.write(f"auvoa {args.command}: error: {msg}\n")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        sys.stderr.write("auvoa: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
