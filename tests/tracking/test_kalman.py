@@ -1,0 +1,223 @@
+"""Kalman filter (Eq. A25-A31) against filterpy, layout equivalence, Joseph form, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from toolkit.tracking import kalman as K
+from toolkit.tracking import models as M
+
+
+def _fp_filter(model: M.DiscreteModel, x0: np.ndarray, p0: np.ndarray, r: float):  # type: ignore[no-untyped-def]
+    from filterpy.kalman import KalmanFilter
+
+    kf = KalmanFilter(dim_x=2 * model.n, dim_z=2)
+    kf.F = M.block_diag_2d(model.phi)
+    kf.Q = M.block_diag_2d(model.q)
+    kf.H = np.zeros((2, 2 * model.n))
+    kf.H[0, 0] = kf.H[1, model.n] = 1.0
+    kf.R = r * np.eye(2)
+    kf.x = x0.reshape(-1, 1).copy()
+    kf.P = p0.copy()
+    return kf
+
+
+@pytest.mark.parametrize(
+    "model",
+    [M.constant_velocity(0.5, 0.3), M.constant_acceleration(0.5, 0.05), M.singer(0.5, 0.2, 0.4)],
+    ids=lambda m: m.name,
+)
+def test_per_axis_filter_matches_filterpy(model: M.DiscreteModel) -> None:
+    rng = np.random.default_rng(3)
+    n = model.n
+    r = 0.04
+    x0 = rng.normal(size=(2, n))
+    p0 = np.stack([np.diag(rng.uniform(0.5, 2.0, n)) for _ in range(2)])
+    state = K.GaussianState(x0, p0)
+    kf = _fp_filter(model, x0.reshape(-1), K.to_joint(state).cov, r)
+    h = M.position_measurement(n)
+    rr = np.full((1, 1), r)
+    for _ in range(40):
+        z = rng.normal(size=2) * 3
+        state = K.predict(state, model)
+        kf.predict()
+        res = K.update(state, z[:, None], h, rr)
+        kf.update(z.reshape(2, 1))
+        state = res.state
+        joint = K.to_joint(state)
+        np.testing.assert_allclose(joint.mean, kf.x[:, 0], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(joint.cov, kf.P, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(res.innovation[:, 0], kf.y[:, 0], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            res.innovation_cov[:, 0, 0], np.diag(kf.S), rtol=1e-10, atol=1e-12
+        )
+
+
+def test_joint_layout_with_two_dim_measurement_equals_per_axis() -> None:
+    rng = np.random.default_rng(4)
+    model = M.singer(0.5, 0.3, 0.2)
+    joint_model = dataclasses.replace(
+        model, phi=M.block_diag_2d(model.phi), q_unit=M.block_diag_2d(model.q_unit)
+    )
+    state = K.GaussianState(np.zeros((2, 3)), np.broadcast_to(np.eye(3), (2, 3, 3)).copy())
+    joint = K.to_joint(state)
+    h2 = np.zeros((2, 6))
+    h2[0, 0] = h2[1, 3] = 1.0
+    for _ in range(20):
+        z = rng.normal(size=2)
+        state = K.update(
+            K.predict(state, model), z[:, None], M.position_measurement(3), [[0.1]]
+        ).state
+        joint = K.update(K.predict(joint, joint_model), z, h2, 0.1 * np.eye(2)).state
+    back = K.to_joint(state)
+    np.testing.assert_allclose(joint.mean, back.mean, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(joint.cov, back.cov, rtol=1e-12, atol=1e-14)
+    rt = K.from_joint(joint)
+    np.testing.assert_allclose(rt.cov, state.cov, rtol=1e-12, atol=1e-14)
+
+
+def test_update_batches_over_objects() -> None:
+    rng = np.random.default_rng(5)
+    model = M.constant_acceleration(0.5, 0.1)
+    means = rng.normal(size=(7, 2, 3))
+    covs = np.broadcast_to(np.eye(3), (7, 2, 3, 3)).copy()
+    z = rng.normal(size=(7, 2, 1))
+    res = K.update(
+        K.predict(K.GaussianState(means, covs), model), z, M.position_measurement(3), [[0.2]]
+    )
+    for i in range(7):
+        one = K.update(
+            K.predict(K.GaussianState(means[i], covs[i]), model),
+            z[i],
+            M.position_measurement(3),
+            [[0.2]],
+        )
+        np.testing.assert_allclose(res.state.mean[i], one.state.mean, rtol=1e-14)
+        np.testing.assert_allclose(res.state.cov[i], one.state.cov, rtol=1e-14)
+
+
+def test_joseph_form_keeps_covariance_symmetric_psd_when_ill_conditioned() -> None:
+    # A near-perfect sensor on a wide prior (the textbook (I - K H) P form drifts from symmetry
+    # by ~1e-11 relative here): the Joseph form plus symmetrisation stays exactly symmetric, PSD.
+    model = M.singer(0.1, 0.05, 1e4)
+    state = K.GaussianState(np.zeros(3), np.diag([1e8, 1e6, 1e4]))
+    h = np.array([[1.0, 0.0, 0.0]])
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        state = K.update(K.predict(state, model), rng.normal(size=1), h, [[1e-12]]).state
+        np.testing.assert_array_equal(state.cov, state.cov.T)
+        eig = np.linalg.eigvalsh(state.cov)
+        assert eig[0] >= -1e-12 * eig[-1]
+
+
+def test_states_are_immutable_and_inputs_untouched() -> None:
+    mean = np.array([1.0, 2.0, 3.0])
+    cov = np.eye(3)
+    state = K.GaussianState(mean, cov)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        state.mean = np.zeros(3)  # type: ignore[misc]
+    model = M.current_statistical(0.5, 0.2, 0.1)
+    prior = K.predict(state, model)
+    K.update(prior, [0.5], [[1.0, 0.0, 0.0]], [[0.1]])
+    np.testing.assert_array_equal(state.mean, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(state.cov, np.eye(3))
+    assert prior is not state
+
+
+def test_current_statistical_predict_uses_a_bar() -> None:
+    model = M.current_statistical(0.5, 0.4, 0.1)
+    state = K.GaussianState(np.array([0.0, 1.0, 0.2]), np.eye(3))
+    assert model.u is not None
+    default = K.predict(state, model)
+    np.testing.assert_allclose(default.mean, model.phi @ state.mean + model.u * 0.2, rtol=1e-15)
+    other = K.predict(state, model, a_bar=-1.0)
+    np.testing.assert_allclose(other.mean, model.phi @ state.mean - model.u, rtol=1e-15)
+    with pytest.raises(ValueError, match="a_bar"):
+        K.predict(state, M.singer(0.5, 0.4), a_bar=1.0)
+
+
+def test_predict_n_equals_repeated_predict_for_many_objects() -> None:
+    rng = np.random.default_rng(6)
+    model = M.singer(0.5, 0.3, 0.2)
+    sig = rng.uniform(0.01, 1.0, size=(100, 2))
+    means = rng.normal(size=(100, 2, 3))
+    a = rng.normal(size=(100, 2, 3, 3))
+    covs = a @ a.swapaxes(-1, -2) + 0.1 * np.eye(3)
+    state = K.GaussianState(means, covs)
+    q = model.noise(sig)
+    pm, pc = K.predict_n(state, model.phi, q, 5)
+    assert pm.shape == (100, 2, 6, 3) and pc.shape == (100, 2, 6, 3, 3)
+    np.testing.assert_array_equal(pm[..., 0, :], means)
+    s = state
+    for j in range(1, 6):
+        s = K.predict(s, model, sigma2=sig)
+        np.testing.assert_allclose(pm[..., j, :], s.mean, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(pc[..., j, :, :], s.cov, rtol=1e-12, atol=1e-13)
+    np.testing.assert_array_equal(pc, pc.swapaxes(-1, -2))
+    with pytest.raises(ValueError, match="n_steps"):
+        K.predict_n(state, model.phi, q, -1)
+
+
+def test_predict_n_with_drift_follows_constant_acceleration() -> None:
+    model = M.current_statistical(0.5, 0.3, 0.2)
+    state = K.GaussianState(np.array([[0.0, 1.0, 0.4]]), np.eye(3)[None])
+    assert model.u is not None
+    pm, _ = K.predict_n(state, model.phi, model.q, 4, drift=model.u * 0.4)
+    t = 0.5 * np.arange(5)
+    np.testing.assert_allclose(pm[0, :, 0], t + 0.2 * t**2, rtol=1e-13, atol=1e-14)
+
+
+def test_nis_and_nees_values() -> None:
+    s = np.array([[4.0, 0.0], [0.0, 1.0]])
+    assert K.nis(np.array([2.0, 1.0]), s) == pytest.approx(2.0)
+    state = K.GaussianState(np.array([1.0, 0.0]), np.diag([0.25, 4.0]))
+    assert K.nees(state, np.array([0.0, 2.0])) == pytest.approx(5.0)
+    ll = K.log_likelihood(np.array([2.0, 1.0]), s)
+    assert ll == pytest.approx(-0.5 * (2.0 + np.log(4.0) + 2 * np.log(2 * np.pi)))
+
+
+@pytest.mark.parametrize(
+    ("mean", "cov", "match"),
+    [
+        (np.zeros(3), np.zeros((2, 2)), "cov must have shape"),
+        (np.zeros(3), np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), "symmetric"),
+        (np.zeros(2), np.array([[1.0, 2.0], [2.0, 1.0]]), "positive semi-definite"),
+        (np.array([np.nan, 0.0]), np.eye(2), "mean must be finite"),
+        (np.zeros(2), np.array([[np.inf, 0.0], [0.0, 1.0]]), "cov must be finite"),
+        (np.float64(1.0), np.eye(1), "mean must have shape"),
+    ],
+)
+def test_bad_state_raises(mean: np.ndarray, cov: np.ndarray, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        K.GaussianState(mean, cov)
+
+
+def test_bad_update_arguments_raise() -> None:
+    state = K.GaussianState(np.zeros(3), np.eye(3))
+    h = [[1.0, 0.0, 0.0]]
+    with pytest.raises(ValueError, match="H must"):
+        K.update(state, [1.0], [[1.0, 0.0]], [[1.0]])
+    with pytest.raises(ValueError, match="z must have shape"):
+        K.update(state, [1.0, 2.0], h, [[1.0]])
+    with pytest.raises(ValueError, match="z must be finite"):
+        K.update(state, [np.nan], h, [[1.0]])
+    with pytest.raises(ValueError, match="R must have shape"):
+        K.update(state, [1.0], h, np.eye(2))
+    with pytest.raises(ValueError, match="R must be positive"):
+        K.update(state, [1.0], h, [[-1.0]])
+    with pytest.raises(ValueError, match="R must be symmetric"):
+        K.update(
+            K.GaussianState(np.zeros(2), np.eye(2)), [1.0, 1.0], np.eye(2), [[1.0, 0.2], [0.0, 1.0]]
+        )
+    with pytest.raises(ValueError, match="broadcast"):
+        K.update(
+            K.GaussianState(np.zeros((3, 3)), np.broadcast_to(np.eye(3), (3, 3, 3))),
+            np.zeros((2, 1)),
+            h,
+            [[1.0]],
+        )
+    with pytest.raises(ValueError, match="dimension"):
+        K.predict(state, M.constant_velocity(0.5))

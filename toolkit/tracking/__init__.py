@@ -1,0 +1,48 @@
+"""Obstacle state tracking (Section 3.2.1, Appendix A): motion models, Kalman filter, N-step
+prediction, adaptive variance (Eq. 14-15), fuzzy lambda (Table 2), IMM and the tracker bank
+used by the episode runner.
+
+Importing this package pulls in numpy only; peer libraries are used in tests and benchmarks.
+"""
+
+from toolkit.tracking.kalman import (
+    GaussianState,
+    UpdateResult,
+    from_joint,
+    log_likelihood,
+    nees,
+    nis,
+    predict,
+    predict_n,
+    to_joint,
+    update,
+)
+from toolkit.tracking.models import (
+    DiscreteModel,
+    block_diag_2d,
+    constant_acceleration,
+    constant_velocity,
+    current_statistical,
+    position_measurement,
+    singer,
+)
+
+__all__ = [
+    "DiscreteModel",
+    "GaussianState",
+    "UpdateResult",
+    "block_diag_2d",
+    "constant_acceleration",
+    "constant_velocity",
+    "current_statistical",
+    "from_joint",
+    "log_likelihood",
+    "nees",
+    "nis",
+    "position_measurement",
+    "predict",
+    "predict_n",
+    "singer",
+    "to_joint",
+    "update",
+]

@@ -1,0 +1,431 @@
+"""Kalman filter, Eq. (A25)-(A31): immutable Gaussian states, predict, Joseph-form update.
+
+States are :class:`GaussianState` objects (mean ``(..., n)``, covariance ``(..., n, n)``)
+with any leading batch shape; :func:`predict` and :func:`update` return new states and
+broadcast over the batch, so one call filters many objects. For the paper's uncoupled 2D
+models the fast layout puts the axis in the batch: mean ``(M, 2, n)``, covariance
+``(M, 2, n, n)``, a scalar position measurement per axis (``H`` of shape ``(1, n)``). This is
+exact, not an approximation: with block-diagonal ``Phi``, ``Q``, ``H``, ``R`` and initial
+covariance the filter's covariance stays block-diagonal, and each block evolves on its own.
+:func:`to_joint` / :func:`from_joint` convert to and from the joint ``[x, vx, ax, y, vy, ay]``
+layout.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from toolkit.tracking.models import DiscreteModel
+
+__all__ = [
+    "GaussianState",
+    "UpdateResult",
+    "from_joint",
+    "log_likelihood",
+    "nees",
+    "nis",
+    "predict",
+    "predict_arrays",
+    "predict_n",
+    "to_joint",
+    "update",
+]
+
+_SYM_RTOL = 1e-9
+_PSD_RTOL = 1e-9
+
+
+def check_covariance(name: str, cov: np.ndarray) -> None:
+    """Raise ValueError unless ``cov`` (..., n, n) is finite, symmetric and PSD (to rtol 1e-9)."""
+    if cov.ndim < 2 or cov.shape[-1] != cov.shape[-2]:
+        raise ValueError(f"{name} must have shape (..., n, n), got {cov.shape}")
+    if not np.all(np.isfinite(cov)):
+        raise ValueError(f"{name} must be finite, got {cov!r}")
+    scale = np.max(np.abs(cov), axis=(-2, -1), initial=0.0)
+    asym = np.max(np.abs(cov - np.swapaxes(cov, -1, -2)), axis=(-2, -1), initial=0.0)
+    if np.any(asym > _SYM_RTOL * scale):
+        raise ValueError(
+            f"{name} must be symmetric, got asymmetry {float(np.max(asym)):.3g} in {cov!r}"
+        )
+    eig = np.linalg.eigvalsh(cov)
+    if np.any(eig[..., 0] < -_PSD_RTOL * np.maximum(scale, np.finfo(float).tiny)):
+        raise ValueError(
+            f"{name} must be positive semi-definite, got eigenvalue {float(np.min(eig)):.3g}"
+        )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GaussianState:
+    """A batch of Gaussian state estimates.
+
+    Attributes
+    ----------
+    mean : numpy.ndarray, shape ``(..., n)``
+        State means (per-axis state ``[p, v, a]`` in m, m/s, m/s^2 for the paper's models).
+    cov : numpy.ndarray, shape ``(..., n, n)``
+        Covariances; validated finite, symmetric and positive semi-definite.
+    """
+
+    mean: np.ndarray
+    cov: np.ndarray
+
+    def __post_init__(self) -> None:
+        mean = np.asarray(self.mean, dtype=float)
+        cov = np.asarray(self.cov, dtype=float)
+        if mean.ndim < 1:
+            raise ValueError(f"mean must have shape (..., n), got {mean.shape}")
+        if not np.all(np.isfinite(mean)):
+            raise ValueError(f"mean must be finite, got {mean!r}")
+        if cov.shape != mean.shape + mean.shape[-1:]:
+            raise ValueError(
+                f"cov must have shape {mean.shape + mean.shape[-1:]} to match mean {mean.shape}, got {cov.shape}"
+            )
+        check_covariance("cov", cov)
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "cov", cov)
+
+    @classmethod
+    def trusted(cls, mean: np.ndarray, cov: np.ndarray) -> GaussianState:
+        """Build without validation: for internal hot paths whose outputs are PSD by construction."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "mean", mean)
+        object.__setattr__(obj, "cov", cov)
+        return obj
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return int(self.mean.shape[-1])
+
+    def __getitem__(self, index: Any) -> GaussianState:
+        """Index the batch dimensions (never the state dimension)."""
+        return GaussianState.trusted(self.mean[index], self.cov[index])
+
+
+class UpdateResult(NamedTuple):
+    """Result of :func:`update`: unpacks as ``state, innovation, innovation_cov``.
+
+    Attributes
+    ----------
+    state : GaussianState
+        Posterior ``x(k|k)``, ``P(k|k)`` (Eq. (A26), (A30)).
+    innovation : numpy.ndarray, shape ``(..., m)``
+        ``r(k) = z(k) - H x(k|k-1)`` (Eq. (A31)).
+    innovation_cov : numpy.ndarray, shape ``(..., m, m)``
+        ``S(k) = H P(k|k-1) H^T + R``.
+    """
+
+    state: GaussianState
+    innovation: np.ndarray
+    innovation_cov: np.ndarray
+
+
+def predict_arrays(
+    mean: np.ndarray,
+    cov: np.ndarray,
+    phi: np.ndarray,
+    q: np.ndarray,
+    drift: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One prediction on raw arrays, Eq. (A27) and (A29), no validation.
+
+    ``x' = Phi x + drift``, ``P' = Phi P Phi^T + Q`` (symmetric to rounding; :func:`update`
+    and :func:`predict_n` symmetrise exactly).
+
+    Parameters
+    ----------
+    mean : numpy.ndarray, shape ``(..., n)``
+    cov : numpy.ndarray, shape ``(..., n, n)``
+    phi : numpy.ndarray, shape ``(..., n, n)``
+    q : numpy.ndarray, shape ``(..., n, n)``
+    drift : numpy.ndarray, shape ``(..., n)``, optional
+        Known input term, e.g. ``U a_bar`` of the current-statistical model.
+    """
+    # ndarray methods and operators: np.swapaxes/np.matmul cost ~1 us of dispatch each here.
+    phit = phi.swapaxes(-1, -2)
+    m = mean @ phit if phi.ndim == 2 else (mean[..., None, :] @ phit)[..., 0, :]
+    if drift is not None:
+        m += drift
+    p = phi @ cov @ phit
+    p += q
+    return m, p
+
+
+def _drift(model: DiscreteModel, mean: np.ndarray, a_bar: Any) -> np.ndarray | None:
+    if model.u is None:
+        if a_bar is not None:
+            raise ValueError(
+                f"a_bar is only used by the current-statistical model, not {model.name!r}"
+            )
+        return None
+    ab = mean[..., 2] if a_bar is None else np.asarray(a_bar, dtype=float)
+    return model.u * ab[..., None]
+
+
+def predict(
+    state: GaussianState,
+    model: DiscreteModel,
+    *,
+    sigma2: Any = None,
+    q: Any = None,
+    a_bar: Any = None,
+) -> GaussianState:
+    """Predict one step, Eq. (A27) and (A29): ``x(k|k-1)``, ``P(k|k-1)``.
+
+    Parameters
+    ----------
+    state : GaussianState
+        ``x(k-1|k-1)``: mean ``(..., n)``, covariance ``(..., n, n)``, ``n == model.n``.
+    model : DiscreteModel
+        Per-axis model (its ``phi`` broadcasts against the state's batch shape).
+    sigma2 : array_like, optional
+        Variance parameter per batch element, shape broadcastable to ``state.mean.shape[:-1]``
+        (e.g. the adaptive ``sigma_a^2`` of Eq. (14)/(15) per object and axis); default the
+        model's own.
+    q : array_like, optional
+        Process-noise covariance ``(..., n, n)`` used as is (overrides ``sigma2``).
+    a_bar : array_like, optional
+        Mean acceleration (m/s^2) of the current-statistical model, shape
+        ``state.mean.shape[:-1]``; default the state's acceleration component (the current
+        estimate, as in the current-statistical model).
+
+    Returns
+    -------
+    GaussianState
+        The prior at the next sample time.
+    """
+    if state.mean.shape[-1] != model.phi.shape[-1]:
+        raise ValueError(
+            f"state has dimension {state.mean.shape[-1]} but model {model.name!r} has {model.n}"
+        )
+    if q is not None:
+        qq = np.asarray(q, dtype=float)
+    else:
+        qq = model.q if sigma2 is None else model.noise(sigma2)
+    m, p = predict_arrays(state.mean, state.cov, model.phi, qq, _drift(model, state.mean, a_bar))
+    return GaussianState.trusted(m, p)
+
+
+def _check_update_args(state: GaussianState, z: np.ndarray, h: np.ndarray, r: np.ndarray) -> None:
+    n = state.mean.shape[-1]
+    if h.ndim < 2 or h.shape[-1] != n:
+        raise ValueError(f"H must have shape (..., m, {n}), got {h.shape}")
+    m = h.shape[-2]
+    if z.ndim < 1 or z.shape[-1] != m:
+        raise ValueError(f"z must have shape (..., {m}) to match H {h.shape}, got {z.shape}")
+    if not np.all(np.isfinite(z)):
+        raise ValueError(f"z must be finite, got {z!r}")
+    if r.shape[-2:] != (m, m):
+        raise ValueError(f"R must have shape (..., {m}, {m}), got {r.shape}")
+    check_covariance("R", r)
+    try:
+        np.broadcast_shapes(state.mean.shape[:-1], z.shape[:-1], h.shape[:-2], r.shape[:-2])
+    except ValueError:
+        raise ValueError(
+            f"batch shapes do not broadcast: state {state.mean.shape[:-1]}, z {z.shape[:-1]}, "
+            f"H {h.shape[:-2]}, R {r.shape[:-2]}"
+        ) from None
+
+
+_ADJ_SIGN = np.array([[1.0, -1.0], [-1.0, 1.0]])
+
+
+def _inv_small(s: np.ndarray) -> np.ndarray:
+    """Inverse of ``(..., m, m)`` matrices: closed forms for m = 1, 2 (no LAPACK call overhead)."""
+    m = s.shape[-1]
+    if m == 1:
+        return 1.0 / s
+    if m == 2:
+        det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+        return s[..., ::-1, ::-1].swapaxes(-1, -2) * (_ADJ_SIGN / det[..., None, None])
+    return np.linalg.inv(s)
+
+
+@cache
+def _eye(n: int) -> np.ndarray:
+    e = np.eye(n)
+    e.setflags(write=False)
+    return e
+
+
+def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = True) -> UpdateResult:
+    """Measurement update, Eq. (A26), (A28), (A30), (A31), with the Joseph-form covariance.
+
+    ``r = z - H x``, ``S = H P H^T + R``, ``K = P H^T S^-1`` (A28), ``x' = x + K r`` (A26),
+    ``P' = (I - K H) P (I - K H)^T + K R K^T``: the Joseph form of (A30), which equals
+    ``(I - K H) P`` for the optimal gain but stays symmetric positive semi-definite under
+    rounding (it is a sum of two congruences of PSD matrices). The result is symmetrised.
+
+    Parameters
+    ----------
+    state : GaussianState
+        Prior ``x(k|k-1)``: mean ``(..., n)``, covariance ``(..., n, n)``.
+    z : array_like, shape ``(..., m)``
+        Measurements (m).
+    H : array_like, shape ``(..., m, n)``
+        Measurement matrix.
+    R : array_like, shape ``(..., m, m)``
+        Measurement-noise covariance (m^2), symmetric PSD, ``H P H^T + R`` invertible.
+    validate : bool
+        Check shapes, finiteness and ``R``; internal callers that built the arguments pass
+        ``False``.
+
+    Returns
+    -------
+    UpdateResult
+        ``(state, innovation, innovation_cov)``.
+    """
+    z = np.asarray(z, dtype=float)
+    h = np.asarray(H, dtype=float)
+    r = np.asarray(R, dtype=float)
+    if validate:
+        _check_update_args(state, z, h, r)
+    x, p = state.mean, state.cov
+    ht = h.swapaxes(-1, -2)
+    innov = z - (h @ x[..., :, None])[..., 0]
+    pht = p @ ht
+    s = h @ pht
+    s += r
+    if h.shape[-2] == 1:
+        # Scalar measurement: S^-1 is a division and K H, K R K^T are outer products, which
+        # numpy broadcasts faster than it runs tiny matmuls.
+        k = pht / s
+        x_new = x + k[..., 0] * innov
+        a = _eye(x.shape[-1]) - k * h
+        krk = (k * r) * k.swapaxes(-1, -2)
+    else:
+        k = pht @ _inv_small(s)
+        x_new = x + (k @ innov[..., :, None])[..., 0]
+        a = _eye(x.shape[-1]) - k @ h
+        krk = k @ r @ k.swapaxes(-1, -2)
+    p_new = a @ p @ a.swapaxes(-1, -2)
+    p_new += krk
+    p_new += p_new.swapaxes(-1, -2).copy()
+    p_new *= 0.5
+    return UpdateResult(GaussianState.trusted(x_new, p_new), innov, s)
+
+
+def nis(innovation: np.ndarray, innovation_cov: np.ndarray) -> np.ndarray:
+    """Normalised innovation squared ``r^T S^-1 r``.
+
+    Parameters
+    ----------
+    innovation : numpy.ndarray, shape ``(..., m)``
+    innovation_cov : numpy.ndarray, shape ``(..., m, m)``
+
+    Returns
+    -------
+    numpy.ndarray, shape ``(...)``; chi-square with ``m`` degrees of freedom for a consistent filter.
+    """
+    sol = np.matmul(_inv_small(innovation_cov), innovation[..., None])[..., 0]
+    return np.einsum("...i,...i->...", innovation, sol)
+
+
+def nees(state: GaussianState, truth: np.ndarray) -> np.ndarray:
+    """Normalised estimation error squared ``(x - x_true)^T P^-1 (x - x_true)``.
+
+    Parameters
+    ----------
+    state : GaussianState
+        Estimates, mean ``(..., n)``, covariance ``(..., n, n)`` (positive definite).
+    truth : numpy.ndarray, shape ``(..., n)``
+        True states.
+
+    Returns
+    -------
+    numpy.ndarray, shape ``(...)``; chi-square with ``n`` degrees of freedom for a consistent filter.
+    """
+    e = state.mean - np.asarray(truth, dtype=float)
+    sol = np.linalg.solve(state.cov, e[..., None])[..., 0]
+    return np.einsum("...i,...i->...", e, sol)
+
+
+def log_likelihood(innovation: np.ndarray, innovation_cov: np.ndarray) -> np.ndarray:
+    """Gaussian log-likelihood of the innovation, ``log N(r; 0, S)``, shape ``(...)``."""
+    m = innovation.shape[-1]
+    _sign, logdet = np.linalg.slogdet(innovation_cov)
+    return -0.5 * (nis(innovation, innovation_cov) + logdet + m * np.log(2.0 * np.pi))
+
+
+def predict_n(
+    state: GaussianState,
+    phi: np.ndarray,
+    q: np.ndarray,
+    n_steps: int,
+    drift: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """N-step prediction, Eq. (16): means and covariances at steps ``0..N`` in one call.
+
+    ``x_{j+1} = Phi x_j + drift``, ``P_{j+1} = Phi P_j Phi^T + Q`` from ``x_0, P_0 = state``,
+    with ``Phi``, ``Q`` and ``drift`` held fixed over the horizon (for the current-statistical
+    model ``drift = U a_bar`` with ``a_bar`` frozen at the current estimate, so the mean
+    follows the constant-acceleration extrapolation).
+
+    Parameters
+    ----------
+    state : GaussianState
+        Current estimates, mean ``(..., n)``, covariance ``(..., n, n)`` (e.g. ``(M, 2, 3)``
+        for ``M`` obstacles with two axes).
+    phi : numpy.ndarray, shape ``(..., n, n)``
+    q : numpy.ndarray, shape ``(..., n, n)``
+    n_steps : int
+        Horizon ``N >= 0``.
+    drift : numpy.ndarray, shape ``(..., n)``, optional
+
+    Returns
+    -------
+    means : numpy.ndarray, shape ``batch + (N + 1, n)``
+        Index 0 is the current estimate.
+    covs : numpy.ndarray, shape ``batch + (N + 1, n, n)``
+    """
+    if not isinstance(n_steps, int | np.integer) or n_steps < 0:
+        raise ValueError(f"n_steps must be an int >= 0, got {n_steps!r}")
+    mean, cov = state.mean, state.cov
+    batch = np.broadcast_shapes(mean.shape[:-1], phi.shape[:-2], q.shape[:-2])
+    n = mean.shape[-1]
+    means = np.empty((*batch, n_steps + 1, n))
+    covs = np.empty((*batch, n_steps + 1, n, n))
+    means[..., 0, :] = mean
+    covs[..., 0, :, :] = cov
+    phit = np.swapaxes(phi, -1, -2)
+    m, p = np.broadcast_to(mean, (*batch, n)), np.broadcast_to(cov, (*batch, n, n))
+    for j in range(1, n_steps + 1):
+        m = np.matmul(m[..., None, :], phit)[..., 0, :]
+        if drift is not None:
+            m = m + drift
+        p = np.matmul(np.matmul(phi, p), phit) + q
+        means[..., j, :] = m
+        covs[..., j, :, :] = p
+    covs = 0.5 * (covs + np.swapaxes(covs, -1, -2))
+    return means, covs
+
+
+def to_joint(state: GaussianState) -> GaussianState:
+    """Per-axis layout ``(..., 2, n)`` -> joint ``(..., 2n)`` ``[x, vx, ax, y, vy, ay]``."""
+    if state.mean.ndim < 2 or state.mean.shape[-2] != 2:
+        raise ValueError(f"state must have per-axis mean shape (..., 2, n), got {state.mean.shape}")
+    n = state.mean.shape[-1]
+    mean = state.mean.reshape((*state.mean.shape[:-2], 2 * n))
+    cov = np.zeros((*state.mean.shape[:-2], 2 * n, 2 * n))
+    cov[..., :n, :n] = state.cov[..., 0, :, :]
+    cov[..., n:, n:] = state.cov[..., 1, :, :]
+    return GaussianState.trusted(mean, cov)
+
+
+def from_joint(state: GaussianState) -> GaussianState:
+    """Joint ``(..., 2n)`` -> per-axis ``(..., 2, n)``, dropping the cross-axis covariance.
+
+    Exact when the joint covariance is block-diagonal (a Kalman filter on uncoupled axes);
+    an approximation otherwise (e.g. after IMM mixing).
+    """
+    d = state.mean.shape[-1]
+    if d % 2:
+        raise ValueError(f"state must have an even dimension 2n, got {d}")
+    n = d // 2
+    mean = state.mean.reshape((*state.mean.shape[:-1], 2, n))
+    cov = np.stack([state.cov[..., :n, :n], state.cov[..., n:, n:]], axis=-3)
+    return GaussianState.trusted(mean, cov)
