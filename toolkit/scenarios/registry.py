@@ -102,6 +102,10 @@ def load_raw(name: str) -> tuple[dict[str, Any], str]:
     if name in _REGISTRY:
         loader, source = _REGISTRY[name]
         return copy.deepcopy(loader()), source
+    if name.startswith("family:"):  # family:NAME/seed=S/index=I (toolkit.scenarios.families)
+        from toolkit.scenarios.families import load_family_raw
+
+        return load_family_raw(name)
     p = Path(name)
     if p.suffix == ".toml" or p.exists():
         raw = read_toml(p)
@@ -146,3 +150,6 @@ def _load_builtins() -> None:
             return r
 
         register(sid, loader, source=f"<builtin>/{entry.name}")
+    from toolkit.scenarios.families import register_families
+
+    register_families(register)
