@@ -24,6 +24,7 @@ solver module, so ``solvers.available()`` lists them all.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -176,6 +177,16 @@ def validate_problem(problem: Problem, x0: Any) -> tuple[FloatArray, FloatArray,
         ) from None
     lo = np.asarray(lo_raw, dtype=np.float64)
     hi = np.asarray(hi_raw, dtype=np.float64)
+    try:
+        x = np.asarray(x0, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"x0: must be a real vector, got {x0!r}") from None
+    if lo.ndim == 1 and lo.shape == hi.shape == x.shape and lo.size:
+        # Fast path (called every planning step): one pass decides that all is well; any
+        # doubt (NaN, inf, overflow, lower > upper) goes to the exact checks below.
+        w = hi - lo
+        if w.min() >= 0.0 and math.isfinite(w.sum() + lo.sum() + x.sum()):
+            return lo, hi, np.minimum(np.maximum(x, lo), hi)
     if lo.ndim != 1 or lo.shape != hi.shape or lo.size == 0:
         raise ValueError(
             f"problem.bounds: lower and upper must have the same shape (d,), d >= 1; "
@@ -188,14 +199,12 @@ def validate_problem(problem: Problem, x0: Any) -> tuple[FloatArray, FloatArray,
         raise ValueError(
             f"problem.bounds: lower must be <= upper; index {i}: lower={lo[i]!r} > upper={hi[i]!r}"
         )
-    try:
-        x = np.asarray(x0, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"x0: must be a real vector, got {x0!r}") from None
     if x.shape != lo.shape:
         raise ValueError(f"x0: must have shape {lo.shape}, got shape {x.shape}")
     if not np.isfinite(x).all():
         raise ValueError(f"x0: must be finite, got {x!r}")
+    if not np.isfinite(hi - lo).all():
+        raise ValueError(f"problem.bounds: upper - lower overflows, got lower={lo!r}, upper={hi!r}")
     return lo, hi, np.minimum(np.maximum(x, lo), hi)
 
 

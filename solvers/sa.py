@@ -28,7 +28,7 @@ Two readings of the inner loop are offered (``variant``):
     draws ``L`` proposals around the current point of every chain, evaluates all
     ``n_chains * L`` of them in **one** ``problem.evaluate`` call, and applies the Metropolis
     rule to the best proposal of the level. One call per level keeps the planner's real-time
-    loop cheap (16 calls for the default schedule).
+    loop cheap (13 calls for the default schedule).
 ``"sequential"``
     The classic reading: ``L`` proposals per level, each drawn around the current point and
     accepted or rejected before the next one (one evaluate call per proposal, vectorised
@@ -47,8 +47,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from functools import cached_property
+from typing import Any, Literal
 
 import numpy as np
 
@@ -75,12 +77,22 @@ _SQRT3 = math.sqrt(3.0)
 class SAOptions:
     """Options of the simulated annealing (Algorithm 2). The paper gives no values.
 
-    The defaults give ``K = 16`` temperature levels (``1 * 0.64**16 <= 1e-3 < 1 * 0.64**15``)
-    of ``L = 110`` proposals: 1,760 evaluations in 16 batch calls. 16 calls of a ~60 us
-    vectorised cost fit the planner's ~1 ms per-step budget; 110 proposals per level in a
-    4-to-6-dimensional search space (speed plus one repulsion gain per obstacle) give a dense
-    enough best-of-level sample that the schedule reaches the global minimum of 2-D Rastrigin
-    and Himmelblau (see ``tests/solvers/test_sa.py``).
+    The defaults give ``K = 13`` temperature levels (``0.58**13 <= 1e-3 < 0.58**12``) of
+    ``L = 135`` proposals: 1,755 evaluations in 13 batch calls. Why this schedule:
+
+    * time: the planner calls the SA every step with a ~1 ms budget. A batch call of the cost
+      takes ~50-100 us and the SA's own work is ~0.1 ms per solve, so only ~13-14 calls fit
+      (13 x 60 us + 0.1 ms = 0.9 ms); fewer, larger levels keep the evaluations at ~1,760.
+    * quality: on the test problems (2-D Rastrigin and Himmelblau, 4-D sphere and Rosenbrock,
+      the 4-D Eq. 20-shaped benchmark cost; 80 seeds each) 13, 14 and 16 levels of the same
+      1,760 evaluations are indistinguishable, while 8-11 levels are clearly worse.
+    * ``scale = 0.5`` with ``scale_decay = 0.85``: the first levels sample the whole box
+      (robust to a poor warm start), the last level searches ``0.5 * (0.58**13)**0.85``, about
+      0.1 % of each bound's width, which refines the answer. These were the best of a grid
+      ``scale`` in {0.05 ... 0.5} x ``scale_decay`` in {0.5 ... 1}.
+
+    ``T0``/``Tf`` are in units of the objective; with best-of-level acceptance they matter
+    mainly near the optimum. All values are meant to be tuned (Optuna) on the real cost.
 
     Attributes
     ----------
@@ -89,16 +101,15 @@ class SAOptions:
     Tf : float
         End temperature, ``0 < Tf <= T0``. Default 1e-3.
     cooling : float
-        The paper's lambda, ``T <- cooling * T`` per level, in (0, 1). Default 0.64.
+        The paper's lambda, ``T <- cooling * T`` per level, in (0, 1). Default 0.58.
     L : int
-        Proposals per chain and temperature level (the paper's inner iterations). Default 110.
+        Proposals per chain and temperature level (the paper's inner iterations). Default 135.
     scale : float
         Neighbourhood size at ``T0``: standard deviation of a proposal step as a fraction of
-        each bound's width (> 0). Default 0.1.
+        each bound's width (> 0). Default 0.5.
     scale_decay : float
         The neighbourhood shrinks with temperature as ``(T / T0) ** scale_decay`` (>= 0;
-        0 keeps it fixed). Default 0.5: with the default schedule the last level searches
-        ``sqrt(0.64**16) = 2.8 %`` of the initial neighbourhood, which refines the answer.
+        0 keeps it fixed). Default 0.85.
     variant : {"batch", "sequential"}
         Inner-loop reading (module docstring). Default ``"batch"``.
     n_chains : int
@@ -116,10 +127,10 @@ class SAOptions:
 
     T0: float = 1.0
     Tf: float = 1e-3
-    cooling: float = 0.64
-    L: int = 110
-    scale: float = 0.1
-    scale_decay: float = 0.5
+    cooling: float = 0.58
+    L: int = 135
+    scale: float = 0.5
+    scale_decay: float = 0.85
     variant: Literal["batch", "sequential"] = "batch"
     n_chains: int = 1
     start: Literal["x0", "random"] = "x0"
@@ -148,12 +159,22 @@ class SAOptions:
 
     def temperatures(self) -> FloatArray:
         """Temperatures of the levels, ``T0 * cooling**k`` for ``k = 1..K``; shape ``(K,)``."""
-        return self.T0 * self.cooling ** np.arange(1, self.n_levels + 1, dtype=np.float64)
+        return self._schedule[0].copy()
 
     @property
     def schedule_evals(self) -> int:
         """Evaluations of the full schedule, ``K * L * n_chains``."""
         return self.n_levels * self.L * self.n_chains
+
+    @cached_property
+    def _schedule(self) -> tuple[FloatArray, FloatArray]:
+        # (temperatures, neighbourhood factor (T/T0)**scale_decay), computed once per options
+        # object: the planner binds one SAOptions and solves with it every step.
+        temps = self.T0 * self.cooling ** np.arange(1, self.n_levels + 1, dtype=np.float64)
+        rel = (temps / self.T0) ** self.scale_decay
+        temps.flags.writeable = False
+        rel.flags.writeable = False
+        return temps, rel
 
 
 @register(
@@ -199,6 +220,37 @@ def solve_sa(
     return _anneal(problem, x0, lower, upper, budget, rng, options, vector_chains=False)
 
 
+class _Run:
+    """Per-solve bookkeeping shared by the loop variants; points are stored coordinates-first."""
+
+    __slots__ = (
+        "fbest",
+        "n_acc",
+        "n_calls",
+        "n_tests",
+        "n_up",
+        "nfev",
+        "nit",
+        "timed_out",
+        "xbest",
+    )
+
+    def __init__(self, starts: FloatArray) -> None:
+        self.xbest: FloatArray = starts.T.copy()  # (d, C)
+        self.fbest: FloatArray = np.full(starts.shape[0], np.inf)  # (C,)
+        self.nit = 0
+        self.nfev = 0
+        self.n_calls = 0
+        self.n_acc = 0
+        self.n_up = 0
+        self.n_tests = 0
+        self.timed_out = False
+
+    def best(self) -> tuple[FloatArray, float]:
+        c = 0 if self.fbest.shape[0] == 1 else int(np.argmin(self.fbest))
+        return self.xbest[:, c], float(self.fbest[c])
+
+
 def _anneal(
     problem: Problem,
     x0: FloatArray,
@@ -210,17 +262,21 @@ def _anneal(
     *,
     vector_chains: bool,
 ) -> OptimizeResult:
+    """Plan the levels the budget allows, run the chosen loop, and build the result.
+
+    ``vector_chains=True`` forces the vectorised-chains batch loop even for one chain (the test
+    suite checks it is bitwise identical to the scalar hot path).
+    """
     d = x0.shape[0]
-    C = o.n_chains
-    L = o.L
-    width = upper - lower
-    temps = o.temperatures()
+    C, L = o.n_chains, o.L
+    temps, rel = o._schedule
     K = temps.shape[0]
 
-    # Plan the levels the budget allows: per-chain proposals left, and levels.
+    # Per-chain proposals the budget allows, and the levels they span.
     k_cap = K if budget.max_iters is None else min(K, budget.max_iters)
-    props_left = k_cap * L if budget.max_evals is None else min(k_cap * L, budget.max_evals // C)
-    k_run = -(-props_left // L)  # ceil
+    props = k_cap * L if budget.max_evals is None else min(k_cap * L, budget.max_evals // C)
+    k_run = -(-props // L)
+    info = {"variant": o.variant, "n_chains": C, "levels_planned": K}
     if k_run == 0:
         return OptimizeResult(
             x=x0.copy(),
@@ -230,23 +286,32 @@ def _anneal(
             message=f"max_evals={budget.max_evals} is smaller than n_chains={C}: nothing evaluated",
             nit=0,
             nfev=0,
-            extra={"variant": o.variant, "n_chains": C, "levels_planned": K, "n_calls": 0},
+            extra={
+                **info,
+                "T_final": float(temps[0]),
+                "acceptance_rate": 0.0,
+                "uphill_acceptance_rate": 0.0,
+                "n_calls": 0,
+            },
         )
 
+    width = upper - lower
     if o.start == "random":
         starts = lower + rng.random((C, d)) * width  # (C, d)
     else:
-        starts = np.broadcast_to(x0, (C, d))
-    # Neighbourhood std per level and coordinate, (k_run, d).
-    std = (o.scale * width) * ((temps[:k_run] / o.T0) ** o.scale_decay)[:, None]
+        starts = x0[None, :] if C == 1 else np.repeat(x0[None, :], C, axis=0)
+    std = (o.scale * width) * rel[:k_run, None]  # (k_run, d), units of x
     t_end = None if budget.max_time_s is None else time.perf_counter() + budget.max_time_s
 
-    run = _run_sequential if o.variant == "sequential" else _run_batch
-    if run is _run_batch and C == 1 and not vector_chains:
-        run = _run_batch_single
-    state = _State(starts)
+    if o.variant == "sequential":
+        loop = _loop_sequential
+    elif C == 1 and not vector_chains:
+        loop = _loop_batch_single
+    else:
+        loop = _loop_batch
+    state = _Run(starts)
     try:
-        run(problem, state, lower, upper, rng, o, temps, std, k_run, props_left, t_end)
+        loop(problem.evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end)
     except ObjectiveError as exc:
         x_fb, f_fb = state.best()
         if not math.isfinite(f_fb):
@@ -259,16 +324,15 @@ def _anneal(
             message=f"{exc} (at temperature level {state.nit})",
             nit=state.nit,
             nfev=state.nfev,
-            extra=state.extra(o, K, temps),
+            extra=_extra(info, state, temps),
         )
 
     x_best, f_best = state.best()
-    completed = state.nit == K and state.nfev == o.schedule_evals
     if not math.isfinite(f_best):
         status, success = STATUS_FAILED, False
         message = f"no finite objective value in {state.nfev} evaluations"
         x_best = x0
-    elif completed:
+    elif state.nit == K and state.nfev == o.schedule_evals:
         status, success = STATUS_OK, True
         message = f"annealing schedule completed: {K} levels down to T={temps[-1]:.3g}"
     else:
@@ -286,56 +350,19 @@ def _anneal(
         message=message,
         nit=state.nit,
         nfev=state.nfev,
-        extra=state.extra(o, K, temps),
+        extra=_extra(info, state, temps),
     )
 
 
-class _State:
-    """Mutable per-solve bookkeeping (current/best points), shared by the loop variants."""
-
-    __slots__ = (
-        "cur",
-        "fbest",
-        "fcur",
-        "n_acc",
-        "n_calls",
-        "n_tests",
-        "n_up",
-        "nfev",
-        "nit",
-        "timed_out",
-        "xbest",
-    )
-
-    def __init__(self, starts: FloatArray) -> None:
-        C = starts.shape[0]
-        self.cur = np.ascontiguousarray(starts.T)  # (d, C): coordinates first, see _run_batch
-        self.fcur = np.full(C, np.inf)
-        self.xbest = self.cur.copy()
-        self.fbest = np.full(C, np.inf)
-        self.nit = 0
-        self.nfev = 0
-        self.n_calls = 0
-        self.n_acc = 0
-        self.n_up = 0
-        self.n_tests = 0
-        self.timed_out = False
-
-    def best(self) -> tuple[FloatArray, float]:
-        c = int(np.argmin(self.fbest))
-        return self.xbest[:, c], float(self.fbest[c])
-
-    def extra(self, o: SAOptions, K: int, temps: FloatArray) -> dict[str, object]:
-        tests = max(self.n_tests, 1)
-        return {
-            "variant": o.variant,
-            "n_chains": o.n_chains,
-            "levels_planned": K,
-            "T_final": float(temps[max(self.nit, 1) - 1]),
-            "acceptance_rate": self.n_acc / tests,
-            "uphill_acceptance_rate": self.n_up / tests,
-            "n_calls": self.n_calls,
-        }
+def _extra(info: dict[str, Any], s: _Run, temps: FloatArray) -> dict[str, Any]:
+    tests = max(s.n_tests, 1)
+    return {
+        **info,
+        "T_final": float(temps[max(s.nit, 1) - 1]),
+        "acceptance_rate": s.n_acc / tests,
+        "uphill_acceptance_rate": s.n_up / tests,
+        "n_calls": s.n_calls,
+    }
 
 
 def _draw_block(
@@ -345,35 +372,41 @@ def _draw_block(
     std: FloatArray,
     k0: int,
     k1: int,
-    per_level_tests: int,
+    tests_per_level: int,
 ) -> tuple[FloatArray, FloatArray]:
-    """Proposal steps and Metropolis thresholds for levels ``k0..k1-1`` in one or two rng calls.
+    """Proposal steps and Metropolis thresholds for levels ``k0..k1-1``, in one or two rng calls.
 
     Returns
     -------
     delta : ndarray, shape (k1 - k0, d, C, L)
         Proposal steps (units of x). Level 0's first proposal of every chain is zero, so the
         first evaluated row is the start point itself (Algorithm 2, Step 1: ``J(X0)``).
-    thresh : ndarray, shape (k1 - k0, per_level_tests, C)
-        ``-T_k * log(1 - u)``: a move to ``J_new`` is accepted iff ``J_new <= J_cur + thresh``,
-        i.e. with probability ``min(1, exp(-(J_new - J_cur) / T_k))``.
+    thresh : ndarray, shape (k1 - k0, tests_per_level, C)
+        ``-T_k * log(1 - u)``, ``u ~ U[0, 1)``: a move to ``J_new`` is accepted iff
+        ``J_new <= J_cur + thresh``, i.e. with probability ``min(1, exp(-(J_new - J_cur)/T_k))``.
     """
     nk = k1 - k0
     d = std.shape[1]
     C, L = o.n_chains, o.L
     n_delta = nk * d * C * L
-    n_u = nk * per_level_tests * C
-    s = std[k0:k1, :, None, None]
+    n_u = nk * tests_per_level * C
     if o.proposal == "uniform":
         r = rng.random(n_delta + n_u)
-        delta = r[:n_delta].reshape(nk, d, C, L) * (2.0 * _SQRT3 * s) - _SQRT3 * s
         u = r[n_delta:]
+        # U[-sqrt(3), sqrt(3)) has unit variance; in place to spare two temporaries.
+        delta = np.subtract(r[:n_delta], 0.5, out=r[:n_delta])
+        # A 2-D broadcast (levels x coordinates, chains x proposals) is ~2x faster than 4-D.
+        scale2 = ((2.0 * _SQRT3) * std[k0:k1]).reshape(nk * d, 1)
+        np.multiply(delta.reshape(nk * d, C * L), scale2, out=delta.reshape(nk * d, C * L))
+        delta = delta.reshape(nk, d, C, L)
     else:
-        delta = rng.standard_normal((nk, d, C, L)) * s
+        delta = rng.standard_normal((nk, d, C, L))
+        scale2 = std[k0:k1].reshape(nk * d, 1)
+        np.multiply(delta.reshape(nk * d, C * L), scale2, out=delta.reshape(nk * d, C * L))
         u = rng.random(n_u)
     if k0 == 0:
         delta[0, :, :, 0] = 0.0
-    thresh = (-temps[k0:k1, None, None]) * np.log1p(-u).reshape(nk, per_level_tests, C)
+    thresh = (-temps[k0:k1, None, None]) * np.log1p(-u).reshape(nk, tests_per_level, C)
     return delta, thresh
 
 
@@ -381,9 +414,19 @@ def _block_levels(o: SAOptions, d: int) -> int:
     return max(1, _BLOCK_NUMBERS // (d * o.n_chains * o.L))
 
 
-def _run_batch_single(
-    problem: Problem,
-    s: _State,
+def _objective_raised(exc: Exception) -> ObjectiveError:
+    return ObjectiveError(f"problem.evaluate raised {type(exc).__name__}: {exc}")
+
+
+def _objective_bad_shape(f: FloatArray, n: int) -> ObjectiveError:
+    return ObjectiveError(
+        f"problem.evaluate returned an array of shape {f.shape} for {n} rows; expected ({n},)"
+    )
+
+
+def _loop_batch_single(
+    evaluate: Callable[[FloatArray], FloatArray],
+    s: _Run,
     lower: FloatArray,
     upper: FloatArray,
     rng: np.random.Generator,
@@ -391,69 +434,84 @@ def _run_batch_single(
     temps: FloatArray,
     std: FloatArray,
     k_run: int,
-    props_left: int,
+    props: int,
     t_end: float | None,
 ) -> None:
-    """Batch variant for one chain with scalar bookkeeping (the planner's hot path).
+    """Batch variant for one chain with scalar bookkeeping: the planner's hot path.
 
-    Bitwise identical to :func:`_run_batch` with ``n_chains == 1`` (tested).
+    Points are laid out coordinates-first, ``(d, L)``, so broadcasts run along the long axis;
+    the bounds are pre-tiled to that shape so the clipping is a same-shape operation. The
+    current point is the column ``(d, 1)`` of the last accepted batch (no copy). Counters are
+    locals, thresholds Python floats and the guarded evaluation is inlined: at ~13 levels per
+    solve, every microsecond per level is ~2 % of the planner's per-step budget.
+    Bitwise identical to :func:`_loop_batch` with one chain (tested).
     """
-    evaluate = problem.evaluate
     d = lower.shape[0]
-    lo = lower[:, None]
-    hi = upper[:, None]
     L = o.L
+    lo = np.repeat(lower, L).reshape(d, L)
+    hi = np.repeat(upper, L).reshape(d, L)
+    cur = s.xbest[:, 0:1]  # (d, 1)
+    n_full = props // L  # levels with L proposals; a last one may have props % L
     blk = _block_levels(o, d)
-    cur = s.cur[:, 0]
-    fcur = math.inf
+    fcur = fbest = math.inf
     xbest = cur
-    fbest = math.inf
-    n_acc = n_up = n_tests = 0
-    delta = thresh = np.empty(0)
-    k0 = 0
+    nit = n_acc = n_up = 0
+    shape = (L,)
     try:
-        for k in range(k_run):
-            if k % blk == 0:
-                k0 = k
-                delta, thresh = _draw_block(rng, o, temps, std, k, min(k + blk, k_run), 1)
-            n = min(L, props_left)
-            props_left -= n
-            # Coordinates-first layout (d, n): the broadcast runs along the long axis.
-            P = delta[k - k0, :, 0, :n] + cur[:, None]
-            np.maximum(P, lo, out=P)
-            np.minimum(P, hi, out=P)
-            s.nit = k + 1
-            s.nfev += n
-            s.n_calls += 1
-            f = evaluate_rows(evaluate, P.T, n)
-            j = int(f.argmin())
-            fb = float(f[j])
-            if not math.isfinite(fb):  # NaN or -inf won argmin: map non-finite to +inf
-                f = as_plus_inf(f)
+        for k0 in range(0, k_run, blk):
+            k1 = min(k0 + blk, k_run)
+            delta, thresh = _draw_block(rng, o, temps, std, k0, k1, 1)
+            delta = delta.reshape(-1, d, L)
+            thr = thresh.ravel().tolist()
+            for i in range(k1 - k0):
+                nit += 1
+                if nit <= n_full:
+                    P = delta[i] + cur
+                    np.maximum(P, lo, out=P)
+                    np.minimum(P, hi, out=P)
+                else:  # a last level truncated by max_evals
+                    n = props - n_full * L
+                    P = delta[i][:, :n] + cur
+                    np.maximum(P, lo[:, :n], out=P)
+                    np.minimum(P, hi[:, :n], out=P)
+                    shape = (n,)
+                try:
+                    f = np.asarray(evaluate(P.T), dtype=np.float64)
+                except Exception as exc:  # becomes a STATUS_FAILED result, never an exception
+                    raise _objective_raised(exc) from exc
+                if f.shape != shape:
+                    raise _objective_bad_shape(f, shape[0])
                 j = int(f.argmin())
                 fb = float(f[j])
-            n_tests += 1
-            if fb <= fcur + float(thresh[k - k0, 0, 0]):
-                n_acc += 1
-                if fb > fcur:
-                    n_up += 1
-                cur = P[:, j]
-                fcur = fb
-                if fb < fbest:
-                    fbest = fb
-                    xbest = cur
-            if t_end is not None and time.perf_counter() > t_end:
-                s.timed_out = True
-                break
+                if not math.isfinite(fb):  # NaN or -inf won argmin: map non-finite to +inf
+                    f = as_plus_inf(f)
+                    j = int(f.argmin())
+                    fb = float(f[j])
+                if fb <= fcur + thr[i]:
+                    n_acc += 1
+                    if fb > fcur:
+                        n_up += 1
+                    cur = P[:, j : j + 1]
+                    fcur = fb
+                    if fb < fbest:
+                        fbest = fb
+                        xbest = cur
+                if t_end is not None and time.perf_counter() > t_end:
+                    s.timed_out = True
+                    return
     finally:
-        s.xbest = np.array(xbest, dtype=np.float64).reshape(d, 1)
+        s.xbest = np.array(xbest, dtype=np.float64)
         s.fbest = np.array([fbest])
-        s.n_acc, s.n_up, s.n_tests = n_acc, n_up, n_tests
+        s.nit = s.n_calls = nit
+        s.nfev = min(nit * L, props)
+        s.n_acc, s.n_up = n_acc, n_up
+        # A level whose evaluation raised made no Metropolis test.
+        s.n_tests = nit if s.timed_out or s.nfev == props or nit == 0 else nit - 1
 
 
-def _run_batch(
-    problem: Problem,
-    s: _State,
+def _loop_batch(
+    evaluate: Callable[[FloatArray], FloatArray],
+    s: _Run,
     lower: FloatArray,
     upper: FloatArray,
     rng: np.random.Generator,
@@ -461,26 +519,28 @@ def _run_batch(
     temps: FloatArray,
     std: FloatArray,
     k_run: int,
-    props_left: int,
+    props: int,
     t_end: float | None,
 ) -> None:
     """Batch variant, chains vectorised: one evaluate call of ``n_chains * n`` rows per level."""
-    evaluate = problem.evaluate
     d = lower.shape[0]
     C, L = o.n_chains, o.L
     lo = lower[:, None, None]
     hi = upper[:, None, None]
     chains = np.arange(C)
+    cur = s.xbest.copy()  # (d, C)
+    fcur = np.full(C, np.inf)
     blk = _block_levels(o, d)
-    delta = thresh = np.empty(0)
+    delta: FloatArray = np.empty(0)
+    thresh: FloatArray = np.empty(0)
     k0 = 0
     for k in range(k_run):
         if k % blk == 0:
             k0 = k
             delta, thresh = _draw_block(rng, o, temps, std, k, min(k + blk, k_run), 1)
-        n = min(L, props_left)
-        props_left -= n
-        P = delta[k - k0, :, :, :n] + s.cur[:, :, None]  # (d, C, n)
+        n = min(L, props)
+        props -= n
+        P = delta[k - k0, :, :, :n] + cur[:, :, None]  # (d, C, n)
         np.maximum(P, lo, out=P)
         np.minimum(P, hi, out=P)
         s.nit = k + 1
@@ -494,12 +554,12 @@ def _run_batch(
             j = f.argmin(axis=1)
             fb = f[chains, j]
         xb = P[:, chains, j]  # (d, C)
-        acc = fb <= s.fcur + thresh[k - k0, 0]
+        acc = fb <= fcur + thresh[k - k0, 0]
         s.n_acc += int(acc.sum())
-        s.n_up += int((acc & (fb > s.fcur)).sum())
+        s.n_up += int((acc & (fb > fcur)).sum())
         s.n_tests += C
-        s.cur = np.where(acc, xb, s.cur)
-        s.fcur = np.where(acc, fb, s.fcur)
+        cur = np.where(acc, xb, cur)
+        fcur = np.where(acc, fb, fcur)
         better = fb < s.fbest
         s.fbest = np.where(better, fb, s.fbest)
         s.xbest = np.where(better, xb, s.xbest)
@@ -508,9 +568,9 @@ def _run_batch(
             break
 
 
-def _run_sequential(
-    problem: Problem,
-    s: _State,
+def _loop_sequential(
+    evaluate: Callable[[FloatArray], FloatArray],
+    s: _Run,
     lower: FloatArray,
     upper: FloatArray,
     rng: np.random.Generator,
@@ -518,38 +578,40 @@ def _run_sequential(
     temps: FloatArray,
     std: FloatArray,
     k_run: int,
-    props_left: int,
+    props: int,
     t_end: float | None,
 ) -> None:
     """Sequential variant: each proposal is drawn around the current point, chains vectorised."""
-    evaluate = problem.evaluate
     d = lower.shape[0]
     C, L = o.n_chains, o.L
     lo = lower[:, None]
     hi = upper[:, None]
+    cur = s.xbest.copy()  # (d, C)
+    fcur = np.full(C, np.inf)
     blk = _block_levels(o, d)
-    delta = thresh = np.empty(0)
+    delta: FloatArray = np.empty(0)
+    thresh: FloatArray = np.empty(0)
     k0 = 0
     for k in range(k_run):
         if k % blk == 0:
             k0 = k
             delta, thresh = _draw_block(rng, o, temps, std, k, min(k + blk, k_run), L)
-        n = min(L, props_left)
-        props_left -= n
+        n = min(L, props)
+        props -= n
         s.nit = k + 1
         for i in range(n):
-            P = delta[k - k0, :, :, i] + s.cur  # (d, C)
+            P = delta[k - k0, :, :, i] + cur  # (d, C)
             np.maximum(P, lo, out=P)
             np.minimum(P, hi, out=P)
             s.nfev += C
             s.n_calls += 1
             f = as_plus_inf(evaluate_rows(evaluate, P.T, C))
-            acc = f <= s.fcur + thresh[k - k0, i]
+            acc = f <= fcur + thresh[k - k0, i]
             s.n_acc += int(acc.sum())
-            s.n_up += int((acc & (f > s.fcur)).sum())
+            s.n_up += int((acc & (f > fcur)).sum())
             s.n_tests += C
-            s.cur = np.where(acc, P, s.cur)
-            s.fcur = np.where(acc, f, s.fcur)
+            cur = np.where(acc, P, cur)
+            fcur = np.where(acc, f, fcur)
             better = f < s.fbest
             s.fbest = np.where(better, f, s.fbest)
             s.xbest = np.where(better, P, s.xbest)
