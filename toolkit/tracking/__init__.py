@@ -5,6 +5,9 @@ used by the episode runner.
 Importing this package pulls in numpy only; peer libraries are used in tests and benchmarks.
 """
 
+from toolkit.tracking.adaptive import variance_adaptive_gauss, variance_igauss
+from toolkit.tracking.bank import Estimate, Prediction, TrackerBank, TrackerConfig, make_tracker
+from toolkit.tracking.fuzzy import TABLE_2, FuzzyConfig, FuzzyLambda, normalise_inputs
 from toolkit.tracking.kalman import (
     GaussianState,
     UpdateResult,
@@ -28,8 +31,15 @@ from toolkit.tracking.models import (
 )
 
 __all__ = [
+    "TABLE_2",
     "DiscreteModel",
+    "Estimate",
+    "FuzzyConfig",
+    "FuzzyLambda",
     "GaussianState",
+    "Prediction",
+    "TrackerBank",
+    "TrackerConfig",
     "UpdateResult",
     "block_diag_2d",
     "constant_acceleration",
@@ -37,12 +47,16 @@ __all__ = [
     "current_statistical",
     "from_joint",
     "log_likelihood",
+    "make_tracker",
     "nees",
     "nis",
+    "normalise_inputs",
     "position_measurement",
     "predict",
     "predict_n",
     "singer",
     "to_joint",
     "update",
+    "variance_adaptive_gauss",
+    "variance_igauss",
 ]

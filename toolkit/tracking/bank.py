@@ -1,0 +1,428 @@
+"""Tracker bank for the episode runner: one batched filter per set of tracked objects.
+
+``make_tracker(config, n_objects=M, dt=T, noise_std=s)`` builds a :class:`TrackerBank` that
+the simulator feeds with measured positions ``z (M, 2)`` once per sample time
+(:meth:`TrackerBank.step`), and reads the filtered estimate (:meth:`TrackerBank.estimate`)
+and the N-step prediction of Eq. (16) (:meth:`TrackerBank.predict`). All objects are
+filtered in one vectorised call; each axis is an independent 1D model (Appendix A).
+
+Conventions (documented defaults, every one a field of :class:`TrackerConfig`):
+
+- measurement noise: ``R = max(noise_std, min_measurement_std)^2`` per axis (a noiseless
+  sensor would give ``R = 0`` and a filter that trusts one sample absolutely);
+- initialisation (one-point): position = first measurement, velocity = acceleration = 0,
+  covariance ``diag(R, init_velocity_std^2, init_acceleration_std^2)`` per axis;
+- full-state outputs use the order ``[x, vx, ax, y, vy, ay]``; CV and "raw" report zero
+  acceleration with zero variance;
+- "raw" is no filter: position = measurement, velocity = finite difference of successive
+  measurements (0 at the first), acceleration 0, position covariance ``R I`` constant;
+  its prediction is the constant-velocity extrapolation with that same covariance at every
+  step, and zero velocity/acceleration variance in the full-state covariance;
+- "agauss"/"igauss": the current-statistical model with ``sigma_a^2`` set after each update
+  by Eq. (14) / Eq. (15) (:mod:`toolkit.tracking.adaptive`), floored at ``sigma2_floor``,
+  and ``sigma2_init`` until the law has the history it needs (one previous estimate for
+  Eq. 14, two for Eq. 15). Eq. (15)'s ``lambda`` comes from the fuzzy engine on the
+  predicted acceleration and the innovation of that step;
+- "imm-igauss": an IMM (Blom & Bar-Shalom) over three I-Gauss filters with maneuver
+  frequencies ``imm_alphas``; each mode adapts its own ``sigma_a^2`` from its own
+  mode-conditioned estimates and innovation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from toolkit.tracking import kalman as K
+from toolkit.tracking import models as M
+from toolkit.tracking.adaptive import variance_adaptive_gauss, variance_igauss
+from toolkit.tracking.fuzzy import FuzzyConfig, FuzzyLambda, normalise_inputs
+
+__all__ = ["Estimate", "Prediction", "TrackerBank", "TrackerConfig", "make_tracker"]
+
+ModelName = Literal["raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss"]
+
+
+class TrackerConfig(BaseModel):
+    """Tracker choice and every model parameter (frozen; ``extra="forbid"``).
+
+    Units: m, s. ``*_sigma2`` of CV and CA are white-noise power spectral densities
+    (acceleration m^2/s^3, jerk m^2/s^5); the others are acceleration variances
+    ``sigma_a^2`` (m^2/s^4). Defaults suit slow underwater obstacles (< ~2 m/s, maneuvers
+    of ~0.1 m/s^2, a 0.1-1 s sample time); the paper gives none of these values.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    model: ModelName = "igauss"
+    min_measurement_std: float = Field(default=0.05, gt=0.0)
+    """Floor (m) on the measurement std used by the filter when the sensor is noiseless."""
+    init_velocity_std: float = Field(default=1.0, gt=0.0)
+    """Initial velocity std (m/s) of the one-point initialisation."""
+    init_acceleration_std: float = Field(default=0.5, gt=0.0)
+    """Initial acceleration std (m/s^2)."""
+    cv_sigma2: float = Field(default=0.01, ge=0.0)
+    """CV white-acceleration PSD (m^2/s^3), Eq. (A2)."""
+    ca_sigma2: float = Field(default=0.001, ge=0.0)
+    """CA white-jerk PSD (m^2/s^5), Eq. (A12)."""
+    singer_alpha: float = Field(default=0.1, gt=0.0)
+    """Singer maneuver frequency (1/s): a 10 s maneuver time constant."""
+    singer_sigma2: float = Field(default=0.01, ge=0.0)
+    """Singer acceleration variance (m^2/s^4): sigma_a = 0.1 m/s^2."""
+    agauss_alpha: float = Field(default=0.1, gt=0.0)
+    """Adaptive-Gauss maneuver frequency (1/s)."""
+    agauss_b: float = Field(default=1.0, gt=0.0)
+    """Eq. (13)-(14) adaptive coefficient b (1/s in Eq. 14's units)."""
+    igauss_alpha: float = Field(default=0.1, gt=0.0)
+    """I-Gauss maneuver frequency (1/s) of the single-model tracker."""
+    sigma2_init: float = Field(default=0.01, gt=0.0)
+    """Acceleration variance (m^2/s^4) before Eq. (14)/(15) has its history."""
+    sigma2_floor: float = Field(default=1e-4, ge=0.0)
+    """Variance floor (m^2/s^4) of Eq. (14)/(15); 0 lets the filter freeze."""
+    mean_acceleration: Literal["filtered", "predicted"] = "filtered"
+    """Current-statistical a_bar: the filtered a(k|k) (mean prediction = CA) or the
+    one-step-predicted a(k|k-1) of the previous cycle (Zhou's original formulation)."""
+    fuzzy: FuzzyConfig = FuzzyConfig()
+    """Fuzzy lambda engine of Eq. (15)."""
+    imm_alphas: tuple[float, float, float] = (0.05, 0.5, 2.0)
+    """IMM maneuver frequencies (1/s): slow (20 s), medium (2 s) and fast (0.5 s) maneuvers."""
+    imm_transition: tuple[tuple[float, float, float], ...] = (
+        (0.90, 0.05, 0.05),
+        (0.05, 0.90, 0.05),
+        (0.05, 0.05, 0.90),
+    )
+    """Markov mode-transition matrix, rows sum to 1: p_ij = P(mode j at k | mode i at k-1)."""
+    imm_initial_probabilities: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)
+    """Initial mode probabilities (sum to 1)."""
+
+    @field_validator("imm_alphas")
+    @classmethod
+    def _alphas_positive(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(a <= 0 for a in v):
+            raise ValueError(f"imm_alphas must be > 0, got {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _stochastic(self) -> TrackerConfig:
+        p = np.asarray(self.imm_transition, dtype=float)
+        if p.shape != (3, 3) or np.any(p < 0) or not np.allclose(p.sum(axis=1), 1.0, atol=1e-9):
+            raise ValueError(
+                f"imm_transition must be 3 x 3, >= 0, rows summing to 1, got {self.imm_transition}"
+            )
+        mu = np.asarray(self.imm_initial_probabilities, dtype=float)
+        if np.any(mu < 0) or not math.isclose(float(mu.sum()), 1.0, abs_tol=1e-9):
+            raise ValueError(
+                f"imm_initial_probabilities must be >= 0 and sum to 1, got {self.imm_initial_probabilities}"
+            )
+        return self
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Estimate:
+    """Filtered estimate of ``M`` objects at the last sample time.
+
+    Attributes
+    ----------
+    position : numpy.ndarray, shape ``(M, 2)``, m
+    velocity : numpy.ndarray, shape ``(M, 2)``, m/s
+    acceleration : numpy.ndarray, shape ``(M, 2)``, m/s^2 (zeros for "raw" and "cv")
+    position_cov : numpy.ndarray, shape ``(M, 2, 2)``, m^2
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    position_cov: np.ndarray
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Prediction:
+    """N-step prediction of Eq. (16) for ``M`` objects, steps ``0..n`` (0 = current estimate).
+
+    Attributes
+    ----------
+    position : numpy.ndarray, shape ``(M, n + 1, 2)``, m
+    position_cov : numpy.ndarray, shape ``(M, n + 1, 2, 2)``, m^2
+    mean : numpy.ndarray, shape ``(M, n + 1, 6)``
+        Full state ``[x, vx, ax, y, vy, ay]`` (m, m/s, m/s^2).
+    cov : numpy.ndarray, shape ``(M, n + 1, 6, 6)``
+        Full-state covariance, same order (``P <- Phi P Phi^T + Q`` per step).
+    """
+
+    position: np.ndarray
+    position_cov: np.ndarray
+    mean: np.ndarray
+    cov: np.ndarray
+
+
+def _readonly(*arrays: np.ndarray) -> None:
+    for a in arrays:
+        a.setflags(write=False)
+
+
+def _pad3(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis ``(..., 2, n)`` / ``(..., 2, n, n)`` with n in {2, 3} -> joint 6-state arrays."""
+    n = mean.shape[-1]
+    batch = mean.shape[:-2]
+    m6 = np.zeros((*batch, 6))
+    c6 = np.zeros((*batch, 6, 6))
+    for axis in (0, 1):
+        o = 3 * axis
+        m6[..., o : o + n] = mean[..., axis, :]
+        c6[..., o : o + n, o : o + n] = cov[..., axis, :, :]
+    return m6, c6
+
+
+class TrackerBank:
+    """Batched tracker over ``M`` objects; built by :func:`make_tracker`.
+
+    Attributes
+    ----------
+    config : TrackerConfig
+    n_objects : int
+    dt : float
+        Sample time (s) between successive :meth:`step` calls.
+    measurement_std : float
+        ``max(noise_std, config.min_measurement_std)`` (m), the filter's ``sqrt(R)``.
+    """
+
+    def __init__(
+        self, config: TrackerConfig, *, n_objects: int, dt: float, noise_std: float
+    ) -> None:
+        self.config = config
+        self.n_objects = n_objects
+        self.dt = dt
+        self.measurement_std = max(noise_std, config.min_measurement_std)
+        self.n_steps = 0
+
+    def _check_z(self, z: Any) -> np.ndarray:
+        arr = np.asarray(z, dtype=float)
+        if arr.shape != (self.n_objects, 2):
+            raise ValueError(f"z must have shape ({self.n_objects}, 2), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"z must be finite, got {arr!r}")
+        return arr
+
+    def _check_started(self) -> None:
+        if self.n_steps == 0:
+            raise RuntimeError("the tracker has no measurement yet: call step(z) first")
+
+    @staticmethod
+    def _check_n(n: Any) -> int:
+        if not isinstance(n, int | np.integer) or isinstance(n, bool) or n < 0:
+            raise ValueError(f"n must be an int >= 0, got {n!r}")
+        return int(n)
+
+    def step(self, z: np.ndarray) -> None:
+        """Feed the measured positions ``z (M, 2)`` (m) of the next sample time; the first call
+        initialises."""
+        raise NotImplementedError
+
+    def estimate(self) -> Estimate:
+        """The filtered estimate at the last sample time."""
+        raise NotImplementedError
+
+    def predict(self, n: int) -> Prediction:
+        """Predictions for steps ``0..n`` ahead of the last sample time, Eq. (16)."""
+        raise NotImplementedError
+
+
+class _RawBank(TrackerBank):
+    def __init__(
+        self, config: TrackerConfig, *, n_objects: int, dt: float, noise_std: float
+    ) -> None:
+        super().__init__(config, n_objects=n_objects, dt=dt, noise_std=noise_std)
+        self._z = np.zeros((n_objects, 2))
+        self._v = np.zeros((n_objects, 2))
+
+    def step(self, z: np.ndarray) -> None:
+        arr = self._check_z(z)
+        self._v = (arr - self._z) / self.dt if self.n_steps else np.zeros_like(arr)
+        self._z = arr.copy()
+        self.n_steps += 1
+
+    def estimate(self) -> Estimate:
+        self._check_started()
+        m = self.n_objects
+        cov = np.broadcast_to(self.measurement_std**2 * np.eye(2), (m, 2, 2)).copy()
+        out = (self._z.copy(), self._v.copy(), np.zeros((m, 2)), cov)
+        _readonly(*out)
+        return Estimate(position=out[0], velocity=out[1], acceleration=out[2], position_cov=out[3])
+
+    def predict(self, n: int) -> Prediction:
+        self._check_started()
+        n = self._check_n(n)
+        t = self.dt * np.arange(n + 1)[None, :, None]
+        pos = self._z[:, None, :] + self._v[:, None, :] * t
+        r2 = self.measurement_std**2
+        pcov = np.broadcast_to(r2 * np.eye(2), (*pos.shape[:2], 2, 2)).copy()
+        mean = np.zeros((*pos.shape[:2], 6))
+        mean[..., 0], mean[..., 3] = pos[..., 0], pos[..., 1]
+        mean[..., 1], mean[..., 4] = self._v[:, None, 0], self._v[:, None, 1]
+        cov = np.zeros((*pos.shape[:2], 6, 6))
+        cov[..., 0, 0] = cov[..., 3, 3] = r2
+        _readonly(pos, pcov, mean, cov)
+        return Prediction(position=pos, position_cov=pcov, mean=mean, cov=cov)
+
+
+def _model_for(config: TrackerConfig, dt: float) -> M.DiscreteModel:
+    c = config
+    if c.model == "cv":
+        return M.constant_velocity(dt, c.cv_sigma2)
+    if c.model == "ca":
+        return M.constant_acceleration(dt, c.ca_sigma2)
+    if c.model == "singer":
+        return M.singer(dt, c.singer_alpha, c.singer_sigma2)
+    if c.model == "agauss":
+        return M.current_statistical(dt, c.agauss_alpha, c.sigma2_init)
+    if c.model == "igauss":
+        return M.current_statistical(dt, c.igauss_alpha, c.sigma2_init)
+    raise ValueError(f"config.model {c.model!r} is not a single-model Kalman tracker")
+
+
+class _KalmanBank(TrackerBank):
+    """CV, CA, Singer, adaptive Gauss and I-Gauss: per-axis batched Kalman filters."""
+
+    def __init__(
+        self, config: TrackerConfig, *, n_objects: int, dt: float, noise_std: float
+    ) -> None:
+        super().__init__(config, n_objects=n_objects, dt=dt, noise_std=noise_std)
+        self.model = _model_for(config, dt)
+        n = self.model.n
+        self._h = M.position_measurement(n)
+        self._r = np.full((1, 1), self.measurement_std**2)
+        self._adaptive = config.model in ("agauss", "igauss")
+        self._fuzzy = FuzzyLambda(config.fuzzy) if config.model == "igauss" else None
+        self.sigma2 = np.full((n_objects, 2), config.sigma2_init) if self._adaptive else None
+        self.state: K.GaussianState | None = None
+        self._history: list[np.ndarray] = []  # posterior means, newest last (at most 3)
+        self._prior_acc: np.ndarray | None = None
+        self.last_innovation = np.zeros((n_objects, 2))
+        self.last_innovation_var = np.zeros((n_objects, 2))
+        self.last_lambda: np.ndarray | None = None
+
+    def _initial_state(self, z: np.ndarray) -> K.GaussianState:
+        n, m, c = self.model.n, self.n_objects, self.config
+        mean = np.zeros((m, 2, n))
+        mean[..., 0] = z
+        var = [self.measurement_std**2, c.init_velocity_std**2, c.init_acceleration_std**2][:n]
+        cov = np.broadcast_to(np.diag(var), (m, 2, n, n)).copy()
+        return K.GaussianState.trusted(mean, cov)
+
+    def _a_bar(self, state: K.GaussianState) -> np.ndarray | None:
+        if self.model.u is None:
+            return None
+        if self.config.mean_acceleration == "predicted" and self._prior_acc is not None:
+            return self._prior_acc
+        return state.mean[..., 2]
+
+    def step(self, z: np.ndarray) -> None:
+        arr = self._check_z(z)
+        if self.state is None:
+            self.state = self._initial_state(arr)
+            self._history = [self.state.mean]
+            self.n_steps = 1
+            return
+        prior = K.predict(self.state, self.model, sigma2=self.sigma2, a_bar=self._a_bar(self.state))
+        res = K.update(prior, arr[..., None], self._h, self._r, validate=False)
+        self.state = res.state
+        self.last_innovation = res.innovation[..., 0]
+        self.last_innovation_var = res.innovation_cov[..., 0, 0]
+        if self.model.u is not None:
+            self._prior_acc = prior.mean[..., 2]
+        self._history = [*self._history[-2:], res.state.mean]
+        if self._adaptive:
+            self._adapt(prior)
+        self.n_steps += 1
+
+    def _adapt(self, prior: K.GaussianState) -> None:
+        c, h = self.config, self._history
+        if c.model == "agauss":
+            self.sigma2 = variance_adaptive_gauss(
+                h[-1][..., 2], h[-2][..., 2], dt=self.dt, b=c.agauss_b, floor=c.sigma2_floor
+            )
+            return
+        assert self._fuzzy is not None
+        a_n, r_n = normalise_inputs(
+            prior.mean[..., 2], self.last_innovation, self.last_innovation_var, c.fuzzy
+        )
+        self.last_lambda = self._fuzzy(a_n, r_n)
+        if len(h) >= 3:
+            self.sigma2 = variance_igauss(
+                h[-1][..., 1],
+                h[-2][..., 1],
+                h[-3][..., 1],
+                h[-1][..., 2],
+                h[-2][..., 2],
+                dt=self.dt,
+                lam=self.last_lambda,
+                floor=c.sigma2_floor,
+            )
+
+    def estimate(self) -> Estimate:
+        self._check_started()
+        assert self.state is not None
+        mean, cov = self.state.mean, self.state.cov
+        m = self.n_objects
+        acc = mean[..., 2].copy() if self.model.n == 3 else np.zeros((m, 2))
+        pcov = np.zeros((m, 2, 2))
+        pcov[:, 0, 0], pcov[:, 1, 1] = cov[:, 0, 0, 0], cov[:, 1, 0, 0]
+        out = (mean[..., 0].copy(), mean[..., 1].copy(), acc, pcov)
+        _readonly(*out)
+        return Estimate(position=out[0], velocity=out[1], acceleration=out[2], position_cov=out[3])
+
+    def predict(self, n: int) -> Prediction:
+        self._check_started()
+        n = self._check_n(n)
+        assert self.state is not None
+        q = self.model.q if self.sigma2 is None else self.model.noise(self.sigma2)
+        a_bar = self._a_bar(self.state)
+        drift = None if a_bar is None or self.model.u is None else self.model.u * a_bar[..., None]
+        means, covs = K.predict_n(self.state, self.model.phi, q, n, drift)  # (M, 2, n+1, k)
+        means = np.moveaxis(means, -2, 1)  # (M, n+1, 2, k)
+        covs = np.moveaxis(covs, -3, 1)
+        pos = means[..., 0].copy()
+        pcov = np.zeros((*pos.shape, 2))
+        pcov[..., 0, 0], pcov[..., 1, 1] = covs[..., 0, 0, 0], covs[..., 1, 0, 0]
+        m6, c6 = _pad3(means, covs)
+        _readonly(pos, pcov, m6, c6)
+        return Prediction(position=pos, position_cov=pcov, mean=m6, cov=c6)
+
+
+def make_tracker(
+    config: TrackerConfig, *, n_objects: int, dt: float, noise_std: float
+) -> TrackerBank:
+    """Build the tracker bank for ``n_objects`` objects sampled every ``dt`` seconds.
+
+    Parameters
+    ----------
+    config : TrackerConfig
+    n_objects : int
+        Number of tracked objects ``M >= 0`` (all obstacles, or the target).
+    dt : float
+        Sample time (s), > 0.
+    noise_std : float
+        Standard deviation (m) of the position measurement noise per axis, >= 0.
+    """
+    if not isinstance(config, TrackerConfig):
+        raise ValueError(f"config must be a TrackerConfig, got {type(config).__name__}")
+    if not isinstance(n_objects, int | np.integer) or isinstance(n_objects, bool) or n_objects < 0:
+        raise ValueError(f"n_objects must be an int >= 0, got {n_objects!r}")
+    if not isinstance(dt, int | float) or not math.isfinite(dt) or dt <= 0:
+        raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+    if not isinstance(noise_std, int | float) or not math.isfinite(noise_std) or noise_std < 0:
+        raise ValueError(f"noise_std must be a finite number >= 0, got {noise_std!r}")
+    kw: dict[str, Any] = {
+        "n_objects": int(n_objects),
+        "dt": float(dt),
+        "noise_std": float(noise_std),
+    }
+    if config.model == "raw":
+        return _RawBank(config, **kw)
+    if config.model == "imm-igauss":
+        raise ValueError("config.model 'imm-igauss' is not available yet (IMM lands next)")
+    return _KalmanBank(config, **kw)

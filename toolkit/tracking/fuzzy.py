@@ -1,0 +1,278 @@
+"""Fuzzy variance coefficient lambda of Eq. (15): a vectorised Mamdani engine for Table 2.
+
+Inputs (Section 3.2.1): the current predicted acceleration and the Kalman innovation, both
+normalised to [0, 1] (:func:`normalise_inputs`):
+
+- ``a_n = clip(|a(k|k-1)| / acceleration_scale, 0, 1)`` (the paper normalises the
+  acceleration to [0, 1] without saying by what; ``acceleration_scale`` is that constant);
+- ``r_n = clip(|r(k)| / sqrt(S(k)) / innovation_scale, 0, 1)``: the innovation in units of
+  its predicted standard deviation, so that one rule base serves any sensor noise, with
+  ``innovation_scale = 3`` mapping a 3-sigma innovation to 1.
+
+Each input has five terms {VS, S, M, B, VB} with trapezoidal memberships ``(a, b, c, d)``
+(a triangle when ``b == c``; a shoulder when ``a == b`` or ``c == d``). Rule ``(i, j)`` fires
+with strength ``min(mu_i(a_n), mu_j(r_n))`` (Mamdani AND) and its consequent term's
+activation is the largest strength among the rules that conclude it (max accumulation).
+
+Defuzzification (the paper: "the weighted average method"):
+
+- ``"weighted-average"`` (default): ``lambda = sum_c W_c l_c / sum_c W_c``, ``W_c`` the
+  activation of output term ``c`` and ``l_c`` its level (the peak of its triangle);
+- ``"centroid"``: the exact centre of gravity of ``max_c min(W_c, tri_c(lambda))``. The
+  aggregate is piecewise linear with kinks only at triangle vertices and at intersections of
+  the lines that make up the clipped triangles, so evaluating it at all those candidate
+  points and integrating segment by segment is exact (no universe discretisation).
+
+Figure 5 (the membership functions) is missing from the paper's text, so every membership
+and output level is a parameter of :class:`FuzzyConfig` (tuned later by Optuna).
+"""
+
+from __future__ import annotations
+
+import itertools
+from functools import cached_property
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+__all__ = ["TABLE_2", "TERMS", "FuzzyConfig", "FuzzyLambda", "normalise_inputs"]
+
+TERMS = ("VS", "S", "M", "B", "VB")
+
+# Table 2 (rows: acceleration term, columns: innovation term), as parsed in paper-notes.md.
+TABLE_2: tuple[tuple[str, ...], ...] = (
+    ("S", "M", "B", "VB", "VB"),
+    ("S", "M", "B", "B", "M"),
+    ("VS", "S", "M", "M", "M"),
+    ("VS", "S", "M", "S", "S"),
+    ("VS", "S", "M", "S", "S"),
+)
+
+Trapezoid = tuple[float, float, float, float]
+_UNIFORM: tuple[Trapezoid, ...] = (
+    (0.0, 0.0, 0.0, 0.25),
+    (0.0, 0.25, 0.25, 0.5),
+    (0.25, 0.5, 0.5, 0.75),
+    (0.5, 0.75, 0.75, 1.0),
+    (0.75, 1.0, 1.0, 1.0),
+)
+
+
+class FuzzyConfig(BaseModel):
+    """Parameters of the fuzzy lambda engine (all tunable).
+
+    Attributes
+    ----------
+    acceleration_terms, innovation_terms : five trapezoids ``(a, b, c, d)``, ``a <= b <= c <= d``
+        Memberships of VS, S, M, B, VB on the normalised input in [0, 1]. Default: the
+        uniform triangular partition with peaks at 0, 0.25, 0.5, 0.75, 1 (shoulders at the ends).
+    output_levels : five floats, non-decreasing
+        ``lambda`` at the peak of VS..VB (s^2, see :mod:`toolkit.tracking.adaptive`). Default
+        ``(0.04, 0.07, 0.10, 0.13, 0.16)`` around a neutral 0.1: a sweep of constant lambda on
+        slow maneuvering tracks (T = 0.5 s, 0.1 m noise) put the best 5-step prediction near
+        0.1, and lambda = 1 floods Eq. (15) with differentiated noise (docs/tracking.md).
+    output_half_widths : five floats > 0
+        Half-widths of the symmetric output triangles ``(l - w, l, l + w)`` (centroid only);
+        default 0.03, the level spacing (a partition of unity between the peaks).
+    rules : 5 x 5 term names
+        Consequent for (acceleration term, innovation term); default :data:`TABLE_2`.
+    defuzzification : ``"weighted-average"`` or ``"centroid"``
+    acceleration_scale : float
+        m/s^2 that maps to a normalised acceleration of 1, > 0.
+    innovation_scale : float
+        Innovation, in predicted standard deviations, that maps to 1, > 0.
+    fallback : float
+        ``lambda`` returned when no rule fires (only possible with memberships that leave gaps).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    acceleration_terms: tuple[Trapezoid, Trapezoid, Trapezoid, Trapezoid, Trapezoid] = _UNIFORM  # type: ignore[assignment]
+    innovation_terms: tuple[Trapezoid, Trapezoid, Trapezoid, Trapezoid, Trapezoid] = _UNIFORM  # type: ignore[assignment]
+    output_levels: tuple[float, float, float, float, float] = (0.04, 0.07, 0.10, 0.13, 0.16)
+    output_half_widths: tuple[float, float, float, float, float] = (0.03, 0.03, 0.03, 0.03, 0.03)
+    rules: tuple[tuple[str, ...], ...] = TABLE_2
+    defuzzification: Literal["weighted-average", "centroid"] = "weighted-average"
+    acceleration_scale: float = Field(default=1.0, gt=0.0)
+    innovation_scale: float = Field(default=3.0, gt=0.0)
+    fallback: float = 0.1
+
+    @field_validator("acceleration_terms", "innovation_terms")
+    @classmethod
+    def _ordered(cls, terms: tuple[Trapezoid, ...]) -> tuple[Trapezoid, ...]:
+        for name, t in zip(TERMS, terms, strict=True):
+            if not t[0] <= t[1] <= t[2] <= t[3]:
+                raise ValueError(f"term {name} must satisfy a <= b <= c <= d, got {t}")
+        return terms
+
+    @field_validator("output_levels")
+    @classmethod
+    def _increasing(cls, levels: tuple[float, ...]) -> tuple[float, ...]:
+        if any(b < a for a, b in itertools.pairwise(levels)):
+            raise ValueError(f"output_levels must be non-decreasing (VS..VB), got {levels}")
+        return levels
+
+    @field_validator("output_half_widths")
+    @classmethod
+    def _positive(cls, widths: tuple[float, ...]) -> tuple[float, ...]:
+        if any(w <= 0 for w in widths):
+            raise ValueError(f"output_half_widths must be > 0, got {widths}")
+        return widths
+
+    @model_validator(mode="after")
+    def _rules_shape(self) -> FuzzyConfig:
+        if len(self.rules) != 5 or any(len(row) != 5 for row in self.rules):
+            raise ValueError(f"rules must be 5 x 5, got {self.rules}")
+        bad = {c for row in self.rules for c in row} - set(TERMS)
+        if bad:
+            raise ValueError(f"rules may only use {TERMS}, got {sorted(bad)}")
+        return self
+
+
+def normalise_inputs(
+    acceleration: Any, innovation: Any, innovation_var: Any, config: FuzzyConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised engine inputs ``(a_n, r_n)`` in [0, 1] (see the module docstring).
+
+    Parameters
+    ----------
+    acceleration : array_like
+        Predicted acceleration ``a(k|k-1)`` (m/s^2), any shape.
+    innovation : array_like
+        Innovation ``r(k)`` (m), same shape.
+    innovation_var : array_like
+        Its predicted variance ``S(k)`` (m^2), same shape, > 0.
+    config : FuzzyConfig
+    """
+    a = np.abs(np.asarray(acceleration, dtype=float)) * (1.0 / config.acceleration_scale)
+    r = np.abs(np.asarray(innovation, dtype=float)) / (
+        np.sqrt(np.asarray(innovation_var, dtype=float)) * config.innovation_scale
+    )
+    return np.minimum(a, 1.0), np.minimum(r, 1.0)
+
+
+# Slope standing in for a vertical (shoulder) edge: membership goes from 0 to 1 within 1e-12
+# of the vertex, which keeps the evaluation branch-free (two fused affine maps and a clip).
+_VERTICAL_SLOPE = 1e12
+
+
+def _edge_coefficients(terms: tuple[Trapezoid, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Slopes and offsets ``(3, 5)`` of the rising edge, falling edge and plateau (``y = 1``)
+    of five trapezoids: ``membership = max(0, min_e(s_e x + t_e))``."""
+    t = np.asarray(terms, dtype=float)
+    a, b, c, d = t.T
+    rv, fv = b == a, d == c
+    s_rise = np.where(rv, _VERTICAL_SLOPE, 1.0 / np.where(rv, 1.0, b - a))
+    s_fall = np.where(fv, _VERTICAL_SLOPE, 1.0 / np.where(fv, 1.0, d - c))
+    # A vertical edge is 1 at its vertex: rise = 1 + big (x - a), fall = 1 + big (d - x).
+    t_rise = np.where(rv, 1.0, 0.0) - a * s_rise
+    t_fall = np.where(fv, 1.0, 0.0) + d * s_fall
+    return np.stack([s_rise, -s_fall, np.zeros(5)]), np.stack([t_rise, t_fall, np.ones(5)])
+
+
+class FuzzyLambda:
+    """Mamdani engine for Table 2, vectorised over any batch shape.
+
+    Parameters
+    ----------
+    config : FuzzyConfig
+
+    Examples
+    --------
+    >>> engine = FuzzyLambda(FuzzyConfig())
+    >>> round(float(engine(0.0, 0.0)), 12)  # VS acceleration, VS innovation -> S
+    0.07
+    """
+
+    def __init__(self, config: FuzzyConfig | None = None) -> None:
+        self.config = config if config is not None else FuzzyConfig()
+        cfg = self.config
+        sa, ta = _edge_coefficients(cfg.acceleration_terms)
+        sr, tr = _edge_coefficients(cfg.innovation_terms)
+        self._slope = np.stack([sa, sr])  # (input, edge, term)
+        self._offset = np.stack([ta, tr])
+        index = {name: i for i, name in enumerate(TERMS)}
+        consequent = np.array([[index[c] for c in row] for row in cfg.rules]).reshape(25)
+        # mask[r, c] = 1 if rule r concludes output term c.
+        self._mask = (consequent[:, None] == np.arange(5)[None, :]).astype(float)
+        self._levels = np.asarray(cfg.output_levels, dtype=float)
+        self._ones = np.ones(5)
+        self._centroid = cfg.defuzzification == "centroid"
+
+    def activations(self, a_n: Any, r_n: Any) -> np.ndarray:
+        """Output-term activations ``W_c``, shape ``broadcast(a_n, r_n).shape + (5,)``.
+
+        Parameters
+        ----------
+        a_n, r_n : array_like
+            Normalised acceleration and innovation in [0, 1] (values outside are clipped).
+        """
+        # ufunc.reduce and elementwise ops throughout: np.max/np.min/np.clip add microseconds
+        # of dispatch each, which dominates at the batch sizes of a tracker step.
+        a = np.asarray(a_n, dtype=float)
+        r = np.asarray(r_n, dtype=float)
+        if a.shape != r.shape:
+            a, r = np.broadcast_arrays(a, r)
+        x = np.minimum(np.maximum(np.stack((a, r), axis=-1), 0.0), 1.0)
+        lines = x[..., :, None, None] * self._slope + self._offset  # (..., input, line, term)
+        mu = np.minimum.reduce(lines, axis=-2)  # may be negative; the final max(., 0) clips
+        w = np.minimum(mu[..., 0, :, None], mu[..., 1, None, :]).reshape((*mu.shape[:-2], 25))
+        return np.maximum(np.maximum.reduce(w[..., :, None] * self._mask, axis=-2), 0.0)
+
+    def __call__(self, a_n: Any, r_n: Any) -> np.ndarray:
+        """``lambda`` for normalised inputs, shape ``broadcast(a_n, r_n).shape``."""
+        act = self.activations(a_n, r_n)
+        if self._centroid:
+            return self._centroid_of(act)
+        total = act @ self._ones
+        num = act @ self._levels
+        ok = total > 0
+        return np.where(ok, num / np.where(ok, total, 1.0), self.config.fallback)
+
+    @cached_property
+    def _centroid_constants(self) -> dict[str, Any]:
+        lv = self._levels
+        w = np.asarray(self.config.output_half_widths, dtype=float)
+        lo, hi = float(np.min(lv - w)), float(np.max(lv + w))
+        # The 10 sloped edges y = s x + t of the output triangles. With the flat cuts
+        # y = W_c, their pairwise intersections and the triangle vertices are every kink the
+        # aggregate can have; the edge-edge ones and the vertices do not depend on the input.
+        s = np.concatenate([1.0 / w, -1.0 / w])
+        t = np.concatenate([-(lv - w) / w, (lv + w) / w])
+        i, j = np.triu_indices(s.size, 1)
+        ds = s[i] - s[j]
+        keep = ds != 0
+        x_ss = (t[j][keep] - t[i][keep]) / ds[keep]
+        fixed = np.unique(np.clip(np.concatenate([x_ss, lv - w, lv, lv + w]), lo, hi))
+        return {
+            "lo": lo,
+            "hi": hi,
+            "inv_s": 1.0 / s,
+            "t": t,
+            "fixed": fixed,
+            "s_edges": np.stack([1.0 / w, -1.0 / w])[:, :, None],  # (edge, term, 1)
+            "t_edges": np.stack([-(lv - w) / w, (lv + w) / w])[:, :, None],
+        }
+
+    def _centroid_of(self, act: np.ndarray) -> np.ndarray:
+        k = self._centroid_constants
+        batch = act.shape[:-1]
+        x_sf = (act[..., :, None] - k["t"]) * k["inv_s"]  # cut c meets edge e, (..., 5, 10)
+        x_sf = np.minimum(np.maximum(x_sf.reshape((*batch, 50)), k["lo"]), k["hi"])
+        pts = np.sort(
+            np.concatenate([np.broadcast_to(k["fixed"], batch + k["fixed"].shape), x_sf], axis=-1),
+            axis=-1,
+        )
+        # Memberships laid out (..., edge, term, point) so that reductions run over rows.
+        tri = np.minimum.reduce(pts[..., None, None, :] * k["s_edges"] + k["t_edges"], axis=-3)
+        f = np.maximum(np.maximum.reduce(np.minimum(tri, act[..., :, None]), axis=-2), 0.0)
+        # Exact integrals of the piecewise-linear f: on [x1, x2] the area is dx (y1 + y2) / 2
+        # and the first moment dx (y1 (2 x1 + x2) + y2 (x1 + 2 x2)) / 6.
+        x1, x2 = pts[..., :-1], pts[..., 1:]
+        y1, y2 = f[..., :-1], f[..., 1:]
+        dx = x2 - x1
+        area2 = np.add.reduce(dx * (y1 + y2), axis=-1)
+        moment6 = np.add.reduce(dx * (y1 * (x1 + x1 + x2) + y2 * (x1 + x2 + x2)), axis=-1)
+        ok = area2 > 0
+        return np.where(ok, moment6 / (3.0 * np.where(ok, area2, 1.0)), self.config.fallback)
