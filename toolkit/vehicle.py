@@ -130,6 +130,81 @@ def _simpson_weights(n_steps: int, substeps: int) -> tuple[np.ndarray, np.ndarra
     return tn, W
 
 
+@cache
+def _numpy_tables(
+    n_steps: int, substeps: int, dt: float, tau_v: float, tau_psi: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Node times ``t``, ``dt W``, ``exp(-t/tau_v)`` and ``exp(-t/tau_psi)``."""
+    tn, W = _simpson_weights(n_steps, substeps)
+    t = tn * dt
+    out = (t, W * dt, np.exp(-t / tau_v), np.exp(-t / tau_psi))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _rollout_numpy(
+    x: Any, y: Any, psi: Any, v: Any, v_c: Any, e0: Any,
+    dt: float, n_steps: int, substeps: int, params: VehicleParams,
+) -> tuple[Any, Any, Any, Any]:  # fmt: skip
+    """The numpy branch of :func:`rollout`: the same formulas, laid out for speed.
+
+    The quadrature nodes are put on the *first* axis (``(n_nodes, *S)`` for inputs that
+    broadcast to shape ``S``), so every elementwise pass runs over long contiguous rows; the
+    outputs are returned as views with the step axis last, as documented. The per-call
+    constants are cached, and when no heading error reaches the yaw-rate limit
+    (``|e0| <= r_max tau_psi``, so ``t1 = 0``) :func:`heading_error` reduces exactly to
+    ``e0 exp(-t/tau_psi)``. This path is the inner loop of the planners' batched costs
+    (``toolkit.cost``), hence the in-place passes; ``tests/cost/test_rollout_numpy.py`` checks
+    it against the reference formulas.
+    """
+    t, wdt, ev, epsi = _numpy_tables(n_steps, substeps, float(dt), params.tau_v, params.tau_psi)
+    tau, r = params.tau_psi, params.max_yaw_rate
+    x, y, psi, v, v_c, e0 = (np.asarray(a, dtype=float) for a in (x, y, psi, v, v_c, e0))
+    nd = max(x.ndim, y.ndim, psi.ndim, v.ndim, v_c.ndim, e0.ndim)
+    if nd > 0:  # node axis first, broadcasting against inputs of any rank
+        t, ev, epsi = (a.reshape((-1,) + (1,) * nd) for a in (t, ev, epsi))
+    if e0.size and np.abs(e0).max() > r * tau:
+        # heading_error(), evaluated with in-place passes (same operations, same rounding).
+        t1 = np.maximum((np.abs(e0) - r * tau) / r, 0.0)
+        err = np.minimum(t, t1)
+        err *= np.sign(e0) * r
+        np.subtract(e0, err, out=err)
+        decay = np.subtract(t, t1)
+        np.maximum(decay, 0.0, out=decay)
+        np.divide(decay, -tau, out=decay)
+        err *= np.exp(decay, out=decay)
+    else:
+        err = epsi * e0
+    psi_t = (psi + e0) - err
+    v_t = ev * (v - v_c)
+    v_t += v_c
+    fx = v_t * np.cos(psi_t)
+    fy = v_t * np.sin(psi_t)
+    k = 2 * substeps
+    if nd <= 1:
+        px, py = x + wdt @ fx, y + wdt @ fy
+    else:
+        shape = fx.shape
+        px = x + (wdt @ fx.reshape(shape[0], -1)).reshape((n_steps, *shape[1:]))
+        py = y + (wdt @ fy.reshape(shape[0], -1)).reshape((n_steps, *shape[1:]))
+    # Each output keeps the broadcast shape of its own inputs (as with a trailing node axis):
+    # drop the leading unit axes the node-first layout padded it with, then move steps last.
+    nat_psi, nat_v = max(psi.ndim, e0.ndim), max(v.ndim, v_c.ndim)
+    nat_f = max(nat_psi, nat_v)
+    outs = []
+    for a, nat in (
+        (px, max(x.ndim, nat_f)),
+        (py, max(y.ndim, nat_f)),
+        (psi_t[k::k], nat_psi),
+        (v_t[k::k], nat_v),
+    ):
+        if nat < a.ndim - 1:
+            a = a.reshape(a.shape[:1] + a.shape[a.ndim - nat :])
+        outs.append(a.T if a.ndim <= 2 else np.moveaxis(a, 0, -1))
+    return outs[0], outs[1], outs[2], outs[3]
+
+
 def rollout(
     xp: Any,
     x: Any,
@@ -179,16 +254,7 @@ def rollout(
     v_c = xp.fmin(xp.fmax(v_c, 0.0), params.max_speed)
     e0 = wrap_angle(xp, psi_c - psi)
     if xp is NUMPY:
-        t = tn * dt
-        e0_, v0_, vc_, psi_ = (np.asarray(a)[..., None] for a in (e0, v, v_c, psi))
-        psi_t = psi_ + e0_ - heading_error(xp, e0_, t, params.tau_psi, params.max_yaw_rate)
-        v_t = vc_ + (v0_ - vc_) * np.exp(-t / params.tau_v)
-        fx = v_t * np.cos(psi_t)
-        fy = v_t * np.sin(psi_t)
-        px = np.asarray(x)[..., None] + (fx @ W.T) * dt
-        py = np.asarray(y)[..., None] + (fy @ W.T) * dt
-        ends = 2 * substeps * np.arange(1, n_steps + 1)
-        return px, py, psi_t[..., ends], v_t[..., ends]
+        return _rollout_numpy(x, y, psi, v, v_c, e0, dt, n_steps, substeps, params)
     import casadi as ca
 
     t = ca.DM(tn * dt)
