@@ -1,0 +1,193 @@
+"""The avoidance problem of one planner step: Eq. (22), ``min J`` over a bounded decision.
+
+:class:`AvoidanceProblem` satisfies :class:`toolkit.optim.Problem` (``bounds``, batched
+``evaluate``) and adds the symbolic form (:meth:`AvoidanceProblem.symbolic`, a CasADi SX graph
+of the *same* term code) and exact derivatives (:meth:`AvoidanceProblem.value_and_grad`, CasADi
+AD of that graph, built lazily once per problem).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from toolkit.collision.scd import ScdResult
+from toolkit.cost.backend import CasadiSingle, NumpyBatch
+from toolkit.cost.config import CostConfig, DecisionConfig
+from toolkit.cost.context import CostContext, build_context
+from toolkit.cost.parameterisation import PARAMETERISATIONS, Trajectory
+from toolkit.cost.terms import resolve_terms, total_cost
+from toolkit.optim import FloatArray
+from toolkit.vehicle import VehicleParams, VehicleState
+
+__all__ = ["AvoidanceProblem", "SymbolicCost", "build_problem"]
+
+_NUMPY = NumpyBatch()
+
+
+@dataclass(frozen=True)
+class SymbolicCost:
+    """The objective as a CasADi graph.
+
+    Attributes
+    ----------
+    x : casadi.SX, shape (d, 1)
+        Decision symbol.
+    J : casadi.SX, shape (1, 1)
+        Objective expression of ``x``.
+    function : casadi.Function
+        ``J = function(x)``.
+    """
+
+    x: Any
+    J: Any
+    function: Any
+
+
+class AvoidanceProblem:
+    """Bounded minimisation of the SAPF objective (Eq. 20-22) for one planner step.
+
+    Parameters
+    ----------
+    context : CostContext
+        Decision-independent data (:func:`toolkit.cost.build_context`).
+    cost : CostConfig
+        Objective configuration.
+    decision : DecisionConfig
+        Parameterisation and bounds.
+    """
+
+    def __init__(self, context: CostContext, cost: CostConfig, decision: DecisionConfig) -> None:
+        try:
+            self._param = PARAMETERISATIONS[decision.kind]
+        except KeyError:
+            raise ValueError(
+                f"AvoidanceProblem: decision.kind must be one of {sorted(PARAMETERISATIONS)}, "
+                f"got {decision.kind!r}"
+            ) from None
+        self.context = context
+        self.cost = cost
+        self.decision = decision
+        self._terms = resolve_terms(cost, context)
+        lo, hi = self._param.bounds(context, decision)
+        lo.setflags(write=False)
+        hi.setflags(write=False)
+        self._bounds = (lo, hi)
+        self._dim = int(lo.shape[0])
+        self._symbolic: SymbolicCost | None = None
+        self._value_grad: Any = None
+
+    # --- Problem protocol -------------------------------------------------------------------
+    @property
+    def bounds(self) -> tuple[FloatArray, FloatArray]:
+        """``(lower, upper)``, each shape ``(d,)``."""
+        return self._bounds
+
+    @property
+    def dim(self) -> int:
+        """Dimension ``d`` of the decision vector."""
+        return self._dim
+
+    def evaluate(self, X: FloatArray) -> FloatArray:
+        """Objective of each row of ``X`` (B, d) -> (B,), numpy backend.
+
+        Points outside the bounds are evaluated as they are (the commanded speed is clipped to
+        ``[0, max_speed]`` by the vehicle model); solvers keep their iterates inside.
+        """
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self._dim:
+            raise ValueError(
+                f"AvoidanceProblem.evaluate: X must have shape (B, {self._dim}), got {X.shape}"
+            )
+        traj = self._param.predict(_NUMPY, X, self.context)
+        J = total_cost(_NUMPY, traj, self.context, self.cost, self._terms)
+        if np.ndim(J) == 0:
+            return np.full(X.shape[0], float(J))
+        return np.asarray(J, dtype=float)
+
+    # --- richer interface -------------------------------------------------------------------
+    def terms(self, X: FloatArray) -> dict[str, FloatArray]:
+        """Unweighted value of each active term at each row of ``X`` (B, d): name -> (B,)."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        traj = self._param.predict(_NUMPY, X, self.context)
+        out = {}
+        for name, _, term in self._terms:
+            val = term(_NUMPY, traj, self.context, self.cost)
+            out[name] = np.broadcast_to(np.asarray(val, dtype=float), (X.shape[0],)).copy()
+        return out
+
+    def trajectory(self, x: FloatArray) -> Trajectory:
+        """Numpy trajectory of one decision ``x`` (d,): arrays of shape (1, N) / (1,)."""
+        return self._param.predict(_NUMPY, np.asarray(x, dtype=float).reshape(1, -1), self.context)
+
+    def command(self, x: FloatArray) -> tuple[float, float]:
+        """The command to issue now for decision ``x``: ``(psi_c, V_c)`` of the first step, rad
+        and m/s (heading not wrapped)."""
+        traj = self.trajectory(x)
+        return float(np.asarray(traj.psi_c[0])[0]), float(np.asarray(traj.v_c[0])[0])
+
+    def start(self) -> FloatArray:
+        """A feasible start point without avoidance (zero gains / current heading and speed)."""
+        return self._param.start(self.context, self.decision)
+
+    def symbolic(self) -> SymbolicCost:
+        """The objective as a CasADi SX graph of the decision (built once, then cached)."""
+        if self._symbolic is None:
+            import casadi as ca
+
+            x = ca.SX.sym("x", self._dim)
+            bk = CasadiSingle()
+            traj = self._param.predict(bk, x.T, self.context)
+            J = total_cost(bk, traj, self.context, self.cost, self._terms)
+            J = ca.SX(J) if not isinstance(J, ca.SX) else J
+            fn = ca.Function("J", [x], [J], ["x"], ["J"])
+            self._symbolic = SymbolicCost(x=x, J=J, function=fn)
+        return self._symbolic
+
+    def value_and_grad(self, x: FloatArray) -> tuple[float, FloatArray]:
+        """Objective and its exact gradient at ``x`` (d,) by CasADi AD of :meth:`symbolic`."""
+        xv = np.asarray(x, dtype=float).reshape(-1)
+        if xv.shape != (self._dim,):
+            raise ValueError(
+                f"AvoidanceProblem.value_and_grad: x must have shape ({self._dim},), got {xv.shape}"
+            )
+        if self._value_grad is None:
+            import casadi as ca
+
+            sym = self.symbolic()
+            self._value_grad = ca.Function(
+                "J_grad", [sym.x], [sym.J, ca.gradient(sym.J, sym.x)], ["x"], ["J", "g"]
+            )
+        J, g = self._value_grad(xv)
+        return float(J), np.asarray(g, dtype=float).reshape(-1)
+
+    def smooth_variant(self, smooth: bool = True) -> AvoidanceProblem:
+        """The same problem with ``CostConfig.smooth`` set (for gradient solvers)."""
+        if self.cost.smooth == smooth:
+            return self
+        return AvoidanceProblem(self.context, self.cost.smoothed(smooth), self.decision)
+
+
+def build_problem(
+    scd: ScdResult,
+    auv: VehicleState,
+    params: VehicleParams,
+    dt: float,
+    target_position: np.ndarray,
+    target_prediction: np.ndarray,
+    cost: CostConfig,
+    decision: DecisionConfig,
+    *,
+    substeps: int = 1,
+) -> AvoidanceProblem:
+    """Build the avoidance problem of one planner step (precomputation included).
+
+    Parameters are those of :func:`toolkit.cost.build_context`.
+    """
+    ctx = build_context(
+        scd, auv, params, dt, target_position, target_prediction, cost, decision,
+        substeps=substeps,
+    )  # fmt: skip
+    return AvoidanceProblem(ctx, cost, decision)
