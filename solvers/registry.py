@@ -185,7 +185,7 @@ def validate_problem(problem: Problem, x0: Any) -> tuple[FloatArray, FloatArray,
         # Fast path (called every planning step): one pass decides that all is well; any
         # doubt (NaN, inf, overflow, lower > upper) goes to the exact checks below.
         w = hi - lo
-        if w.min() >= 0.0 and math.isfinite(w.sum() + lo.sum() + x.sum()):
+        if w.min() >= 0.0 and math.isfinite(float(w.sum()) + float(lo.sum()) + float(x.sum())):
             return lo, hi, np.minimum(np.maximum(x, lo), hi)
     if lo.ndim != 1 or lo.shape != hi.shape or lo.size == 0:
         raise ValueError(
