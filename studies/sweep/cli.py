@@ -1,0 +1,154 @@
+"""``auvoa compare`` (a study sweep) and the ``auvoa scenarios --family`` writer.
+
+``register_compare(subparsers)`` adds the subcommand; the lead's ``studies/cli.py`` calls it.
+Only argparse is imported at module level, so ``auvoa --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return v
+
+
+def build_study(args: argparse.Namespace) -> Any:
+    """The study of a ``compare`` command line: ``--config`` with flag overrides, or flags."""
+    from studies.sweep.config import load_study, resolve_study, split_list
+
+    overrides = {
+        "planners": split_list(args.planners),
+        "solvers": split_list(args.solvers),
+        "scenarios": split_list(args.scenarios),
+        "seeds": args.seeds,
+        "baseline": args.baseline,
+    }
+    if args.config:
+        return load_study(args.config, out=args.out, **overrides)
+    raw = {"name": "compare", **{k: v for k, v in overrides.items() if v is not None}}
+    return resolve_study(raw, source="compare", out=args.out)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Run (or resume) a study and print its summary; exit 1 if some episodes failed."""
+    from studies.sweep.run import run_study
+    from studies.sweep.summary import format_summary, plot_summary, summarize
+
+    study = build_study(args)
+    res = run_study(
+        study,
+        executor=args.executor,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        quiet=args.quiet or args.json,
+        prune=args.prune,
+    )
+    summary = summarize(
+        res.rows, variant_order=[v.name for v in study.variants], baseline=study.baseline
+    )
+    plot = None
+    if args.plot:
+        plot = plot_summary(summary, res.rows, study.out.with_suffix(".png"))
+    if args.json:
+        doc = {
+            "study": study.name,
+            "out": str(study.out),
+            "tasks": {
+                "total": res.total,
+                "ran": res.ran,
+                "skipped": res.skipped,
+                "failed": len(res.errors),
+            },
+            "summary": summary,
+            "plot": str(plot) if plot else None,
+            "errors": res.errors,
+        }
+        print(json.dumps(doc, allow_nan=False))
+    else:
+        print(
+            f"study {study.name}: {res.total} episodes ({res.skipped} already done, "
+            f"{res.ran} run, {len(res.errors)} failed) -> {study.out}"
+        )
+        print()
+        print(format_summary(summary), end="")
+        if plot:
+            print(f"\nwrote {plot}")
+    for key, err in res.errors.items():
+        sys.stderr.write(f"auvoa compare: task {key} failed: {err}\n")
+    return 1 if res.errors else 0
+
+
+def register_compare(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``compare`` to an argparse subparsers object."""
+    from studies.sweep.executors import EXECUTORS
+
+    p = subparsers.add_parser(
+        "compare",
+        help="run a study (planners x solvers x scenarios x seeds) and summarise it",
+        description="Run or resume a study; finished episodes are never rerun or lost. "
+        "Either --config STUDY.toml (flags override its keys) or --planners and --scenarios.",
+    )
+    p.add_argument("--config", help="study config TOML (see docs/studies.md)")
+    p.add_argument("--planners", help="comma-separated planners, e.g. tapf,scd-sapf")
+    p.add_argument("--solvers", help="comma-separated solvers for optimising planners, e.g. sa")
+    p.add_argument(
+        "--scenarios",
+        help="comma-separated scenario ids, files or family cases "
+        "(family:NAME/seed=S/index=I, family:NAME/count=N/seed=S)",
+    )
+    p.add_argument("--seeds", type=_positive_int, help="number of episode seeds (0..N-1)")
+    p.add_argument("--executor", choices=EXECUTORS, default="serial", help="default serial")
+    p.add_argument("--workers", type=_positive_int, help="worker processes (default: CPUs)")
+    p.add_argument("--scheduler", help="dask scheduler address (with --executor dask)")
+    p.add_argument("--out", help="result file (.parquet); default from the config or NAME.parquet")
+    p.add_argument("--baseline", help="variant (or planner) for paired differences")
+    p.add_argument("--plot", action="store_true", help="write a comparison figure beside --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--prune", action="store_true", help="drop rows of tasks no longer in the study")
+    p.set_defaults(func=cmd_compare)
+    return p
+
+
+# --------------------------------------------------------------------------- families
+def family_command(name: str, *, seed: int, count: int, out: str | Path) -> int:
+    """``auvoa scenarios --family NAME --seed S --count N --out DIR``: write and list files."""
+    from toolkit.scenarios.families import write_family
+
+    for p in write_family(name, seed=seed, count=count, out_dir=out):
+        print(p)
+    return 0
+
+
+def cmd_scenarios_family(args: argparse.Namespace) -> int:
+    """Adapter for an argparse namespace with ``family``, ``seed``, ``count``, ``out``."""
+    return family_command(args.family, seed=args.seed, count=args.count, out=args.out)
+
+
+def add_family_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``--family --seed --count --out`` flags for ``auvoa scenarios``."""
+    parser.add_argument("--family", help="write cases of a scenario family (see docs/studies.md)")
+    parser.add_argument("--seed", type=_nonneg_int, default=0, help="family seed (default 0)")
+    parser.add_argument("--count", type=_positive_int, default=10, help="cases (default 10)")
+    parser.add_argument("--out", default="scenarios", help="output directory (default scenarios)")

@@ -1,0 +1,535 @@
+"""Study configuration: planners x solvers x scenarios x seeds, with named variants.
+
+A study config is a TOML file validated into :class:`StudyConfig` (unknown keys rejected)::
+
+    name = "smoke"
+    planners = ["tapf", "scd-sapf"]        # one default variant per planner (x solvers)
+    solvers = ["sa"]                       # for planners that optimise; ignored by the others
+    scenarios = [
+        "paper-s4",                         # a registered id
+        "my/scenario.toml",                 # a scenario file (relative to the config file)
+        "family:crossing-port/seed=3/index=7",          # one family case
+        { family = "head-on", count = 10, seed = 0 },   # ten family cases
+        "family:multi/count=5/seed=1",      # the same, as a string (also on the command line)
+    ]
+    seeds = 2                              # episode seeds 0, 1 (or a list; see seed_entropy)
+    baseline = "tapf"                      # paired differences against this variant
+    out = "results/smoke.parquet"          # the result store (a path or file:// URL)
+
+    [[variants]]                           # named variants (ablations); added to the above
+    name = "no-imm"
+    planner = "scd-sapf"
+    solver = "sa"
+    tracker = { model = "igauss" }
+    planner_params = { k_rep = 10.0 }
+    solver_options = { L = 50 }
+    scenario_overrides = { "sensor.noise_std" = 0.3 }
+    sim = { substeps = 10 }
+
+Every variant is resolved at load time: planner parameters, solver options, tracker and
+simulator settings are validated and filled with their defaults, so a variant's
+:attr:`Variant.config_hash` names exactly what ran. Errors are one-line
+:class:`~toolkit.errors.ConfigError` naming the file, the field and the value.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, is_dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from toolkit.errors import ConfigError, from_pydantic
+
+#: Default result file name when neither the config nor ``--out`` gives one.
+DEFAULT_OUT = "{name}.parquet"
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class FamilyRef(_Model):
+    """``count`` cases (``index = 0 .. count - 1``) of a scenario family under ``seed``."""
+
+    family: str
+    count: int = Field(ge=1)
+    seed: int = Field(default=0, ge=0)
+
+
+class VariantSpec(_Model):
+    """A named configuration of one planner (and solver)."""
+
+    name: str
+    planner: str
+    solver: str | None = None
+    planner_params: dict[str, Any] = {}
+    solver_options: dict[str, Any] = {}
+    tracker: dict[str, Any] = {}
+    scenario_overrides: dict[str, Any] = {}
+    sim: dict[str, Any] = {}
+
+
+class StudyConfig(_Model):
+    """The raw study config (before variants are resolved)."""
+
+    name: str = "study"
+    description: str = ""
+    planners: list[str] = []
+    solvers: list[str] = []
+    variants: list[VariantSpec] = []
+    scenarios: list[str | FamilyRef] = []
+    seeds: int | list[int] = 1
+    seed_entropy: int | None = Field(default=None, ge=0)
+    baseline: str | None = None
+    out: str | None = None
+    tracker: dict[str, Any] = {}
+    sim: dict[str, Any] = {}
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A resolved variant: everything :func:`studies.episodes.simulate` needs but the scenario.
+
+    ``planner_params``, ``solver_options``, ``tracker`` and ``sim`` are the *validated, complete*
+    settings (defaults filled in), as JSON-compatible dicts.
+    """
+
+    name: str
+    planner: str
+    solver: str | None
+    planner_params: dict[str, Any]
+    solver_options: dict[str, Any]
+    tracker: dict[str, Any]
+    scenario_overrides: dict[str, Any]
+    sim: dict[str, Any]
+
+    def resolved(self) -> dict[str, Any]:
+        """The configuration that determines the results (the name is a label, not part)."""
+        return {
+            "planner": self.planner,
+            "solver": self.solver,
+            "planner_params": self.planner_params,
+            "solver_options": self.solver_options,
+            "tracker": self.tracker,
+            "scenario_overrides": self.scenario_overrides,
+            "sim": self.sim,
+        }
+
+    @property
+    def config_hash(self) -> str:
+        return stable_hash(self.resolved())
+
+
+@dataclass(frozen=True)
+class Study:
+    """A resolved study: variants, scenario names (expanded), seeds, and where results go."""
+
+    name: str
+    description: str
+    variants: tuple[Variant, ...]
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...]
+    seed_entropy: int | None
+    baseline: str | None
+    out: Path
+    source: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved study as plain JSON (recorded in the result file's metadata)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "variants": [{"name": v.name, **v.resolved()} for v in self.variants],
+            "scenarios": list(self.scenarios),
+            "seeds": list(self.seeds),
+            "seed_entropy": self.seed_entropy,
+            "baseline": self.baseline,
+            "source": self.source,
+        }
+
+    @property
+    def study_hash(self) -> str:
+        d = self.to_dict()
+        d.pop("source")
+        return stable_hash(d)
+
+
+def stable_hash(obj: Any) -> str:
+    """SHA-256 (hex, 16 chars) of the canonical JSON of ``obj``."""
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------- storage URL
+def parse_out(value: str, source: str, field: str = "out", base: Path | None = None) -> Path:
+    """A result-store location: a local path or ``file://`` URL ending in ``.parquet``."""
+    text = str(value)
+    m = re.match(r"^([A-Za-z][A-Za-z0-9+.-]*)://(.*)$", text)
+    if m:
+        scheme, rest = m.group(1).lower(), m.group(2)
+        if scheme != "file":
+            raise ConfigError(
+                source,
+                field,
+                text,
+                f"unsupported storage URL scheme {scheme!r} (use a path or file://)",
+            )
+        if rest.startswith("localhost/"):
+            rest = rest[len("localhost") :]
+        if not rest.startswith("/"):
+            raise ConfigError(source, field, text, "a file:// URL needs an absolute path")
+        text = rest
+    p = Path(text)
+    if p.suffix != ".parquet":
+        raise ConfigError(source, field, value, "the result store must be a .parquet file")
+    if base is not None and not p.is_absolute():
+        p = base / p
+    return p
+
+
+# --------------------------------------------------------------------------- scenarios
+def _family_string(text: str, source: str, field: str) -> list[str] | None:
+    """Expand ``family:NAME/count=N[/seed=S]``; None if ``text`` has no ``count``."""
+    if not text.startswith("family:") or "/count=" not in text:
+        return None
+    head, *parts = text.split("/")
+    values: dict[str, str] = {}
+    for part in parts:
+        key, _, v = part.partition("=")
+        if key not in ("count", "seed") or key in values or not v.isdigit():
+            raise ConfigError(
+                source, field, text, "expected family:NAME/count=N[/seed=S] (integers >= 0)"
+            )
+        values[key] = v
+    return _expand_family(
+        FamilyRef.model_validate(
+            {
+                "family": head.removeprefix("family:"),
+                "count": int(values["count"]),
+                "seed": int(values.get("seed", "0")),
+            }
+        ),
+        source,
+        field,
+    )
+
+
+def _expand_family(ref: FamilyRef, source: str, field: str) -> list[str]:
+    from toolkit.scenarios.families import expand, family_names
+
+    if ref.family not in family_names():
+        raise ConfigError(
+            source, field, ref.family, f"unknown family (known: {', '.join(family_names())})"
+        )
+    return expand(ref.family, seed=ref.seed, count=ref.count)
+
+
+def expand_scenarios(
+    items: Sequence[str | FamilyRef], source: str, base: Path | None = None
+) -> list[str]:
+    """Scenario names of a study, family references expanded; each is checked to load."""
+    from toolkit.scenarios import load_raw
+
+    out: list[str] = []
+    for i, item in enumerate(items):
+        field = f"scenarios.{i}"
+        if isinstance(item, FamilyRef):
+            names = _expand_family(item, source, field)
+        else:
+            try:
+                names = _family_string(item, source, field) or [item]
+            except ValidationError as exc:
+                raise from_pydantic(exc, source, prefix=field) from None
+            if (
+                base is not None
+                and not item.startswith("family:")
+                and item.endswith(".toml")
+                and not Path(item).is_absolute()
+                and (base / item).exists()
+            ):
+                names = [str(base / item)]
+        for name in names:
+            try:
+                load_raw(name)
+            except ConfigError as exc:
+                raise ConfigError(source, field, name, exc.reason) from None
+            if name in out:
+                raise ConfigError(source, field, name, "scenario listed twice")
+            out.append(name)
+    if not out:
+        raise ConfigError(source, "scenarios", [], "empty grid: no scenarios")
+    return out
+
+
+# --------------------------------------------------------------------------- variants
+def _options_dict(options: Any) -> dict[str, Any]:
+    if is_dataclass(options) and not isinstance(options, type):
+        return asdict(options)
+    if isinstance(options, BaseModel):
+        return options.model_dump(mode="json")
+    return dict(options)
+
+
+def _resolve_variant(spec: VariantSpec, study: StudyConfig, source: str, field: str) -> Variant:
+    from studies.factory import DEFAULT_SOLVER, PLANNERS, validate_planner_params
+    from toolkit.simulation import SimConfig
+
+    if not _NAME_RE.match(spec.name):
+        raise ConfigError(
+            source, f"{field}.name", spec.name, "variant names are letters, digits and _.+-"
+        )
+    if spec.planner not in PLANNERS:
+        raise ConfigError(
+            source,
+            f"{field}.planner",
+            spec.planner,
+            f"unknown planner (known: {', '.join(PLANNERS)})",
+        )
+    entry = PLANNERS[spec.planner]
+    try:
+        pcfg = validate_planner_params(spec.planner, spec.planner_params, source)
+    except ConfigError as exc:
+        raise ConfigError(source, f"{field}.{exc.field}", exc.value, exc.reason) from None
+    except ImportError as exc:
+        raise ConfigError(
+            source, f"{field}.planner", spec.planner, f"planner not available ({exc})"
+        ) from None
+    solver: str | None = None
+    solver_options: dict[str, Any] = {}
+    if entry.needs_solver:
+        import solvers
+
+        solver = spec.solver or DEFAULT_SOLVER
+        if solver not in solvers.available():
+            raise ConfigError(
+                source,
+                f"{field}.solver",
+                solver,
+                f"unknown solver (known: {', '.join(solvers.available())})",
+            )
+        try:
+            solver_options = _options_dict(solvers.make_options(solver, spec.solver_options))
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(
+                source, f"{field}.solver_options", spec.solver_options, str(exc).splitlines()[0]
+            ) from None
+    elif spec.solver is not None or spec.solver_options:
+        raise ConfigError(
+            source,
+            f"{field}.solver",
+            spec.solver,
+            f"planner {spec.planner!r} takes no solver",
+        )
+    tracker_raw = {**study.tracker, **spec.tracker}
+    sim_raw = {**study.sim, **spec.sim}
+    try:
+        from toolkit.tracking import TrackerConfig
+
+        tracker = TrackerConfig.model_validate(tracker_raw).model_dump(mode="json")
+    except ValidationError as exc:
+        raise from_pydantic(exc, source, prefix=f"{field}.tracker") from None
+    try:
+        sim = SimConfig.model_validate(sim_raw).model_dump(mode="json")
+    except ValidationError as exc:
+        raise from_pydantic(exc, source, prefix=f"{field}.sim") from None
+    return Variant(
+        name=spec.name,
+        planner=spec.planner,
+        solver=solver,
+        planner_params=pcfg.model_dump(mode="json"),
+        solver_options=solver_options,
+        tracker=tracker,
+        scenario_overrides=dict(spec.scenario_overrides),
+        sim=sim,
+    )
+
+
+def _shorthand_variants(cfg: StudyConfig, source: str) -> list[VariantSpec]:
+    """``planners`` x ``solvers``: named ``PLANNER`` or, with a solver, ``PLANNER+SOLVER``."""
+    from studies.factory import PLANNERS
+
+    out = []
+    for i, planner in enumerate(cfg.planners):
+        if planner not in PLANNERS:
+            raise ConfigError(
+                source, f"planners.{i}", planner, f"unknown planner (known: {', '.join(PLANNERS)})"
+            )
+        if PLANNERS[planner].needs_solver and cfg.solvers:
+            out += [
+                VariantSpec(name=f"{planner}+{s}", planner=planner, solver=s) for s in cfg.solvers
+            ]
+        else:
+            out.append(VariantSpec(name=planner, planner=planner))
+    return out
+
+
+def _check_solvers(cfg: StudyConfig, source: str) -> None:
+    if not cfg.solvers:
+        return
+    import solvers
+
+    for i, s in enumerate(cfg.solvers):
+        if s not in solvers.available():
+            raise ConfigError(
+                source,
+                f"solvers.{i}",
+                s,
+                f"unknown solver (known: {', '.join(solvers.available())})",
+            )
+
+
+def _seeds(cfg: StudyConfig, source: str) -> tuple[int, ...]:
+    import numpy as np
+
+    if isinstance(cfg.seeds, int):
+        n = cfg.seeds
+        if n < 1:
+            raise ConfigError(source, "seeds", n, "empty grid: need at least one seed")
+        if cfg.seed_entropy is None:
+            return tuple(range(n))
+        state = np.random.SeedSequence(cfg.seed_entropy).generate_state(n, dtype=np.uint32)
+        seeds = tuple(int(s) for s in state)
+        if len(set(seeds)) != n:  # 32-bit collision: vanishingly rare, but rows must be unique
+            raise ConfigError(source, "seed_entropy", cfg.seed_entropy, "drew a repeated seed")
+        return seeds
+    if not cfg.seeds:
+        raise ConfigError(source, "seeds", [], "empty grid: no seeds")
+    for i, s in enumerate(cfg.seeds):
+        if s < 0:
+            raise ConfigError(source, f"seeds.{i}", s, "seeds must be >= 0")
+    if len(set(cfg.seeds)) != len(cfg.seeds):
+        raise ConfigError(source, "seeds", cfg.seeds, "seeds must be distinct")
+    if cfg.seed_entropy is not None:
+        raise ConfigError(source, "seed_entropy", cfg.seed_entropy, "only with seeds = N")
+    return tuple(cfg.seeds)
+
+
+def _check_scenarios(scenarios: Sequence[str], variants: Sequence[Variant], source: str) -> None:
+    """Every scenario validates under every variant's overrides (errors name the variant)."""
+    import copy
+
+    from toolkit.scenarios import load_raw, set_dotted, validate
+
+    distinct: dict[str, Variant] = {}
+    for v in variants:
+        distinct.setdefault(stable_hash(v.scenario_overrides), v)
+    for j, name in enumerate(scenarios):
+        base, src = load_raw(name)
+        for v in distinct.values():
+            raw = copy.deepcopy(base)
+            field = (
+                f"variants.{v.name}.scenario_overrides"
+                if v.scenario_overrides
+                else f"scenarios.{j}"
+            )
+            for key, value in v.scenario_overrides.items():
+                set_dotted(raw, key, value, source)
+            try:
+                validate(raw, source=src)
+            except ConfigError as exc:
+                raise ConfigError(
+                    source, f"{field}.{exc.field}", exc.value, f"{exc.reason} (scenario {name})"
+                ) from None
+
+
+def resolve_study(
+    raw: Mapping[str, Any], *, source: str, base: Path | None = None, out: str | None = None
+) -> Study:
+    """Validate a raw study dict into a :class:`Study` (``base``: directory of the file)."""
+    try:
+        cfg = StudyConfig.model_validate(dict(raw))
+    except ValidationError as exc:
+        raise from_pydantic(exc, source) from None
+    if not _NAME_RE.match(cfg.name):
+        raise ConfigError(source, "name", cfg.name, "study names are letters, digits and _.+-")
+    _check_solvers(cfg, source)
+    specs = _shorthand_variants(cfg, source)
+    n_short = len(specs)
+    specs += list(cfg.variants)
+    if not specs:
+        raise ConfigError(source, "planners", [], "empty grid: no planners and no variants")
+    variants = []
+    for i, spec in enumerate(specs):
+        field = (
+            f"variants.{i - n_short}"
+            if i >= n_short
+            else f"planners.{cfg.planners.index(spec.planner)}"
+        )
+        variants.append(_resolve_variant(spec, cfg, source, field))
+    names = [v.name for v in variants]
+    for i, v in enumerate(variants):
+        if names.index(v.name) != i:
+            raise ConfigError(source, "variants", v.name, "variant name used twice")
+    hashes = [v.config_hash for v in variants]
+    for i, h in enumerate(hashes):
+        j = hashes.index(h)
+        if j != i:
+            raise ConfigError(
+                source,
+                "variants",
+                variants[i].name,
+                f"same resolved configuration as variant {variants[j].name!r}",
+            )
+    scenarios = expand_scenarios(cfg.scenarios, source, base)
+    _check_scenarios(scenarios, variants, source)
+    seeds = _seeds(cfg, source)
+    if cfg.baseline is not None:
+        match_baseline(cfg.baseline, variants, source)
+    out_path = parse_out(out, "--out") if out else None
+    if out_path is None:
+        out_path = (
+            parse_out(cfg.out, source, "out", base)
+            if cfg.out
+            else Path(DEFAULT_OUT.format(name=cfg.name))
+        )
+    return Study(
+        name=cfg.name,
+        description=cfg.description,
+        variants=tuple(variants),
+        scenarios=tuple(scenarios),
+        seeds=seeds,
+        seed_entropy=cfg.seed_entropy,
+        baseline=cfg.baseline,
+        out=out_path,
+        source=source,
+    )
+
+
+def match_baseline(name: str, variants: Sequence[Variant], source: str) -> Variant:
+    """The variant named ``name``, or the only variant of planner ``name``."""
+    for v in variants:
+        if v.name == name:
+            return v
+    by_planner = [v for v in variants if v.planner == name]
+    if len(by_planner) == 1:
+        return by_planner[0]
+    reason = (
+        f"ambiguous: planner {name!r} has variants {[v.name for v in by_planner]}"
+        if by_planner
+        else f"no such variant (variants: {', '.join(v.name for v in variants)})"
+    )
+    raise ConfigError(source, "baseline", name, reason)
+
+
+def load_study(path: str | Path, *, out: str | None = None, **overrides: Any) -> Study:
+    """Read and resolve a study config file; ``overrides`` replace its top-level keys."""
+    from toolkit.scenarios import read_toml
+
+    p = Path(path)
+    raw = read_toml(p)
+    raw.update({k: v for k, v in overrides.items() if v is not None})
+    return resolve_study(raw, source=str(p), base=p.parent, out=out)
+
+
+def split_list(text: str | None) -> list[str] | None:
+    """``"a,b, c"`` -> ``["a", "b", "c"]`` (None stays None)."""
+    if text is None:
+        return None
+    return [t.strip() for t in text.split(",") if t.strip()]

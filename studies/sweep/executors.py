@@ -1,0 +1,119 @@
+"""Executors: run tasks serially, in spawned processes, or on a dask cluster.
+
+Every executor runs the same module-level :func:`studies.sweep.tasks.run_task_safe` on the same
+plain-data tasks, so a row does not depend on where it ran (only the ``step_time_ms_*`` timing
+columns do). Results are yielded as they finish; the caller journals them in the parent.
+
+* ``serial``: in this process, in grid order.
+* ``process``: :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` start method
+  (no forked state: safe with threads and on every platform).
+* ``dask``: :mod:`dask.distributed`, a ``LocalCluster`` of ``workers`` single-threaded worker
+  processes by default, or an existing scheduler at ``scheduler`` (``tcp://host:8786``).
+  Imported only when used.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Sequence
+
+from studies.sweep.tasks import Task, run_task_safe
+from toolkit.errors import ConfigError
+
+EXECUTORS = ("serial", "process", "dask")
+Result = tuple[str, "dict | None", "str | None"]
+
+
+def default_workers() -> int:
+    return max(
+        1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    )
+
+
+def iter_results(
+    tasks: Sequence[Task],
+    *,
+    executor: str = "serial",
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> Iterator[Result]:
+    """Run ``tasks``; yield ``(task_key, row or None, error or None)`` as each finishes."""
+    if executor not in EXECUTORS:
+        raise ConfigError("--executor", "executor", executor, f"known: {', '.join(EXECUTORS)}")
+    if workers is not None and workers < 1:
+        raise ConfigError("--workers", "workers", workers, "must be >= 1")
+    if scheduler is not None and executor != "dask":
+        raise ConfigError("--scheduler", "scheduler", scheduler, "needs --executor dask")
+    if not tasks:
+        return
+    if executor == "serial":
+        for t in tasks:
+            yield run_task_safe(t)
+    elif executor == "process":
+        yield from _process(tasks, workers or default_workers())
+    else:
+        yield from _dask(tasks, workers or default_workers(), scheduler)
+
+
+def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx)
+    # A bounded window of submitted tasks: an interrupted sweep leaves little queued work.
+    window = 4 * workers
+    todo = iter(tasks)
+    pending = set()
+    try:
+        for t in todo:
+            pending.add(pool.submit(run_task_safe, t))
+            if len(pending) >= window:
+                break
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                yield fut.result()
+                nxt = next(todo, None)
+                if nxt is not None:
+                    pending.add(pool.submit(run_task_safe, nxt))
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterator[Result]:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:  # pragma: no cover - dask is a dependency
+        raise ConfigError(
+            "--executor", "executor", "dask", f"dask.distributed missing: {exc}"
+        ) from None
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=min(workers, len(tasks)),
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=40,  # logging.ERROR
+        )
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(
+                "--scheduler", "scheduler", scheduler, f"cannot connect: {exc}"
+            ) from None
+    try:
+        futures = [
+            client.submit(run_task_safe, t, key=f"auvoa-{t.task_key}", pure=False) for t in tasks
+        ]
+        for fut in as_completed(futures):
+            yield fut.result()
+            fut.release()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

@@ -1,0 +1,228 @@
+"""The result store: one Parquet file, plus a durable journal while a sweep runs.
+
+Guarantees (``docs/studies.md``):
+
+* **Nothing finished is lost.** Each finished episode is appended to
+  ``RESULTS.parquet.journal.jsonl`` (one JSON line) and ``fsync``-ed before the sweep moves on,
+  so a ``kill -9`` at any moment loses at most the episodes still running. Only the parent
+  process writes the journal; workers return rows to it.
+* **The Parquet file is always whole.** It is rewritten atomically (temporary file, ``fsync``,
+  rename, directory ``fsync``) with every row of the journal and of the previous file, and only
+  then is the journal removed. A crash between the two leaves rows in both; they are the same
+  task keys and are merged without duplicates.
+* **A torn last line is harmless.** A line cut by a crash (no newline, or not JSON) is dropped
+  on reading and truncated away before the next append.
+* **One writer.** A sweep holds an exclusive ``flock`` on ``RESULTS.parquet.lock``; a second
+  sweep on the same file fails at once with a :class:`~toolkit.errors.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from toolkit.errors import ConfigError
+from toolkit.metrics import EpisodeMetrics
+
+#: Key of the provenance JSON in the Parquet schema metadata.
+PROVENANCE_KEY = b"auvoa.provenance"
+JOURNAL_VERSION = 1
+
+
+def _arrow_type(annotation: str) -> Any:
+    import pyarrow as pa
+
+    base = annotation.replace(" | None", "").strip()
+    return {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64(), "str": pa.string()}[base]
+
+
+def arrow_schema(columns: Sequence[str]) -> Any:
+    """The Parquet schema of a result table (identity columns, then metric columns)."""
+    import pyarrow as pa
+
+    ann = {k: str(v.type) for k, v in EpisodeMetrics.__dataclass_fields__.items()}
+    fixed = {
+        "task_key": pa.string(),
+        "variant": pa.string(),
+        "planner": pa.string(),
+        "solver": pa.string(),
+        "scenario": pa.string(),
+        "seed": pa.int64(),
+        "scenario_id": pa.string(),
+        "config_hash": pa.string(),
+    }
+    return pa.schema([(c, fixed[c] if c in fixed else _arrow_type(ann[c])) for c in columns])
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):  # not every filesystem lets a directory be opened
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+@dataclass
+class Loaded:
+    """What a store holds: rows by task key (file and journal merged) and journal errors."""
+
+    rows: dict[str, dict[str, Any]] = field(default_factory=dict)
+    errors: dict[str, str] = field(default_factory=dict)
+    journal_rows: int = 0
+    torn_lines: int = 0
+    provenance: dict[str, Any] | None = None
+
+
+class ResultStore:
+    """A Parquet result file with its journal and lock beside it."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.journal = self.path.with_name(self.path.name + ".journal.jsonl")
+        self.lockfile = self.path.with_name(self.path.name + ".lock")
+        self._fh: IO[bytes] | None = None
+
+    # ------------------------------------------------------------------ lock
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[ResultStore]:
+        """Hold the store's exclusive lock (non-blocking: a busy store is an error)."""
+        import fcntl
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.lockfile, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise ConfigError(
+                    "--out", "out", str(self.path), "in use by another running sweep"
+                ) from None
+            yield self
+        finally:
+            self.close_journal()
+            os.close(fd)
+
+    # ------------------------------------------------------------------ reading
+    def load(self) -> Loaded:
+        """Rows of the Parquet file and of the journal, merged by task key."""
+        out = Loaded()
+        if self.path.exists():
+            table = read_table(self.path)
+            out.provenance = read_provenance(self.path)
+            for row in table.to_pylist():
+                out.rows[row["task_key"]] = row
+        for rec in self._journal_records(out):
+            key = rec["key"]
+            if "row" in rec:
+                out.rows[key] = rec["row"]
+                out.errors.pop(key, None)
+                out.journal_rows += 1
+            elif "error" in rec and key not in out.rows:
+                out.errors[key] = rec["error"]
+        return out
+
+    def _journal_records(self, out: Loaded) -> Iterator[dict[str, Any]]:
+        if not self.journal.exists():
+            return
+        with self.journal.open("rb") as fh:
+            for raw in fh:
+                if not raw.endswith(b"\n"):
+                    out.torn_lines += 1  # cut by a crash mid-write
+                    break
+                try:
+                    rec = json.loads(raw)
+                except json.JSONDecodeError:
+                    out.torn_lines += 1
+                    continue
+                if isinstance(rec, dict) and "key" in rec:
+                    yield rec
+
+    # ------------------------------------------------------------------ journal
+    def _open_journal(self) -> IO[bytes]:
+        if self._fh is None:
+            if self.journal.exists():
+                # Drop a torn tail so that the next line starts on a line of its own.
+                data = self.journal.read_bytes()
+                cut = data.rfind(b"\n") + 1
+                if cut != len(data):
+                    with self.journal.open("r+b") as fh:
+                        fh.truncate(cut)
+                        os.fsync(fh.fileno())
+            self._fh = self.journal.open("ab")
+            _fsync_dir(self.journal.parent)
+        return self._fh
+
+    def append(
+        self, key: str, *, row: Mapping[str, Any] | None = None, error: str | None = None
+    ) -> None:
+        """Durably record a finished task (``row``) or a failed one (``error``)."""
+        rec: dict[str, Any] = {"v": JOURNAL_VERSION, "key": key}
+        if row is not None:
+            rec["row"] = dict(row)
+        else:
+            rec["error"] = error
+        line = json.dumps(rec, allow_nan=False, separators=(",", ":")).encode("utf-8") + b"\n"
+        fh = self._open_journal()
+        fh.write(line)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+    def close_journal(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    # ------------------------------------------------------------------ consolidation
+    def consolidate(
+        self,
+        rows: Sequence[Mapping[str, Any]],
+        columns: Sequence[str],
+        provenance: Mapping[str, Any],
+    ) -> None:
+        """Write ``rows`` (in order) to the Parquet file atomically, then drop the journal."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        from studies.atomic import write_atomic
+
+        schema = arrow_schema(columns).with_metadata(
+            {PROVENANCE_KEY: json.dumps(provenance, allow_nan=False, sort_keys=True)}
+        )
+        table = pa.Table.from_pylist([{c: r.get(c) for c in columns} for r in rows], schema=schema)
+        write_atomic(self.path, lambda fh: pq.write_table(table, fh))
+        # mkstemp creates 0600; a result file gets the usual permissions of a new file.
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(self.path, 0o666 & ~mask)
+        _fsync_dir(self.path.parent)
+        self.close_journal()
+        self.journal.unlink(missing_ok=True)
+        _fsync_dir(self.path.parent)
+
+
+def read_table(path: str | Path) -> Any:
+    """The result file as a ``pyarrow.Table``."""
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path)
+
+
+def read_provenance(path: str | Path) -> dict[str, Any]:
+    """The provenance recorded in a result file's metadata."""
+    import pyarrow.parquet as pq
+
+    meta = pq.read_schema(path).metadata or {}
+    if PROVENANCE_KEY not in meta:
+        raise ConfigError(str(path), "metadata", None, "not an auvoa result file (no provenance)")
+    return dict(json.loads(meta[PROVENANCE_KEY]))
+
+
+def read_results(path: str | Path) -> Any:
+    """The result file as a ``pandas.DataFrame`` (one row per episode)."""
+    return read_table(path).to_pandas()

@@ -1,0 +1,128 @@
+"""Tasks: one episode each, keyed by (variant config hash, scenario, seed).
+
+A :class:`Task` holds only plain data, so it pickles to any executor (spawned processes,
+dask workers), and :func:`run_task` is a module-level function for the same reason. The
+``task_key`` is a hash of the variant's *resolved* configuration, the scenario name, the
+scenario's content and the seed: a rerun recognises finished work even if variants were
+renamed or reordered, and a changed scenario file or default is not mistaken for a finished
+task.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from studies.sweep.config import Study, Variant, stable_hash
+from toolkit.metrics import EpisodeMetrics
+
+#: Columns of a result row, in order: the task's identity, then every metric.
+ID_COLUMNS = ("task_key", "variant", "planner", "solver", "scenario", "seed")
+_METRIC_SKIP = {"scenario", "planner", "solver", "seed"}
+METRIC_COLUMNS = tuple(f for f in EpisodeMetrics.__dataclass_fields__ if f not in _METRIC_SKIP)
+EXTRA_COLUMNS = ("scenario_id", "config_hash")
+COLUMNS = ID_COLUMNS + METRIC_COLUMNS + EXTRA_COLUMNS
+
+
+@dataclass(frozen=True)
+class Task:
+    """One episode of a study (plain, picklable data)."""
+
+    task_key: str
+    order: int
+    variant: str
+    config_hash: str
+    planner: str
+    solver: str | None
+    planner_params: dict[str, Any]
+    solver_options: dict[str, Any]
+    tracker: dict[str, Any]
+    scenario_overrides: dict[str, Any]
+    sim: dict[str, Any]
+    scenario: str
+    seed: int
+
+
+def scenario_hash(name: str) -> str:
+    """Hash of a scenario's raw content (what the name resolves to now)."""
+    from toolkit.scenarios import load_raw
+
+    raw, _ = load_raw(name)
+    return stable_hash(raw)
+
+
+def task_key(config_hash: str, scenario: str, scenario_sha: str, seed: int) -> str:
+    return stable_hash(
+        {"config": config_hash, "scenario": scenario, "content": scenario_sha, "seed": seed}
+    )
+
+
+def expand_tasks(study: Study) -> list[Task]:
+    """Every task of the study, in grid order: variants x scenarios x seeds."""
+    shas = {s: scenario_hash(s) for s in study.scenarios}
+    tasks: list[Task] = []
+    for v in study.variants:
+        h = v.config_hash
+        for s in study.scenarios:
+            for seed in study.seeds:
+                tasks.append(_task(v, h, s, shas[s], seed, len(tasks)))
+    return tasks
+
+
+def _task(v: Variant, h: str, scenario: str, sha: str, seed: int, order: int) -> Task:
+    return Task(
+        task_key=task_key(h, scenario, sha, seed),
+        order=order,
+        variant=v.name,
+        config_hash=h,
+        planner=v.planner,
+        solver=v.solver,
+        planner_params=v.planner_params,
+        solver_options=v.solver_options,
+        tracker=v.tracker,
+        scenario_overrides=v.scenario_overrides,
+        sim=v.sim,
+        scenario=scenario,
+        seed=seed,
+    )
+
+
+def run_task(task: Task) -> dict[str, Any]:
+    """Simulate the task's episode and return its result row (see :data:`COLUMNS`)."""
+    from studies.episodes import simulate
+
+    _, m = simulate(
+        task.scenario,
+        planner=task.planner,
+        planner_params=task.planner_params,
+        solver=task.solver,
+        solver_options=task.solver_options,
+        tracker=task.tracker,
+        scenario_overrides=task.scenario_overrides,
+        sim=task.sim,
+        seed=task.seed,
+    )
+    row: dict[str, Any] = {
+        "task_key": task.task_key,
+        "variant": task.variant,
+        "planner": task.planner,
+        "solver": task.solver,
+        "scenario": task.scenario,
+        "seed": task.seed,
+    }
+    row.update({k: m[k] for k in METRIC_COLUMNS})
+    row["scenario_id"] = m["scenario"]
+    row["config_hash"] = task.config_hash
+    # Rows travel as JSON (journal lines); checking here names the task that broke it.
+    json.dumps(row, allow_nan=False)
+    return row
+
+
+def run_task_safe(task: Task) -> tuple[str, dict[str, Any] | None, str | None]:
+    """``(task_key, row, None)``, or ``(task_key, None, error line)`` if the episode raised."""
+    try:
+        return task.task_key, run_task(task), None
+    except Exception as exc:  # a study keeps going; the error is recorded and retried on rerun
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return task.task_key, None, f"{type(exc).__name__}: {first}"

@@ -1,0 +1,96 @@
+"""``auvoa compare``: flags and configs, one JSON object with --json, exit 2 on bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from studies import cli
+from studies.sweep.cli import add_family_arguments, cmd_scenarios_family, register_compare
+from toolkit.scenarios import make
+
+
+@pytest.fixture
+def main(monkeypatch):
+    monkeypatch.setattr(cli, "_EXTRA_COMMANDS", [register_compare])
+    return cli.main
+
+
+def test_compare_from_flags_prints_one_json_object_and_plots(main, tmp_path: Path, capsys):
+    out = tmp_path / "r.parquet"
+    argv = [
+        "compare",
+        "--planners",
+        "tapf",
+        "--scenarios",
+        "paper-s4,family:head-on/count=2",
+        "--seeds",
+        "2",
+        "--out",
+        str(out),
+        "--json",
+        "--plot",
+        "--baseline",
+        "tapf",
+    ]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["tasks"] == {"total": 6, "ran": 6, "skipped": 0, "failed": 0}
+    (v,) = doc["summary"]["variants"]
+    assert v["variant"] == "tapf" and v["n"] == 6
+    png = Path(doc["plot"])
+    assert png == out.with_suffix(".png") and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["tasks"]["skipped"] == 6
+
+
+def test_compare_from_config_with_flag_overrides(main, tmp_path: Path, capsys):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(
+        'name = "s"\nplanners = ["tapf"]\nscenarios = ["paper-s4"]\nseeds = 1\nout = "o.parquet"\n'
+        '[[variants]]\nname = "k10"\nplanner = "tapf"\nplanner_params = {k_rep = 10.0}\n'
+    )
+    assert (
+        main(["compare", "--config", str(cfg), "--seeds", "2", "--baseline", "tapf", "--quiet"])
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "study s: 4 episodes" in text and "Paired differences (variant - tapf" in text
+    assert (tmp_path / "o.parquet").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--planners", "nope", "--scenarios", "paper-s4"], "field 'planners.0': value 'nope'"),
+        (
+            ["--planners", "tapf", "--scenarios", "paper-s4", "--out", "s3://b/r.parquet"],
+            "unsupported storage URL scheme",
+        ),
+        (["--planners", "tapf"], "empty grid"),
+        (
+            ["--planners", "tapf", "--scenarios", "paper-s4", "--solvers", "mpc"],
+            "field 'solvers.0': value 'mpc'",
+        ),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(main, tmp_path: Path, capsys, argv, needle):
+    assert main(["compare", *argv, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1
+
+
+def test_family_writer_command(tmp_path: Path, capsys):
+    import argparse
+
+    p = argparse.ArgumentParser()
+    add_family_arguments(p)
+    args = p.parse_args(
+        ["--family", "noisy", "--seed", "2", "--count", "2", "--out", str(tmp_path)]
+    )
+    assert cmd_scenarios_family(args) == 0
+    paths = capsys.readouterr().out.split()
+    assert len(paths) == 2
+    assert make(paths[1]) == make("family:noisy/seed=2/index=1")

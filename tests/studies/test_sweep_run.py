@@ -1,0 +1,250 @@
+"""Sweeps: idempotent reruns, kill -9 and resume, executor equivalence, provenance, summary."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from studies.sweep import (
+    COLUMNS,
+    ResultStore,
+    read_provenance,
+    read_results,
+    resolve_study,
+    run_study,
+    summarize,
+)
+from studies.sweep import run as run_mod
+from studies.sweep.tasks import expand_tasks, run_task_safe
+from toolkit.errors import ConfigError
+from toolkit.metrics import TIMING_FIELDS
+
+
+def _study(out: Path, **kw):
+    raw = {
+        "name": "t",
+        "planners": ["tapf"],
+        "variants": [{"name": "k10", "planner": "tapf", "planner_params": {"k_rep": 10.0}}],
+        "scenarios": ["paper-s4", "paper-s5-noisy"],
+        "seeds": 2,
+        "baseline": "tapf",
+    }
+    raw.update(kw)
+    return resolve_study(raw, source="test", out=str(out))
+
+
+def _strip(rows):
+    return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows]
+
+
+def test_run_writes_one_row_per_episode_with_provenance(tmp_path: Path):
+    out = tmp_path / "r.parquet"
+    res = run_study(_study(out), quiet=True)
+    assert res.total == res.ran == 8 and res.skipped == 0 and res.complete
+    df = read_results(out)
+    assert list(df.columns) == list(COLUMNS)
+    assert len(df) == 8 and df["task_key"].is_unique
+    assert set(df["variant"]) == {"tapf", "k10"}
+    assert sorted(df["seed"].unique()) == [0, 1]
+    assert not (tmp_path / "r.parquet.journal.jsonl").exists()
+    prov = read_provenance(out)
+    assert prov["study"]["name"] == "t" and prov["study"]["seeds"] == [0, 1]
+    assert prov["seeds"] == [0, 1] and prov["seed_entropy"] is None
+    assert prov["environment"]["code"]["auvoa"]
+    assert "git_describe" in prov["environment"]["code"]
+    assert "numpy" in prov["environment"]["packages"]
+    assert prov["complete"] and prov["rows"] == 8
+    assert prov["study"]["variants"][1]["planner_params"]["k_rep"] == 10.0
+    assert prov["runs"][-1]["ran"] == 8
+
+
+def test_rerun_skips_finished_tasks_and_extends_a_grown_study(tmp_path: Path):
+    out = tmp_path / "r.parquet"
+    first = run_study(_study(out), quiet=True)
+    before = out.read_bytes()
+    again = run_study(_study(out), quiet=True)
+    assert again.ran == 0 and again.skipped == 8
+    assert out.read_bytes() == before  # nothing to do: the file is untouched
+    assert again.rows == first.rows
+    grown = run_study(_study(out, seeds=3), quiet=True)
+    assert grown.ran == 4 and grown.skipped == 8 and len(read_results(out)) == 12
+    assert len(read_provenance(out)["runs"]) == 2
+
+
+def test_rows_of_other_studies_are_kept_unless_pruned(tmp_path: Path):
+    out = tmp_path / "r.parquet"
+    run_study(_study(out), quiet=True)
+    smaller = _study(out, variants=[])
+    with pytest.raises(ConfigError, match="4 rows of tasks not in this study"):
+        run_study(smaller, quiet=True)
+    assert len(read_results(out)) == 8
+    pruned = run_study(smaller, quiet=True, prune=True)
+    assert pruned.ran == 0 and len(read_results(out)) == 4
+
+
+def test_executors_give_identical_rows(tmp_path: Path):
+    rows = {}
+    for ex in ("serial", "process", "dask"):
+        res = run_study(_study(tmp_path / f"{ex}.parquet"), executor=ex, workers=2, quiet=True)
+        assert res.complete
+        rows[ex] = _strip(read_results(tmp_path / f"{ex}.parquet").to_dict("records"))
+    assert rows["serial"] == rows["process"] == rows["dask"]
+    # Noise makes the seeds matter: the two noisy episodes of a variant differ.
+    noisy = [r for r in rows["serial"] if r["scenario"] == "paper-s5-noisy"]
+    assert noisy[0]["path_length_m"] != noisy[1]["path_length_m"]
+
+
+KILL_SCRIPT = """
+import sys
+from studies.sweep import resolve_study, run_study
+raw = {"name": "kill", "planners": ["tapf"], "scenarios": ["paper-s4", "paper-s5", "paper-s5-noisy"],
+       "seeds": 16}
+run_study(resolve_study(raw, source="kill", out=sys.argv[1]), executor=sys.argv[2], workers=2,
+          quiet=True)
+"""
+
+
+def _journal_lines(path: Path) -> int:
+    return path.read_bytes().count(b"\n") if path.exists() else 0
+
+
+@pytest.mark.parametrize("executor", ["serial", "process"])
+def test_kill_9_mid_sweep_loses_nothing_and_rerun_fills_the_gap(tmp_path: Path, executor: str):
+    out = tmp_path / "k.parquet"
+    journal = tmp_path / "k.parquet.journal.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KILL_SCRIPT, str(out), executor], start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while _journal_lines(journal) < 5:
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker processes
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    durable = ResultStore(out).load()
+    k = len(durable.rows)
+    assert 5 <= k < 48
+    study = resolve_study(
+        {
+            "name": "kill",
+            "planners": ["tapf"],
+            "scenarios": ["paper-s4", "paper-s5", "paper-s5-noisy"],
+            "seeds": 16,
+        },
+        source="kill",
+        out=str(out),
+    )
+    res = run_study(study, quiet=True)
+    assert res.skipped == k and res.ran == 48 - k
+    df = read_results(out)
+    assert len(df) == 48 and df["task_key"].is_unique
+    assert set(df["task_key"]) == {t.task_key for t in expand_tasks(study)}
+    # The rows finished before the kill were kept, not recomputed.
+    kept = df.set_index("task_key")
+    for key, row in durable.rows.items():
+        assert kept.loc[key, "path_length_m"] == row["path_length_m"]
+        assert kept.loc[key, "step_time_ms_max"] == row["step_time_ms_max"]
+    assert not journal.exists()
+
+
+def test_torn_journal_tail_is_dropped_and_appends_stay_readable(tmp_path: Path):
+    store = ResultStore(tmp_path / "r.parquet")
+    with store.locked():
+        store.append("a", row={"task_key": "a", "x": 1})
+        store.close_journal()
+        with store.journal.open("ab") as fh:
+            fh.write(b'{"v":1,"key":"b","row":{"task_')  # a crash mid-line
+        loaded = store.load()
+        assert set(loaded.rows) == {"a"} and loaded.torn_lines == 1
+        store.append("c", error="boom")
+        store.append("d", row={"task_key": "d"})
+        loaded = store.load()
+    assert set(loaded.rows) == {"a", "d"} and loaded.errors == {"c": "boom"}
+    assert loaded.torn_lines == 0
+
+
+def test_a_second_sweep_on_the_same_file_is_refused(tmp_path: Path):
+    store = ResultStore(tmp_path / "r.parquet")
+    with store.locked(), pytest.raises(ConfigError, match="in use by another running sweep"):
+        run_study(_study(tmp_path / "r.parquet"), quiet=True)
+
+
+def test_failed_episodes_are_recorded_and_retried(tmp_path: Path, monkeypatch):
+    out = tmp_path / "r.parquet"
+    study = _study(out)
+    bad = expand_tasks(study)[3].task_key
+    real = run_mod.iter_results
+
+    def flaky(tasks, **kw):
+        for key, row, err in real(tasks, **kw):
+            yield (key, None, "RuntimeError: solver exploded") if key == bad else (key, row, err)
+
+    monkeypatch.setattr(run_mod, "iter_results", flaky)
+    res = run_study(study, quiet=True)
+    assert res.errors == {bad: "RuntimeError: solver exploded"} and len(res.rows) == 7
+    assert not read_provenance(out)["complete"]
+    monkeypatch.setattr(run_mod, "iter_results", real)
+    res = run_study(study, quiet=True)
+    assert res.ran == 1 and res.complete and not res.errors
+
+
+def test_run_task_safe_reports_errors_instead_of_raising(tmp_path: Path):
+    task = expand_tasks(_study(tmp_path / "r.parquet"))[0]
+    import dataclasses
+
+    broken = dataclasses.replace(task, scenario_overrides={"dt": -1.0})
+    key, row, err = run_task_safe(broken)
+    assert key == task.task_key and row is None and err and err.startswith("ConfigError")
+
+
+def test_summary_pairs_by_scenario_and_seed():
+    def row(variant, scenario, seed, success, tt, yaw, clear):
+        return {
+            "variant": variant,
+            "planner": "p",
+            "solver": None,
+            "scenario": scenario,
+            "seed": seed,
+            "success": success,
+            "collision": not success,
+            "deadlock": False,
+            "tracking_time_s": tt,
+            "max_yaw_rate_radps": yaw,
+            "min_clearance_m": clear,
+        }
+
+    rows = [
+        row("base", "s", 0, True, 10.0, 1.0, 0.5),
+        row("base", "s", 1, False, None, 2.0, -0.1),
+        row("base", "u", 0, True, 20.0, 1.0, 1.0),
+        row("new", "s", 1, True, 12.0, 1.5, 0.4),  # paired with base s/1
+        row("new", "s", 0, True, 8.0, 0.5, 0.7),  # paired with base s/0
+        row("new", "v", 0, True, 1.0, 0.1, 9.0),  # no partner
+    ]
+    s = summarize(rows, variant_order=["base", "new"], baseline="base")
+    base, new = s["variants"]
+    assert new["n"] == 3 and new["success"]["k"] == 3
+    assert base["n"] == 3 and base["success"]["k"] == 2
+    assert base["tracking_time_s"]["mean"] == pytest.approx(15.0)
+    assert base["tracking_time_s"]["n"] == 2
+    (d,) = s["paired"]
+    assert d["pairs"] == 2
+    assert d["success"]["mean"] == pytest.approx(0.5)  # (1 - 0) and (1 - 1)
+    assert d["tracking_time_s"]["n"] == 1 and d["tracking_time_s"]["mean"] == pytest.approx(-2.0)
+    assert d["max_yaw_rate_radps"]["mean"] == pytest.approx(((1.5 - 2.0) + (0.5 - 1.0)) / 2)
+    assert d["min_clearance_m"]["mean"] == pytest.approx(((0.4 + 0.1) + (0.7 - 0.5)) / 2)
+    lo, hi = d["min_clearance_m"]["lo"], d["min_clearance_m"]["hi"]
+    assert lo < d["min_clearance_m"]["mean"] < hi and math.isfinite(hi)
+    json.dumps(s, allow_nan=False)
