@@ -365,6 +365,32 @@ def _extra(info: dict[str, Any], s: _Run, temps: FloatArray) -> dict[str, Any]:
     }
 
 
+def metropolis_threshold(T: FloatArray | float, u: FloatArray | float) -> FloatArray:
+    """Acceptance threshold of the Metropolis rule (Algorithm 2, Step 4).
+
+    A move from ``J_cur`` to ``J_new`` is accepted iff ``J_new <= J_cur + threshold``, with
+
+    .. math:: \\text{threshold} = -T \\log(1 - u), \\quad u \\sim U[0, 1),
+
+    which happens with probability ``min(1, exp(-(J_new - J_cur) / T))``: the threshold is
+    exponentially distributed with mean ``T``. Improvements (``dJ <= 0``) are always accepted;
+    no ``exp`` can overflow; ``J_cur = +inf`` accepts any finite ``J_new`` without NaNs.
+
+    Parameters
+    ----------
+    T : float or ndarray
+        Temperature(s), units of the objective, > 0.
+    u : float or ndarray
+        Uniform draws in [0, 1), broadcastable with ``T``.
+
+    Returns
+    -------
+    ndarray
+        Thresholds >= 0, units of the objective.
+    """
+    return -np.asarray(T, dtype=np.float64) * np.log1p(-np.asarray(u, dtype=np.float64))
+
+
 def _draw_block(
     rng: np.random.Generator,
     o: SAOptions,
@@ -406,7 +432,7 @@ def _draw_block(
         u = rng.random(n_u)
     if k0 == 0:
         delta[0, :, :, 0] = 0.0
-    thresh = (-temps[k0:k1, None, None]) * np.log1p(-u).reshape(nk, tests_per_level, C)
+    thresh = metropolis_threshold(temps[k0:k1, None, None], u.reshape(nk, tests_per_level, C))
     return delta, thresh
 
 
