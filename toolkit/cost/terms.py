@@ -18,7 +18,7 @@ Terms (weights in :class:`~toolkit.cost.config.Weights`):
 ``goal``
     Distance from the AUV's predicted position at step N to the target's (not in Eq. 20).
 ``fov``
-    ``sum_c hinge(|wrap(psi_c - beta)| - alpha/2)``: how far each commanded heading leaves the
+    ``hinge(|wrap(psi_c1 - beta)| - alpha/2)``: how far the next commanded heading leaves the
     Eq. (3) window ``beta +- alpha/2`` (:func:`toolkit.vehicle.fov_heading_window`, bearing
     ``beta`` from the current AUV position to the target predicted one step ahead).
 """
@@ -130,15 +130,16 @@ def goal_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> A
 
 
 def fov_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> Any:
-    """``sum_c hinge(|wrap(psi_c - beta)| - alpha/2)``: commanded headings outside Eq. (3)."""
+    """``hinge(|wrap(psi_c1 - beta)| - alpha/2)``: the next commanded heading outside Eq. (3).
+
+    Only the first command is penalised: the window is the one of the next step (bearing to the
+    target predicted one step ahead, from the current position).
+    """
     xp = bk.xp
     eps, beta = cfg.smooth_eps, cfg.softplus_beta
     abs_kind, hinge_kind = ("smooth-abs", "smooth-hinge") if cfg.smooth else ("abs", "hinge")
-    acc: Any = 0.0
-    for c in traj.psi_c:
-        off = penalty(xp, abs_kind, wrap_angle(xp, c - ctx.fov_centre), eps=eps, beta=beta)
-        acc = acc + penalty(xp, hinge_kind, off - ctx.fov_half, eps=eps, beta=beta)
-    return acc
+    off = penalty(xp, abs_kind, wrap_angle(xp, traj.psi_c[0] - ctx.fov_centre), eps=eps, beta=beta)
+    return penalty(xp, hinge_kind, off - ctx.fov_half, eps=eps, beta=beta)
 
 
 TERMS: dict[str, Term] = {

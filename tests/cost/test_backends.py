@@ -1,0 +1,147 @@
+"""The same cost on every backend: numpy batch vs CasADi graph, and exact vs numerical gradient.
+
+The terms are written once (``toolkit.cost.terms``); these tests prove that the numpy batch
+``evaluate`` and the CasADi ``symbolic`` graph give the same ``J`` (to 1e-9 relative at >= 100
+random points per configuration), and that ``value_and_grad`` (CasADi AD) matches central
+finite differences of ``evaluate``.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from toolkit.collision import RiskRadiusConfig, ScdConfig, detect
+from toolkit.cost import CostConfig, DecisionConfig, Weights, build_problem, cost_preset
+from toolkit.vehicle import VehicleParams, VehicleState
+
+N_POINTS = 120
+
+
+def _problem(cost, decision, *, seed=0, n=5, m=3, params=None):
+    """A random but realistic step: obstacles ahead of the AUV, some of them flagged."""
+    rng = np.random.default_rng(seed)
+    params = params or VehicleParams(max_yaw_rate=0.6)
+    auv = VehicleState(x=0.3, y=-0.2, psi=1.2, v=1.1)
+    dt = 0.5
+    t = np.arange(n + 1) * dt
+    ahead = np.array([math.cos(auv.psi), math.sin(auv.psi)])
+    side = np.array([-ahead[1], ahead[0]])
+    p0 = auv.position + rng.uniform(1.5, 5.0, (m, 1)) * ahead + rng.uniform(-2, 2, (m, 1)) * side
+    vel = rng.normal(scale=0.5, size=(m, 2))
+    pos = p0[:, None] + vel[:, None] * t[None, :, None]
+    cov = (0.02 + 0.03 * t)[None, :, None, None] * np.eye(2) * rng.uniform(0.5, 2, (m, 1, 1, 1))
+    scd = detect(auv, params, dt, pos, cov, np.ones(m), ScdConfig())
+    tp = np.array([2.0, 25.0]) + np.array([0.4, 0.3]) * t[:, None]
+    return build_problem(scd, auv, params, dt, tp[0], tp, cost, decision)
+
+
+def _points(prob, rng, k=N_POINTS):
+    lo, hi = prob.bounds
+    return lo + (hi - lo) * rng.random((k, prob.dim))
+
+
+CONFIGS = {
+    "default": cost_preset("default"),
+    "paper": cost_preset("paper"),
+    "smooth-default": cost_preset("default").smoothed(),
+    "smooth-paper": cost_preset("paper").smoothed(),
+    "obstacle-step-mask": CostConfig(clearance="obstacle", mask="step", phi="smooth-hinge"),
+    "paper-l-hinge-zone": CostConfig(clearance="paper", radius="zone", mask="obstacle"),
+    "all-terms-abs": CostConfig(
+        weights=Weights(risk=2, heading=3, speed=4, goal=5, fov=6), phi="abs", change="smooth-abs"
+    ),
+}
+DECISIONS = {
+    "potential-field": DecisionConfig(),
+    "potential-field-linear": DecisionConfig(attraction="linear", k_att=0.3),
+    "direct": DecisionConfig(kind="direct"),
+    "sequence": DecisionConfig(kind="sequence"),
+}
+
+
+@pytest.mark.parametrize("decision", list(DECISIONS))
+@pytest.mark.parametrize("config", list(CONFIGS))
+def test_numpy_and_casadi_give_the_same_objective(config, decision):
+    prob = _problem(CONFIGS[config], DECISIONS[decision], seed=len(config) + len(decision))
+    assert prob.context.flagged.any()
+    X = _points(prob, np.random.default_rng(1))
+    j_np = prob.evaluate(X)
+    fn = prob.symbolic().function
+    j_ca = np.asarray(fn.map(X.shape[0])(X.T)).reshape(-1)
+    assert np.all(np.isfinite(j_np))
+    np.testing.assert_allclose(j_ca, j_np, rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("decision", list(DECISIONS))
+@pytest.mark.parametrize("config", ["smooth-default", "smooth-paper", "obstacle-step-mask"])
+def test_exact_gradient_matches_central_differences(config, decision):
+    prob = _problem(CONFIGS[config], DECISIONS[decision], seed=7)
+    rng = np.random.default_rng(2)
+    lo, hi = prob.bounds
+    h = 1e-6
+    for x in _points(prob, rng, k=4):
+        x = np.clip(x, lo + 2 * h, hi - 2 * h)
+        J, g = prob.value_and_grad(x)
+        np.testing.assert_allclose(J, prob.evaluate(x[None])[0], rtol=1e-12)
+        E = np.eye(prob.dim) * h
+        fd = (prob.evaluate(x + E) - prob.evaluate(x - E)) / (2 * h)
+        np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * max(1.0, abs(J)))
+
+
+def test_symbolic_graph_is_built_once_and_cached():
+    prob = _problem(cost_preset("default"), DecisionConfig())
+    assert prob.symbolic() is prob.symbolic()
+    prob.value_and_grad(prob.start())
+    vg = prob._value_grad
+    prob.value_and_grad(prob.start())
+    assert prob._value_grad is vg
+
+
+def test_smooth_variant_shares_the_context_and_switches_the_penalties():
+    prob = _problem(cost_preset("default"), DecisionConfig())
+    smooth = prob.smooth_variant()
+    assert smooth.context is prob.context and smooth.cost.smooth
+    assert prob.smooth_variant(False) is prob
+    X = _points(prob, np.random.default_rng(3), k=50)
+    # softplus with beta = 10 stays within log(2)/10 of the hinge per active term.
+    bound = 10 * 15 * math.log(2) / 10 + 1.0 + 10 * math.log(2) / 10 + 0.5
+    assert np.all(np.abs(smooth.evaluate(X) - prob.evaluate(X)) <= bound)
+
+
+def test_value_and_grad_checks_the_shape():
+    prob = _problem(cost_preset("default"), DecisionConfig())
+    with pytest.raises(ValueError, match="x must have shape"):
+        prob.value_and_grad(np.zeros(7))
+
+
+def test_problem_without_obstacles_has_no_risk_term():
+    prob = _problem(cost_preset("default"), DecisionConfig(kind="direct"), m=0)
+    X = _points(prob, np.random.default_rng(4), k=10)
+    j_ca = np.asarray(prob.symbolic().function.map(10)(X.T)).reshape(-1)
+    np.testing.assert_allclose(j_ca, prob.evaluate(X), rtol=1e-12)
+    assert "risk" not in prob.terms(X)
+
+
+def test_same_cost_on_a_longer_horizon_and_with_substeps():
+    params = VehicleParams(max_yaw_rate=0.6)
+    for n in (1, 8):
+        prob = _problem(cost_preset("default"), DecisionConfig(kind="sequence"), n=n, params=params)
+        X = _points(prob, np.random.default_rng(n), k=100)
+        j_ca = np.asarray(prob.symbolic().function.map(100)(X.T)).reshape(-1)
+        np.testing.assert_allclose(j_ca, prob.evaluate(X), rtol=1e-9)
+
+
+def test_risk_radius_variant_reaches_the_cost():
+    cfg = ScdConfig(risk_radius=RiskRadiusConfig(variant="trace", safety_margin=2.0))
+    auv = VehicleState(x=0.0, y=0.0, psi=0.0, v=1.0)
+    pos = np.zeros((1, 6, 2))
+    pos[..., 0] = 2.0
+    cov = np.zeros((1, 6, 2, 2)) + 0.25 * np.eye(2)
+    scd = detect(auv, VehicleParams(), 0.5, pos, cov, np.ones(1), cfg)
+    tp = np.zeros((6, 2))
+    tp[:, 0] = 20.0
+    prob = build_problem(
+        scd, auv, VehicleParams(), 0.5, tp[0], tp, CostConfig(radius="risk"), DecisionConfig()
+    )
+    np.testing.assert_allclose(prob.context.radius, 3.5)  # 1 + 2 + tr(0.25 I)
