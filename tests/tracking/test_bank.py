@@ -14,7 +14,7 @@ from toolkit.tracking import models as M
 from toolkit.tracking.adaptive import variance_adaptive_gauss, variance_igauss
 from toolkit.tracking.bank import TrackerConfig, make_tracker
 
-ALL = ["raw", "cv", "ca", "singer", "agauss", "igauss"]
+ALL = ["raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss"]
 KALMAN = ["cv", "ca", "singer", "agauss", "igauss"]
 
 
@@ -138,7 +138,7 @@ def test_variance_floor_holds_on_a_noiseless_straight_track() -> None:
     assert np.isclose(tb.sigma2[0, 1], 3e-4)  # type: ignore[attr-defined]
 
 
-@pytest.mark.parametrize("model", ["cv", "ca", "singer", "agauss", "igauss"])
+@pytest.mark.parametrize("model", ["cv", "ca", "singer", "agauss", "igauss", "imm-igauss"])
 def test_filters_beat_raw_on_a_noisy_smooth_track(model: str) -> None:
     dt, noise = 0.5, 0.3
     zs = _measurements(120, 5, dt, noise, seed=3)

@@ -37,7 +37,7 @@ SKEWED = FuzzyConfig(
 )
 
 
-def _skfuzzy_sim(cfg: FuzzyConfig, n_out: int = 20001, cache: bool = False) -> tuple[Any, Any]:
+def _skfuzzy_sim(cfg: FuzzyConfig, n_out: int = 10001, cache: bool = False) -> tuple[Any, Any]:
     import skfuzzy as fuzz
     from skfuzzy import control as ctrl
 
@@ -72,7 +72,7 @@ def _inputs(seed: int, n: int) -> np.ndarray:
 @pytest.mark.parametrize("cfg", [FuzzyConfig(), SKEWED], ids=["uniform", "skewed"])
 def test_centroid_matches_skfuzzy(cfg: FuzzyConfig) -> None:
     # skfuzzy integrates the aggregate exactly on its sampled universe (plus the cut points);
-    # with 20001 output samples its remaining discretisation error is ~1e-8.
+    # with 10001 output samples its remaining discretisation error is ~3e-8.
     sim, _ = _skfuzzy_sim(cfg)
     engine = FuzzyLambda(cfg.model_copy(update={"defuzzification": "centroid"}))
     x = _inputs(1, 10)

@@ -424,5 +424,7 @@ def make_tracker(
     if config.model == "raw":
         return _RawBank(config, **kw)
     if config.model == "imm-igauss":
-        raise ValueError("config.model 'imm-igauss' is not available yet (IMM lands next)")
+        from toolkit.tracking.imm_bank import IMMBank  # imports bank: kept out of module scope
+
+        return IMMBank(config, **kw)
     return _KalmanBank(config, **kw)

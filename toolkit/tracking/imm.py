@@ -1,0 +1,365 @@
+"""Interacting multiple model estimator (Blom & Bar-Shalom 1988; the paper's ref. [23]).
+
+Section 3.2.1 ("Adaptive alpha") runs three I-Gauss filters with different maneuver
+frequencies in an IMM. One cycle, for modes ``i, j = 1..r`` and Markov transition matrix
+``p_ij = P(mode j at k | mode i at k-1)`` (rows sum to 1):
+
+1. mixing: ``c_j = sum_i p_ij mu_i``, ``w_ij = p_ij mu_i / c_j``,
+   ``x0_j = sum_i w_ij x_i``, ``P0_j = sum_i w_ij (P_i + (x_i - x0_j)(x_i - x0_j)^T)``;
+2. mode-matched prediction from ``(x0_j, P0_j)`` with mode ``j``'s model;
+3. mode-matched Kalman update, likelihood ``L_j = N(r_j; 0, S_j)``;
+4. ``mu_j = L_j c_j / sum_l L_l c_l`` (computed in the log domain);
+5. output: the moment-matched mixture ``x = sum_j mu_j x_j``,
+   ``P = sum_j mu_j (P_j + (x_j - x)(x_j - x)^T)``.
+
+Everything is vectorised: the mode axis sits just before the state axis (means
+``(..., r, n)``, covariances ``(..., r, n, n)``, probabilities ``(..., r)``) and all modes,
+objects and axes go through each step in one call.
+
+Models of different state size (e.g. CV with CA) share one common state by the embedding of
+:func:`embed_model`: a model that lacks a component has zero rows and columns for it in
+``Phi``, so that component is reset to 0 at each prediction and carries the fixed variance
+``pad_variance`` (default 0: the mode asserts the missing component is exactly 0). The
+model's own components are then predicted exactly as the smaller model would, because a
+zero column means the missing component never feeds them, and the Kalman update leaves a
+component with zero cross-covariance unchanged. Mixing into a larger mode then sees the
+smaller mode's estimate with that component 0 (variance ``pad_variance``); mixing into the
+smaller mode carries the larger modes' value, which its next prediction discards.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from toolkit.tracking.kalman import GaussianState, _eye, _inv_small, check_covariance
+
+__all__ = [
+    "IMMState",
+    "IMMUpdate",
+    "check_transition",
+    "combine",
+    "embed_model",
+    "imm_predict",
+    "imm_predict_n",
+    "imm_update",
+    "mix",
+]
+
+
+def check_transition(transition: Any, r: int | None = None) -> np.ndarray:
+    """Validate a Markov transition matrix ``(r, r)``: entries >= 0, rows summing to 1."""
+    p = np.asarray(transition, dtype=float)
+    if p.ndim != 2 or p.shape[0] != p.shape[1] or (r is not None and p.shape[0] != r):
+        want = f"({r}, {r})" if r is not None else "(r, r)"
+        raise ValueError(f"transition must have shape {want}, got {p.shape}")
+    if (
+        not np.all(np.isfinite(p))
+        or np.any(p < 0)
+        or not np.allclose(p.sum(axis=1), 1.0, atol=1e-9)
+    ):
+        raise ValueError(f"transition must be >= 0 with rows summing to 1, got {p!r}")
+    return p
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class IMMState:
+    """Mode-conditioned estimates and mode probabilities.
+
+    Attributes
+    ----------
+    modes : GaussianState
+        Mean ``(..., r, n)``, covariance ``(..., r, n, n)``.
+    probabilities : numpy.ndarray, shape ``(..., r)``
+        Mode probabilities ``mu_j`` (>= 0, summing to 1 over the last axis).
+    """
+
+    modes: GaussianState
+    probabilities: np.ndarray
+
+    def __post_init__(self) -> None:
+        mu = np.asarray(self.probabilities, dtype=float)
+        if self.modes.mean.ndim < 2 or mu.shape != self.modes.mean.shape[:-1]:
+            raise ValueError(
+                f"probabilities must have shape {self.modes.mean.shape[:-1]} (batch + (r,)), got {mu.shape}"
+            )
+        if (
+            not np.all(np.isfinite(mu))
+            or np.any(mu < 0)
+            or not np.allclose(mu.sum(axis=-1), 1.0, atol=1e-9)
+        ):
+            raise ValueError(f"probabilities must be >= 0 and sum to 1, got {mu!r}")
+        object.__setattr__(self, "probabilities", mu)
+
+    @classmethod
+    def trusted(cls, modes: GaussianState, probabilities: np.ndarray) -> IMMState:
+        """Build without validation (internal hot paths)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "modes", modes)
+        object.__setattr__(obj, "probabilities", probabilities)
+        return obj
+
+    def combined(self) -> GaussianState:
+        """The moment-matched output estimate (step 5), mean ``(..., n)``."""
+        return combine(self.modes, self.probabilities)
+
+
+class IMMUpdate(NamedTuple):
+    """Result of :func:`imm_update`.
+
+    Attributes
+    ----------
+    state : IMMState
+        Posterior mode-conditioned estimates and mode probabilities.
+    innovation : numpy.ndarray, shape ``(..., r, m)``
+        Mode-matched innovations.
+    innovation_cov : numpy.ndarray, shape ``(..., r, m, m)``
+    log_likelihood : numpy.ndarray, shape ``(..., r)``
+        ``log N(r_j; 0, S_j)``.
+    """
+
+    state: IMMState
+    innovation: np.ndarray
+    innovation_cov: np.ndarray
+    log_likelihood: np.ndarray
+
+
+def _outer(d: np.ndarray) -> np.ndarray:
+    return d[..., :, None] * d[..., None, :]
+
+
+def combine(modes: GaussianState, weights: np.ndarray) -> GaussianState:
+    """Moment-matched mixture: ``x = sum_j w_j x_j``, ``P = sum_j w_j (P_j + d_j d_j^T)``.
+
+    Parameters
+    ----------
+    modes : GaussianState
+        Mean ``(..., r, n)``, covariance ``(..., r, n, n)``.
+    weights : numpy.ndarray, shape ``(..., r)``
+        Mixture weights summing to 1.
+    """
+    x = (weights[..., None, :] @ modes.mean)[..., 0, :]
+    d = modes.mean - x[..., None, :]
+    spread = modes.cov + _outer(d)
+    n = x.shape[-1]
+    p = (weights[..., None, :] @ spread.reshape((*spread.shape[:-2], n * n)))[..., 0, :]
+    return GaussianState.trusted(x, p.reshape((*p.shape[:-1], n, n)))
+
+
+def mix(state: IMMState, transition: np.ndarray) -> tuple[GaussianState, np.ndarray]:
+    """IMM interaction (step 1): mixed initial conditions and predicted mode probabilities.
+
+    Parameters
+    ----------
+    state : IMMState
+        Posterior at ``k-1``: mean ``(..., r, n)``, probabilities ``(..., r)``.
+    transition : numpy.ndarray, shape ``(r, r)``
+        ``p_ij``, rows summing to 1 (validated by the callers that take user input).
+
+    Returns
+    -------
+    mixed : GaussianState
+        ``(x0_j, P0_j)``, mean ``(..., r, n)``.
+    c_bar : numpy.ndarray, shape ``(..., r)``
+        Predicted mode probabilities ``c_j = sum_i p_ij mu_i``.
+    """
+    mu = state.probabilities
+    joint = mu[..., :, None] * transition  # (..., i, j) = p_ij mu_i
+    c_bar = np.add.reduce(joint, axis=-2)
+    safe = np.where(c_bar > 0, c_bar, 1.0)
+    wt = (joint / safe[..., None, :]).swapaxes(-1, -2)  # (..., j, i) = w_ij
+    x = state.modes.mean  # (..., i, n)
+    n = x.shape[-1]
+    x0 = wt @ x  # (..., j, n)
+    d = x[..., None, :, :] - x0[..., :, None, :]  # (..., j, i, n)
+    # sum_i w_ij (P_i + d_ij d_ij^T) as one matmul over the flattened n x n entries.
+    spread = state.modes.cov[..., None, :, :, :] + _outer(d)  # (..., j, i, n, n)
+    flat = spread.reshape((*spread.shape[:-2], n * n))  # (..., j, i, n*n)
+    p0 = (wt[..., :, None, :] @ flat)[..., 0, :]  # (..., j, n*n)
+    return GaussianState.trusted(x0, p0.reshape((*p0.shape[:-1], n, n))), c_bar
+
+
+def imm_predict(
+    state: IMMState,
+    transition: np.ndarray,
+    phi: np.ndarray,
+    q: np.ndarray,
+    drift: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> IMMState:
+    """IMM steps 1-2: mix, then predict every mode with its own model.
+
+    Parameters
+    ----------
+    state : IMMState
+        Posterior at ``k-1``.
+    transition : numpy.ndarray, shape ``(r, r)``
+    phi : numpy.ndarray, shape ``(..., r, n, n)``
+        Per-mode transition matrices (e.g. ``(r, n, n)`` shared by all objects).
+    q : numpy.ndarray, shape ``(..., r, n, n)``
+        Per-mode process noise.
+    drift : callable, optional
+        ``drift(x0) -> (..., r, n)``: known input term from the mixed means (the
+        current-statistical ``U a_bar`` with ``a_bar`` the mixed acceleration).
+
+    Returns
+    -------
+    IMMState
+        Mode-conditioned priors at ``k`` with probabilities ``c_bar``.
+    """
+    mixed, c_bar = mix(state, transition)
+    x0, p0 = mixed.mean, mixed.cov
+    phit = phi.swapaxes(-1, -2)
+    x = (x0[..., None, :] @ phit)[..., 0, :]
+    if drift is not None:
+        x = x + drift(x0)
+    p = phi @ p0 @ phit
+    p += q
+    return IMMState.trusted(GaussianState.trusted(x, p), c_bar)
+
+
+def imm_update(prior: IMMState, z: Any, H: Any, R: Any, *, validate: bool = True) -> IMMUpdate:
+    """IMM steps 3-4: mode-matched Joseph-form updates and mode probabilities.
+
+    Parameters
+    ----------
+    prior : IMMState
+        Mode-conditioned priors (mean ``(..., r, n)``) and predicted probabilities ``c_bar``.
+    z : array_like, shape ``(..., m)``
+        Measurements (shared by all modes).
+    H : array_like, shape ``(m, n)`` or ``(..., r, m, n)``
+    R : array_like, shape ``(m, m)`` or ``(..., r, m, m)``
+    validate : bool
+        Check shapes and ``R``.
+    """
+    z = np.asarray(z, dtype=float)
+    h = np.asarray(H, dtype=float)
+    r = np.asarray(R, dtype=float)
+    x, p = prior.modes.mean, prior.modes.cov
+    n = x.shape[-1]
+    if validate:
+        if h.ndim < 2 or h.shape[-1] != n:
+            raise ValueError(f"H must have shape (..., m, {n}), got {h.shape}")
+        if z.ndim < 1 or z.shape[-1] != h.shape[-2] or not np.all(np.isfinite(z)):
+            raise ValueError(f"z must be finite with shape (..., {h.shape[-2]}), got {z.shape}")
+        if r.shape[-2:] != (h.shape[-2],) * 2:
+            raise ValueError(
+                f"R must have shape (..., {h.shape[-2]}, {h.shape[-2]}), got {r.shape}"
+            )
+        check_covariance("R", r)
+    ht = h.swapaxes(-1, -2)
+    innov = z[..., None, :] - (h @ x[..., :, None])[..., 0]  # (..., r, m)
+    pht = p @ ht
+    s = h @ pht + r
+    s_inv = _inv_small(s)
+    k = pht @ s_inv
+    x_new = x + (k @ innov[..., :, None])[..., 0]
+    a = _eye(n) - k @ h
+    p_new = a @ p @ a.swapaxes(-1, -2)
+    p_new += k @ r @ k.swapaxes(-1, -2)
+    p_new += p_new.swapaxes(-1, -2).copy()
+    p_new *= 0.5
+    m = innov.shape[-1]
+    nis = np.add.reduce(innov * (s_inv @ innov[..., :, None])[..., 0], axis=-1)
+    if m == 1:
+        logdet = np.log(s[..., 0, 0])
+    elif m == 2:
+        logdet = np.log(s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0])
+    else:
+        logdet = np.linalg.slogdet(s)[1]
+    loglik = -0.5 * (nis + logdet + m * np.log(2.0 * np.pi))
+    with np.errstate(divide="ignore"):
+        logpost = np.log(prior.probabilities) + loglik
+    logpost -= np.maximum.reduce(logpost, axis=-1, keepdims=True)
+    post = np.exp(logpost)
+    post /= np.add.reduce(post, axis=-1, keepdims=True)
+    state = IMMState.trusted(GaussianState.trusted(x_new, p_new), post)
+    return IMMUpdate(state, innov, s, loglik)
+
+
+def imm_predict_n(
+    state: IMMState,
+    transition: np.ndarray,
+    phi: np.ndarray,
+    q: np.ndarray,
+    n_steps: int,
+    drift: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. (16) for the IMM: ``n_steps`` IMM predictions without measurements.
+
+    Each step mixes with the Markov chain and predicts every mode (:func:`imm_predict`), so
+    the mode probabilities follow ``mu <- mu P``; the output is the moment-matched mixture.
+
+    Returns
+    -------
+    means : numpy.ndarray, shape ``batch + (n_steps + 1, n)``
+        Combined means, index 0 the combined posterior.
+    covs : numpy.ndarray, shape ``batch + (n_steps + 1, n, n)``
+    probabilities : numpy.ndarray, shape ``batch + (n_steps + 1, r)``
+    """
+    if not isinstance(n_steps, int | np.integer) or n_steps < 0:
+        raise ValueError(f"n_steps must be an int >= 0, got {n_steps!r}")
+    means, covs, probs = [], [], []
+    s = state
+    for j in range(n_steps + 1):
+        if j:
+            s = imm_predict(s, transition, phi, q, drift)
+        c = s.combined()
+        means.append(c.mean)
+        covs.append(c.cov)
+        probs.append(s.probabilities)
+    return np.stack(means, axis=-2), np.stack(covs, axis=-3), np.stack(probs, axis=-2)
+
+
+def embed_model(
+    phi: np.ndarray,
+    q: np.ndarray,
+    index: Sequence[int],
+    n_common: int,
+    *,
+    pad_variance: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Embed a smaller model in the IMM's common state (module docstring).
+
+    Parameters
+    ----------
+    phi, q : numpy.ndarray, shape ``(..., n, n)``
+        The model's own transition and process noise.
+    index : sequence of int
+        Positions of the model's ``n`` components in the common state, e.g. ``(0, 1)`` for
+        CV ``[p, v]`` inside ``[p, v, a]``, or ``(0, 1, 3, 4)`` for 2D CV inside the joint
+        ``[x, vx, ax, y, vy, ay]``.
+    n_common : int
+        Common state dimension.
+    pad_variance : float
+        Variance (>= 0) given to each missing component at every prediction.
+
+    Returns
+    -------
+    phi_e, q_e : numpy.ndarray, shape ``(..., n_common, n_common)``
+    """
+    idx = np.asarray(index, dtype=int)
+    phi = np.asarray(phi, dtype=float)
+    q = np.asarray(q, dtype=float)
+    n = phi.shape[-1]
+    if (
+        idx.shape != (n,)
+        or len(set(idx.tolist())) != n
+        or np.any(idx < 0)
+        or np.any(idx >= n_common)
+    ):
+        raise ValueError(
+            f"index must list {n} distinct positions in [0, {n_common}), got {index!r}"
+        )
+    if not np.isfinite(pad_variance) or pad_variance < 0:
+        raise ValueError(f"pad_variance must be finite and >= 0, got {pad_variance!r}")
+    batch = phi.shape[:-2]
+    phi_e = np.zeros((*batch, n_common, n_common))
+    q_e = np.zeros((*batch, n_common, n_common))
+    phi_e[..., idx[:, None], idx[None, :]] = phi
+    q_e[..., idx[:, None], idx[None, :]] = q
+    missing = np.setdiff1d(np.arange(n_common), idx)
+    q_e[..., missing, missing] = pad_variance
+    return phi_e, q_e

@@ -1,0 +1,139 @@
+"""The "imm-igauss" tracker bank: an IMM over three I-Gauss filters (Section 3.2.1).
+
+Modes differ only in the maneuver frequency ``alpha`` (``TrackerConfig.imm_alphas``). Each
+mode is a current-statistical model whose ``sigma_a^2`` per axis follows Eq. (15) from its
+own mode-conditioned posterior estimates, with the fuzzy ``lambda`` of its own predicted
+acceleration and innovation. The state is the joint ``[x, vx, ax, y, vy, ay]`` per mode:
+IMM mixing couples the axes (the spread terms ``d d^T`` have cross-axis entries), so the
+per-axis shortcut of the single-model bank would be an approximation here. The mean
+acceleration ``a_bar`` of each mode is the acceleration of its mixed initial condition
+(the "filtered" convention; "predicted" is not offered for the IMM).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from toolkit.tracking import kalman as K
+from toolkit.tracking import models as M
+from toolkit.tracking.adaptive import variance_igauss
+from toolkit.tracking.bank import Estimate, Prediction, TrackerBank, TrackerConfig, _readonly
+from toolkit.tracking.fuzzy import FuzzyLambda, normalise_inputs
+from toolkit.tracking.imm import IMMState, check_transition, imm_predict, imm_predict_n, imm_update
+
+__all__ = ["IMMBank"]
+
+_POS, _VEL, _ACC = [0, 3], [1, 4], [2, 5]
+_ACC_OF = np.array([2, 2, 2, 5, 5, 5])  # the acceleration component driving each state entry
+
+
+class IMMBank(TrackerBank):
+    """IMM of three I-Gauss filters for ``M`` objects; see the module docstring.
+
+    Attributes
+    ----------
+    sigma2 : numpy.ndarray, shape ``(M, 3, 2)``
+        Current ``sigma_a^2`` per object, mode and axis (m^2/s^4).
+    """
+
+    def __init__(
+        self, config: TrackerConfig, *, n_objects: int, dt: float, noise_std: float
+    ) -> None:
+        super().__init__(config, n_objects=n_objects, dt=dt, noise_std=noise_std)
+        if config.mean_acceleration != "filtered":
+            raise ValueError(
+                f"config.mean_acceleration {config.mean_acceleration!r} is not supported by 'imm-igauss'; "
+                "use 'filtered'"
+            )
+        self.transition = check_transition(config.imm_transition, 3)
+        model = M.current_statistical(dt, np.asarray(config.imm_alphas, dtype=float))
+        assert model.u is not None
+        self._phi = M.block_diag_2d(model.phi)  # (3, 6, 6)
+        self._q_unit = model.q_unit  # (3, 3, 3)
+        self._u = np.concatenate([model.u, model.u], axis=-1)  # (3, 6)
+        self._h = np.zeros((2, 6))
+        self._h[0, 0] = self._h[1, 3] = 1.0
+        self._r = self.measurement_std**2 * np.eye(2)
+        self._fuzzy = FuzzyLambda(config.fuzzy)
+        self.sigma2 = np.full((n_objects, 3, 2), config.sigma2_init)
+        self.state: IMMState | None = None
+        self._history: list[np.ndarray] = []
+        self.last_lambda: np.ndarray | None = None
+
+    @property
+    def mode_probabilities(self) -> np.ndarray:
+        """Posterior mode probabilities ``(M, 3)`` (one column per ``imm_alphas`` entry)."""
+        self._check_started()
+        assert self.state is not None
+        return self.state.probabilities.copy()
+
+    def _q(self) -> np.ndarray:
+        q = np.zeros((self.n_objects, 3, 6, 6))
+        q[..., :3, :3] = self.sigma2[..., 0, None, None] * self._q_unit
+        q[..., 3:, 3:] = self.sigma2[..., 1, None, None] * self._q_unit
+        return q
+
+    def _drift(self, x0: np.ndarray) -> np.ndarray:
+        return self._u * x0[..., _ACC_OF]
+
+    def step(self, z: np.ndarray) -> None:
+        arr = self._check_z(z)
+        c = self.config
+        if self.state is None:
+            m = self.n_objects
+            mean = np.zeros((m, 3, 6))
+            mean[..., 0], mean[..., 3] = arr[:, None, 0], arr[:, None, 1]
+            var = [self.measurement_std**2, c.init_velocity_std**2, c.init_acceleration_std**2] * 2
+            cov = np.broadcast_to(np.diag(var), (m, 3, 6, 6)).copy()
+            probs = np.broadcast_to(
+                np.asarray(c.imm_initial_probabilities, dtype=float), (m, 3)
+            ).copy()
+            self.state = IMMState.trusted(K.GaussianState.trusted(mean, cov), probs)
+            self._history = [mean]
+            self.n_steps = 1
+            return
+        prior = imm_predict(self.state, self.transition, self._phi, self._q(), self._drift)
+        res = imm_update(prior, arr, self._h, self._r, validate=False)
+        self.state = res.state
+        post = res.state.modes.mean
+        self._history = [*self._history[-2:], post]
+        innov = res.innovation  # (M, 3, 2)
+        s_diag = res.innovation_cov[..., [0, 1], [0, 1]]
+        a_n, r_n = normalise_inputs(prior.modes.mean[..., _ACC], innov, s_diag, c.fuzzy)
+        self.last_lambda = self._fuzzy(a_n, r_n)
+        h = self._history
+        if len(h) >= 3:
+            self.sigma2 = variance_igauss(
+                h[-1][..., _VEL],
+                h[-2][..., _VEL],
+                h[-3][..., _VEL],
+                h[-1][..., _ACC],
+                h[-2][..., _ACC],
+                dt=self.dt,
+                lam=self.last_lambda,
+                floor=c.sigma2_floor,
+            )
+        self.n_steps += 1
+
+    def estimate(self) -> Estimate:
+        self._check_started()
+        assert self.state is not None
+        comb = self.state.combined()
+        pos = comb.mean[..., _POS].copy()
+        vel = comb.mean[..., _VEL].copy()
+        acc = comb.mean[..., _ACC].copy()
+        pcov = comb.cov[..., _POS, :][..., :, _POS].copy()
+        _readonly(pos, vel, acc, pcov)
+        return Estimate(position=pos, velocity=vel, acceleration=acc, position_cov=pcov)
+
+    def predict(self, n: int) -> Prediction:
+        self._check_started()
+        n = self._check_n(n)
+        assert self.state is not None
+        means, covs, _ = imm_predict_n(
+            self.state, self.transition, self._phi, self._q(), n, self._drift
+        )
+        pos = means[..., _POS].copy()
+        pcov = covs[..., _POS, :][..., :, _POS].copy()
+        _readonly(pos, pcov, means, covs)
+        return Prediction(position=pos, position_cov=pcov, mean=means, cov=covs)
