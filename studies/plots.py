@@ -78,9 +78,11 @@ def episode_figure(ep: Episode, *, dpi: int = 110) -> bytes:
     ax.plot(r["target_x"], r["target_y"], "-", color="tab:green", lw=1.2, label="target")
     _arrows(ax, r["target_x"], r["target_y"], "tab:green", every)
     M = len(ep.scenario.obstacles)
-    snaps = np.unique(np.linspace(0, n - 1, 4).astype(int))
     for i in range(M):
         ox, oy = r[f"obs{i}_x"], r[f"obs{i}_y"]
+        # Safety circles at a few times, including the closest approach.
+        closest = int(np.argmin(np.hypot(ox - r["auv_x"], oy - r["auv_y"])))
+        snaps = np.unique(np.r_[np.linspace(0, n - 1, 3).astype(int), closest])
         ax.plot(ox, oy, "-", color="tab:red", lw=1.0, label="obstacle" if i == 0 else None)
         _arrows(ax, ox, oy, "tab:red", every)
         rad = ep.scenario.obstacles[i].radius
@@ -103,7 +105,13 @@ def episode_figure(ep: Episode, *, dpi: int = 110) -> bytes:
     m = ep.metrics
     if m.captured:
         ax.plot(r["auv_x"][-1], r["auv_y"][-1], "*", color="gold", mec="k", ms=14, label="capture")
-    ax.set_aspect("equal", adjustable="datalim")
+    # Frame the AUV and target paths; obstacles that leave the area are clipped.
+    xs = np.r_[r["auv_x"], r["target_x"]]
+    ys = np.r_[r["auv_y"], r["target_y"]]
+    pad = max(5.0, 0.12 * max(np.ptp(xs), np.ptp(ys)))
+    ax.set_xlim(xs.min() - pad, xs.max() + pad)
+    ax.set_ylim(ys.min() - pad, ys.max() + pad)
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     outcome = "success" if m.success else ("collision" if m.collision else "not captured")

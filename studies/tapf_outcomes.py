@@ -22,7 +22,8 @@ from studies.atomic import write_text_atomic
 from studies.episodes import simulate
 from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
 
-FORMS = ("linear", "unit", "capped")
+#: (attraction form, distance measure) pairs: every named TAPF form.
+FORMS = tuple((a, d) for d in ("centre", "surface") for a in ("linear", "unit", "capped"))
 
 
 @dataclass(frozen=True)
@@ -48,15 +49,15 @@ CASES = (
 def run(*, seeds: int, tracker: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     for case in CASES:
-        for form in FORMS:
-            params = {"attraction": form, **case.params}
+        for form, dist in FORMS:
+            params = {"attraction": form, "distance": dist, **case.params}
             ms = [
                 simulate(
                     case.scenario, planner="tapf", planner_params=params, tracker=tracker, seed=s
                 )[1]
                 for s in range(seeds if case.noisy else 1)
             ]
-            rows.append({"case": case, "form": form, "params": params, "metrics": ms})
+            rows.append({"case": case, "form": f"{form} / {dist}", "params": params, "metrics": ms})
     return rows
 
 
@@ -112,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="5 noisy seeds instead of 20")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--out", default="docs/generated/tapf_outcomes.md")
+    ap.add_argument("--figure", default="docs/img/paper-s4-tapf.png", help="README figure")
     args = ap.parse_args(argv)
     seeds = args.seeds or (5 if args.quick else 20)
     tracker: dict[str, Any] = {}
@@ -119,6 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     cmd = "python -m studies.tapf_outcomes" + (" --quick" if args.quick else "")
     text = render(rows, seeds=seeds, tracker=tracker, command=cmd)
     write_text_atomic(Path(args.out), text)
+    from studies.atomic import write_bytes_atomic
+    from studies.plots import episode_figure
+
+    ep, _ = simulate("paper-s4", planner="tapf", tracker=tracker, seed=0)
+    write_bytes_atomic(Path(args.figure), episode_figure(ep, dpi=80))
     print(text)
     return 0
 

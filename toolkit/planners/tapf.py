@@ -36,7 +36,11 @@ class TapfConfig(BaseModel):
 
     k_att: float = Field(default=1.0, gt=0.0)
     k_rep: float = Field(default=5.0, ge=0.0)
-    rho_0: float = Field(default=2.0, gt=0.0, description="influence range, m (centre distance)")
+    rho_0: float = Field(default=2.0, gt=0.0, description="influence range, m")
+    distance: Literal["centre", "surface"] = Field(
+        default="centre",
+        description="rho measured to the obstacle's centre (Eq. 5 literally) or to its safety circle",
+    )
     attraction: Literal["linear", "unit", "capped"] = "linear"
     attraction_cap: float = Field(default=5.0, gt=0.0, description="|F_att| cap of 'capped'")
     repulsion: Literal["gradient", "paper"] = "gradient"
@@ -79,6 +83,7 @@ def repulsion_forces(
     rho_0: float,
     form: str = "gradient",
     rho_min: float = 1e-3,
+    radii: np.ndarray | None = None,
 ) -> np.ndarray:
     """Repulsive forces (Eq. 5, 7; direction from obstacle to AUV) of ``M`` obstacles.
 
@@ -92,16 +97,20 @@ def repulsion_forces(
         Repulsion coefficient ``m`` and influence range ``rho_0`` (m).
     form : {"gradient", "paper"}
         ``(x - x_o)/rho`` (the true gradient of Eq. 5) or the unnormalised ``x - x_o`` of Eq. 7.
+    radii : ndarray, shape (M,), optional
+        If given, ``rho`` is the distance to each obstacle's safety circle (centre distance
+        minus radius) instead of to its centre.
 
     Returns
     -------
     ndarray, shape (M, 2)
     """
     diff = np.asarray(x, dtype=float)[None, :] - np.asarray(x_o, dtype=float).reshape(-1, 2)
-    rho = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), rho_min)
+    centre = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), rho_min)
+    rho = centre if radii is None else np.maximum(centre - np.asarray(radii, dtype=float), rho_min)
     mag = np.where(rho <= rho_0, k_rep * (1.0 / rho - 1.0 / rho_0) / rho**2, 0.0)
     if form == "gradient":
-        direction = diff / rho[:, None]
+        direction = diff / centre[:, None]
     elif form == "paper":
         direction = diff
     else:
@@ -127,7 +136,13 @@ class TapfPlanner:
         f_att = attraction_force(x, goal, k_att=c.k_att, form=c.attraction, cap=c.attraction_cap)
         obstacles = obs.obstacles.estimate().position
         f_rep = repulsion_forces(
-            x, obstacles, k_rep=c.k_rep, rho_0=c.rho_0, form=c.repulsion, rho_min=c.rho_min
+            x,
+            obstacles,
+            k_rep=c.k_rep,
+            rho_0=c.rho_0,
+            form=c.repulsion,
+            rho_min=c.rho_min,
+            radii=obs.obstacle_radii if c.distance == "surface" else None,
         )
         f = f_att + f_rep.sum(axis=0)
         norm = float(np.hypot(f[0], f[1]))
