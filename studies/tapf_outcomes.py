@@ -61,9 +61,13 @@ def run(*, seeds: int, tracker: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def _verdict(case: Case, rate: float) -> str:
+def _verdict(case: Case, rate: float, ms: list[dict[str, Any]]) -> str:
     ours = rate >= 0.5
-    return "agrees" if ours == case.paper_success else "differs"
+    if ours != case.paper_success:
+        return "differs"
+    if "deadlock" in case.paper and not any(m["deadlock"] for m in ms):
+        return "agrees (fails, but by collision, not deadlock)"
+    return "agrees"
 
 
 def render(rows: list[dict[str, Any]], *, seeds: int, tracker: dict[str, Any], command: str) -> str:
@@ -87,7 +91,17 @@ def render(rows: list[dict[str, Any]], *, seeds: int, tracker: dict[str, Any], c
         clr = fmt_ci(*mean_ci([m["min_clearance_m"] for m in ms]), digits=2)
         kr = r["params"].get("k_rep", 5.0)
         table.append(
-            [case.scenario, kr, r["form"], outcome, tt, yaw, clr, case.paper, _verdict(case, rate)]
+            [
+                case.scenario,
+                kr,
+                r["form"],
+                outcome,
+                tt,
+                yaw,
+                clr,
+                case.paper,
+                _verdict(case, rate, ms),
+            ]
         )
     head = [
         "scenario",
@@ -108,6 +122,30 @@ def render(rows: list[dict[str, Any]], *, seeds: int, tracker: dict[str, Any], c
     )
 
 
+TRACKERS = ("raw", "cv", "ca", "igauss", "imm-igauss")
+
+
+def tracker_table(*, seeds: int) -> str:
+    """TAPF (default form) on the noisy scenario 5 with each tracker: is the lag the cause?"""
+    rows = []
+    for model in TRACKERS:
+        ms = [
+            simulate("paper-s5-noisy", planner="tapf", tracker={"model": model}, seed=s)[1]
+            for s in range(seeds)
+        ]
+        k = sum(m["success"] for m in ms)
+        rows.append(
+            [model, f"{k}/{len(ms)}", fmt_ci(*mean_ci([m["min_clearance_m"] for m in ms])),
+             f"{min(m['min_clearance_m'] for m in ms):.2f}"]
+        )  # fmt: skip
+    return (
+        f"\nTAPF (linear / centre) on `paper-s5-noisy` with each tracker, {seeds} seeds:\n\n"
+        + markdown_table(
+            ["tracker", "successes", "min clearance (m)", "smallest over seeds (m)"], rows
+        )
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="5 noisy seeds instead of 20")
@@ -119,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     tracker: dict[str, Any] = {}
     rows = run(seeds=seeds, tracker=tracker)
     cmd = "python -m studies.tapf_outcomes" + (" --quick" if args.quick else "")
-    text = render(rows, seeds=seeds, tracker=tracker, command=cmd)
+    text = render(rows, seeds=seeds, tracker=tracker, command=cmd) + tracker_table(seeds=seeds)
     write_text_atomic(Path(args.out), text)
     from studies.atomic import write_bytes_atomic
     from studies.plots import episode_figure
