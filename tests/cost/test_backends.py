@@ -54,7 +54,7 @@ CONFIGS = {
 }
 DECISIONS = {
     "potential-field": DecisionConfig(),
-    "potential-field-linear": DecisionConfig(attraction="linear", k_att=0.3),
+    "potential-field-linear-unit": DecisionConfig(attraction="linear", k_att=0.3, repulsion="unit"),
     "direct": DecisionConfig(kind="direct"),
     "sequence": DecisionConfig(kind="sequence"),
 }

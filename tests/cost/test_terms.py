@@ -322,6 +322,10 @@ def test_build_problem_precomputes_the_context_from_scd():
         np.testing.assert_allclose(ctx.d1, np.linalg.norm(centres, axis=-1))
         np.testing.assert_array_equal(ctx.mask, scd.risk.astype(float))
         np.testing.assert_array_equal(ctx.f_rep, scd.repulsion)
+        unit = build_problem(
+            scd, auv, PARAMS, 0.5, tp[0], tp, cost, DecisionConfig(repulsion="unit")
+        ).context.f_rep
+        np.testing.assert_allclose(unit, scd.repulsion / np.linalg.norm(scd.repulsion))
         np.testing.assert_allclose(ctx.f_att, [[0.0, 1.0]])
         assert (ctx.target_xn, ctx.target_yn) == (0.0, 21.25)
     with pytest.raises(ValueError, match="target_prediction"):

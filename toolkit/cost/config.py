@@ -142,6 +142,11 @@ class DecisionConfig(BaseModel):
         target estimate, or the linear Eq. (4) gradient ``k_att (x_g - x)``.
     k_att : float
         Attraction coefficient (the paper: 1).
+    repulsion : {"eq19", "unit"}
+        What ``k_i`` multiplies: the Eq. (19) repulsion vector (the paper; its magnitude spans
+        orders of magnitude, ``~1/d^3``, so the useful gains can be a tiny sliver of
+        ``[0, k_max]``), or its unit direction (``k_i`` is then the repulsion-to-attraction
+        ratio for the unit attraction: better conditioned for a stochastic search).
     k_max : float
         Upper bound of each repulsion gain ``k_i`` (lower bound 0).
     v_min : float
@@ -156,6 +161,7 @@ class DecisionConfig(BaseModel):
     kind: Literal["potential-field", "direct", "sequence"] = "potential-field"
     attraction: Literal["unit", "linear"] = "unit"
     k_att: float = Field(default=1.0, gt=0.0)
+    repulsion: Literal["eq19", "unit"] = "eq19"
     k_max: float = Field(default=20.0, gt=0.0)
     v_min: float = Field(default=0.1, ge=0.0)
     heading_span: float = Field(default=math.pi, gt=0.0, le=math.pi)

@@ -54,7 +54,8 @@ class CostContext:
     f_att : ndarray, shape (1, 2)
         Attraction of the potential-field parameterisation (dimension of ``k_att``).
     f_rep : ndarray, shape (M, 2)
-        Eq. (19) repulsion vectors with ``k = 1`` (zero for unflagged obstacles).
+        Eq. (19) repulsion vectors with ``k = 1``, or their unit directions
+        (``DecisionConfig.repulsion``); zero for unflagged obstacles.
     flagged : ndarray of bool, shape (M,)
         Obstacles flagged by SCD.
     """
@@ -110,6 +111,15 @@ def attraction_vector(
         rho = float(np.hypot(d[0], d[1]))
         return k_att * d / rho if rho > 0.0 else np.zeros(2)
     raise ValueError(f"attraction_vector: form must be 'unit' or 'linear', got {form!r}")
+
+
+def _repulsion(rep: np.ndarray, form: str) -> np.ndarray:
+    if form == "eq19":
+        return np.ascontiguousarray(rep)
+    if form == "unit":
+        norm = np.sqrt(rep[:, 0] ** 2 + rep[:, 1] ** 2)
+        return rep / np.where(norm > 0.0, norm, 1.0)[:, None]
+    raise ValueError(f"build_context: decision.repulsion must be 'eq19' or 'unit', got {form!r}")
 
 
 def build_context(
@@ -197,6 +207,6 @@ def build_context(
         fov_centre=float(0.5 * (lo + hi)),
         fov_half=float(0.5 * (hi - lo)),
         f_att=f_att.reshape(1, 2),
-        f_rep=np.ascontiguousarray(scd.repulsion),
+        f_rep=_repulsion(scd.repulsion, decision.repulsion),
         flagged=scd.flagged,
     )
