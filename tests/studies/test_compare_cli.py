@@ -25,7 +25,7 @@ def test_compare_from_flags_prints_one_json_object_and_plots(main, tmp_path: Pat
         "--planners",
         "tapf",
         "--scenarios",
-        "paper-s4,family:head-on/count=2",
+        "paper-s4,paper-s5",
         "--seeds",
         "2",
         "--out",
@@ -37,13 +37,13 @@ def test_compare_from_flags_prints_one_json_object_and_plots(main, tmp_path: Pat
     ]
     assert main(argv) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["tasks"] == {"total": 6, "ran": 6, "skipped": 0, "failed": 0}
+    assert doc["tasks"] == {"total": 4, "ran": 4, "skipped": 0, "failed": 0}
     (v,) = doc["summary"]["variants"]
-    assert v["variant"] == "tapf" and v["n"] == 6
+    assert v["variant"] == "tapf" and v["n"] == 4
     png = Path(doc["plot"])
     assert png == out.with_suffix(".png") and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(argv) == 0
-    assert json.loads(capsys.readouterr().out)["tasks"]["skipped"] == 6
+    assert json.loads(capsys.readouterr().out)["tasks"]["skipped"] == 4
 
 
 def test_compare_from_config_with_flag_overrides(main, tmp_path: Path, capsys):

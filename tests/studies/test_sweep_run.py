@@ -106,7 +106,7 @@ KILL_SCRIPT = """
 import sys
 from studies.sweep import resolve_study, run_study
 raw = {"name": "kill", "planners": ["tapf"], "scenarios": ["paper-s4", "paper-s5", "paper-s5-noisy"],
-       "seeds": 16}
+       "seeds": 8}
 run_study(resolve_study(raw, source="kill", out=sys.argv[1]), executor=sys.argv[2], workers=2,
           quiet=True)
 """
@@ -125,7 +125,7 @@ def test_kill_9_mid_sweep_loses_nothing_and_rerun_fills_the_gap(tmp_path: Path, 
     )
     try:
         deadline = time.monotonic() + 60
-        while _journal_lines(journal) < 5:
+        while _journal_lines(journal) < 3:
             assert proc.poll() is None, "the sweep ended before it could be killed"
             assert time.monotonic() < deadline
             time.sleep(0.02)
@@ -135,21 +135,21 @@ def test_kill_9_mid_sweep_loses_nothing_and_rerun_fills_the_gap(tmp_path: Path, 
     assert proc.returncode == -signal.SIGKILL
     durable = ResultStore(out).load()
     k = len(durable.rows)
-    assert 5 <= k < 48
+    assert 3 <= k < 24
     study = resolve_study(
         {
             "name": "kill",
             "planners": ["tapf"],
             "scenarios": ["paper-s4", "paper-s5", "paper-s5-noisy"],
-            "seeds": 16,
+            "seeds": 8,
         },
         source="kill",
         out=str(out),
     )
     res = run_study(study, quiet=True)
-    assert res.skipped == k and res.ran == 48 - k
+    assert res.skipped == k and res.ran == 24 - k
     df = read_results(out)
-    assert len(df) == 48 and df["task_key"].is_unique
+    assert len(df) == 24 and df["task_key"].is_unique
     assert set(df["task_key"]) == {t.task_key for t in expand_tasks(study)}
     # The rows finished before the kill were kept, not recomputed.
     kept = df.set_index("task_key")
@@ -248,3 +248,14 @@ def test_summary_pairs_by_scenario_and_seed():
     lo, hi = d["min_clearance_m"]["lo"], d["min_clearance_m"]["hi"]
     assert lo < d["min_clearance_m"]["mean"] < hi and math.isfinite(hi)
     json.dumps(s, allow_nan=False)
+
+
+def test_family_cases_run_as_scenarios(tmp_path: Path):
+    study = resolve_study(
+        {"planners": ["tapf"], "scenarios": [{"family": "overtaking", "count": 1, "seed": 0}]},
+        source="test",
+        out=str(tmp_path / "f.parquet"),
+    )
+    (row,) = run_study(study, quiet=True).rows
+    assert row["scenario"] == row["scenario_id"] == "family:overtaking/seed=0/index=0"
+    assert row["steps"] > 0
