@@ -9,7 +9,7 @@ below and is then covered by the contract suite in ``tests/solvers/test_contract
 Heavy dependencies (scipy.optimize, casadi, cvxpy) are imported inside the solve functions.
 """
 
-from . import dual_annealing as _dual_annealing  # noqa: F401  (registers "dual_annealing")
+from . import dual_annealing as _dual_annealing  # noqa: F401  (registers "dual-annealing")
 from . import sa as _sa  # noqa: F401  (registers "sa")
 from ._objective import ObjectiveError
 from .dual_annealing import DualAnnealingOptions

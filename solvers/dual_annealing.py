@@ -1,4 +1,4 @@
-"""``scipy.optimize.dual_annealing`` behind the common interface, registered as ``"dual_annealing"``.
+"""``scipy.optimize.dual_annealing`` behind the common interface, registered as ``"dual-annealing"``.
 
 This is the peer baseline for the paper's SA: generalised simulated annealing (Tsallis visiting
 distribution) with an L-BFGS-B local search, as implemented by SciPy. It evaluates one point per
@@ -151,7 +151,7 @@ def _rng_keyword() -> str:
 
 
 @register(
-    "dual_annealing",
+    "dual-annealing",
     options=DualAnnealingOptions,
     stochastic=True,
     summary="scipy.optimize.dual_annealing (generalised SA + L-BFGS-B), the peer baseline",

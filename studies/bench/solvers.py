@@ -176,7 +176,7 @@ def bench_sa_vs_dual_annealing(quick: bool) -> dict[str, Any]:
     x0 = np.array([1.0, 1.0, 1.0, cost.v0])
     budget = Budget(max_evals=N_EVALS)
     sa = get_minimizer("sa")
-    da = get_minimizer("dual_annealing")
+    da = get_minimizer("dual-annealing")
     seeds = list(range(5 if quick else 20))
     reps_ours, reps_peer = (50, 3) if quick else (300, 7)
 

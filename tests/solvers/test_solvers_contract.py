@@ -58,7 +58,7 @@ def in_bounds(problem: object, x: np.ndarray) -> bool:
 
 
 def test_registry_lists_the_paper_sa_and_the_peer() -> None:
-    assert {"sa", "dual_annealing"} <= set(METHODS)
+    assert {"sa", "dual-annealing"} <= set(METHODS)
     assert sorted(METHODS) == METHODS
 
 

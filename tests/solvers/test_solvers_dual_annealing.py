@@ -1,4 +1,4 @@
-"""``method="dual_annealing"``: SciPy's dual annealing behind the common contract."""
+"""``method="dual-annealing"``: SciPy's dual annealing behind the common contract."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from toolkit.optim import STATUS_BUDGET, STATUS_OK, Budget
 )
 def test_bad_option_value_is_named(name: str, value: object) -> None:
     with pytest.raises(ValueError, match=name) as err:
-        solvers.get_minimizer("dual_annealing", {name: value})
+        solvers.get_minimizer("dual-annealing", {name: value})
     assert repr(value) in str(err.value)
 
 
@@ -50,7 +50,7 @@ def test_the_cap_holds_where_scipy_overshoots_maxfun() -> None:
     # keeps calling; the plateau answers those calls without evaluating.
     problem = Counting(Himmelblau())
     res = solvers.minimize(
-        problem, np.zeros(2), method="dual_annealing", rng=0, budget=Budget(max_evals=10)
+        problem, np.zeros(2), method="dual-annealing", rng=0, budget=Budget(max_evals=10)
     )
     assert res.nfev == problem.rows == 10
     assert res.extra["scipy_nfev"] > 10
@@ -61,7 +61,7 @@ def test_the_cap_holds_where_scipy_overshoots_maxfun() -> None:
 def test_x0_is_scipys_start() -> None:
     problem = Counting(ShiftedSphere())
     x0 = np.array([0.25, -0.5, 1.0, 9.0])
-    res = solvers.minimize(problem, x0, method="dual_annealing", rng=0, budget=Budget(max_evals=1))
+    res = solvers.minimize(problem, x0, method="dual-annealing", rng=0, budget=Budget(max_evals=1))
     np.testing.assert_array_equal(problem.batches[0][0], [0.25, -0.5, 1.0, 5.0])
     np.testing.assert_array_equal(res.x, [0.25, -0.5, 1.0, 5.0])
 
@@ -70,7 +70,7 @@ def test_x0_is_scipys_start() -> None:
 def test_reaches_a_global_minimum_of_himmelblau(seed: int) -> None:
     problem = Himmelblau()
     res = solvers.minimize(
-        problem, np.zeros(2), method="dual_annealing", rng=seed, budget=Budget(max_evals=1000)
+        problem, np.zeros(2), method="dual-annealing", rng=seed, budget=Budget(max_evals=1000)
     )
     assert np.min(np.abs(res.x - problem.minimizers).max(axis=1)) < 1e-4
     assert res.fun < 1e-8
@@ -78,7 +78,7 @@ def test_reaches_a_global_minimum_of_himmelblau(seed: int) -> None:
 
 def test_max_iters_is_scipys_maxiter() -> None:
     res = solvers.minimize(
-        ShiftedSphere(), np.zeros(4), method="dual_annealing", rng=0, budget=Budget(max_iters=2)
+        ShiftedSphere(), np.zeros(4), method="dual-annealing", rng=0, budget=Budget(max_iters=2)
     )
     assert res.nit == 2 and res.status == STATUS_BUDGET
     assert "iteration" in res.message
@@ -91,7 +91,7 @@ def test_all_coordinates_fixed() -> None:
         def evaluate(self, X: np.ndarray) -> np.ndarray:
             return X.sum(axis=1)
 
-    res = solvers.minimize(Point(), np.zeros(2), method="dual_annealing")
+    res = solvers.minimize(Point(), np.zeros(2), method="dual-annealing")
     assert res.status == STATUS_OK and res.nfev == 1 and res.fun == 3.0
     np.testing.assert_array_equal(res.x, [1.0, 2.0])
 
@@ -101,7 +101,7 @@ def test_start_in_the_nan_region_is_not_a_scipy_error() -> None:
     res = solvers.minimize(
         PartlyNaN(),
         np.array([2.0, 0.0]),
-        method="dual_annealing",
+        method="dual-annealing",
         rng=0,
         budget=Budget(max_evals=800),
     )
@@ -117,7 +117,7 @@ def test_time_interrupt_reports_unknown_nit() -> None:
             return super().evaluate(X)
 
     res = solvers.minimize(
-        Slow(), np.zeros(4), method="dual_annealing", budget=Budget(max_time_s=0.01)
+        Slow(), np.zeros(4), method="dual-annealing", budget=Budget(max_time_s=0.01)
     )
     assert res.status == STATUS_BUDGET and res.extra["nit_known"] is False and res.nit == 0
     assert "max_time_s" in res.message

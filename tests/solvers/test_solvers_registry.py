@@ -17,7 +17,7 @@ from toolkit.optim import STATUS_FAILED, STATUS_OK, Budget, Minimizer, OptimizeR
 def test_unknown_method_names_it_and_lists_the_available() -> None:
     with pytest.raises(ValueError, match="'nope'") as err:
         solvers.minimize(ShiftedSphere(), np.zeros(4), method="nope")
-    assert "sa" in str(err.value) and "dual_annealing" in str(err.value)
+    assert "sa" in str(err.value) and "dual-annealing" in str(err.value)
     with pytest.raises(ValueError, match="nope"):
         solvers.get_minimizer("nope")
 
