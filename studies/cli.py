@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,9 +39,39 @@ def _nonneg_int(text: str) -> int:
 def cmd_scenarios(args: argparse.Namespace) -> int:
     from toolkit.scenarios import ids, make
 
+    if args.family:
+        from studies.sweep.cli import family_command
+
+        if not args.out:
+            raise ValueError("--family needs --out DIR")
+        return family_command(args.family, seed=args.seed, count=args.count, out=args.out)
     for sid in ids():
         desc = make(sid).description
-        print(f"{sid:18s} {desc}")
+        print(f"{sid:24s} {desc}")
+    return 0
+
+
+# --------------------------------------------------------------------------- reproduce
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from studies.reproduce import main_reproduce
+
+    for p in main_reproduce(out=Path(args.out), quick=args.quick):
+        print(f"wrote {p}")
+    return 0
+
+
+# --------------------------------------------------------------------------- bench
+def cmd_bench(args: argparse.Namespace) -> int:
+    from studies.bench.runner import format_table, machine, run
+
+    only = [o for item in args.only for o in item.split(",") if o] or None
+    results = run(quick=args.quick, only=only)
+    if args.json:
+        print(json.dumps(results, allow_nan=False, default=float))
+    else:
+        m = machine()
+        print(f"machine: {m['platform']}, {m['cpu_count']} CPUs, python {m['python']}")
+        print(format_table(results))
     return 0
 
 
@@ -136,7 +166,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version="auvoa (see pip show auvoa)")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    s = sub.add_parser("scenarios", help="list the registered scenario ids")
+    s = sub.add_parser(
+        "scenarios",
+        help="list the registered scenario ids, or write a family's cases as files",
+    )
+    s.add_argument("--family", help="a scenario family (e.g. crossing-port) to write as files")
+    s.add_argument("--seed", type=_nonneg_int, default=0, help="family seed (default 0)")
+    s.add_argument("--count", type=_nonneg_int, default=10, help="number of cases (default 10)")
+    s.add_argument("--out", help="directory for the family's scenario files")
     s.set_defaults(func=cmd_scenarios)
 
     r = sub.add_parser("run", help="simulate one episode and report its metrics")
@@ -163,13 +200,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.set_defaults(func=cmd_run)
 
-    for register in _EXTRA_COMMANDS:
-        register(sub)
+    rp = sub.add_parser(
+        "reproduce", help="regenerate the paper's Sections 4.1-4.3 into docs/reproduction"
+    )
+    rp.add_argument("--out", default="docs/reproduction", help="default docs/reproduction")
+    rp.add_argument("--quick", action="store_true", help="fewer noisy seeds (CI)")
+    rp.set_defaults(func=cmd_reproduce)
+
+    b = sub.add_parser("bench", help="benchmarks: ours beside the peer library, same run")
+    b.add_argument("--quick", action="store_true", help="fewer repeats")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="run only these benchmarks (name or prefix; repeatable, comma-separated)",
+    )
+    b.set_defaults(func=cmd_bench)
+
+    from studies.sweep.cli import register_compare
+
+    register_compare(sub)
     return p
-
-
-#: Further subcommands register themselves here: each takes the subparsers object.
-_EXTRA_COMMANDS: list[Callable[[Any], None]] = []
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,189 @@
+"""Planner-step benchmarks: the SCD-SAPF step, SA vs ``scipy.optimize.dual_annealing`` on the
+same Eq. 20 cost at the same evaluation budget, a whole episode, and how the step scales with
+the number of obstacles M and the horizon N.
+
+Each situation is synthetic but realistic: the AUV cruises north at 1 m/s and M obstacles
+(safety radius 1 m) converge on a point 3 m ahead of it from 4-8 m away, tracked by the
+default I-Gauss tracker for six steps, so that SCD flags a risk and the solver runs.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from studies.bench._timing import median_ms
+
+SA_BUDGET = 1760
+SCALING_M = (1, 2, 5, 10, 20, 50)
+SCALING_N = (5, 10, 20)
+
+
+def situation(m: int, n: int, *, solver: str = "sa", solver_options: dict | None = None) -> tuple:
+    """A planner (already stepped once) and the observation of a risky planner step."""
+    import solvers
+    from toolkit.planners.base import Observation
+    from toolkit.planners.scd_sapf import ScdSapfConfig, ScdSapfPlanner
+    from toolkit.tracking import TrackerConfig, make_tracker
+    from toolkit.vehicle import VehicleParams, VehicleState
+
+    rng = np.random.default_rng(1000 * m + n)
+    dt = 0.5
+    params = VehicleParams(cruise_speed=1.0, max_speed=2.0, max_yaw_rate=math.radians(120))
+    auv = VehicleState(x=0.0, y=0.0, psi=math.pi / 2, v=1.0)
+    ang = np.radians(np.linspace(30, 150, m) if m > 1 else np.array([60.0]))
+    dist = 4.0 + 4.0 * rng.random(m)
+    p = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
+    aim = np.array([0.0, 3.0]) - p
+    v = 0.6 * aim / np.linalg.norm(aim, axis=1, keepdims=True)
+    tracker = TrackerConfig()
+    obs_bank = make_tracker(tracker, n_objects=m, dt=dt, noise_std=0.0)
+    tgt_bank = make_tracker(tracker, n_objects=1, dt=dt, noise_std=0.0)
+    for k in range(6):
+        back = (5 - k) * dt
+        obs_bank.step(p - v * back)
+        tgt_bank.step(np.array([[0.0, 30.0 - 0.5 * back]]))
+    obs = Observation(
+        t=3.0, dt=dt, auv=auv, vehicle=params, target=tgt_bank, obstacles=obs_bank,
+        obstacle_radii=np.ones(m),
+    )  # fmt: skip
+    planner = ScdSapfPlanner(
+        ScdSapfConfig(n_steps=n, max_evals=SA_BUDGET),
+        solvers.get_minimizer(solver, solver_options or {}),
+    )
+    planner.reset(rng=np.random.default_rng(0))
+    planner.plan(obs)
+    return planner, obs
+
+
+def bench_planner_step(quick: bool) -> dict[str, Any]:
+    """SCD-SAPF planner step (M = 3, N = 5, SA ~1,760 evaluations) vs dual annealing on the same
+    problem at the same evaluation budget; also the mean J each reaches over seeds."""
+    import solvers
+    from toolkit.optim import Budget
+
+    planner, obs = situation(3, 5)
+    if planner.last_problem is None:
+        raise RuntimeError("bench: the benchmark situation flagged no risk")
+    step_ms = median_ms(lambda: planner.plan(obs), repeats=30 if quick else 200, warmup=5)
+    problem = planner.last_problem
+    x0 = problem.start()
+    budget = Budget(max_evals=SA_BUDGET)
+    sa_ms = median_ms(
+        lambda: solvers.minimize(problem, x0, method="sa", budget=budget, rng=1),
+        repeats=30 if quick else 200,
+        warmup=5,
+    )
+    da_ms = median_ms(
+        lambda: solvers.minimize(problem, x0, method="dual-annealing", budget=budget, rng=1),
+        repeats=3 if quick else 15,
+        warmup=1,
+    )
+    seeds = range(5 if quick else 20)
+    sa_f = [solvers.minimize(problem, x0, method="sa", budget=budget, rng=s).fun for s in seeds]
+    da_f = [
+        solvers.minimize(problem, x0, method="dual-annealing", budget=budget, rng=s).fun
+        for s in seeds
+    ]
+    sa_n = solvers.minimize(problem, x0, method="sa", budget=budget, rng=0).nfev
+    return {
+        "ours_ms": sa_ms,
+        "peer": "scipy.optimize.dual_annealing (same cost, same max_evals)",
+        "peer_ms": da_ms,
+        "speedup": da_ms / sa_ms,
+        "target": 50.0,
+        "planner_step_ms": step_ms,
+        "planner_step_requirement_ms": 1.0,
+        "sa_nfev": int(sa_n),
+        "ours_fun_mean": float(np.mean(sa_f)),
+        "peer_fun_mean": float(np.mean(da_f)),
+        "M": 3,
+        "N": 5,
+    }
+
+
+def bench_episode(quick: bool) -> dict[str, Any]:
+    """One whole paper-s4 episode with SCD-SAPF + SA (ours) and with TAPF (reference)."""
+    from studies.episodes import simulate
+
+    ours = median_ms(
+        lambda: simulate("paper-s4", planner="scd-sapf", solver="sa", seed=0),
+        repeats=2 if quick else 5,
+        warmup=1,
+    )
+    ref = median_ms(lambda: simulate("paper-s4", planner="tapf", seed=0), repeats=3, warmup=1)
+    return {
+        "ours_ms": ours,
+        "peer": None,
+        "peer_ms": None,
+        "speedup": None,
+        "target": None,
+        "tapf_episode_ms": ref,
+    }
+
+
+@cache
+def _scaling_solvers() -> tuple[str, ...]:
+    import solvers
+
+    # Population methods at full budget; dual annealing evaluates one point at a time and
+    # would dominate the run, so it is only measured at M = 3 (bench_planner_step).
+    return tuple(s for s in solvers.available() if s != "dual-annealing")
+
+
+def scaling(quick: bool) -> dict[str, Any]:
+    """Planner step time over M x N for each solver, and log-log slopes."""
+    ms_grid = SCALING_M if not quick else (1, 5, 20, 50)
+    ns_grid = SCALING_N if not quick else (5, 20)
+    table: dict[str, dict[str, float]] = {}
+    for solver in _scaling_solvers():
+        row: dict[str, float] = {}
+        for m in ms_grid:
+            for n in ns_grid:
+                try:
+                    planner, obs = situation(m, n, solver=solver)
+                except Exception as exc:  # a solver that cannot handle a size is reported
+                    row[f"M{m}-N{n}"] = math.nan
+                    row[f"M{m}-N{n}-error"] = str(exc)[:80]  # type: ignore[assignment]
+                    continue
+                row[f"M{m}-N{n}"] = median_ms(
+                    lambda planner=planner, obs=obs: planner.plan(obs),
+                    repeats=5 if quick else 25,
+                    warmup=2,
+                )
+        table[solver] = row
+    slopes = {}
+    for solver, row in table.items():
+        n0 = ns_grid[0]
+        xm = [m for m in ms_grid if math.isfinite(row.get(f"M{m}-N{n0}", math.nan))]
+        ym = [row[f"M{m}-N{n0}"] for m in xm]
+        m0 = 5 if 5 in ms_grid else ms_grid[0]
+        xn = [n for n in ns_grid if math.isfinite(row.get(f"M{m0}-N{n}", math.nan))]
+        yn = [row[f"M{m0}-N{n}"] for n in xn]
+        slopes[solver] = {
+            "slope_M": float(np.polyfit(np.log(xm), np.log(ym), 1)[0]) if len(xm) > 1 else None,
+            "slope_N": float(np.polyfit(np.log(xn), np.log(yn), 1)[0]) if len(xn) > 1 else None,
+        }
+    sa50 = table.get("sa", {}).get(f"M50-N{ns_grid[0]}")
+    return {
+        "ours_ms": sa50,
+        "peer": None,
+        "peer_ms": None,
+        "speedup": None,
+        "target": None,
+        "requirement": "sa: M = 50, N = 5 under 10 ms; slopes in M and N <= 1",
+        "M": list(ms_grid),
+        "N": list(ns_grid),
+        "table_ms": table,
+        "slopes": slopes,
+    }
+
+
+BENCHMARKS = {
+    "planner_step": bench_planner_step,
+    "episode": bench_episode,
+    "scaling": scaling,
+}

@@ -1,0 +1,358 @@
+"""``auvoa reproduce``: regenerate every result of the paper's Sections 4.1-4.3 into docs.
+
+Writes ``docs/reproduction/section-4-1.md``, ``section-4-3.md`` (Figs. 10, 13-15; Tables 10,
+12, 14) and ``section-4-2.md`` (Tables 5-8, Figs. 11-12, from the tracking study), with the
+paper's values beside ours, a verdict per claim, and the figures under
+``docs/reproduction/img``. One documented parameter set per planner for every scenario
+(``PLANNERS`` below; nothing is tuned per scenario). The planners act on tracked estimates.
+
+``--quick`` runs fewer seeds for the noisy scenario (CI); the pages say how many were used.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from studies.atomic import write_bytes_atomic, write_text_atomic
+from studies.episodes import simulate
+from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
+
+#: The one parameter set per planner used on every page (planner params, solver, tracker).
+PLANNERS: dict[str, dict[str, Any]] = {
+    "tapf": {"planner": "tapf", "planner_params": {}, "solver": None},
+    "scd-sapf": {"planner": "scd-sapf", "planner_params": {}, "solver": "sa"},
+}
+TRACKER: dict[str, Any] = {}  # toolkit.tracking.TrackerConfig defaults (I-Gauss)
+
+
+@dataclass
+class Run:
+    label: str
+    scenario: str
+    planner: str
+    params: dict[str, Any]
+    metrics: list[dict[str, Any]]
+    episode: Any
+
+
+def _run(label: str, scenario: str, planner: str, *, seeds: int = 1, **override: Any) -> Run:
+    base = PLANNERS[planner]
+    params = {**base["planner_params"], **override}
+    ms, first = [], None
+    for s in range(seeds):
+        ep, m = simulate(
+            scenario,
+            planner=base["planner"],
+            planner_params=params,
+            solver=base["solver"],
+            tracker=TRACKER,
+            seed=s,
+        )
+        ms.append(m)
+        first = first or ep
+    return Run(label, scenario, planner, params, ms, first)
+
+
+def _outcome(run: Run) -> str:
+    ms = run.metrics
+    if len(ms) == 1:
+        m = ms[0]
+        out = "success" if m["success"] else ("collision" if m["collision"] else "not captured")
+        return out + (" (deadlock)" if m["deadlock"] and not m["success"] else "")
+    k = sum(m["success"] for m in ms)
+    return f"success {k}/{len(ms)} ({fmt_ci(*wilson(k, len(ms)))})"
+
+
+def _stat(run: Run, key: str, digits: int = 3) -> str:
+    return fmt_ci(*mean_ci([m[key] for m in run.metrics]), digits=digits)
+
+
+def _rate(run: Run) -> float:
+    return sum(m["success"] for m in run.metrics) / len(run.metrics)
+
+
+def _figure(run: Run, out_dir: Path, name: str) -> str:
+    from studies.plots import episode_figure
+
+    write_bytes_atomic(out_dir / "img" / f"{name}.png", episode_figure(run.episode, dpi=90))
+    return f"![{run.label} on {run.scenario}](img/{name}.png)"
+
+
+def _verdict(ok: bool | None, partly: bool = False) -> str:
+    if ok is None:
+        return "not reproduced"
+    return "reproduced" if ok else ("partly" if partly else "not reproduced")
+
+
+def section_4_1(out: Path) -> str:
+    rows, figs = [], []
+    claims = {
+        "paper-s1": ("TAPF deadlocks near (1.3, 12.9); SCD-SAPF passes", "Fig. 10a,b"),
+        "paper-s2": ("TAPF deadlocks (collinear); SCD-SAPF passes to the right", "Fig. 10c,d"),
+    }
+    for sc, (claim, fig) in claims.items():
+        t = _run("TAPF", sc, "tapf")
+        s = _run("SCD-SAPF", sc, "scd-sapf")
+        tm, sm = t.metrics[0], s.metrics[0]
+        ok = (not tm["success"]) and sm["success"]
+        partly = sm["success"] or not tm["success"]
+        side = ""
+        if sc == "paper-s2":
+            xs = s.episode.rows["auv_x"]
+            side = "right (x > 0)" if max(xs) > -min(xs) else "left (x < 0)"
+            ok = ok and side.startswith("right")
+        rows.append(
+            [
+                sc,
+                fig,
+                claim,
+                _outcome(t),
+                _outcome(s) + (f", passes {side}" if side else ""),
+                f"{tm['min_clearance_m']:.2f} / {sm['min_clearance_m']:.2f}",
+                _verdict(ok, partly),
+            ]
+        )
+        figs.append(_figure(t, out, f"{sc}-tapf"))
+        figs.append(_figure(s, out, f"{sc}-scd-sapf"))
+    head = [
+        "scenario",
+        "paper",
+        "paper's claim",
+        "TAPF (ours)",
+        "SCD-SAPF (ours)",
+        "min clearance TAPF / SCD-SAPF (m)",
+        "verdict",
+    ]
+    return markdown_table(head, rows) + "\n" + "\n".join(figs) + "\n"
+
+
+def section_4_3(out: Path, *, seeds: int) -> str:
+    parts = []
+    # Table 10, scenario 3.
+    r1 = _run("TAPF k_rep=1", "paper-s3", "tapf", k_rep=1.0)
+    r10 = _run("TAPF k_rep=10", "paper-s3", "tapf", k_rep=10.0)
+    rs = _run("SCD-SAPF", "paper-s3", "scd-sapf")
+    paper10 = {
+        "TAPF k_rep=1": ("Failure", 100.841, 0.394),
+        "TAPF k_rep=10": ("Success", 109.264, 1.553),
+        "SCD-SAPF": ("Success", 101.145, 0.451),
+    }
+    rows = []
+    for r in (r1, r10, rs):
+        p = paper10[r.label]
+        rows.append(
+            [
+                r.label,
+                p[0],
+                p[1],
+                p[2],
+                _outcome(r),
+                _stat(r, "tracking_time_s"),
+                _stat(r, "max_yaw_rate_radps"),
+            ]
+        )
+    m1, m10, ms = r1.metrics[0], r10.metrics[0], rs.metrics[0]
+    ok = ms["success"] and not m1["success"] and m10["success"]
+    order = (
+        ms["success"]
+        and m10["success"]
+        and ms["max_yaw_rate_radps"] < m10["max_yaw_rate_radps"]
+        and (ms["tracking_time_s"] < m10["tracking_time_s"])
+    )
+    parts.append(
+        "### Table 10: scenario 3\n\n"
+        + markdown_table(
+            [
+                "planner",
+                "paper result",
+                "paper time (s)",
+                "paper max yaw (rad/s)",
+                "our result",
+                "our time (s)",
+                "our max yaw (rad/s)",
+            ],
+            rows,
+        )
+    )
+    parts.append(
+        f"Outcomes (k=1 fails, k=10 and SCD-SAPF succeed): **{_verdict(ok, ms['success'])}**. "
+        f"SCD-SAPF faster and gentler than k_rep = 10: **{_verdict(order, ms['success'])}**.\n"
+    )
+    parts.append(
+        _figure(r1, out, "paper-s3-tapf-k1")
+        + "\n"
+        + _figure(r10, out, "paper-s3-tapf-k10")
+        + "\n"
+        + _figure(rs, out, "paper-s3-scd-sapf")
+        + "\n"
+    )
+    # Table 12, scenario 4.
+    t4 = _run("TAPF", "paper-s4", "tapf")
+    s4 = _run("SCD-SAPF", "paper-s4", "scd-sapf")
+    rows = [
+        [
+            "TAPF",
+            50.154,
+            0.0,
+            1.747,
+            _outcome(t4),
+            _stat(t4, "tracking_time_s"),
+            _stat(t4, "max_accel_mps2"),
+            _stat(t4, "max_yaw_rate_radps"),
+        ],
+        [
+            "SCD-SAPF",
+            42.756,
+            0.453,
+            0.431,
+            _outcome(s4),
+            _stat(s4, "tracking_time_s"),
+            _stat(s4, "max_accel_mps2"),
+            _stat(s4, "max_yaw_rate_radps"),
+        ],
+    ]
+    a, b = t4.metrics[0], s4.metrics[0]
+    faster = (
+        b["success"]
+        and a["tracking_time_s"] is not None
+        and b["tracking_time_s"] < a["tracking_time_s"]
+    )
+    gentler = b["max_yaw_rate_radps"] < a["max_yaw_rate_radps"]
+    ratio = (
+        (1 - b["tracking_time_s"] / a["tracking_time_s"]) * 100
+        if (a["tracking_time_s"] and b["tracking_time_s"])
+        else math.nan
+    )
+    parts.append(
+        "### Table 12: scenario 4\n\n"
+        + markdown_table(
+            [
+                "planner",
+                "paper time (s)",
+                "paper max accel (m/s²)",
+                "paper max yaw (rad/s)",
+                "our result",
+                "our time (s)",
+                "our max accel (m/s²)",
+                "our max yaw (rad/s)",
+            ],
+            rows,
+        )
+    )
+    parts.append(
+        f"SCD-SAPF shorter tracking time: **{_verdict(faster, b['success'])}** "
+        f"(paper: 14.7 % shorter; ours: {ratio:.1f} % shorter); lower maximum yaw rate: "
+        f"**{_verdict(gentler and b['success'], b['success'])}**. TAPF succeeds here in the paper; "
+        f"ours: {_outcome(t4)}.\n"
+    )
+    parts.append(
+        _figure(t4, out, "paper-s4-tapf") + "\n" + _figure(s4, out, "paper-s4-scd-sapf") + "\n"
+    )
+    # Table 14, scenario 5.
+    rows = []
+    res = {}
+    for planner, label in (("tapf", "TAPF"), ("scd-sapf", "SCD-SAPF")):
+        noisy = _run(label, "paper-s5-noisy", planner, seeds=seeds)
+        clean = _run(label, "paper-s5", planner)
+        res[planner] = (noisy, clean)
+    paper14 = {
+        "tapf": ("Fail", "Success", 26.126, 25.183),
+        "scd-sapf": ("Success", "Success", 26.112, 25.459),
+    }
+    for planner, (noisy, clean) in res.items():
+        p = paper14[planner]
+        rows.append(
+            [
+                noisy.label,
+                p[0],
+                p[1],
+                p[2],
+                p[3],
+                _outcome(noisy),
+                _outcome(clean),
+                _stat(noisy, "tracking_time_s"),
+                _stat(clean, "tracking_time_s"),
+            ]
+        )
+    parts.append(
+        f"### Table 14: scenario 5 ({seeds} noisy seeds)\n\n"
+        + markdown_table(
+            [
+                "planner",
+                "paper noisy",
+                "paper noiseless",
+                "paper time noisy (s)",
+                "paper time noiseless (s)",
+                "our noisy",
+                "our noiseless",
+                "our time noisy (s)",
+                "our time noiseless (s)",
+            ],
+            rows,
+        )
+    )
+    tn, tc = res["tapf"]
+    sn, sc = res["scd-sapf"]
+    v_scd = _rate(sn) >= 0.95 and sc.metrics[0]["success"]
+    v_tapf = _rate(tn) < 0.5 and tc.metrics[0]["success"]
+    parts.append(
+        f"SCD-SAPF succeeds with and without noise (>= 95 % of noisy seeds): "
+        f"**{_verdict(v_scd, _rate(sn) > 0.5)}**; TAPF fails with noise and succeeds without: "
+        f"**{_verdict(v_tapf, tc.metrics[0]['success'])}**.\n"
+    )
+    parts.append(
+        _figure(tn, out, "paper-s5-noisy-tapf")
+        + "\n"
+        + _figure(sn, out, "paper-s5-noisy-scd-sapf")
+        + "\n"
+    )
+    return "\n".join(parts)
+
+
+HEADER = """# Reproducing Section {sec}
+
+<!-- generated by `{cmd}`; do not edit by hand -->
+
+{intro}
+
+"""
+
+
+def main_reproduce(*, out: Path, quick: bool) -> list[Path]:
+    """Regenerate the reproduction pages; returns the files written."""
+    seeds = 5 if quick else 20
+    cmd = "auvoa reproduce" + (" --quick" if quick else "")
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    pages = {
+        "section-4-1.md": (
+            "4.1",
+            "Local minima: TAPF vs SCD-SAPF in the paper's scenarios 1 and 2 "
+            "(Tables 3-4, Fig. 10).",
+            lambda: section_4_1(out),
+        ),
+        "section-4-3.md": (
+            "4.3",
+            "Feasibility and effectiveness: scenarios 3-5 (Tables 9-14, Figs. 13-15).",
+            lambda: section_4_3(out, seeds=seeds),
+        ),
+    }
+    try:
+        from studies.section42 import reproduce_page  # the tracking study
+    except ModuleNotFoundError as exc:
+        if exc.name != "studies.section42":
+            raise
+    else:
+        pages["section-4-2.md"] = (
+            "4.2",
+            "Dynamic obstacle prediction (Tables 5-8, Figs. 11-12).",
+            lambda: reproduce_page(out, quick=quick),
+        )
+    for fname, (sec, intro, fn) in pages.items():
+        text = HEADER.format(sec=sec, cmd=cmd, intro=intro) + fn()
+        write_text_atomic(out / fname, text)
+        written.append(out / fname)
+    return written
