@@ -1,0 +1,491 @@
+"""Model-predictive control over the SAPF cost with CasADi, registered as ``"mpc"``.
+
+The decision is the problem's own vector; with the ``"sequence"`` parameterisation
+(``DecisionConfig(kind="sequence")``) it is ``N`` commanded (heading, speed) pairs, one per
+prediction step, rolled through the Eq. (1) vehicle (:func:`toolkit.vehicle.rollout`, CasADi
+backend): a single-shooting MPC. Other parameterisations (potential-field gains, a held
+command) are solved the same way, as a small NLP.
+
+**Same cost, built once.** The objective is the cost's own term code evaluated on a context
+whose per-step numbers (AUV state, predicted zone centres and radii, masks, target, field of
+view, potential-field vectors) are CasADi *parameters* (:mod:`solvers._casadi_cost`). The NLP
+and its derivative functions are built once per problem structure (parameterisation, ``M``,
+``N``, configuration, options) and cached; each planner step only passes new parameter
+values and bounds. The planner supplies the warm start: for a sequence it is the previous
+solution shifted by one command (``ScdSapfConfig.warm_start``).
+
+**Risk zones** (``risk``): ``"penalty"`` keeps the cost's risk term (the exact Eq. 20 cost);
+``"constraint"`` removes it from the objective and imposes ``R_ij - l_ij <= 0`` on every
+(masked) obstacle-step instead, which can be infeasible (then reported as a failure).
+
+**Methods** (``method``):
+
+``"sqp"`` (default, the fast option)
+    A box-constrained trust-region SQP in this module: exact Hessian of the smooth cost (one
+    CasADi call returning value, gradient and Hessian), eigenvalue-reflected to be positive
+    definite, the QP over the bounds and a scaled trust-region box solved by a dense primal
+    active-set method (:mod:`solvers._boxqp`). Penalty mode only.
+``"rti"``
+    One iteration of ``"sqp"`` per call: the real-time iteration scheme (one Newton-type step
+    per sampling time from the shifted previous solution).
+``"ipopt"``
+    IPOPT (interior point, exact Hessian; ``bound_relax_factor = 0`` because the vehicle
+    clips the commanded speed exactly at the speed bound, where a relaxed bound would sit on a
+    zero gradient). Both risk modes.
+``"sqpmethod"``
+    CasADi's ``sqpmethod`` with the ``qrqp`` QP solver (``convexify_strategy="regularize"``;
+    the eigenvalue strategies stop without a status in CasADi 3.8.2 on these problems, which
+    is reported as a failure). Both risk modes.
+
+The methods descend the cost's smooth variant when ``smooth`` (default; the non-smooth
+``|.|`` and hinge have no Hessian); the result reports the **true** cost: ``x0`` and the
+solution are evaluated in one ``problem.evaluate`` call and the better one is returned
+(penalty mode; in constraint mode the constrained solution is returned).
+
+Budget semantics: ``max_iters`` caps the NLP iterations; ``max_evals`` counts the rows of
+``problem.evaluate`` (one or two per solve; the NLP's own graph evaluations are reported in
+``extra["nlp_evals"]``, not in ``nfev``, because they are not ``evaluate`` calls: the MPC has
+no evaluation budget in the SA's sense); ``max_time_s`` is checked between iterations
+(``"sqp"``), passed as IPOPT's ``max_wall_time``, and not enforceable inside ``sqpmethod``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from toolkit.optim import (
+    STATUS_BUDGET,
+    STATUS_FAILED,
+    STATUS_OK,
+    Budget,
+    FloatArray,
+    OptimizeResult,
+    Problem,
+)
+
+from . import _casadi_cost as cc
+from ._boxqp import solve_box_qp
+from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
+from ._options import check_bool, check_choice, check_int, check_real
+from ._threads import blas_threads
+from .registry import register
+
+_METHODS = ("sqp", "rti", "ipopt", "sqpmethod")
+#: Trust region of the own SQP: acceptance ratio, initial / largest / smallest radius (as a
+#: fraction of each bound's width).
+_ETA = 1e-4
+_TR_INIT = 0.1
+_TR_MAX = 1.0
+_TR_MIN = 1e-12
+#: Step halvings tried by one real-time iteration.
+_RTI_BACKTRACKS = 20
+#: Eigenvalue floor of the convexified Hessian, relative to its largest |eigenvalue|.
+_EIG_FLOOR = 1e-8
+
+
+@dataclass(frozen=True, kw_only=True)
+class MPCOptions:
+    """Options of the ``"mpc"`` solver.
+
+    Attributes
+    ----------
+    method : {"sqp", "rti", "ipopt", "sqpmethod"}
+        NLP method (module docstring). Default ``"sqp"``.
+    risk : {"penalty", "constraint"}
+        Risk zones in the objective (the cost's risk term) or as hard constraints.
+        ``"constraint"`` needs ``"ipopt"`` or ``"sqpmethod"``. Default ``"penalty"``.
+    smooth : bool
+        Optimise the cost's smooth variant (``CostConfig.smooth``). Default True.
+    max_iter : int
+        NLP iterations when the budget sets no ``max_iters`` (>= 1). Default 50.
+    tol : float
+        Convergence tolerance: projected-gradient infinity norm (``"sqp"``), IPOPT ``tol``,
+        ``sqpmethod`` ``tol_du``/``tol_pr``. Default 1e-8.
+    blas_threads : int
+        BLAS threads during the solve (``solvers._threads``; 0: leave alone). Default 1.
+    """
+
+    method: Literal["sqp", "rti", "ipopt", "sqpmethod"] = "sqp"
+    risk: Literal["penalty", "constraint"] = "penalty"
+    smooth: bool = True
+    max_iter: int = 50
+    tol: float = 1e-8
+    blas_threads: int = 1
+
+    def __post_init__(self) -> None:
+        check_choice(self, "method", _METHODS)
+        check_choice(self, "risk", ("penalty", "constraint"))
+        check_bool(self, "smooth")
+        check_int(self, "max_iter", low=1)
+        check_real(self, "tol", low=0.0, low_open=True)
+        check_int(self, "blas_threads", low=0)
+        if self.risk == "constraint" and self.method in ("sqp", "rti"):
+            raise ValueError(
+                f"MPCOptions.risk: 'constraint' needs method 'ipopt' or 'sqpmethod', "
+                f"got method={self.method!r}"
+            )
+
+
+@register(
+    "mpc",
+    options=MPCOptions,
+    stochastic=False,
+    requires=("avoidance",),
+    summary="CasADi MPC over the same cost: own SQP / real-time iteration, IPOPT, sqpmethod",
+)
+def solve_mpc(
+    problem: Problem,
+    x0: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    budget: Budget,
+    rng: np.random.Generator,
+    options: MPCOptions,
+) -> OptimizeResult:
+    """Solve the avoidance problem as an NLP with CasADi (module docstring).
+
+    Parameters
+    ----------
+    problem : toolkit.cost.AvoidanceProblem
+        The problem of one planner step (``context``/``cost``/``decision`` are read).
+    x0 : ndarray, shape (d,)
+        Warm start (clipped into the bounds).
+    lower, upper : ndarray, shape (d,)
+        Validated bounds.
+    budget : Budget
+        ``max_iters`` (NLP iterations), ``max_evals`` (rows of ``evaluate``), ``max_time_s``.
+    rng : numpy.random.Generator
+        Unused (deterministic).
+    options : MPCOptions
+
+    Returns
+    -------
+    OptimizeResult
+        ``nit`` = NLP iterations. ``extra``: ``nlp_status``, ``nlp_evals``, ``fun_smooth``,
+        ``method``, ``risk``, ``build_s`` (time spent building on a cache miss) and, in
+        constraint mode, ``max_violation`` (m).
+    """
+    del rng
+    t_start = time.perf_counter()
+    try:
+        graph, p = cc.graph_for(problem)
+    except cc.NotParametric as exc:
+        return failed_result(x0, math.inf, f"mpc: {exc}", nit=0, nfev=0)
+    except Exception as exc:  # a cost the graph cannot be built for is a failure, not a crash
+        msg = f"mpc: building the CasADi graph failed: {type(exc).__name__}: {exc}"
+        return failed_result(x0, math.inf, msg, nit=0, nfev=0)
+    smooth = options.smooth and not bool(graph.cost_config.smooth)
+    max_iter = options.max_iter if budget.max_iters is None else budget.max_iters
+    t_end = None if budget.max_time_s is None else t_start + budget.max_time_s
+    extra: dict[str, Any] = {"method": options.method, "risk": options.risk}
+    t_build = time.perf_counter()
+    with blas_threads(options.blas_threads):
+        if options.method in ("sqp", "rti"):
+            fns = _sqp_functions(graph, smooth)
+            extra["build_s"] = time.perf_counter() - t_build
+            if options.method == "rti":
+                x, fs, nit, status, msg, n_evals = _rti(fns, p, x0, lower, upper)
+            else:
+                x, fs, nit, status, msg, n_evals = _sqp(
+                    fns, p, x0, lower, upper, max_iter, options.tol, t_end
+                )
+            max_viol = None
+        else:
+            solver, n_g = _nlp_solver(graph, smooth, options, max_iter, budget.max_time_s)
+            extra["build_s"] = time.perf_counter() - t_build
+            x, fs, nit, status, msg, n_evals = _run_nlp(solver, n_g, p, x0, lower, upper)
+            max_viol = None
+            if options.risk == "constraint" and x is not None:
+                viol = _violation(graph, x, p)
+                max_viol = viol
+                extra["max_violation"] = viol
+    extra.update(nlp_status=msg, nlp_evals=n_evals, fun_smooth=fs)
+    if x is None:  # NaN or a solver error: nothing usable
+        return failed_result(x0, math.inf, f"mpc ({options.method}): {msg}", nit=nit, nfev=0,
+                             extra=extra)  # fmt: skip
+    x = np.minimum(np.maximum(x, lower), upper)
+    # The true (non-smooth) cost, at x0 too in penalty mode: return the better point.
+    cap = budget.max_evals
+    rows = (
+        np.vstack([x, x0]) if options.risk == "penalty" and (cap is None or cap >= 2) else x[None]
+    )
+    try:
+        f = as_plus_inf(evaluate_rows(problem.evaluate, rows, rows.shape[0]))
+    except ObjectiveError as exc:
+        return failed_result(x, math.inf, str(exc), nit=nit, nfev=rows.shape[0], extra=extra)
+    k = int(np.argmin(f))
+    extra["x0_better"] = k == 1
+    x_best, f_best = rows[k].copy(), float(f[k])
+    if not math.isfinite(f_best):
+        return failed_result(
+            x0, math.inf, f"mpc ({options.method}): the true cost is not finite ({msg})",
+            nit=nit, nfev=rows.shape[0], extra=extra,
+        )  # fmt: skip
+    if status == STATUS_FAILED:
+        return failed_result(
+            x_best, f_best, f"mpc ({options.method}): {msg}", nit=nit, nfev=rows.shape[0],
+            extra=extra,
+        )  # fmt: skip
+    if max_viol is not None and max_viol > 1e-6:
+        return failed_result(
+            x_best, f_best,
+            f"mpc ({options.method}): risk constraints violated by {max_viol:.3g} m ({msg})",
+            nit=nit, nfev=rows.shape[0], extra=extra,
+        )  # fmt: skip
+    return OptimizeResult(
+        x=x_best,
+        fun=f_best,
+        success=True,
+        status=status,
+        message=f"mpc ({options.method}): {msg}",
+        nit=nit,
+        nfev=rows.shape[0],
+        extra=extra,
+    )
+
+
+# --- own SQP (box constraints) -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _SqpFunctions:
+    fgh: cc.FastFunction  # (x, p) -> [J, grad (d,), H (d*d,) column-major]
+    f: cc.FastFunction  # (x, p) -> [J]
+    dim: int
+
+
+def _sqp_functions(graph: cc.ParametricGraph, smooth: bool) -> _SqpFunctions:
+    import casadi as ca
+
+    def build() -> _SqpFunctions:
+        cfg = graph.cost_config.smoothed(smooth) if smooth else graph.cost_config
+        J = graph.cost_expr(cfg)
+        grad = ca.gradient(J, graph.x)
+        H = ca.densify(ca.hessian(J, graph.x)[0])
+        fgh = ca.Function("mpc_fgh", [graph.x, graph.p], [J, ca.densify(grad), H])
+        f = ca.Function("mpc_f", [graph.x, graph.p], [J])
+        return _SqpFunctions(cc.FastFunction(fgh), cc.FastFunction(f), graph.dim)
+
+    fns: _SqpFunctions = graph.function(("mpc-sqp", smooth), build)
+    return fns
+
+
+def _sqp(
+    fns: _SqpFunctions,
+    p: FloatArray,
+    x0: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    max_iter: int,
+    tol: float,
+    t_end: float | None,
+) -> tuple[FloatArray | None, float, int, int, str, int]:
+    """Box-constrained trust-region SQP; returns ``(x, f, nit, status, message, evals)``.
+
+    Each iteration evaluates value, gradient and Hessian once, convexifies the Hessian by
+    reflecting its negative eigenvalues (``|lambda|``, floored), and solves the QP over the
+    bounds intersected with a scaled trust-region box ``|d_i| <= delta * width_i``. A step is
+    accepted when the actual decrease is at least ``_ETA`` of the predicted one; the radius
+    shrinks on poor agreement and grows on good agreement at the boundary (Nocedal & Wright,
+    Algorithm 4.1, with the infinity norm so that the subproblem stays a box QP). Rejected
+    steps cost one value evaluation and one QP, not a new Hessian.
+    """
+    d = fns.dim
+    width = np.where(hi > lo, hi - lo, 1.0)
+    delta = _TR_INIT
+    x = x0.copy()
+    n_evals = 0
+    fv, g, Hv = fns.fgh(x, p)
+    n_evals += 1
+    f = float(fv[0])
+    it = 0
+    B: FloatArray | None = None
+    while True:
+        if B is None:
+            if not (math.isfinite(f) and np.isfinite(g).all() and np.isfinite(Hv).all()):
+                return (None, f, it, STATUS_FAILED,
+                        f"non-finite cost or derivative at iteration {it}", n_evals)  # fmt: skip
+            pg = np.minimum(np.maximum(x - g, lo), hi) - x
+            if float(np.abs(pg).max(initial=0.0)) <= tol:
+                return x, f, it, STATUS_OK, f"converged in {it} iterations", n_evals
+            H = Hv.reshape(d, d, order="F")
+            w, V = np.linalg.eigh(0.5 * (H + H.T))
+            w = np.maximum(np.abs(w), _EIG_FLOOR * max(1.0, float(np.abs(w).max())))
+            B = (V * w) @ V.T
+        if it >= max_iter:
+            break
+        r = delta * width
+        dl = np.maximum(lo - x, -r)
+        du = np.minimum(hi - x, r)
+        step, _, _ = solve_box_qp(g, B, dl, du, fixed_lower=g > 0.0, fixed_upper=g < 0.0)
+        pred = -float(g @ step + 0.5 * step @ (B @ step))
+        if not pred > 0.0:
+            return x, f, it, STATUS_OK, f"no predicted decrease at iteration {it}", n_evals
+        xn = np.minimum(np.maximum(x + step, lo), hi)
+        fn = float(fns.f(xn, p)[0][0])
+        n_evals += 1
+        it += 1
+        rho = (f - fn) / pred if math.isfinite(fn) else -math.inf
+        s_norm = float(np.max(np.abs(step) / width))
+        if rho < 0.25:
+            delta = 0.25 * s_norm
+        elif rho > 0.75 and s_norm >= 0.99 * delta:
+            delta = min(2.0 * delta, _TR_MAX)
+        if rho > _ETA:
+            x, f = xn, fn
+            fv, g, Hv = fns.fgh(x, p)
+            n_evals += 1
+            f = float(fv[0])
+            B = None
+        elif delta < _TR_MIN:
+            return x, f, it, STATUS_OK, (
+                f"trust region collapsed at iteration {it} (kink or tolerance too tight)"
+            ), n_evals  # fmt: skip
+        if t_end is not None and time.perf_counter() > t_end:
+            return x, f, it, STATUS_BUDGET, f"max_time_s reached after {it} iterations", n_evals
+    return x, f, it, STATUS_BUDGET, f"iteration limit ({max_iter}) reached", n_evals
+
+
+def _rti(
+    fns: _SqpFunctions, p: FloatArray, x0: FloatArray, lo: FloatArray, hi: FloatArray
+) -> tuple[FloatArray | None, float, int, int, str, int]:
+    """One real-time iteration: one Hessian, one QP over the bounds, Armijo backtracking."""
+    d = fns.dim
+    fv, g, Hv = fns.fgh(x0, p)
+    f = float(fv[0])
+    if not (math.isfinite(f) and np.isfinite(g).all() and np.isfinite(Hv).all()):
+        return None, f, 1, STATUS_FAILED, "non-finite cost or derivative at the warm start", 1
+    H = Hv.reshape(d, d, order="F")
+    w, V = np.linalg.eigh(0.5 * (H + H.T))
+    w = np.maximum(np.abs(w), _EIG_FLOOR * max(1.0, float(np.abs(w).max())))
+    B = (V * w) @ V.T
+    step, _, _ = solve_box_qp(g, B, lo - x0, hi - x0, fixed_lower=g > 0.0, fixed_upper=g < 0.0)
+    slope = float(g @ step)
+    n_evals = 1
+    a = 1.0
+    for _ in range(_RTI_BACKTRACKS):
+        if not slope < 0.0:
+            break
+        xn = np.minimum(np.maximum(x0 + a * step, lo), hi)
+        fn = float(fns.f(xn, p)[0][0])
+        n_evals += 1
+        if fn <= f + 1e-4 * a * slope:
+            return xn, fn, 1, STATUS_OK, f"real-time iteration: one SQP step (a={a:g})", n_evals
+        a *= 0.5
+    return x0.copy(), f, 1, STATUS_OK, "real-time iteration: no decrease along the step", n_evals
+
+
+# --- CasADi nlpsol (IPOPT, sqpmethod) ----------------------------------------------------------
+
+
+def _nlp_solver(
+    graph: cc.ParametricGraph,
+    smooth: bool,
+    o: MPCOptions,
+    max_iter: int,
+    max_time_s: float | None,
+) -> tuple[Any, int]:
+    import casadi as ca
+
+    key = ("mpc-nlp", o.method, o.risk, smooth, max_iter, o.tol, max_time_s)
+
+    def build() -> tuple[Any, int]:
+        cfg = graph.cost_config.smoothed(smooth) if smooth else graph.cost_config
+        drop = ("risk",) if o.risk == "constraint" else ()
+        J = graph.cost_expr(cfg, drop=drop)
+        nlp: dict[str, Any] = {"x": graph.x, "p": graph.p, "f": J}
+        n_g = 0
+        if o.risk == "constraint" and graph.ctx.m > 0:
+            margin = graph.margin_expr(cfg)
+            if graph.ctx.mask is not None:
+                margin = margin * graph.ctx.mask
+            nlp["g"] = ca.vec(margin)
+            n_g = int(nlp["g"].shape[0])
+        base: dict[str, Any] = {"print_time": False, "error_on_fail": False}
+        if o.method == "ipopt":
+            opts = {
+                **base,
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.tol": o.tol,
+                "ipopt.max_iter": max_iter,
+                "ipopt.bound_relax_factor": 0.0,
+            }
+            if max_time_s is not None:
+                opts["ipopt.max_wall_time"] = float(max_time_s)
+            return ca.nlpsol("mpc_ipopt", "ipopt", nlp, opts), n_g
+        opts = {
+            **base,
+            "qpsol": "qrqp",
+            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "hessian_approximation": "exact",
+            "convexify_strategy": "regularize",
+            "max_iter": max_iter,
+            "tol_du": o.tol,
+            "tol_pr": o.tol,
+        }
+        return ca.nlpsol("mpc_sqpmethod", "sqpmethod", nlp, opts), n_g
+
+    solver: tuple[Any, int] = graph.function(key, build)
+    return solver
+
+
+#: IPOPT / sqpmethod return statuses that mean "stopped by a limit" rather than "failed".
+_LIMIT_STATUSES = {"Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded",
+                   "Maximum_CpuTime_Exceeded"}  # fmt: skip
+_OK_STATUSES = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+
+
+def _run_nlp(
+    solver: Any, n_g: int, p: FloatArray, x0: FloatArray, lo: FloatArray, hi: FloatArray
+) -> tuple[FloatArray | None, float, int, int, str, int]:
+    args: dict[str, Any] = {"x0": x0, "p": p, "lbx": lo, "ubx": hi}
+    if n_g:
+        args["lbg"] = -np.inf
+        args["ubg"] = 0.0
+    try:
+        r = solver(**args)
+    except Exception as exc:  # CasADi raises RuntimeError on evaluation errors
+        return None, math.nan, 0, STATUS_FAILED, f"{type(exc).__name__}: {exc}", 0
+    try:
+        st = solver.stats()
+        rs = str(st.get("return_status", "unknown"))
+        nit = int(st.get("iter_count", 0))
+        n_evals = int(st.get("n_call_nlp_f", 0)) + int(st.get("n_call_nlp_grad_f", 0))
+    except Exception:  # CasADi 3.8.2 sqpmethod can stop without a status (module docstring)
+        rs, nit, n_evals = "stopped without a return status", 0, 0
+    x = np.asarray(r["x"], dtype=float).reshape(-1)
+    f = float(r["f"])
+    if not (np.isfinite(x).all() and math.isfinite(f)):
+        return None, f, nit, STATUS_FAILED, f"{rs}: non-finite solution", n_evals
+    if rs in _OK_STATUSES:
+        status = STATUS_OK
+    elif rs in _LIMIT_STATUSES:
+        status = STATUS_BUDGET
+    else:
+        status = STATUS_FAILED
+    return x, f, nit, status, rs, n_evals
+
+
+def _violation(graph: cc.ParametricGraph, x: FloatArray, p: FloatArray) -> float:
+    """Largest ``mask * (R_ij - l_ij)`` at ``x`` (m; <= 0 when every constraint holds)."""
+    import casadi as ca
+
+    def build() -> cc.FastFunction:
+        margin = graph.margin_expr()
+        if graph.ctx.mask is not None:
+            margin = margin * graph.ctx.mask
+        return cc.FastFunction(ca.Function("mpc_margin", [graph.x, graph.p], [ca.vec(margin)]))
+
+    if graph.ctx.m == 0:
+        return 0.0
+    fn = graph.function("mpc-margin", build)
+    return float(np.max(fn(x, p)[0], initial=-math.inf))
