@@ -115,6 +115,13 @@ class ScdSapfPlanner:
         risk (e.g. ``solvers.get_minimizer("sa", options)``).
     name : str
         Planner name recorded by the runner.
+
+    Attributes
+    ----------
+    last_scd : ScdResult or None
+        The SCD geometry of the last step (for plots and diagnostics).
+    last_problem : AvoidanceProblem or None
+        The problem solved at the last step (``None`` when no risk was flagged).
     """
 
     def __init__(
