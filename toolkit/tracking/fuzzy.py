@@ -196,6 +196,11 @@ class FuzzyLambda:
         consequent = np.array([[index[c] for c in row] for row in cfg.rules]).reshape(25)
         # mask[r, c] = 1 if rule r concludes output term c.
         self._mask = (consequent[:, None] == np.arange(5)[None, :]).astype(float)
+        # Rules sorted by consequent and the start of each term's run, for maximum.reduceat.
+        order = np.argsort(consequent, kind="stable")
+        counts = np.bincount(consequent, minlength=5)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self._groups = (order, starts) if np.all(counts > 0) else None
         self._levels = np.asarray(cfg.output_levels, dtype=float)
         self._ones = np.ones(5)
         self._centroid = cfg.defuzzification == "centroid"
@@ -208,17 +213,22 @@ class FuzzyLambda:
         a_n, r_n : array_like
             Normalised acceleration and innovation in [0, 1] (values outside are clipped).
         """
-        # ufunc.reduce and elementwise ops throughout: np.max/np.min/np.clip add microseconds
-        # of dispatch each, which dominates at the batch sizes of a tracker step.
+        # ufunc.reduce and elementwise ops throughout: np.max/np.min/np.clip/np.stack add
+        # microseconds of dispatch each, which dominates at the batch sizes of a tracker step.
         a = np.asarray(a_n, dtype=float)
         r = np.asarray(r_n, dtype=float)
-        if a.shape != r.shape:
-            a, r = np.broadcast_arrays(a, r)
-        x = np.minimum(np.maximum(np.stack((a, r), axis=-1), 0.0), 1.0)
+        if a.ndim == 0 and r.ndim == 0:
+            x = np.array([min(max(float(a), 0.0), 1.0), min(max(float(r), 0.0), 1.0)])
+        else:
+            if a.shape != r.shape:
+                a, r = np.broadcast_arrays(a, r)
+            x = np.minimum(np.maximum(np.stack((a, r), axis=-1), 0.0), 1.0)
         lines = x[..., :, None, None] * self._slope + self._offset  # (..., input, line, term)
-        mu = np.minimum.reduce(lines, axis=-2)  # may be negative; the final max(., 0) clips
+        mu = np.maximum(np.minimum.reduce(lines, axis=-2), 0.0)  # (..., input, term)
         w = np.minimum(mu[..., 0, :, None], mu[..., 1, None, :]).reshape((*mu.shape[:-2], 25))
-        return np.maximum(np.maximum.reduce(w[..., :, None] * self._mask, axis=-2), 0.0)
+        if self._groups is not None:  # every output term concludes some rule: segmented max
+            return np.maximum.reduceat(w[..., self._groups[0]], self._groups[1], axis=-1)
+        return np.maximum.reduce(w[..., :, None] * self._mask, axis=-2)
 
     def __call__(self, a_n: Any, r_n: Any) -> np.ndarray:
         """``lambda`` for normalised inputs, shape ``broadcast(a_n, r_n).shape``."""
@@ -227,6 +237,8 @@ class FuzzyLambda:
             return self._centroid_of(act)
         total = act @ self._ones
         num = act @ self._levels
+        if act.ndim == 1:  # one input: plain float arithmetic beats np.where's dispatch
+            return np.asarray(num / total if total > 0 else self.config.fallback)
         ok = total > 0
         return np.where(ok, num / np.where(ok, total, 1.0), self.config.fallback)
 
@@ -244,12 +256,13 @@ class FuzzyLambda:
         ds = s[i] - s[j]
         keep = ds != 0
         x_ss = (t[j][keep] - t[i][keep]) / ds[keep]
-        fixed = np.unique(np.clip(np.concatenate([x_ss, lv - w, lv, lv + w]), lo, hi))
+        cand = np.concatenate([x_ss, lv - w, lv, lv + w])
+        fixed = np.unique(cand[(cand >= lo) & (cand <= hi)])
         return {
             "lo": lo,
             "hi": hi,
             "inv_s": 1.0 / s,
-            "t": t,
+            "t_over_s": t / s,
             "fixed": fixed,
             "s_edges": np.stack([1.0 / w, -1.0 / w])[:, :, None],  # (edge, term, 1)
             "t_edges": np.stack([-(lv - w) / w, (lv + w) / w])[:, :, None],
@@ -258,21 +271,27 @@ class FuzzyLambda:
     def _centroid_of(self, act: np.ndarray) -> np.ndarray:
         k = self._centroid_constants
         batch = act.shape[:-1]
-        x_sf = (act[..., :, None] - k["t"]) * k["inv_s"]  # cut c meets edge e, (..., 5, 10)
-        x_sf = np.minimum(np.maximum(x_sf.reshape((*batch, 50)), k["lo"]), k["hi"])
+        # Cut c meets sloped edge e at x = (W_c - t_e) / s_e, (..., 5 * 10). Points outside the
+        # support need no clipping: f is 0 there and the support's ends are fixed knots.
+        x_sf = (act[..., :, None] * k["inv_s"] - k["t_over_s"]).reshape((*batch, 50))
         pts = np.sort(
-            np.concatenate([np.broadcast_to(k["fixed"], batch + k["fixed"].shape), x_sf], axis=-1),
+            np.concatenate([np.broadcast_to(k["fixed"], (*batch, k["fixed"].size)), x_sf], axis=-1),
             axis=-1,
         )
         # Memberships laid out (..., edge, term, point) so that reductions run over rows.
         tri = np.minimum.reduce(pts[..., None, None, :] * k["s_edges"] + k["t_edges"], axis=-3)
         f = np.maximum(np.maximum.reduce(np.minimum(tri, act[..., :, None]), axis=-2), 0.0)
         # Exact integrals of the piecewise-linear f: on [x1, x2] the area is dx (y1 + y2) / 2
-        # and the first moment dx (y1 (2 x1 + x2) + y2 (x1 + 2 x2)) / 6.
-        x1, x2 = pts[..., :-1], pts[..., 1:]
-        y1, y2 = f[..., :-1], f[..., 1:]
-        dx = x2 - x1
-        area2 = np.add.reduce(dx * (y1 + y2), axis=-1)
-        moment6 = np.add.reduce(dx * (y1 * (x1 + x1 + x2) + y2 * (x1 + x2 + x2)), axis=-1)
+        # and the first moment dx ((x1 + x2)(y1 + y2) + x1 y1 + x2 y2) / 6.
+        dx = pts[..., 1:] - pts[..., :-1]
+        ysum = f[..., 1:] + f[..., :-1]
+        xy = pts * f
+        mom = (pts[..., 1:] + pts[..., :-1]) * ysum + (xy[..., 1:] + xy[..., :-1])
+        if batch:
+            area2 = np.add.reduce(dx * ysum, axis=-1)
+            moment6 = np.add.reduce(dx * mom, axis=-1)
+        else:  # one input: dot products and float arithmetic
+            area2, moment6 = dx @ ysum, dx @ mom
+            return np.asarray(moment6 / (3.0 * area2) if area2 > 0 else self.config.fallback)
         ok = area2 > 0
         return np.where(ok, moment6 / (3.0 * np.where(ok, area2, 1.0)), self.config.fallback)

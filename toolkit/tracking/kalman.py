@@ -36,6 +36,7 @@ __all__ = [
 ]
 
 _SYM_RTOL = 1e-9
+_GEMM_MIN = 8  # batch size from which a shared Phi is applied by reshaped GEMMs
 _PSD_RTOL = 1e-9
 
 
@@ -147,12 +148,20 @@ def predict_arrays(
     """
     # ndarray methods and operators: np.swapaxes/np.matmul cost ~1 us of dispatch each here.
     phit = phi.swapaxes(-1, -2)
-    m = mean @ phit if phi.ndim == 2 else (mean[..., None, :] @ phit)[..., 0, :]
+    if phi.ndim == 2 and cov.ndim > 2 and cov.size >= _GEMM_MIN * phi.size:
+        # One Phi for a large batch: two reshaped GEMMs instead of a stack of tiny matmuls
+        # (4x faster for 200 3x3 blocks; slower for a handful). Y = P Phi^T, and since P is
+        # symmetric, Y^T Phi^T = Phi P Phi^T.
+        n = phi.shape[-1]
+        m = (mean.reshape(-1, n) @ phit).reshape(mean.shape)
+        y = (cov.reshape(-1, n) @ phit).reshape(cov.shape)
+        p = (y.swapaxes(-1, -2).reshape(-1, n) @ phit).reshape(cov.shape)
+    else:
+        m = mean @ phit if phi.ndim == 2 else (mean[..., None, :] @ phit)[..., 0, :]
+        p = phi @ cov @ phit
     if drift is not None:
-        m += drift
-    p = phi @ cov @ phit
-    p += q
-    return m, p
+        m = m + drift
+    return m, p + q
 
 
 def _drift(model: DiscreteModel, mean: np.ndarray, a_bar: Any) -> np.ndarray | None:
@@ -286,10 +295,9 @@ def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = Tru
         _check_update_args(state, z, h, r)
     x, p = state.mean, state.cov
     ht = h.swapaxes(-1, -2)
-    innov = z - (h @ x[..., :, None])[..., 0]
+    innov = z - (x @ ht if h.ndim == 2 else (h @ x[..., :, None])[..., 0])
     pht = p @ ht
-    s = h @ pht
-    s += r
+    s = h @ pht + r
     if h.shape[-2] == 1:
         # Scalar measurement: S^-1 is a division and K H, K R K^T are outer products, which
         # numpy broadcasts faster than it runs tiny matmuls.
@@ -302,9 +310,8 @@ def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = Tru
         x_new = x + (k @ innov[..., :, None])[..., 0]
         a = _eye(x.shape[-1]) - k @ h
         krk = k @ r @ k.swapaxes(-1, -2)
-    p_new = a @ p @ a.swapaxes(-1, -2)
-    p_new += krk
-    p_new += p_new.swapaxes(-1, -2).copy()
+    p_new = a @ p @ a.swapaxes(-1, -2) + krk
+    p_new = p_new + p_new.swapaxes(-1, -2)
     p_new *= 0.5
     return UpdateResult(GaussianState.trusted(x_new, p_new), innov, s)
 
@@ -389,18 +396,15 @@ def predict_n(
     n = mean.shape[-1]
     means = np.empty((*batch, n_steps + 1, n))
     covs = np.empty((*batch, n_steps + 1, n, n))
-    means[..., 0, :] = mean
-    covs[..., 0, :, :] = cov
-    phit = np.swapaxes(phi, -1, -2)
-    m, p = np.broadcast_to(mean, (*batch, n)), np.broadcast_to(cov, (*batch, n, n))
+    m = np.broadcast_to(mean, (*batch, n))
+    p = np.broadcast_to(cov, (*batch, n, n))
+    means[..., 0, :] = m
+    covs[..., 0, :, :] = p
     for j in range(1, n_steps + 1):
-        m = np.matmul(m[..., None, :], phit)[..., 0, :]
-        if drift is not None:
-            m = m + drift
-        p = np.matmul(np.matmul(phi, p), phit) + q
+        m, p = predict_arrays(m, p, phi, q, drift)
         means[..., j, :] = m
         covs[..., j, :, :] = p
-    covs = 0.5 * (covs + np.swapaxes(covs, -1, -2))
+    covs = 0.5 * (covs + covs.swapaxes(-1, -2))
     return means, covs
 
 
