@@ -12,6 +12,7 @@ Heavy dependencies (scipy.optimize, casadi, cvxpy) are imported inside the solve
 from . import dual_annealing as _dual_annealing  # noqa: F401  (registers "dual-annealing")
 from . import gradient as _gradient  # noqa: F401  (registers "gradient")
 from . import mpc as _mpc  # noqa: F401  (registers "mpc")
+from . import qp as _qp  # noqa: F401  (registers "qp")
 from . import sa as _sa  # noqa: F401  (registers "sa")
 from ._objective import ObjectiveError
 from .dual_annealing import DualAnnealingOptions
