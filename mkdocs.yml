@@ -23,3 +23,16 @@ nav:
   - Metrics: metrics.md
   - Vehicle model: vehicle.md
   - TAPF baseline: tapf.md
+  - Tracking: tracking.md
+  - SCD-SAPF: scd-sapf.md
+  - Solvers: solvers.md
+  - Optimisers compared: optimisers.md
+  - Studies: studies.md
+  - Tuning: tuning.md
+  - Reproduction:
+      - reproduction/index.md
+      - Section 4.1: reproduction/section-4-1.md
+      - Section 4.2: reproduction/section-4-2.md
+      - Section 4.3: reproduction/section-4-3.md
+      - Parameter sets: reproduction/parameters.md
+  - Performance: performance.md

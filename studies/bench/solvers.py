@@ -221,3 +221,6 @@ def bench_sa_vs_dual_annealing(quick: bool) -> dict[str, Any]:
         "problem": "SyntheticSAPFCost (Eq. 20 shape, M=3 gains + speed), x0 = (1, 1, 1, V0)",
         "finite": all(math.isfinite(v) for v in ours_fun + peer_fun),
     }
+
+
+BENCHMARKS = {"sa_synthetic": bench_sa_vs_dual_annealing}
