@@ -35,6 +35,13 @@ def _nonneg_int(text: str) -> int:
     return v
 
 
+def _positive_int(text: str) -> int:
+    v = _nonneg_int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
 # --------------------------------------------------------------------------- scenarios
 def cmd_scenarios(args: argparse.Namespace) -> int:
     from toolkit.scenarios import ids, make
@@ -48,6 +55,57 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     for sid in ids():
         desc = make(sid).description
         print(f"{sid:24s} {desc}")
+    return 0
+
+
+# --------------------------------------------------------------------------- track
+TRACK_MODELS = ("raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss")
+
+
+def cmd_track(args: argparse.Namespace) -> int:
+    from studies.runconfig import parse_sets
+    from studies.track import track_motion
+    from toolkit.errors import ConfigError
+    from toolkit.scenarios import make
+
+    spec = make(args.motion)
+    noise = spec.sensor.target_std if args.noise_std is None else args.noise_std
+    if not (noise >= 0 and noise < float("inf")):
+        raise ConfigError("--noise-std", "noise_std", args.noise_std, "must be finite and >= 0")
+    from pydantic import ValidationError
+
+    from toolkit.errors import from_pydantic
+    from toolkit.tracking import TrackerConfig
+
+    overrides = {}
+    for key, value in parse_sets(args.set):
+        overrides[key.removeprefix("tracker.")] = value
+    try:
+        TrackerConfig.model_validate({**overrides, "model": args.model})
+    except ValidationError as exc:
+        raise from_pydantic(exc, "--set", prefix="tracker") from None
+    out = track_motion(
+        spec.target,
+        model=args.model,
+        seed=args.seed,
+        noise_std=noise,
+        dt=spec.dt,
+        horizon=args.horizon,
+        tracker_overrides=overrides or None,
+        duration=spec.t_max,
+    )
+    out["motion"] = spec.id
+    if args.json:
+        print(json.dumps(out, allow_nan=False))
+    else:
+        print(
+            f"motion {spec.id}  model {args.model}  seed {args.seed}  noise {noise:g} m  "
+            f"dt {spec.dt:g} s  horizon {args.horizon} step(s)"
+        )
+        for k in ("rmse_x", "rmse_y", "me_x", "me_y"):
+            print(f"  {k:10s} {out[k]: .4f} m")
+        print(f"  nees_mean  {out['nees_mean']:.3f}   (2 for a consistent tracker)")
+        print(f"  nis_mean   {out['nis_mean']:.3f}")
     return 0
 
 
@@ -200,6 +258,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.set_defaults(func=cmd_run)
 
+    t = sub.add_parser("track", help="track a moving target; prediction errors (Section 4.2)")
+    t.add_argument("motion", help="motion id (motion-1 .. motion-4) or a scenario file")
+    t.add_argument("--model", choices=TRACK_MODELS, default="igauss", help="default igauss")
+    t.add_argument("--seed", type=_nonneg_int, default=0)
+    t.add_argument(
+        "--noise-std",
+        type=float,
+        default=None,
+        help="measurement noise std per axis, m (default: the scenario's)",
+    )
+    t.add_argument(
+        "--horizon", type=_positive_int, default=1, help="prediction horizon in steps (default 1)"
+    )
+    t.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="tracker setting, e.g. tracker.igauss_alpha=0.2",
+    )
+    t.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    t.set_defaults(func=cmd_track)
+
     rp = sub.add_parser(
         "reproduce", help="regenerate the paper's Sections 4.1-4.3 into docs/reproduction"
     )
@@ -231,6 +312,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:  # ConfigError and the library's argument checks
+        from pydantic import ValidationError
+
+        from toolkit.errors import from_pydantic
+
+        if isinstance(exc, ValidationError):
+            exc = from_pydantic(exc, args.command)
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"auvoa {args.command}: error: {msg}\n")
         return EXIT_BAD_INPUT

@@ -182,3 +182,23 @@ def test_bad_arguments_exit_2(tmp_path: Path, args, needle):
     assert len(r.stderr.strip().splitlines()) == 1
     assert needle in r.stderr
     assert not out.exists()
+
+
+TRACK_FIELDS = "motion model seed rmse_x rmse_y me_x me_y nees_mean nis_mean".split()
+
+
+def test_track_json_fields_and_bad_input():
+    r = auvoa("track", "motion-1", "--model", "cv", "--seed", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    m = json.loads(r.stdout)
+    assert [f for f in TRACK_FIELDS if f not in m] == []
+    assert m["motion"] == "motion-1" and m["model"] == "cv" and m["seed"] == 2
+    for args, needle in [
+        (["track", "motion-1", "--noise-std", "nan"], "noise_std"),
+        (["track", "motion-1", "--model", "kf9"], "kf9"),
+        (["track", "motion-1", "--horizon", "0"], "horizon"),
+        (["track", "motion-1", "--set", "tracker.igauss_alpha=-1"], "igauss_alpha"),
+    ]:
+        r = auvoa(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        assert "Traceback" not in r.stderr and needle in r.stderr
