@@ -104,7 +104,7 @@ def test_paper_literal_q33_and_a22_disagree_with_van_loan() -> None:
 
 
 def test_naive_closed_form_cancels_where_ours_does_not() -> None:
-    # At alpha T = 1e-4 the literal Eq. (A20) q11 loses every digit; the series does not.
+    # At alpha T = 1e-4 the literal Eq. (A20) q11 is negative (-0.11 vs 1e-5); the series is exact.
     alpha, dt = 1e-4, 1.0
     x = alpha * dt
     naive = (1 - np.exp(-2 * x) + 2 * x + 2 * x**3 / 3 - 2 * x**2 - 4 * x * np.exp(-x)) / (
