@@ -31,6 +31,7 @@ Conventions (documented defaults, every one a field of :class:`TrackerConfig`):
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -177,7 +178,7 @@ def _pad3(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return m6, c6
 
 
-class TrackerBank:
+class TrackerBank(ABC):
     """Batched tracker over ``M`` objects; built by :func:`make_tracker`.
 
     Attributes
@@ -217,18 +218,18 @@ class TrackerBank:
             raise ValueError(f"n must be an int >= 0, got {n!r}")
         return int(n)
 
+    @abstractmethod
     def step(self, z: np.ndarray) -> None:
         """Feed the measured positions ``z (M, 2)`` (m) of the next sample time; the first call
         initialises."""
-        raise NotImplementedError
 
+    @abstractmethod
     def estimate(self) -> Estimate:
         """The filtered estimate at the last sample time."""
-        raise NotImplementedError
 
+    @abstractmethod
     def predict(self, n: int) -> Prediction:
         """Predictions for steps ``0..n`` ahead of the last sample time, Eq. (16)."""
-        raise NotImplementedError
 
 
 class _RawBank(TrackerBank):
