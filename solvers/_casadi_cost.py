@@ -22,11 +22,12 @@ How, using only the cost's public API (``toolkit.cost``):
   ``symbolic``; ``tests/cost/test_same_cost.py`` proves it at random points and with data from
   one problem evaluated on the graph built from another.
 
-Two pieces of the cost are re-stated here because the cost module does not expose them:
-:func:`risk_margin` (the argument ``R_ij - l_ij`` of the risk penalty, for the MPC's risk
-constraints and the QP's half-planes) and :func:`composite_pieces` (each term as a convex outer
-function of a smooth inner map, the data the QP linearises). Both are checked against the
-cost's terms in the tests; the cost could expose them directly (see ``docs/optimisers.md``).
+The risk zones' margin ``R_ij - l_ij`` (the MPC's constraints, the QP's half-planes) is the
+cost's own ``toolkit.cost.risk_margin``. One piece is re-stated here because the cost does not
+expose it: :func:`composite_pieces`, each term as a convex outer function of a smooth inner map
+(the data the QP linearises). It is checked against the cost's terms in the tests and, at run
+time, by the QP at every warm start; the cost could expose it directly
+(``docs/optimisers.md``).
 """
 
 from __future__ import annotations
@@ -227,7 +228,9 @@ class ParametricGraph:
         return ca.SX(J) if not isinstance(J, ca.SX) else J
 
     def margin_expr(self, cost: Any | None = None) -> Any:
-        """``R_ij - l_ij`` of the risk term, SX ``(M, N)`` (:func:`risk_margin`)."""
+        """``R_ij - l_ij`` of the risk term, SX ``(M, N)`` (``toolkit.cost.risk_margin``)."""
+        from toolkit.cost import risk_margin
+
         cfg = self.cost_config if cost is None else cost
         return risk_margin(self.bk, self.traj, self.ctx, cfg)
 
@@ -315,31 +318,7 @@ def clear_cache() -> None:
     _GRAPHS.clear()
 
 
-# --- re-stated pieces of the cost (checked against toolkit.cost.terms in the tests) --------------
-
-
-def risk_margin(bk: Any, traj: Any, ctx: Any, cfg: Any) -> Any:
-    """``R_ij - l_ij``, the argument of the risk penalty of Eq. (20), per obstacle and step.
-
-    Same formula as ``toolkit.cost.terms.risk_term`` before its penalty and mask: ``l_ij`` is
-    ``d2 = |C_ij - P_j|`` (clearances "predicted" and "obstacle"), or ``d + d1 + d2`` (Eq. 21,
-    clearance "paper"; ``d`` uses the smooth abs when ``cfg.smooth``).
-    """
-    from toolkit.cost import penalty
-
-    xp = bk.xp
-    dx = ctx.centre_x - bk.per_obstacle_step(traj.px, ctx.m)
-    dy = ctx.centre_y - bk.per_obstacle_step(traj.py, ctx.m)
-    clear = xp.sqrt(dx * dx + dy * dy)
-    if cfg.clearance == "paper":
-        psi1 = traj.psi_c[0]
-        hx = bk.per_obstacle_candidate(xp.cos(psi1))
-        hy = bk.per_obstacle_candidate(xp.sin(psi1))
-        cross = hx * ctx.rel_y - hy * ctx.rel_x
-        kind = "smooth-abs" if cfg.smooth else "abs"
-        d = penalty(xp, kind, cross, eps=cfg.smooth_eps, beta=cfg.softplus_beta)
-        clear = clear + d + ctx.d1
-    return ctx.radius - clear
+# --- the QP's view of the cost (checked against toolkit.cost.terms in the tests) -----------------
 
 
 #: Convex outer function of each term's inner map, by the term's penalty kind.
@@ -400,7 +379,7 @@ def composite_pieces(graph: ParametricGraph) -> list[Piece]:
         if name not in COMPOSITE_TERMS:
             raise ValueError(f"composite_pieces: no convex model for cost term {name!r}")
         if name == "risk":
-            inner = ca.vec(risk_margin(graph.bk, traj, ctx, cfg))
+            inner = ca.vec(graph.margin_expr())
             k = inner.shape[0]
             weight = w * (ca.vec(ctx.mask) if ctx.mask is not None else ca.SX.ones(k))
             pieces.append(Piece(name, inner, _BASE[cfg.effective_phi], weight, ca.SX.zeros(k)))
@@ -421,11 +400,10 @@ def composite_pieces(graph: ParametricGraph) -> list[Piece]:
             eps2 = cfg.smooth_eps**2 if cfg.smooth else 0.0
             inner = ca.vertcat(xp.sqrt(dx * dx + dy * dy + eps2))
             pieces.append(Piece(name, inner, "linear", w * ca.SX.ones(1), ca.SX.zeros(1)))
-        else:  # fov
-            inner = ca.vertcat(*[wrap_angle(xp, c - ctx.fov_centre) for c in traj.psi_c])
-            k = inner.shape[0]
-            off = ctx.fov_half * ca.SX.ones(k)
-            pieces.append(Piece(name, inner, "hinge-abs", w * ca.SX.ones(k), off))
+        else:  # fov: the first command only (the window is the next step's)
+            inner = ca.vertcat(wrap_angle(xp, traj.psi_c[0] - ctx.fov_centre))
+            off = ctx.fov_half * ca.SX.ones(1)
+            pieces.append(Piece(name, inner, "hinge-abs", w * ca.SX.ones(1), off))
     return pieces
 
 

@@ -63,6 +63,8 @@ from .registry import register
 
 #: Step fractions tried on the true cost after each QP (with ``line_search``).
 ALPHAS = (1.0, 0.5, 0.25)
+#: Relative tolerance of the model-versus-cost check at the warm start.
+_MODEL_RTOL = 1e-9
 #: OSQP's "no time limit" (it requires a positive value), s.
 _NO_TIME_LIMIT = 1e10
 #: A QP step this small (fraction of the bound widths) counts as convergence.
@@ -83,7 +85,8 @@ class QPOptions:
         Heading/speed changes as the cost's exact ``|.|`` (slacks) or as quadratic tracking.
         Default ``"l1"``.
     prox : float
-        Proximal weight (units of the cost) per squared bound width (> 0). Default 1.0.
+        Proximal weight (units of the cost) per squared bound width (> 0). Default 10: a
+        weaker term leaves the QP close to an LP, which OSQP (ADMM) converges on slowly.
     trust : float
         Initial trust-region half-width as a fraction of each bound's width, in (0, 1].
         Default 0.25.
@@ -104,7 +107,7 @@ class QPOptions:
     backend: Literal["osqp", "cvxpy"] = "osqp"
     iterations: int = 3
     changes: Literal["l1", "quadratic"] = "l1"
-    prox: float = 1.0
+    prox: float = 10.0
     trust: float = 0.25
     line_search: bool = True
     eps: float = 1e-5
@@ -341,6 +344,17 @@ def model_value(lay: QPLayout, data: QPData, dx: FloatArray) -> float:
     return v
 
 
+def exact_model_value(lay: QPLayout, x: FloatArray, p: FloatArray) -> float:
+    """The pieces at ``x`` with their own outer functions (``|.|`` for the changes even with
+    ``changes="quadratic"``): equals the true (non-smooth) cost at ``x``."""
+    E, _, W, off = lay.lin(x, p)
+    v = 0.0
+    for _, outer, a, b in lay.kinds:
+        kind = "abs" if outer == "square" else outer
+        v += cc.recompose(kind, E[a:b], W[a:b], off[a:b])
+    return v
+
+
 # --- OSQP and cvxpy back ends ------------------------------------------------------------------
 
 
@@ -387,8 +401,15 @@ def osqp_step(
     except Exception as exc:  # osqp.OSQPException, ValueError on bad data: a failed step
         lay.solvers.pop("osqp", None)
         return np.full(lay.d, np.nan), f"OSQP error: {type(exc).__name__}: {exc}", False, 0
-    done = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-    ok = r.info.status_val in done
+    # An OSQP iterate at its iteration or time limit is still a feasible step of the box (the
+    # slacks make every QP feasible); the true-cost line search decides whether it helps.
+    usable = (
+        osqp.SolverStatus.OSQP_SOLVED,
+        osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+        osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
+        osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED,
+    )
+    ok = r.info.status_val in usable
     dx = np.asarray(r.x[: lay.d], dtype=float) if r.x is not None else np.full(lay.d, np.nan)
     return dx, str(r.info.status), bool(ok and np.isfinite(dx).all()), int(r.info.iter)
 
@@ -541,6 +562,7 @@ def solve_qp(
     prox_diag = options.prox / width**2
     trust = options.trust
     n_qp = options.iterations if budget.max_iters is None else budget.max_iters
+    check_model = not bool(graph.cost_config.smooth) and math.isfinite(f)
     nit = 0
     status, why = STATUS_OK, "converged"
     qp_status = ""
@@ -557,6 +579,16 @@ def solve_qp(
         if not (np.isfinite(data.E).all() and np.isfinite(data.J).all()):
             status, why = STATUS_FAILED, f"non-finite linearisation at QP {nit + 1}"
             break
+        if nit == 0 and check_model:
+            # The pieces re-state the cost's terms: at dx = 0 they must give the true cost.
+            m0 = exact_model_value(lay, x, p)
+            if abs(m0 - f) > _MODEL_RTOL * max(1.0, abs(f)):
+                status = STATUS_FAILED
+                why = (
+                    f"the convex model ({m0!r}) does not reproduce the cost ({f!r}) at x0: "
+                    "solvers._casadi_cost.composite_pieces is out of date with toolkit.cost"
+                )
+                break
         left = None if t_end is None else max(t_end - time.perf_counter(), 1e-6)
         if options.backend == "osqp":
             dx, qp_status, ok, qit = osqp_step(lay, data, options, left)
@@ -565,7 +597,11 @@ def solve_qp(
         nit += 1
         extra["qp_iters"].append(qit)
         if not ok:
-            status, why = STATUS_FAILED, f"QP {nit} failed: {qp_status}"
+            if nit == 1:
+                status, why = STATUS_FAILED, f"QP {nit} failed: {qp_status}"
+            else:  # earlier QPs improved x: keep it, and say why the iterations stopped
+                why = f"stopped after QP {nit} failed ({qp_status})"
+                extra["qp_failed"] = True
             break
         dx = np.minimum(np.maximum(dx, dl), du)
         if float(np.max(np.abs(dx) / width)) <= _STEP_TOL:
