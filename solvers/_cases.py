@@ -156,3 +156,70 @@ def receding_horizon(
         state = step(state, psi_c, v_c, spec.dt, spec.auv.params, 10)
         x_prev = x
     return out
+
+
+class CountingProblem:
+    """An avoidance problem seen through a counter, for budget and contract tests.
+
+    Forwards ``bounds``, ``context``, ``cost``, ``decision``, ``dim``, ``start`` and ``terms``
+    of the wrapped problem; counts the rows passed to ``evaluate`` (``rows``) and the
+    ``value_and_grad`` calls (``grad_calls``), also through ``smooth_variant`` (whose problem
+    shares the counters), and records in ``bad`` every batch with a row outside the bounds or
+    a wrong shape or dtype.
+    """
+
+    def __init__(self, inner: Any, counts: dict[str, Any] | None = None) -> None:
+        self.inner = inner
+        self._counts: dict[str, Any] = (
+            counts if counts is not None else {"rows": 0, "grad": 0, "bad": []}
+        )
+
+    @property
+    def rows(self) -> int:
+        return int(self._counts["rows"])
+
+    @property
+    def grad_calls(self) -> int:
+        return int(self._counts["grad"])
+
+    @property
+    def bad(self) -> list[str]:
+        return list(self._counts["bad"])
+
+    def __getattr__(self, name: str) -> Any:
+        if name in ("context", "cost", "decision", "dim", "start", "terms"):
+            return getattr(self.inner, name)
+        raise AttributeError(name)
+
+    @property
+    def bounds(self) -> tuple[FloatArray, FloatArray]:
+        return self.inner.bounds
+
+    def smooth_variant(self, smooth: bool = True) -> CountingProblem:
+        return CountingProblem(self.inner.smooth_variant(smooth), self._counts)
+
+    def evaluate(self, X: FloatArray) -> FloatArray:
+        lo, hi = self.inner.bounds
+        if not (isinstance(X, np.ndarray) and X.dtype == np.float64 and X.ndim == 2):
+            self._counts["bad"].append(f"bad batch {type(X)} {getattr(X, 'shape', None)}")
+        elif not ((lo <= X) & (hi >= X)).all():
+            self._counts["bad"].append("rows outside the bounds")
+        self._counts["rows"] += int(np.shape(X)[0])
+        return self.inner.evaluate(X)
+
+    def value_and_grad(self, x: FloatArray) -> tuple[float, FloatArray]:
+        self._counts["grad"] += 1
+        return self.inner.value_and_grad(x)
+
+
+def with_nan_data(problem: Any, field: str = "radius") -> Any:
+    """A copy of ``problem`` whose context field ``field`` is NaN (a corrupted prediction)."""
+    import dataclasses
+
+    from toolkit.cost import AvoidanceProblem
+
+    ctx = problem.context
+    bad = np.full_like(np.asarray(getattr(ctx, field), dtype=float), np.nan)
+    return AvoidanceProblem(
+        dataclasses.replace(ctx, **{field: bad}), problem.cost, problem.decision
+    )

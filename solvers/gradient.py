@@ -133,7 +133,7 @@ class _Counted:
         if self.cap is not None and self.nfev >= self.cap:
             self.capped = True
             raise _Stop("max_evals")
-        if self.t_end is not None and time.perf_counter() > self.t_end:
+        if self.nfev and self.t_end is not None and time.perf_counter() > self.t_end:
             self.timed_out = True
             raise _Stop("max_time_s")
         x = np.minimum(np.maximum(np.asarray(z, dtype=float), self.lo), self.hi)
