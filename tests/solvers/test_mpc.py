@@ -1,0 +1,183 @@
+"""The ``mpc`` solver: every method and risk mode on scenario problems, budgets, failures.
+
+The generic contract suite skips ``mpc`` (it needs the ``"avoidance"`` capability: a
+``toolkit.cost`` problem); the same properties are checked here on avoidance problems.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import solvers
+from solvers import _casadi_cost as cc
+from solvers._cases import CountingProblem, scenario_problem, with_nan_data
+from toolkit.cost import AvoidanceProblem
+from toolkit.optim import STATUS_BUDGET, STATUS_FAILED, STATUS_OK, Budget
+
+METHODS = ["sqp", "rti", "ipopt", "sqpmethod"]
+CASES = {
+    "s1-sequence": ("paper-s1", 12.0, "sequence"),
+    "s4-sequence": ("paper-s4", 5.0, "sequence"),
+    "s4-sequence-early": ("paper-s4", 4.0, "sequence"),
+    "s2-sequence": ("paper-s2", 11.0, "sequence"),
+    "s1-sequence-early": ("paper-s1", 9.0, "sequence"),
+    "s3-sequence": ("paper-s3", 8.0, "sequence"),
+    "s1-potential-field": ("paper-s1", 12.0, "potential-field"),
+}
+
+
+def case(name: str):
+    sid, t, kind = CASES[name]
+    return scenario_problem(sid, t=t, n_steps=5, kind=kind)
+
+
+def j(problem, x) -> float:
+    return float(problem.evaluate(np.asarray(x, dtype=float)[None])[0])
+
+
+@pytest.mark.parametrize("name", ["s1-sequence", "s4-sequence", "s1-potential-field"])
+@pytest.mark.parametrize("method", METHODS)
+def test_result_is_usable_true_cost_and_no_worse_than_x0(method: str, name: str) -> None:
+    prob = case(name)
+    x0 = prob.start()
+    res = solvers.minimize(prob, x0, method="mpc", options={"method": method})
+    lo, hi = prob.bounds
+    assert res.status in (STATUS_OK, STATUS_BUDGET, STATUS_FAILED) and res.message
+    assert np.all((res.x >= lo) & (res.x <= hi))
+    assert res.fun == pytest.approx(j(prob, res.x), rel=1e-13)
+    assert res.fun <= j(prob, x0)
+    assert res.nfev == 2 and isinstance(res.extra["nlp_evals"], int)
+    if method != "sqpmethod":  # sqpmethod is allowed to stop early (module docstring)
+        assert res.success
+
+
+@pytest.mark.parametrize(
+    "name", ["s1-sequence", "s4-sequence-early", "s2-sequence", "s1-potential-field"]
+)
+def test_own_sqp_and_ipopt_find_the_same_local_minimum(name: str) -> None:
+    prob = case(name)
+    a = solvers.minimize(prob, prob.start(), method="mpc", options={"method": "sqp"})
+    b = solvers.minimize(prob, prob.start(), method="mpc", options={"method": "ipopt"})
+    assert a.status == STATUS_OK and b.status == STATUS_OK
+    assert a.extra["fun_smooth"] == pytest.approx(b.extra["fun_smooth"], rel=1e-6)
+    assert a.fun < j(prob, prob.start())
+
+
+def test_real_time_iteration_is_one_step() -> None:
+    prob = case("s4-sequence")
+    res = solvers.minimize(prob, prob.start(), method="mpc", options={"method": "rti"})
+    assert res.nit == 1 and res.status == STATUS_OK
+    assert res.extra["nlp_evals"] >= 2  # one Hessian, at least one line-search value
+    assert res.fun < j(prob, prob.start())
+
+
+@pytest.mark.parametrize("name", ["s1-sequence-early", "s3-sequence"])
+def test_constraint_mode_keeps_every_zone_when_it_succeeds(name: str) -> None:
+    prob = case(name)
+    res = solvers.minimize(
+        prob, prob.start(), method="mpc", options={"method": "ipopt", "risk": "constraint"}
+    )
+    assert res.success, res.message
+    graph, p = cc.graph_for(prob)
+    import casadi as ca
+
+    margin = ca.Function("m", [graph.x, graph.p], [ca.vec(graph.margin_expr())])
+    assert float(np.max(np.asarray(margin(res.x, p)))) <= 1e-6
+    assert res.extra["max_violation"] <= 1e-6
+
+
+@pytest.mark.parametrize("method", ["ipopt", "sqpmethod"])
+def test_infeasible_zones_are_a_reported_failure(method: str) -> None:
+    prob = case("s4-sequence")
+    ctx = prob.context
+    huge = AvoidanceProblem(
+        dataclasses.replace(ctx, radius=np.full_like(ctx.radius, 100.0)), prob.cost, prob.decision
+    )
+    x0 = huge.start()
+    res = solvers.minimize(huge, x0, method="mpc", options={"method": method, "risk": "constraint"})
+    assert res.status == STATUS_FAILED and not res.success
+    assert res.message.startswith(f"mpc ({method})")
+    lo, hi = huge.bounds
+    assert np.all((res.x >= lo) & (res.x <= hi))
+
+
+def test_constraints_need_a_method_that_has_them() -> None:
+    with pytest.raises(ValueError, match="risk"):
+        solvers.get_minimizer("mpc", {"method": "sqp", "risk": "constraint"})
+    with pytest.raises(ValueError, match="method"):
+        solvers.get_minimizer("mpc", {"method": "newton"})
+
+
+@pytest.mark.parametrize("method", ["sqp", "ipopt", "sqpmethod"])
+def test_iteration_budget(method: str) -> None:
+    prob = case("s1-sequence")
+    res = solvers.minimize(
+        prob, prob.start(), method="mpc", options={"method": method}, budget=Budget(max_iters=1)
+    )
+    assert res.nit <= 1
+    assert res.status in (STATUS_BUDGET, STATUS_OK, STATUS_FAILED)
+    if method == "sqp":
+        assert res.status == STATUS_BUDGET and "iteration limit" in res.message
+
+
+@pytest.mark.parametrize("max_evals", [1, 2, 50])
+def test_evaluation_budget_counts_evaluate_rows(max_evals: int) -> None:
+    counted = CountingProblem(case("s1-sequence"))
+    res = solvers.minimize(counted, counted.start(), method="mpc",
+                           budget=Budget(max_evals=max_evals))  # fmt: skip
+    assert counted.bad == []
+    assert counted.rows == res.nfev == min(max_evals, 2)
+
+
+@pytest.mark.parametrize("field", ["radius", "x0", "target_xn"])
+@pytest.mark.parametrize("method", METHODS)
+def test_nan_in_the_data_is_a_reported_failure(method: str, field: str) -> None:
+    prob = with_nan_data(case("s1-sequence"), field)
+    x0 = prob.start()
+    res = solvers.minimize(prob, x0, method="mpc", options={"method": method})
+    assert res.status == STATUS_FAILED and not res.success and res.message
+    assert np.isfinite(res.x).all()
+
+
+def test_one_build_per_structure() -> None:
+    a = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="sequence")
+    b = scenario_problem("paper-s1", t=13.0, n_steps=5, kind="sequence")
+    m = solvers.get_minimizer("mpc", {"method": "ipopt"})
+    m(a, a.start())
+    graph, _ = cc.graph_for(a)
+    n_built = len(graph._fns)
+    m(b, b.start())
+    assert cc.graph_for(b)[0] is graph and len(graph._fns) == n_built
+
+
+def test_not_an_avoidance_problem_is_a_reported_failure() -> None:
+    class Plain:
+        bounds = (np.zeros(2), np.ones(2))
+
+        def evaluate(self, X):
+            return (X**2).sum(axis=1)
+
+    res = solvers.minimize(Plain(), np.full(2, 0.5), method="mpc")
+    assert res.status == STATUS_FAILED and "context/cost/decision" in res.message
+
+
+def test_episode_records_injected_failures_and_completes() -> None:
+    """An iteration limit of 1 with hard risk constraints: failed solves, fallback, no crash."""
+    from studies.episodes import simulate
+
+    ep, m = simulate(
+        "paper-s4",
+        planner="scd-sapf",
+        planner_params={"decision": {"kind": "sequence"}},
+        solver="mpc",
+        solver_options={"method": "ipopt", "risk": "constraint", "max_iter": 1},
+    )
+    modes = [info["mode"] for info in ep.infos]
+    assert m["solver_failures"] >= 1
+    assert m["solver_failures"] == modes.count(2)  # MODE_FALLBACK
+    assert m["steps"] == len(ep.infos) and m["steps"] > 1
+    assert m["captured"] or math.isclose(m["final_time_s"], ep.scenario.t_max)
