@@ -44,7 +44,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from toolkit.errors import ConfigError, from_pydantic
+from toolkit.errors import MISSING, ConfigError, from_pydantic
 
 #: Default result file name when neither the config nor ``--out`` gives one.
 DEFAULT_OUT = "{name}.parquet"
@@ -64,10 +64,16 @@ class FamilyRef(_Model):
 
 
 class VariantSpec(_Model):
-    """A named configuration of one planner (and solver)."""
+    """A named configuration of one planner (and solver).
+
+    ``config`` names a run-config file (``auvoa run --config``, ``auvoa tune --export``): its
+    ``[planner]``, ``[solver]``, ``[tracker]`` and ``[sim]`` tables are the variant's starting
+    point, and the fields given here override them.
+    """
 
     name: str
-    planner: str
+    planner: str | None = None
+    config: str | None = None
     solver: str | None = None
     planner_params: dict[str, Any] = {}
     solver_options: dict[str, Any] = {}
@@ -351,23 +357,77 @@ def _resolve_variant(spec: VariantSpec, study: StudyConfig, source: str, field: 
     )
 
 
-def _shorthand_variants(cfg: StudyConfig, source: str) -> list[VariantSpec]:
-    """``planners`` x ``solvers``: named ``PLANNER`` or, with a solver, ``PLANNER+SOLVER``."""
+def _shorthand_variants(cfg: StudyConfig, source: str) -> list[tuple[VariantSpec, str]]:
+    """``planners`` x ``solvers``: named ``PLANNER`` or, with a solver, ``PLANNER+SOLVER``.
+    An entry ending in ``.toml`` is a run-config file, a variant named after its stem."""
     from studies.factory import PLANNERS
 
     out = []
     for i, planner in enumerate(cfg.planners):
+        field = f"planners.{i}"
+        if planner.endswith(".toml"):
+            out.append((VariantSpec(name=Path(planner).stem, config=planner), field))
+            continue
         if planner not in PLANNERS:
             raise ConfigError(
-                source, f"planners.{i}", planner, f"unknown planner (known: {', '.join(PLANNERS)})"
+                source, field, planner, f"unknown planner (known: {', '.join(PLANNERS)})"
             )
         if PLANNERS[planner].needs_solver and cfg.solvers:
             out += [
-                VariantSpec(name=f"{planner}+{s}", planner=planner, solver=s) for s in cfg.solvers
+                (VariantSpec(name=f"{planner}+{s}", planner=planner, solver=s), field)
+                for s in cfg.solvers
             ]
         else:
-            out.append(VariantSpec(name=planner, planner=planner))
+            out.append((VariantSpec(name=planner, planner=planner), field))
     return out
+
+
+def _from_run_config(spec: VariantSpec, source: str, field: str, base: Path | None) -> VariantSpec:
+    """Fill a variant from its ``config`` file; the variant's own fields take precedence."""
+    from studies.runconfig import SECTIONS
+    from toolkit.scenarios import read_toml
+
+    assert spec.config is not None
+    path = Path(spec.config)
+    if base is not None and not path.is_absolute():
+        path = base / path
+    try:
+        raw = read_toml(path)
+    except ConfigError as exc:
+        raise ConfigError(source, f"{field}.config", spec.config, exc.reason) from None
+    for key, value in raw.items():
+        if key not in SECTIONS:
+            raise ConfigError(
+                str(path), key, value, f"unknown section (known: {', '.join(SECTIONS)})"
+            )
+        if not isinstance(value, dict):
+            raise ConfigError(str(path), key, value, "must be a table")
+    if raw.get("scenario"):
+        raise ConfigError(
+            source,
+            f"{field}.config",
+            spec.config,
+            "a variant's run config must not fix the scenario (drop its [scenario] table)",
+        )
+    planner = dict(raw.get("planner", {}))
+    solver = dict(raw.get("solver", {}))
+    name = planner.pop("name", None)
+    solver_name = solver.pop("name", None)
+    if spec.planner is not None and name is not None and spec.planner != name:
+        raise ConfigError(
+            source, f"{field}.planner", spec.planner, f"{path} is a config of planner {name!r}"
+        )
+    return spec.model_copy(
+        update={
+            "config": None,
+            "planner": spec.planner or name or "tapf",
+            "solver": spec.solver or solver_name,
+            "planner_params": {**planner, **spec.planner_params},
+            "solver_options": {**solver, **spec.solver_options},
+            "tracker": {**raw.get("tracker", {}), **spec.tracker},
+            "sim": {**raw.get("sim", {}), **spec.sim},
+        }
+    )
 
 
 def _check_solvers(cfg: StudyConfig, source: str) -> None:
@@ -451,17 +511,17 @@ def resolve_study(
         raise ConfigError(source, "name", cfg.name, "study names are letters, digits and _.+-")
     _check_solvers(cfg, source)
     specs = _shorthand_variants(cfg, source)
-    n_short = len(specs)
-    specs += list(cfg.variants)
+    specs += [(v, f"variants.{i}") for i, v in enumerate(cfg.variants)]
     if not specs:
         raise ConfigError(source, "planners", [], "empty grid: no planners and no variants")
     variants = []
-    for i, spec in enumerate(specs):
-        field = (
-            f"variants.{i - n_short}"
-            if i >= n_short
-            else f"planners.{cfg.planners.index(spec.planner)}"
-        )
+    for spec, field in specs:
+        if spec.config is not None:
+            spec = _from_run_config(spec, source, field, base)
+        if spec.planner is None:
+            raise ConfigError(
+                source, f"{field}.planner", MISSING, "a variant needs planner or config"
+            )
         variants.append(_resolve_variant(spec, cfg, source, field))
     names = [v.name for v in variants]
     for i, v in enumerate(variants):

@@ -1,21 +1,33 @@
-"""``auvoa compare``: flags and configs, one JSON object with --json, exit 2 on bad input."""
+"""``auvoa compare``: flags and configs, one JSON object with --json, one-line errors."""
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 import pytest
 
-from studies import cli
 from studies.sweep.cli import add_family_arguments, cmd_scenarios_family, register_compare
+from toolkit.errors import ConfigError
 from toolkit.scenarios import make
 
 
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="auvoa")
+    register_compare(p.add_subparsers(dest="command", required=True))
+    return p
+
+
 @pytest.fixture
-def main(monkeypatch):
-    monkeypatch.setattr(cli, "_EXTRA_COMMANDS", [register_compare])
-    return cli.main
+def main():
+    """What ``auvoa`` does with a subcommand: parse, then call ``args.func(args)``."""
+
+    def run(argv: list[str]) -> int:
+        args = _parser().parse_args(argv)
+        return int(args.func(args))
+
+    return run
 
 
 def test_compare_from_flags_prints_one_json_object_and_plots(main, tmp_path: Path, capsys):
@@ -66,8 +78,8 @@ def test_compare_from_config_with_flag_overrides(main, tmp_path: Path, capsys):
     [
         (["--planners", "nope", "--scenarios", "paper-s4"], "field 'planners.0': value 'nope'"),
         (
-            ["--planners", "tapf", "--scenarios", "paper-s4", "--out", "s3://b/r.parquet"],
-            "unsupported storage URL scheme",
+            ["--planners", "tapf", "--scenarios", "paper-s4", "--config", "missing.toml"],
+            "file not found",
         ),
         (["--planners", "tapf"], "empty grid"),
         (
@@ -76,10 +88,11 @@ def test_compare_from_config_with_flag_overrides(main, tmp_path: Path, capsys):
         ),
     ],
 )
-def test_bad_input_exits_2_with_one_line(main, tmp_path: Path, capsys, argv, needle):
-    assert main(["compare", *argv, "--quiet"]) == 2
-    err = capsys.readouterr().err
-    assert needle in err and err.count("\n") == 1
+def test_bad_input_is_one_line_config_error(main, tmp_path: Path, argv, needle):
+    # The auvoa entry point prints this line and exits with status 2.
+    with pytest.raises(ConfigError) as info:
+        main(["compare", *argv, "--quiet", "--out", str(tmp_path / "r.parquet")])
+    assert needle in str(info.value) and "\n" not in str(info.value)
 
 
 def test_family_writer_command(tmp_path: Path, capsys):

@@ -1,0 +1,114 @@
+"""``auvoa tune``: Optuna over solver options, tracker settings and planner parameters.
+
+``register_tune(subparsers)`` adds the subcommand; the lead's ``studies/cli.py`` calls it.
+Only argparse is imported at module level (optuna is imported by the command).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return v
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Run or resume a tuning study; print its best trial; export and plot on request."""
+    from studies.tune.config import load_tune
+    from studies.tune.run import best_trial, export_best, plot_study, run_tune
+
+    cfg = load_tune(
+        args.config,
+        overrides={
+            "study": args.study,
+            "storage": args.storage,
+            "trials": args.trials,
+            "suite": args.suite,
+            "objective": args.objective,
+            "seed": args.seed,
+            "planner": args.planner,
+            "solver": args.solver,
+        },
+    )
+    res = run_tune(cfg, workers=args.workers, resume=args.resume)
+    best = best_trial(res.study, cfg)
+    doc: dict[str, Any] = {
+        "study": cfg.study,
+        "storage": cfg.storage,
+        "complete": res.complete,
+        "failed": res.failed,
+        "recovered": res.recovered,
+        "attempts": res.attempts,
+        "best": {"number": best.number, "values": list(best.values), "params": best.params},
+    }
+    if args.export:
+        doc["export"] = str(export_best(res.study, cfg, args.export))
+    if args.plot:
+        doc["plot"] = str(plot_study(res.study, cfg, args.plot))
+    if args.json:
+        print(json.dumps(doc, allow_nan=False))
+        return 0
+    print(
+        f"study {cfg.study} ({cfg.storage}): {res.complete} complete trials "
+        f"({res.attempts} attempts, {res.failed} failed, {res.recovered} recovered from dead "
+        "workers)"
+    )
+    vals = ", ".join(f"{v:.6g}" for v in best.values)
+    print(f"best trial {best.number}: {cfg.objective} objective {vals}")
+    for k, v in best.params.items():
+        print(f"  {k} = {v!r}")
+    if args.export:
+        print(f"wrote {doc['export']}")
+    if args.plot:
+        print(f"wrote {doc['plot']}")
+    return 0
+
+
+def register_tune(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``tune`` to an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "tune",
+        help="tune solver, tracker and planner parameters with Optuna",
+        description="Tune on an objective suite; a killed run continues with --resume and "
+        "ends with exactly --trials COMPLETE trials (see docs/tuning.md).",
+    )
+    p.add_argument("--config", help="tuning config TOML (space, weights, base settings)")
+    p.add_argument("--study", help="study name (default PLANNER-SUITE-OBJECTIVE)")
+    p.add_argument(
+        "--storage",
+        help="journal file path (default STUDY.optuna.log), sqlite:///FILE or postgresql://...",
+    )
+    p.add_argument("--trials", type=_positive_int, help="COMPLETE trials wanted in total")
+    p.add_argument("--suite", help="objective suite: paper, families-small, smoke")
+    p.add_argument("--workers", type=_positive_int, default=1, help="worker processes")
+    p.add_argument("--objective", choices=("weighted", "multi"), help="default weighted")
+    p.add_argument("--resume", action="store_true", help="continue an existing study")
+    p.add_argument("--export", metavar="FILE", help="write the best settings as a run config")
+    p.add_argument(
+        "--seed", type=_nonneg_int, help="sampler seed (each worker derives its own from it)"
+    )
+    p.add_argument("--planner", help="planner to tune (default scd-sapf)")
+    p.add_argument("--solver", help="solver of an optimising planner (default sa)")
+    p.add_argument("--plot", metavar="FILE", help="history (weighted) or Pareto front (multi)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=cmd_tune)
+    return p

@@ -1,0 +1,495 @@
+"""Optuna tuning runs that survive ``kill -9``: workers, stale-trial recovery, exact counts.
+
+Protocol (``docs/tuning.md``):
+
+* Every worker asks for a trial with the whole space as ``fixed_distributions``, so a trial's
+  parameters are in the storage from the moment it is RUNNING. It records its worker
+  (host, PID, process start time) in the trial and refreshes a ``heartbeat`` user attribute
+  every :data:`HEARTBEAT_S` seconds while the episodes run.
+* A RUNNING trial is *stale* when its worker process is gone (same host: checked in
+  ``/proc``, which also catches PID reuse and zombies) or, for workers on other hosts, when its
+  heartbeat is older than ``stale_after`` seconds. Optuna's own heartbeat
+  (``RDBStorage(heartbeat_interval=...)``) exists only for RDB storages and only inside
+  ``Study.optimize``; this protocol works with the journal file too.
+* A stale trial is marked FAIL (user attribute ``failed_reason = "worker died"``) and its
+  parameters are re-enqueued with ``Study.enqueue_trial`` (user attribute ``retry_of``), so
+  the point is evaluated exactly once more.
+* Workers count COMPLETE trials, not attempts: a worker asks for a new trial only while
+  ``complete + running < trials``; a trial asked in a race beyond that count is given back
+  (its enqueued parameters re-enqueued, the empty trial marked FAIL as ``surplus``).
+  The run ends with exactly ``trials`` COMPLETE trials.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import sys
+import threading
+import time
+import warnings
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from studies.tune.config import TuneConfig, parse_storage
+from toolkit.errors import ConfigError
+
+#: Seconds between heartbeats of a running trial.
+HEARTBEAT_S = 10.0
+#: A RUNNING trial of another host is stale after this many seconds without a heartbeat.
+STALE_AFTER_S = 120.0
+#: A RUNNING trial that never recorded its worker is orphaned after this many seconds: a live
+#: worker records itself milliseconds after ``ask``, so only a kill in between leaves one.
+ORPHAN_AFTER_S = 10.0
+#: Seconds a worker waits when the remaining trials are all running elsewhere.
+POLL_S = 0.5
+#: Seconds after which a journal-file lock left by a killed worker is broken.
+JOURNAL_LOCK_GRACE_S = 5
+CONFIG_ATTR = "auvoa.tune_config"
+IDENTITY_ATTR = "auvoa.identity"
+
+
+# --------------------------------------------------------------------------- storage
+def open_storage(url: str) -> Any:
+    """An Optuna storage for ``url`` (see :func:`studies.tune.config.parse_storage`)."""
+    import optuna
+    from optuna.storages import JournalStorage, RDBStorage
+    from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
+
+    kind, target = parse_storage(url)
+    if kind == "journal":
+        path = Path(target)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # The open(O_EXCL) lock is the one optuna-dashboard uses for journal files too. A
+        # worker killed while holding it leaves the lock file behind; it is broken after
+        # JOURNAL_LOCK_GRACE_S (Optuna's default is 30 s; an append holds it for milliseconds).
+        lock = JournalFileOpenLock(str(path), grace_period=JOURNAL_LOCK_GRACE_S)
+        return JournalStorage(JournalFileBackend(str(path), lock_obj=lock))
+    if target.startswith("sqlite:"):
+        # Concurrent SQLite writers wait (up to 60 s) for the file lock instead of failing.
+        return RDBStorage(target, engine_kwargs={"connect_args": {"timeout": 60}})
+    del optuna
+    return RDBStorage(target)
+
+
+def _sampler(cfg: TuneConfig, worker: int, n_existing: int = 0) -> Any:
+    """The worker's sampler, seeded from (seed, worker, trials already in the study): a
+    resumed run does not replay the random start-up points of the run it continues."""
+    import numpy as np
+    import optuna
+
+    seed = int(np.random.SeedSequence([cfg.seed, worker, n_existing]).generate_state(1)[0])
+    if cfg.objective == "multi":
+        return optuna.samplers.NSGAIISampler(seed=seed)
+    return optuna.samplers.TPESampler(seed=seed, multivariate=True)
+
+
+def _directions(cfg: TuneConfig) -> list[str]:
+    return ["minimize"] * (3 if cfg.objective == "multi" else 1)
+
+
+def open_study(cfg: TuneConfig, *, resume: bool, worker: int = 0, create: bool = True) -> Any:
+    """Create the study, or load it (``resume``); a mismatched configuration is an error."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = open_storage(cfg.storage)
+    names = {
+        s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)
+    }
+    exists = cfg.study in names
+    if exists and not resume and create:
+        raise ConfigError(
+            "--study",
+            "study",
+            cfg.study,
+            f"already exists in {cfg.storage}: use --resume to continue it",
+        )
+    if not exists:
+        if not create:
+            raise ConfigError("--study", "study", cfg.study, f"not found in {cfg.storage}")
+        study = optuna.create_study(
+            study_name=cfg.study,
+            storage=storage,
+            directions=_directions(cfg),
+            sampler=_sampler(cfg, worker),
+            load_if_exists=True,  # another worker may have created it a moment ago
+        )
+        if CONFIG_ATTR not in study.user_attrs:
+            study.set_user_attr(IDENTITY_ATTR, cfg.identity_hash)
+            study.set_user_attr(CONFIG_ATTR, cfg.to_json())
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                multi = cfg.objective == "multi"
+                study.set_metric_names(["failure", "time", "yaw"] if multi else ["weighted"])
+        return study
+    sid = storage.get_study_id_from_name(cfg.study)
+    n_existing = len(storage.get_all_trials(sid, deepcopy=False))
+    study = optuna.load_study(
+        study_name=cfg.study, storage=storage, sampler=_sampler(cfg, worker, n_existing)
+    )
+    stored = study.user_attrs.get(IDENTITY_ATTR)
+    if stored is not None and stored != cfg.identity_hash:
+        old = study.user_attrs.get(CONFIG_ATTR, {})
+        diff = [k for k, v in cfg.identity().items() if old.get(k) != v]
+        raise ConfigError(
+            "--study",
+            "study",
+            cfg.study,
+            f"was created with a different configuration (differs in: {', '.join(diff) or '?'})",
+        )
+    return study
+
+
+# --------------------------------------------------------------------------- liveness
+def _proc_stat(pid: int) -> tuple[str, int] | None:
+    """``(state, start time in clock ticks)`` of a process, or None if it does not exist."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = text[text.rindex(")") + 2 :].split()
+    return fields[0], int(fields[19])
+
+
+def worker_identity() -> dict[str, Any]:
+    st = _proc_stat(os.getpid())
+    return {"host": socket.gethostname(), "pid": os.getpid(), "start": st[1] if st else None}
+
+
+def _worker_alive(
+    info: Mapping[str, Any] | None, heartbeat: float | None, started: float, stale_after: float
+) -> bool:
+    """Whether the worker that runs a trial is still there (see the module docstring).
+
+    ``started``: the trial's start (POSIX time); a trial killed between ``ask`` and recording
+    its worker has neither worker nor heartbeat, and is orphaned after :data:`ORPHAN_AFTER_S`.
+    """
+    if info and info.get("host") == socket.gethostname() and Path("/proc/self/stat").exists():
+        st = _proc_stat(int(info["pid"]))
+        if st is None or st[0] in ("Z", "X"):
+            return False
+        return info.get("start") is None or st[1] == info["start"]
+    if heartbeat is None:
+        return time.time() - started < min(stale_after, ORPHAN_AFTER_S)
+    return time.time() - heartbeat < stale_after
+
+
+def recover_stale(study: Any, *, stale_after: float = STALE_AFTER_S) -> list[int]:
+    """Mark stale RUNNING trials FAIL and re-enqueue their parameters; their numbers."""
+    from optuna.exceptions import UpdateFinishedTrialError
+    from optuna.trial import TrialState
+
+    recovered = []
+    storage = study._storage
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        started = t.datetime_start.timestamp() if t.datetime_start else time.time()
+        if _worker_alive(
+            t.user_attrs.get("worker"), t.user_attrs.get("heartbeat"), started, stale_after
+        ):
+            continue
+        try:
+            storage.set_trial_user_attr(t._trial_id, "failed_reason", "worker died")
+            storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
+        except (UpdateFinishedTrialError, RuntimeError):
+            continue  # another worker recovered it first, or it just finished
+        if t.params:
+            study.enqueue_trial(dict(t.params), user_attrs={"retry_of": t.number})
+        recovered.append(t.number)
+    return recovered
+
+
+# --------------------------------------------------------------------------- worker
+@contextlib.contextmanager
+def _heartbeat(study: Any, trial_id: int, every: float) -> Iterator[None]:
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(every):
+            with contextlib.suppress(Exception):  # a finished trial refuses updates
+                study._storage.set_trial_user_attr(trial_id, "heartbeat", time.time())
+
+    th = threading.Thread(target=beat, name="auvoa-tune-heartbeat", daemon=True)
+    th.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        th.join()
+
+
+def _distributions(cfg: TuneConfig) -> dict[str, Any]:
+    from optuna.distributions import (
+        CategoricalDistribution,
+        FloatDistribution,
+        IntDistribution,
+    )
+
+    out: dict[str, Any] = {}
+    for p in cfg.space:
+        if p.kind == "categorical":
+            out[p.name] = CategoricalDistribution(p.choices or [])
+        elif p.kind == "int":
+            assert p.low is not None and p.high is not None
+            step = int(p.step) if p.step and not p.log else 1
+            out[p.name] = IntDistribution(int(p.low), int(p.high), log=p.log, step=step)
+        else:
+            assert p.low is not None and p.high is not None
+            out[p.name] = FloatDistribution(
+                p.low, p.high, log=p.log, step=None if p.log else p.step
+            )
+    return out
+
+
+@dataclass
+class WorkerStats:
+    complete: int = 0
+    failed: int = 0
+    surplus: int = 0
+    recovered: int = 0
+
+
+def _counts(study: Any) -> tuple[int, list[Any]]:
+    from optuna.trial import TrialState
+
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
+    complete = sum(t.state == TrialState.COMPLETE for t in trials)
+    return complete, [t for t in trials if t.state == TrialState.RUNNING]
+
+
+def work(
+    cfg: TuneConfig,
+    *,
+    worker: int = 0,
+    resume: bool = True,
+    stale_after: float = STALE_AFTER_S,
+    heartbeat_s: float = HEARTBEAT_S,
+    max_failures: int | None = None,
+) -> WorkerStats:
+    """One worker: run trials until the study has ``cfg.trials`` COMPLETE trials."""
+    from optuna.trial import TrialState
+
+    from studies.tune.objective import evaluate, values
+
+    study = open_study(cfg, resume=resume, worker=worker)
+    dists = _distributions(cfg)
+    me = worker_identity()
+    stats = WorkerStats()
+    limit = max_failures if max_failures is not None else max(10, cfg.trials)
+    while True:
+        stats.recovered += len(recover_stale(study, stale_after=stale_after))
+        complete, running = _counts(study)
+        if complete >= cfg.trials:
+            return stats
+        if complete + len(running) >= cfg.trials:
+            time.sleep(POLL_S)  # the last trials run elsewhere; wait (they may still fail)
+            continue
+        trial = study.ask(fixed_distributions=dists)
+        complete, running = _counts(study)
+        ahead = sum(t.number < trial.number for t in running)
+        if complete + ahead >= cfg.trials:
+            fixed = study._storage.get_trial_system_attrs(trial._trial_id).get("fixed_params")
+            if fixed:
+                study.enqueue_trial(dict(fixed), user_attrs=dict(trial.user_attrs))
+            trial.set_user_attr("surplus", True)
+            study.tell(trial, state=TrialState.FAIL)
+            stats.surplus += 1
+            continue
+        trial.set_user_attr("worker", me)
+        trial.set_user_attr("heartbeat", time.time())
+        try:
+            with _heartbeat(study, trial._trial_id, heartbeat_s):
+                result = evaluate(cfg, trial.params)
+        except Exception as exc:  # a bad point fails its trial, not the run
+            trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
+            study.tell(trial, state=TrialState.FAIL)
+            stats.failed += 1
+            if stats.failed >= limit:
+                raise RuntimeError(
+                    f"tune worker {worker}: {stats.failed} failed trials (last: {exc})"
+                ) from exc
+            continue
+        for k in ("failure", "time", "yaw", "weighted", "episodes", "eval_s"):
+            trial.set_user_attr(k, result[k])
+        study.tell(trial, values(cfg, result))
+        stats.complete += 1
+
+
+def _worker_main(cfg: TuneConfig, worker: int, stale_after: float) -> None:
+    try:
+        work(cfg, worker=worker, resume=True, stale_after=stale_after)
+    except Exception as exc:
+        sys.stderr.write(f"auvoa tune: worker {worker}: {exc}\n")
+        raise SystemExit(1) from None
+
+
+# --------------------------------------------------------------------------- run
+@dataclass
+class TuneResult:
+    study: Any
+    complete: int
+    failed: int
+    recovered: int
+    attempts: int
+
+
+def summary_counts(study: Any) -> dict[str, int]:
+    from optuna.trial import TrialState
+
+    trials = study.get_trials(deepcopy=False)
+    return {
+        "complete": sum(t.state == TrialState.COMPLETE for t in trials),
+        "failed": sum(
+            t.state == TrialState.FAIL and not t.user_attrs.get("surplus") for t in trials
+        ),
+        "recovered": sum(t.user_attrs.get("failed_reason") == "worker died" for t in trials),
+        "running": sum(t.state == TrialState.RUNNING for t in trials),
+        "attempts": len(trials),
+    }
+
+
+def run_tune(
+    cfg: TuneConfig, *, workers: int = 1, resume: bool = False, stale_after: float = STALE_AFTER_S
+) -> TuneResult:
+    """Create (or, with ``resume``, continue) the study and run ``workers`` worker processes
+    until it has ``cfg.trials`` COMPLETE trials."""
+    import multiprocessing
+
+    if workers < 1:
+        raise ConfigError("--workers", "workers", workers, "must be >= 1")
+    study = open_study(cfg, resume=resume)  # creates it, or checks the configuration
+    if resume:
+        recover_stale(study, stale_after=stale_after)
+    if workers == 1:
+        work(cfg, worker=0, resume=True, stale_after=stale_after)
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        procs = [
+            ctx.Process(target=_worker_main, args=(cfg, k, stale_after), name=f"auvoa-tune-{k}")
+            for k in range(workers)
+        ]
+        for p in procs:
+            p.start()
+        for p in procs:
+            p.join()
+        bad = [p.exitcode for p in procs if p.exitcode != 0]
+        if bad:
+            raise RuntimeError(f"auvoa tune: {len(bad)} worker(s) failed (exit codes {bad})")
+    study = open_study(cfg, resume=True)
+    c = summary_counts(study)
+    return TuneResult(study, c["complete"], c["failed"], c["recovered"], c["attempts"])
+
+
+# --------------------------------------------------------------------------- results
+def best_trial(study: Any, cfg: TuneConfig) -> Any:
+    """The best COMPLETE trial: the minimum of the weighted objective, which for a
+    multi-objective study is taken over its Pareto front (``study.best_trials``)."""
+    from studies.tune.objective import weighted
+
+    if cfg.objective != "multi":
+        return study.best_trial
+    front = study.best_trials
+    if not front:
+        raise ConfigError("--study", "study", cfg.study, "has no complete trials")
+    return min(
+        front,
+        key=lambda t: weighted(
+            {"failure": t.values[0], "time": t.values[1], "yaw": t.values[2]}, cfg.weights
+        ),
+    )
+
+
+def export_config(study: Any, cfg: TuneConfig) -> dict[str, Any]:
+    """The best trial's settings as a run config (``auvoa run --config`` / compare variants)."""
+    from studies.factory import make_planner
+
+    t = best_trial(study, cfg)
+    s = cfg.settings(t.params)
+    _, pcfg, solver = make_planner(
+        cfg.planner, s["planner"], solver=cfg.solver, solver_options=s["solver"]
+    )
+    doc: dict[str, Any] = {"planner": {"name": cfg.planner, **s["planner"]}}
+    if solver is not None:
+        doc["solver"] = {"name": solver, **s["solver"]}
+    if s["tracker"]:
+        doc["tracker"] = s["tracker"]
+    if s["sim"]:
+        doc["sim"] = s["sim"]
+    del pcfg
+    return doc
+
+
+def export_best(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
+    """Write :func:`export_config` as TOML (atomically), with the trial's provenance."""
+    import tomli_w
+
+    from studies.atomic import write_text_atomic
+    from studies.sweep.provenance import code_version
+
+    t = best_trial(study, cfg)
+    doc = export_config(study, cfg)
+    vals = ", ".join(f"{v:.6g}" for v in t.values)
+    header = (
+        f"# auvoa tune: best trial {t.number} of study {cfg.study!r} ({cfg.storage})\n"
+        f"# objective {cfg.objective} on suite {cfg.suite!r}: {vals}\n"
+        f"# code {code_version()}\n"
+    )
+    p = Path(path)
+    write_text_atomic(p, header + tomli_w.dumps(doc))
+    return p
+
+
+def plot_study(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
+    """Weighted: the objective per trial and its running best. Multi: the Pareto front
+    (failure rate vs normalised tracking time, colour = normalised yaw rate)."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from optuna.trial import TrialState
+
+    from studies.atomic import write_bytes_atomic
+
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if cfg.objective == "multi":
+        front = {t.number for t in study.best_trials}
+        xs = [t.values[1] for t in trials]
+        ys = [t.values[0] for t in trials]
+        cs = [t.values[2] for t in trials]
+        sc = ax.scatter(xs, ys, c=cs, cmap="viridis", s=18, alpha=0.6)
+        fx = sorted((t.values[1], t.values[0]) for t in trials if t.number in front)
+        if fx:
+            ax.step(
+                [p[0] for p in fx],
+                [p[1] for p in fx],
+                where="post",
+                color="tab:red",
+                label="Pareto front",
+            )
+            ax.legend()
+        fig.colorbar(sc, ax=ax, label="yaw (normalised)")
+        ax.set_xlabel("tracking time (normalised)")
+        ax.set_ylabel("failure rate")
+    else:
+        nums = [t.number for t in trials]
+        vals = [t.values[0] for t in trials]
+        best = [min(vals[: i + 1]) for i in range(len(vals))]
+        ax.plot(nums, vals, ".", color="grey", label="trial")
+        ax.plot(nums, best, "-", color="tab:red", label="best so far")
+        ax.set_xlabel("trial")
+        ax.set_ylabel("weighted objective")
+        ax.legend()
+    ax.set_title(f"{cfg.study} ({len(trials)} trials)")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    p = Path(path)
+    write_bytes_atomic(p, buf.getvalue())
+    return p

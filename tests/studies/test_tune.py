@@ -1,0 +1,244 @@
+"""Tuning: storage URLs, config errors, exact COMPLETE counts, kill -9 and resume, export."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from studies.runconfig import resolve
+from studies.sweep.config import resolve_study
+from studies.tune import (
+    best_trial,
+    export_best,
+    load_tune,
+    open_study,
+    parse_storage,
+    plot_study,
+    run_tune,
+)
+from studies.tune.objective import episode_terms
+from studies.tune.run import worker_identity
+from toolkit.errors import ConfigError
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+
+def _cfg(tmp_path: Path, **kw):
+    over = {
+        "planner": "tapf",
+        "suite": "smoke",
+        "trials": 3,
+        "storage": str(tmp_path / "t.log"),
+        "study": "t",
+    }
+    over.update(kw)
+    return load_tune(None, overrides=over)
+
+
+def _complete(study) -> list:
+    return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+
+
+def test_storage_urls_and_schemes():
+    assert parse_storage("tune.log") == ("journal", "tune.log")
+    assert parse_storage("file:///tmp/tune.log") == ("journal", "/tmp/tune.log")
+    assert parse_storage("sqlite:///x.db") == ("rdb", "sqlite:///x.db")
+    pg = "postgresql://user:pw@db.example:5432/optuna"
+    assert parse_storage(pg) == ("rdb", pg)  # handed to RDBStorage unchanged
+    assert parse_storage("postgresql+psycopg2://h/db") == ("rdb", "postgresql+psycopg2://h/db")
+    for bad in ("redis://localhost", "http://h/x", "mysql://h/db", "file://relative.log", ""):
+        with pytest.raises(ConfigError):
+            parse_storage(bad)
+
+
+@pytest.mark.parametrize(
+    ("over", "field", "value"),
+    [
+        ({"planner": "nope"}, "planner", "'nope'"),
+        ({"suite": "nope"}, "suite", "'nope'"),
+        ({"solver": "sa"}, "solver", "'sa'"),
+        ({"storage": "redis://h"}, "storage", "'redis://h'"),
+        ({"objective": "best"}, "objective", "'best'"),
+        ({"colour": 1}, "colour", "1"),
+        (
+            {"space": [{"name": "tracker.fuzzy.innovation_scale", "low": -1.0, "high": 2.0}]},
+            "tracker.fuzzy.innovation_scale",
+            "-1.0",
+        ),
+        ({"space": [{"name": "k_rep", "low": 1.0, "high": 2.0}]}, "space.0.name", "'k_rep'"),
+        ({"space": [{"name": "planner.k_rep", "low": 2.0, "high": 1.0}]}, "space.0.low", "2.0"),
+        ({"space": [{"name": "planner.nope", "low": 1.0, "high": 2.0}]}, "planner.nope", "1"),
+        (
+            {"space": [{"name": "planner.k_rep", "low": -5.0, "high": 2.0}]},
+            "planner.k_rep",
+            "-5.0",
+        ),
+    ],
+)
+def test_bad_tuning_configs_are_one_line_errors(tmp_path: Path, over, field, value):
+    with pytest.raises(ConfigError) as info:
+        _cfg(tmp_path, **over)
+    msg = str(info.value)
+    assert f"field '{field}'" in msg and value in msg and "\n" not in msg
+
+
+def test_objective_terms():
+    t = episode_terms(
+        {"success": True, "captured": True, "tracking_time_s": 30.0, "max_yaw_rate_radps": 1.0},
+        "paper-s4",  # t_max 150 s, yaw limit 120 deg/s
+    )
+    assert t["failure"] == 0.0 and t["time"] == pytest.approx(0.2)
+    assert t["yaw"] == pytest.approx(1.0 / (120 * 3.141592653589793 / 180))
+    t = episode_terms(
+        {"success": False, "captured": False, "tracking_time_s": None, "max_yaw_rate_radps": 0.0},
+        "paper-s4",
+    )
+    assert t == {"failure": 1.0, "time": 1.0, "yaw": 0.0}
+
+
+def test_run_reaches_exactly_n_complete_trials_and_resumes(tmp_path: Path):
+    cfg = _cfg(tmp_path, trials=3)
+    res = run_tune(cfg)
+    assert res.complete == 3 == len(_complete(res.study)) == res.attempts
+    with pytest.raises(ConfigError, match="use --resume"):
+        run_tune(cfg)
+    res = run_tune(_cfg(tmp_path, trials=5), resume=True)
+    assert res.complete == 5 and res.attempts == 5
+    params = [tuple(sorted(t.params.items())) for t in _complete(res.study)]
+    assert len(set(params)) == 5  # the resumed sampler does not replay earlier points
+    other = {"space": [{"name": "planner.k_rep", "low": 1.0, "high": 2.0}]}
+    with pytest.raises(ConfigError, match="different configuration"):
+        run_tune(_cfg(tmp_path, trials=6, **other), resume=True)
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_resume_fails_and_reenqueues_trials_of_dead_workers(tmp_path: Path):
+    cfg = _cfg(tmp_path, trials=2)
+    study = open_study(cfg, resume=False)
+    from studies.tune.run import _distributions
+
+    orphan = study.ask(fixed_distributions=_distributions(cfg))
+    orphan.set_user_attr("worker", {**worker_identity(), "pid": _dead_pid(), "start": None})
+    res = run_tune(cfg, resume=True)
+    trials = res.study.get_trials(deepcopy=False)
+    dead = trials[orphan.number]
+    assert dead.state == TrialState.FAIL and dead.user_attrs["failed_reason"] == "worker died"
+    retries = [t for t in trials if t.user_attrs.get("retry_of") == orphan.number]
+    assert len(retries) == 1 and retries[0].state == TrialState.COMPLETE
+    assert retries[0].params == dead.params
+    assert res.complete == 2 and res.recovered == 1
+
+
+KILL_SCRIPT = """
+import sys
+from studies.tune import load_tune, run_tune
+cfg = load_tune(None, overrides={"planner": "tapf", "trials": 8, "study": "k",
+    "storage": sys.argv[1], "suite": {"scenarios": ["paper-s4"], "seeds": [0, 1, 2]}})
+run_tune(cfg, workers=2)
+"""
+
+
+def test_kill_9_mid_run_then_resume_gives_exactly_n_complete_trials(tmp_path: Path):
+    storage = str(tmp_path / "k.log")
+    proc = subprocess.Popen([sys.executable, "-c", KILL_SCRIPT, storage], start_new_session=True)
+    cfg = load_tune(
+        None,
+        overrides={
+            "planner": "tapf",
+            "trials": 8,
+            "study": "k",
+            "storage": storage,
+            "suite": {"scenarios": ["paper-s4"], "seeds": [0, 1, 2]},
+        },
+    )
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            assert proc.poll() is None, "the tuning run ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+            if not Path(storage).exists():
+                continue
+            try:
+                study = open_study(cfg, resume=True, create=False)
+            except ConfigError:
+                continue  # not created yet
+            states = [t.state for t in study.get_trials(deepcopy=False)]
+            if states.count(TrialState.COMPLETE) >= 2 and TrialState.RUNNING in states:
+                break
+        os.killpg(proc.pid, signal.SIGKILL)  # the run and both worker processes
+    finally:
+        proc.wait(timeout=30)
+    before = open_study(cfg, resume=True, create=False).get_trials(deepcopy=False)
+    stale = [t for t in before if t.state == TrialState.RUNNING]
+    done_before = [t for t in before if t.state == TrialState.COMPLETE]
+    assert stale and len(done_before) < 8
+    res = run_tune(cfg, workers=2, resume=True)
+    trials = res.study.get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(complete) == 8 == res.complete
+    # Nothing lost: every trial completed before the kill is still there, unchanged.
+    by_number = {t.number: t for t in trials}
+    for t in done_before:
+        assert by_number[t.number].state == TrialState.COMPLETE
+        assert by_number[t.number].values == t.values
+    # Nothing duplicated: each dead worker's point was evaluated exactly once more.
+    for t in stale:
+        assert by_number[t.number].state == TrialState.FAIL
+        retries = [c for c in complete if c.user_attrs.get("retry_of") == t.number]
+        # A kill inside ask() can leave a trial with no parameters chosen: nothing to redo.
+        assert len(retries) == (1 if t.params else 0)
+        if t.params:
+            assert {k: retries[0].params[k] for k in t.params} == t.params
+    params = [tuple(sorted(c.params.items())) for c in complete]
+    assert len(set(params)) == len(params)
+
+
+def test_export_is_a_run_config_and_a_compare_variant(tmp_path: Path):
+    cfg = _cfg(tmp_path, trials=3)
+    res = run_tune(cfg)
+    best = best_trial(res.study, cfg)
+    path = export_best(res.study, cfg, tmp_path / "best.toml")
+    run = resolve("paper-s4", config_file=str(path))
+    assert run.planner == "tapf"
+    assert run.planner_params["k_rep"] == pytest.approx(best.params["planner.k_rep"])
+    study = resolve_study(
+        {
+            "planners": ["tapf", str(path)],
+            "scenarios": ["paper-s4"],
+            "variants": [
+                {"name": "tuned-k", "config": str(path), "planner_params": {"k_att": 1.5}}
+            ],
+        },
+        source="test",
+    )
+    v = {x.name: x for x in study.variants}
+    assert v["best"].planner == "tapf"
+    assert v["best"].planner_params["rho_0"] == pytest.approx(best.params["planner.rho_0"])
+    assert v["tuned-k"].planner_params["k_att"] == 1.5
+    assert v["tuned-k"].planner_params["k_rep"] == pytest.approx(best.params["planner.k_rep"])
+
+
+def test_multi_objective_uses_nsga2_and_plots_a_pareto_front(tmp_path: Path):
+    cfg = _cfg(tmp_path, trials=4, objective="multi", study="m")
+    res = run_tune(cfg)
+    assert res.complete == 4
+    assert isinstance(res.study.sampler, optuna.samplers.NSGAIISampler)
+    assert all(len(t.values) == 3 for t in _complete(res.study))
+    best = best_trial(res.study, cfg)
+    assert best.number in {t.number for t in res.study.best_trials}
+    png = plot_study(res.study, cfg, tmp_path / "pareto.png")
+    assert png.read_bytes()[:4] == b"\x89PNG"
