@@ -4,9 +4,13 @@ Each model is a frozen pydantic model (so it validates straight from a scenario 
 vectorised :meth:`state` giving true position, velocity and acceleration at times ``t``.
 Positions in m, velocities in m/s, accelerations in m/s^2; in files, angles in degrees.
 
-The piecewise form covers the paper's Tables 6-7 (each segment restarts from its own stated
-initial position, velocity and acceleration: the tables' rows are not continuous and we do
-not make them so). The circular form covers Table 8.
+The piecewise form covers the paper's Tables 6-7. Their rows are not continuous (Table 6 at
+200 s: the first row integrates to y = 200000 m, vy = 2000 m/s, the second row states 20000 m,
+200 m/s; Table 7 at 220 s and 240 s), so :class:`Piecewise` offers both readings as
+``continuity``: ``"restart"`` (default; each segment starts from its own stated position and
+velocity, so the point may jump at a segment start) or ``"continuous"`` (only the first
+segment's position and velocity are used; every later segment integrates its acceleration
+from the previous segment's end state). The circular form covers Table 8.
 """
 
 from __future__ import annotations
@@ -55,10 +59,22 @@ class Segment(_Frozen):
 
 
 class Piecewise(_Frozen):
-    """Piecewise constant-acceleration motion; segment ``i`` holds on ``[t_i, t_{i+1})``."""
+    """Piecewise constant-acceleration motion; segment ``i`` holds on ``[t_i, t_{i+1})``.
+
+    Attributes
+    ----------
+    segments : tuple of Segment
+        Start times strictly increasing from 0.
+    continuity : ``"restart"`` or ``"continuous"``
+        ``"restart"`` (default): segment ``i`` starts from its own ``position`` and
+        ``velocity``. ``"continuous"``: only segment 0's position and velocity are used;
+        segment ``i > 0`` starts from segment ``i - 1``'s state at ``t_i``, so position and
+        velocity are continuous and only the acceleration steps.
+    """
 
     kind: Literal["piecewise"] = "piecewise"
     segments: tuple[Segment, ...] = Field(min_length=1)
+    continuity: Literal["restart", "continuous"] = "restart"
 
     @field_validator("segments")
     @classmethod
@@ -72,12 +88,29 @@ class Piecewise(_Frozen):
                 )
         return segs
 
+    def start_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity at each segment's start, shapes ``(n_segments, 2)`` (m, m/s).
+
+        The stated ones for ``"restart"``; for ``"continuous"``, segment 0's stated state
+        carried forward through every segment's acceleration.
+        """
+        P = np.array([s.position for s in self.segments], dtype=float)
+        V = np.array([s.velocity for s in self.segments], dtype=float)
+        if self.continuity == "continuous":
+            A = np.array([s.acceleration for s in self.segments], dtype=float)
+            tau = np.diff([s.t_start for s in self.segments])[:, None]
+            for i in range(1, len(self.segments)):  # a recurrence over a handful of segments
+                P[i] = P[i - 1] + V[i - 1] * tau[i - 1] + 0.5 * A[i - 1] * tau[i - 1] ** 2
+                V[i] = V[i - 1] + A[i - 1] * tau[i - 1]
+        return P, V
+
     def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """True state at times ``t`` (s): arrays of shape ``t.shape + (2,)``."""
         t = np.asarray(t, dtype=float)
         starts = np.array([s.t_start for s in self.segments])
         idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(starts) - 1)
-        P = np.array([s.position for s in self.segments])[idx]
-        V = np.array([s.velocity for s in self.segments])[idx]
+        P0, V0 = self.start_states()
+        P, V = P0[idx], V0[idx]
         A = np.array([s.acceleration for s in self.segments])[idx]
         tau = (t - starts[idx])[..., None]
         return P + V * tau + 0.5 * A * tau**2, V + A * tau, A
