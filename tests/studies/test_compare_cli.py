@@ -83,8 +83,8 @@ def test_compare_from_config_with_flag_overrides(main, tmp_path: Path, capsys):
         ),
         (["--planners", "tapf"], "empty grid"),
         (
-            ["--planners", "tapf", "--scenarios", "paper-s4", "--solvers", "mpc"],
-            "field 'solvers.0': value 'mpc'",
+            ["--planners", "tapf", "--scenarios", "paper-s4", "--solvers", "nope"],
+            "field 'solvers.0': value 'nope'",
         ),
     ],
 )
