@@ -366,20 +366,19 @@ def _osqp_solve(lay: QPLayout, data: QPData, o: QPOptions, time_limit: float | N
     key = (o.eps, o.polish, o.max_qp_iter)
     s = lay.solvers.get("osqp")
     if s is None or lay.solvers.get("osqp_settings") != key:
-        # Set up on the structure (placeholder ones: OSQP must not drop a numerically zero
-        # entry of this step, or later updates would not match the pattern), then update.
-        P = sp.csc_matrix((np.ones(lay.P_indices.size), lay.P_indices, lay.P_indptr), shape=(n, n))
-        A = sp.csc_matrix(
-            (np.ones(lay.A_indices.size), lay.A_indices, lay.A_indptr), shape=lay.A_shape
-        )
+        # Built from the structural pattern: OSQP keeps explicit zeros, so a numerically zero
+        # entry of this step stays in the pattern that later updates fill.
+        P = sp.csc_matrix((data.P_data, lay.P_indices, lay.P_indptr), shape=(n, n))
+        A = sp.csc_matrix((data.A_data, lay.A_indices, lay.A_indptr), shape=lay.A_shape)
         s = osqp.OSQP()
         s.setup(
             P=P, q=data.q, A=A, l=data.lo, u=data.hi, verbose=False, eps_abs=o.eps,
-            eps_rel=o.eps, polish=o.polish, max_iter=o.max_qp_iter, adaptive_rho_interval=25,
+            eps_rel=o.eps, polishing=o.polish, max_iter=o.max_qp_iter, adaptive_rho_interval=25,
             warm_starting=True,
         )  # fmt: skip
         lay.solvers["osqp"] = s
         lay.solvers["osqp_settings"] = key
+        lay.solvers.pop("osqp_time_limit", None)
     s.update(q=data.q, l=data.lo, u=data.hi, Px=data.P_data, Ax=data.A_data)
     tl = _NO_TIME_LIMIT if time_limit is None else float(time_limit)
     if lay.solvers.get("osqp_time_limit") != tl:
@@ -387,7 +386,7 @@ def _osqp_solve(lay: QPLayout, data: QPData, o: QPOptions, time_limit: float | N
         lay.solvers["osqp_time_limit"] = tl
     if not o.warm_start:
         s.warm_start(x=np.zeros(n), y=np.zeros(lay.A_shape[0]))
-    return s.solve()
+    return s.solve(raise_error=False)
 
 
 def osqp_step(
