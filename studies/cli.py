@@ -301,8 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=cmd_bench)
 
     from studies.sweep.cli import register_compare
+    from studies.tune.cli import register_tune
 
     register_compare(sub)
+    register_tune(sub)
     return p
 
 
