@@ -207,10 +207,48 @@ class TuneConfig:
         from toolkit.scenarios import set_dotted
 
         out = {s: copy.deepcopy(getattr(self.base, s)) for s in SECTIONS}
+        # A list element (tracker.fuzzy.output_levels.2) needs the whole list: such sections
+        # start from their complete defaults.
+        for section in {n.split(".", 1)[0] for n in params if _indexed(n)}:
+            out[section] = self.complete(section, out[section])
         for name, value in params.items():
             section, _, key = name.partition(".")
             set_dotted(out[section], key, value, "trial")
         return out
+
+    def complete(self, section: str, values: Mapping[str, Any]) -> dict[str, Any]:
+        """``values`` of a section with every default filled in (``None`` values dropped)."""
+        from dataclasses import asdict
+
+        if section == "planner":
+            from studies.factory import validate_planner_params
+
+            full = validate_planner_params(self.planner, values, "tune").model_dump(mode="json")
+        elif section == "solver":
+            import solvers
+
+            full = asdict(solvers.make_options(self.solver or "sa", dict(values)))
+        elif section == "tracker":
+            from toolkit.tracking import TrackerConfig
+
+            full = TrackerConfig.model_validate(dict(values)).model_dump(mode="json")
+        else:
+            from toolkit.simulation import SimConfig
+
+            full = SimConfig.model_validate(dict(values)).model_dump(mode="json")
+        return _drop_none(full)
+
+
+def _indexed(name: str) -> bool:
+    return any(part.isdigit() for part in name.split("."))
+
+
+def _drop_none(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _drop_none(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, list | tuple):
+        return [_drop_none(v) for v in obj]
+    return obj
 
 
 # --------------------------------------------------------------------------- storage URLs

@@ -431,11 +431,12 @@ def export_best(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
 
     t = best_trial(study, cfg)
     doc = export_config(study, cfg)
+    code = code_version()
     vals = ", ".join(f"{v:.6g}" for v in t.values)
     header = (
         f"# auvoa tune: best trial {t.number} of study {cfg.study!r} ({cfg.storage})\n"
         f"# objective {cfg.objective} on suite {cfg.suite!r}: {vals}\n"
-        f"# code {code_version()}\n"
+        f"# code auvoa {code['auvoa']}, git {code['git_describe'] or 'unknown'}\n"
     )
     p = Path(path)
     write_text_atomic(p, header + tomli_w.dumps(doc))

@@ -170,3 +170,27 @@ def test_storage_urls():
     for bad in ("http://h/r.parquet", "gs://b/r.parquet", "file://relative/r.parquet", "r.txt"):
         with pytest.raises(ConfigError):
             parse_out(bad, "s")
+
+
+def test_shipped_study_configs_load():
+    from importlib import resources
+
+    configs = resources.files("studies") / "configs"
+    smoke = load_study(Path(str(configs / "smoke.toml")))
+    assert [v.name for v in smoke.variants] == ["tapf", "scd-sapf+sa"]
+    assert smoke.scenarios == ("paper-s4",) and smoke.seeds == (0, 1)
+    abl = load_study(Path(str(configs / "ablations.toml")))
+    names = [v.name for v in abl.variants]
+    assert names[:2] == ["tapf", "scd-sapf"] and abl.baseline == "scd-sapf"
+    v = {x.name: x for x in abl.variants}
+    assert v["scd-sapf"].tracker["model"] == "imm-igauss"
+    assert v["no-imm"].tracker["model"] == "igauss"
+    assert v["const-lambda"].tracker["fuzzy"]["output_levels"] == [0.1] * 5
+    assert v["risk-literal"].planner_params["scd"]["risk_radius"]["variant"] == "literal"
+    assert {v[s].solver for s in ("dual-annealing", "gradient", "mpc", "qp")} == {
+        "dual-annealing",
+        "gradient",
+        "mpc",
+        "qp",
+    }
+    assert len(abl.scenarios) == 18 and abl.seeds == (0, 1, 2)

@@ -259,3 +259,18 @@ def test_family_cases_run_as_scenarios(tmp_path: Path):
     (row,) = run_study(study, quiet=True).rows
     assert row["scenario"] == row["scenario_id"] == "family:overtaking/seed=0/index=0"
     assert row["steps"] > 0
+
+
+def test_smoke_study_pairs_tapf_and_scd_sapf(tmp_path: Path):
+    from importlib import resources
+
+    from studies.sweep import load_study
+
+    path = Path(str(resources.files("studies") / "configs" / "smoke.toml"))
+    study = load_study(path, out=str(tmp_path / "smoke.parquet"))
+    res = run_study(study, quiet=True)
+    assert res.complete and res.total == 4
+    s = summarize(res.rows, variant_order=[v.name for v in study.variants], baseline="tapf")
+    (d,) = s["paired"]
+    assert d["variant"] == "scd-sapf+sa" and d["pairs"] == 2
+    assert {r["solver"] for r in res.rows} == {None, "sa"}

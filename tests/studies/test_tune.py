@@ -242,3 +242,12 @@ def test_multi_objective_uses_nsga2_and_plots_a_pareto_front(tmp_path: Path):
     assert best.number in {t.number for t in res.study.best_trials}
     png = plot_study(res.study, cfg, tmp_path / "pareto.png")
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_list_elements_of_a_setting_can_be_searched(tmp_path: Path):
+    space = [{"name": "tracker.fuzzy.output_levels.2", "low": 0.08, "high": 0.12}]
+    cfg = _cfg(tmp_path, space=space, base={"tracker": {"model": "imm-igauss"}})
+    s = cfg.settings({"tracker.fuzzy.output_levels.2": 0.11})
+    assert s["tracker"]["model"] == "imm-igauss"
+    assert s["tracker"]["fuzzy"]["output_levels"] == [0.04, 0.07, 0.11, 0.13, 0.16]
+    assert s["planner"] == {}  # sections without list elements stay as given
