@@ -9,28 +9,36 @@ nothing (``docs/studies.md``).
 Heavy libraries (pandas, pyarrow, dask, tqdm, matplotlib) are imported inside the functions.
 """
 
-from studies.sweep.config import Study, StudyConfig, Variant, load_study, resolve_study
-from studies.sweep.run import StudyRun, run_study
-from studies.sweep.store import ResultStore, read_provenance, read_results
-from studies.sweep.summary import format_summary, plot_summary, summarize
-from studies.sweep.tasks import COLUMNS, Task, expand_tasks, run_task
+from __future__ import annotations
 
-__all__ = [
-    "COLUMNS",
-    "ResultStore",
-    "Study",
-    "StudyConfig",
-    "StudyRun",
-    "Task",
-    "Variant",
-    "expand_tasks",
-    "format_summary",
-    "load_study",
-    "plot_summary",
-    "read_provenance",
-    "read_results",
-    "resolve_study",
-    "run_study",
-    "run_task",
-    "summarize",
-]
+import importlib
+from typing import Any
+
+# Attributes load on first use (PEP 562), so that importing the CLI module stays fast.
+_EXPORTS = {
+    "COLUMNS": "studies.sweep.tasks",
+    "ResultStore": "studies.sweep.store",
+    "Study": "studies.sweep.config",
+    "StudyConfig": "studies.sweep.config",
+    "StudyRun": "studies.sweep.run",
+    "Task": "studies.sweep.tasks",
+    "Variant": "studies.sweep.config",
+    "expand_tasks": "studies.sweep.tasks",
+    "format_summary": "studies.sweep.summary",
+    "load_study": "studies.sweep.config",
+    "plot_summary": "studies.sweep.summary",
+    "read_provenance": "studies.sweep.store",
+    "read_results": "studies.sweep.store",
+    "resolve_study": "studies.sweep.config",
+    "run_study": "studies.sweep.run",
+    "run_task": "studies.sweep.tasks",
+    "summarize": "studies.sweep.summary",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

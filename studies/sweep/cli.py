@@ -12,6 +12,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+#: The executors of :mod:`studies.sweep.executors` (not imported here: it pulls in numpy).
+EXECUTOR_NAMES = ("serial", "process", "dask")
+
 
 def _positive_int(text: str) -> int:
     try:
@@ -101,8 +104,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def register_compare(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``compare`` to an argparse subparsers object."""
-    from studies.sweep.executors import EXECUTORS
-
     p = subparsers.add_parser(
         "compare",
         help="run a study (planners x solvers x scenarios x seeds) and summarise it",
@@ -118,7 +119,7 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
         "(family:NAME/seed=S/index=I, family:NAME/count=N/seed=S)",
     )
     p.add_argument("--seeds", type=_positive_int, help="number of episode seeds (0..N-1)")
-    p.add_argument("--executor", choices=EXECUTORS, default="serial", help="default serial")
+    p.add_argument("--executor", choices=EXECUTOR_NAMES, default="serial", help="default serial")
     p.add_argument("--workers", type=_positive_int, help="worker processes (default: CPUs)")
     p.add_argument("--scheduler", help="dask scheduler address (with --executor dask)")
     p.add_argument("--out", help="result file (.parquet); default from the config or NAME.parquet")

@@ -8,35 +8,35 @@
 Optuna and matplotlib are imported inside the functions.
 """
 
-from studies.tune.config import DEFAULT_SPACES, TuneConfig, load_tune, parse_storage, resolve_tune
-from studies.tune.run import (
-    best_trial,
-    export_best,
-    export_config,
-    open_storage,
-    open_study,
-    plot_study,
-    recover_stale,
-    run_tune,
-    work,
-)
-from studies.tune.suites import SUITES, suite_names
+from __future__ import annotations
 
-__all__ = [
-    "DEFAULT_SPACES",
-    "SUITES",
-    "TuneConfig",
-    "best_trial",
-    "export_best",
-    "export_config",
-    "load_tune",
-    "open_storage",
-    "open_study",
-    "parse_storage",
-    "plot_study",
-    "recover_stale",
-    "resolve_tune",
-    "run_tune",
-    "suite_names",
-    "work",
-]
+import importlib
+from typing import Any
+
+# Attributes load on first use (PEP 562), so that importing the CLI module stays fast.
+_EXPORTS = {
+    "DEFAULT_SPACES": "studies.tune.config",
+    "SUITES": "studies.tune.suites",
+    "TuneConfig": "studies.tune.config",
+    "best_trial": "studies.tune.run",
+    "export_best": "studies.tune.run",
+    "export_config": "studies.tune.run",
+    "load_tune": "studies.tune.config",
+    "open_storage": "studies.tune.run",
+    "open_study": "studies.tune.run",
+    "parse_storage": "studies.tune.config",
+    "plot_study": "studies.tune.run",
+    "recover_stale": "studies.tune.run",
+    "resolve_tune": "studies.tune.config",
+    "run_tune": "studies.tune.run",
+    "suite_names": "studies.tune.suites",
+    "work": "studies.tune.run",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -107,3 +107,10 @@ def test_family_writer_command(tmp_path: Path, capsys):
     paths = capsys.readouterr().out.split()
     assert len(paths) == 2
     assert make(paths[1]) == make("family:noisy/seed=2/index=1")
+
+
+def test_cli_module_names_every_executor():
+    from studies.sweep.cli import EXECUTOR_NAMES
+    from studies.sweep.executors import EXECUTORS
+
+    assert EXECUTOR_NAMES == EXECUTORS
