@@ -46,6 +46,8 @@ capture time. A draw that fails is redrawn from the same generator (deterministi
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import os
 import re
@@ -503,8 +505,13 @@ def parse_case_id(text: str) -> tuple[str, int, int]:
 def family_case(name: str, *, seed: int, index: int) -> dict[str, Any]:
     """The raw dict (with ``id``) of case ``index`` of family ``name`` under ``seed``."""
     cid = case_id(name, seed, index)
-    raw = generate(name, family_rng(name, seed, index))
-    return {"id": cid, **raw}
+    return copy.deepcopy(_cached_case(name, int(seed), int(index), cid))
+
+
+@functools.lru_cache(maxsize=4096)
+def _cached_case(name: str, seed: int, index: int, cid: str) -> dict[str, Any]:
+    # A study resolves each case several times (validation, task keys, runs): draw it once.
+    return {"id": cid, **generate(name, family_rng(name, seed, index))}
 
 
 def load_family_raw(text: str) -> tuple[dict[str, Any], str]:
