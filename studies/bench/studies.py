@@ -102,7 +102,7 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
         "peer": "objective (8 TAPF episodes)",
         "peer_ms": 1e3 * objective / len(done),
         "speedup": (objective / len(done)) / overhead if overhead > 0 else None,
-        "target": (1 - OVERHEAD_TARGET) / OVERHEAD_TARGET,
+        "target": round((1 - OVERHEAD_TARGET) / OVERHEAD_TARGET, 6),
         "overhead_fraction": overhead / per_trial,
         "overhead_target": OVERHEAD_TARGET,
         "trials": len(done),
