@@ -26,7 +26,9 @@ Budget semantics: ``max_evals`` counts objective evaluations, i.e. ``value_and_g
 plus the rows of the final true-cost ``evaluate`` call, and is honoured exactly (the wrapped
 objective stops SciPy once the cap is reached; the rows of the final call are reserved up front).
 It is split evenly over the starts that fit. ``max_iters`` caps the total number of SciPy
-iterations over all starts (``nit``). ``max_time_s`` is checked at every objective call.
+iterations over all starts (``nit``). ``max_time_s`` is checked after every objective call;
+once it has passed, the run stops (``STATUS_BUDGET``, best point kept), even if SciPy would
+have declared convergence at that call.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from toolkit.optim import (
     Problem,
 )
 
+from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
 from ._options import check_bool, check_choice, check_int, check_real
 from ._threads import blas_threads
@@ -133,8 +136,7 @@ class _Counted:
         if self.cap is not None and self.nfev >= self.cap:
             self.capped = True
             raise _Stop("max_evals")
-        if self.nfev and self.t_end is not None and time.perf_counter() > self.t_end:
-            self.timed_out = True
+        if self.timed_out:
             raise _Stop("max_time_s")
         x = np.minimum(np.maximum(np.asarray(z, dtype=float), self.lo), self.hi)
         self.nfev += 1
@@ -148,6 +150,10 @@ class _Counted:
             ) from exc
         f = float(f)
         g = np.asarray(g, dtype=float).reshape(-1)
+        # The wall-time limit is checked after every evaluation (the point is kept): a run
+        # that has used up its time stops at its next call, converged or not.
+        if self.t_end is not None and time.perf_counter() > self.t_end:
+            self.timed_out = True
         if not (math.isfinite(f) and g.shape == x.shape and np.isfinite(g).all()):
             self.n_nonfinite += 1
             return NONFINITE_PENALTY, np.zeros_like(x)
@@ -243,8 +249,10 @@ def solve_gradient(
     if isinstance(got, str):
         return failed_result(x0, math.inf, f"gradient: {got}", nit=0, nfev=0)
     vg, differs, source = got
+    # Iterates stay a hair inside the bounds (solvers._interior: the speed clip's kink).
+    lower, upper = interior_bounds(lower, upper)
     d = x0.shape[0]
-    starts = [x0]
+    starts = [np.minimum(np.maximum(x0, lower), upper)]
     if options.n_starts:
         starts += list(lower + rng.random((options.n_starts, d)) * (upper - lower))
 
@@ -349,6 +357,8 @@ def solve_gradient(
         why = "x0 is better on the true cost than every local solution of the smooth variant"
     else:
         conv, why = chosen.converged, chosen.message
+    if obj.timed_out:
+        stopped, conv = "max_time_s", False
     if stopped is not None and not conv:
         status, message = STATUS_BUDGET, f"budget ({stopped}) reached; {why}"
     else:

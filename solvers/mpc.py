@@ -70,6 +70,7 @@ from toolkit.optim import (
 
 from . import _casadi_cost as cc
 from ._boxqp import solve_box_qp
+from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
 from ._options import check_bool, check_choice, check_int, check_real
 from ._threads import blas_threads
@@ -81,7 +82,7 @@ _METHODS = ("sqp", "rti", "ipopt", "sqpmethod")
 _ETA = 1e-4
 _TR_INIT = 0.1
 _TR_MAX = 1.0
-_TR_MIN = 1e-12
+_TR_MIN = 1e-9
 #: Step halvings tried by one real-time iteration.
 _RTI_BACKTRACKS = 20
 #: Eigenvalue floor of the convexified Hessian, relative to its largest |eigenvalue|.
@@ -180,6 +181,10 @@ def solve_mpc(
         msg = f"mpc: building the CasADi graph failed: {type(exc).__name__}: {exc}"
         return failed_result(x0, math.inf, msg, nit=0, nfev=0)
     smooth = options.smooth and not bool(graph.cost_config.smooth)
+    # Iterates stay a hair inside the bounds (solvers._interior: the speed clip's kink); x0
+    # itself is still evaluated as given, so the result is never worse than the warm start.
+    lo_in, hi_in = interior_bounds(lower, upper)
+    x_start = np.minimum(np.maximum(x0, lo_in), hi_in)
     max_iter = options.max_iter if budget.max_iters is None else budget.max_iters
     t_end = None if budget.max_time_s is None else t_start + budget.max_time_s
     extra: dict[str, Any] = {"method": options.method, "risk": options.risk}
@@ -189,16 +194,16 @@ def solve_mpc(
             fns = _sqp_functions(graph, smooth)
             extra["build_s"] = time.perf_counter() - t_build
             if options.method == "rti":
-                x, fs, nit, status, msg, n_evals = _rti(fns, p, x0, lower, upper)
+                x, fs, nit, status, msg, n_evals = _rti(fns, p, x_start, lo_in, hi_in)
             else:
                 x, fs, nit, status, msg, n_evals = _sqp(
-                    fns, p, x0, lower, upper, max_iter, options.tol, t_end
+                    fns, p, x_start, lo_in, hi_in, max_iter, options.tol, t_end
                 )
             max_viol = None
         else:
             solver, n_g = _nlp_solver(graph, smooth, options, max_iter, budget.max_time_s)
             extra["build_s"] = time.perf_counter() - t_build
-            x, fs, nit, status, msg, n_evals = _run_nlp(solver, n_g, p, x0, lower, upper)
+            x, fs, nit, status, msg, n_evals = _run_nlp(solver, n_g, p, x_start, lo_in, hi_in)
             max_viol = None
             if options.risk == "constraint" and x is not None:
                 viol = _violation(graph, x, p)

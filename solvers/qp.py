@@ -57,6 +57,7 @@ from toolkit.optim import (
 )
 
 from . import _casadi_cost as cc
+from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
 from ._options import check_bool, check_choice, check_int, check_real
 from .registry import register
@@ -556,8 +557,11 @@ def solve_qp(
     except ObjectiveError as exc:
         return failed_result(x0, math.inf, str(exc), nit=0, nfev=1, extra=extra)
     nfev = 1
+    # Steps stay a hair inside the bounds (solvers._interior: the speed clip's kink); the
+    # warm start is kept as given (it is the point to beat).
     x = x0.copy()
     width = np.where(upper > lower, upper - lower, 1.0)
+    lower, upper = interior_bounds(lower, upper)
     prox_diag = options.prox / width**2
     trust = options.trust
     n_qp = options.iterations if budget.max_iters is None else budget.max_iters
