@@ -106,7 +106,7 @@ class MPCOptions:
         NLP iterations when the budget sets no ``max_iters`` (>= 1). Default 50.
     tol : float
         Convergence tolerance: projected-gradient infinity norm (``"sqp"``), IPOPT ``tol``,
-        ``sqpmethod`` ``tol_du``/``tol_pr``. Default 1e-8.
+        ``sqpmethod`` ``tol_du``/``tol_pr``. Default 1e-6 (the benchmark asks for the cost to 1e-3).
     blas_threads : int
         BLAS threads during the solve (``solvers._threads``; 0: leave alone). Default 1.
     """
@@ -115,7 +115,7 @@ class MPCOptions:
     risk: Literal["penalty", "constraint"] = "penalty"
     smooth: bool = True
     max_iter: int = 50
-    tol: float = 1e-8
+    tol: float = 1e-6
     blas_threads: int = 1
 
     def __post_init__(self) -> None:

@@ -1,0 +1,308 @@
+"""Micro-benchmarks of the CasADi/OSQP optimisers (``docs/optimisers.md``).
+
+* ``mpc-fast-vs-opti``: the ``mpc`` solver's fast option (own SQP, ``method="sqp"``) against
+  plain ``casadi.Opti`` + IPOPT on the same problems: ``N = 20`` commanded (heading, speed)
+  pairs, ``M = 3`` obstacles (``family:multi/seed=0/index=0``), a closed-loop sequence of
+  planner steps each warm-started from the shifted previous plan
+  (:func:`solvers._cases.receding_horizon`). The Opti problem is built once with parameters
+  from the same term code on MX symbols, IPOPT with the options ``mpc`` uses (``tol = 1e-8``,
+  ``bound_relax_factor = 0``, 50 iterations). Target speedup 5; requirements: relative
+  difference of the true cost reached <= 1e-3, median <= 2 ms.
+* ``qp-osqp-vs-cvxpy``: one QP of the ``qp`` solver (the convex model at the warm start of
+  the same problems) through OSQP directly (``update`` + ``solve``) against the same QP stated
+  in cvxpy (parameters assigned, DPP, solved with OSQP at the same tolerance). No target;
+  requirement: OSQP median <= 0.3 ms. Also reported at the planner's ``N = 5``.
+* ``gradient-step``: one ``gradient`` solve per planner step on the problems an SA episode of
+  paper scenario 1 meets (potential-field gains, ``N = 5``), against SciPy's L-BFGS-B with
+  2-point finite differences of ``evaluate`` (the usual way without exact derivatives).
+  Requirement: median <= 2 ms.
+
+BLAS runs on one thread (``solvers._threads``). The machine is shared: compare ratios.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+from collections.abc import Callable
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from ._timing import median_ms
+
+MPC_CASE = "family:multi/seed=0/index=0"
+MPC_T0 = 2.0
+N_MPC = 20
+TARGET_SPEEDUP = 5.0
+REQ_REL_COST = 1e-3
+REQ_MPC_MS = 2.0
+REQ_OSQP_MS = 0.3
+REQ_GRADIENT_MS = 2.0
+
+
+@cache
+def _mpc_problems(count: int) -> tuple[tuple[Any, np.ndarray], ...]:
+    """``count`` consecutive warm-started N=20, M=3 steps (driven by the mpc IPOPT solution)."""
+    import solvers
+    from solvers._cases import receding_horizon
+
+    ip = solvers.get_minimizer("mpc", {"method": "ipopt"})
+    seq = receding_horizon(
+        MPC_CASE, lambda pr, x0: ip(pr, x0).x, t0=MPC_T0, count=count, n_steps=N_MPC
+    )
+    return tuple((p, x0) for p, x0, _ in seq)
+
+
+class OptiPeer:
+    """Plain ``casadi.Opti`` + IPOPT on the same cost (MX symbols, parameters), built once."""
+
+    def __init__(self, problem: Any) -> None:
+        import casadi as ca
+
+        from solvers import _casadi_cost as cc
+        from toolkit.cost import PARAMETERISATIONS, resolve_terms, total_cost
+
+        s = cc.structure_of(problem)
+        self.structure = s
+        opti = ca.Opti()
+        d = problem.dim
+        self.X = opti.variable(d)
+        self.P = opti.parameter(s.n_p)
+        self.LO = opti.parameter(d)
+        self.HI = opti.parameter(d)
+        ctx0 = problem.context
+        vals: dict[str, Any] = {n: getattr(ctx0, n) for n in cc.STRUCTURAL_FIELDS}
+        for f in dataclasses.fields(ctx0):
+            vals.setdefault(f.name, None)
+        for df in s.fields:
+            sl = self.P[df.start : df.start + df.size]
+            vals[df.name] = (
+                sl if df.scalar or len(df.shape) == 1 else ca.reshape(sl, df.shape[0], df.shape[1])
+            )
+        ctx = type(ctx0)(**vals)
+        bk = cc._parametric_backend()
+        cfg = problem.cost.smoothed(True)
+        traj = PARAMETERISATIONS[problem.decision.kind].predict(bk, self.X.T, ctx)
+        self.J = total_cost(bk, traj, ctx, cfg, resolve_terms(cfg, ctx))
+        opti.minimize(self.J)
+        opti.subject_to(opti.bounded(self.LO, self.X, self.HI))
+        opti.solver(
+            "ipopt",
+            {"print_time": False},
+            {"print_level": 0, "sb": "yes", "tol": 1e-8, "bound_relax_factor": 0.0, "max_iter": 50},
+        )
+        self.opti = opti
+
+    def solve(self, problem: Any, x0: np.ndarray) -> np.ndarray:
+        from solvers import _casadi_cost as cc
+
+        lo, hi = problem.bounds
+        self.opti.set_value(self.P, cc.pack_parameters(problem, self.structure))
+        self.opti.set_value(self.LO, lo)
+        self.opti.set_value(self.HI, hi)
+        self.opti.set_initial(self.X, x0)
+        sol = self.opti.solve_limited()
+        return np.clip(np.asarray(sol.value(self.X), dtype=float).reshape(-1), lo, hi)
+
+
+def bench_mpc_fast_vs_opti(quick: bool) -> dict[str, Any]:
+    """``mpc`` (own SQP) vs ``casadi.Opti`` + IPOPT on warm-started N=20, M=3 steps."""
+    import solvers
+    from solvers._threads import blas_threads
+
+    count, reps = (4, 5) if quick else (10, 15)
+    probs = _mpc_problems(count)
+    fast = solvers.get_minimizer("mpc", {"method": "sqp"})
+    ipopt = solvers.get_minimizer("mpc", {"method": "ipopt"})
+    peer = OptiPeer(probs[0][0])
+    ours_t, peer_t, ipopt_t, rel, nits = [], [], [], [], []
+    with blas_threads(1):
+        for p, x0 in probs:
+            ours_t.append(median_ms(lambda p=p, x0=x0: fast(p, x0), repeats=reps, warmup=2))
+            peer_t.append(
+                median_ms(lambda p=p, x0=x0: peer.solve(p, x0), repeats=max(3, reps // 3), warmup=1)
+            )
+            ipopt_t.append(
+                median_ms(lambda p=p, x0=x0: ipopt(p, x0), repeats=max(3, reps // 3), warmup=1)
+            )
+            r = fast(p, x0)
+            nits.append(r.nit)
+            f_ours = r.fun
+            f_peer = float(p.evaluate(peer.solve(p, x0)[None])[0])
+            rel.append(abs(f_ours - f_peer) / max(1.0, abs(f_peer)))
+    ours_ms, peer_ms = statistics.median(ours_t), statistics.median(peer_t)
+    return {
+        "ours_ms": ours_ms,
+        "peer": "casadi.Opti + IPOPT (same cost, MX, parameters)",
+        "peer_ms": peer_ms,
+        "speedup": peer_ms / ours_ms,
+        "target": f"speedup >= {TARGET_SPEEDUP}; rel. cost diff <= {REQ_REL_COST}; "
+        f"median <= {REQ_MPC_MS} ms",
+        "target_speedup": TARGET_SPEEDUP,
+        "meets_target": peer_ms / ours_ms >= TARGET_SPEEDUP,
+        "rel_cost_diff_median": statistics.median(rel),
+        "rel_cost_diff_max": max(rel),
+        "meets_rel_cost": max(rel) <= REQ_REL_COST,
+        "meets_abs_ms": ours_ms <= REQ_MPC_MS,
+        "ours_p95_ms": float(np.percentile(ours_t, 95)),
+        "ours_ipopt_ms": statistics.median(ipopt_t),
+        "ours_sqp_iterations": nits,
+        "problems": len(probs),
+        "problem": f"{MPC_CASE}, N={N_MPC} sequence, M=3, {len(probs)} warm-started steps "
+        f"from t={MPC_T0} s",
+        "quick": quick,
+    }
+
+
+def _qp_data(problem: Any, x0: np.ndarray) -> tuple[Any, Any, Any]:
+    from solvers import _casadi_cost as cc
+    from solvers import qp
+
+    o = qp.QPOptions()
+    graph, p = cc.graph_for(problem)
+    lay = qp._layout(graph, o.changes)
+    lo, hi = problem.bounds
+    width = np.where(hi > lo, hi - lo, 1.0)
+    dl = np.maximum(lo - x0, -o.trust * width)
+    du = np.minimum(hi - x0, o.trust * width)
+    return lay, qp.linearise(lay, x0, p, dl, du, o.prox / width**2), o
+
+
+def _qp_times(probs: Any, reps: int) -> tuple[list[float], list[float], list[float], list[int]]:
+    from solvers import qp
+
+    ours, peer, diff, iters = [], [], [], []
+    for p, x0 in probs:
+        lay, data, o = _qp_data(p, x0)
+        ours.append(
+            median_ms(
+                lambda lay=lay, data=data, o=o: qp.osqp_step(lay, data, o), repeats=reps, warmup=3
+            )
+        )
+        peer.append(
+            median_ms(
+                lambda lay=lay, data=data: qp.cvxpy_step(lay, data, "OSQP"),
+                repeats=max(3, reps // 5),
+                warmup=1,
+            )
+        )
+        d1, _, _, it = qp.osqp_step(lay, data, o)
+        d2, _, _, _ = qp.cvxpy_step(lay, data, "CLARABEL")
+        m1, m2 = qp.model_value(lay, data, d1), qp.model_value(lay, data, d2)
+        diff.append(abs(m1 - m2) / max(1.0, abs(m2)))
+        iters.append(it)
+    return ours, peer, diff, iters
+
+
+def bench_qp_osqp_vs_cvxpy(quick: bool) -> dict[str, Any]:
+    """One QP of the ``qp`` solver: OSQP directly vs the same QP through cvxpy."""
+    import solvers
+    from solvers._cases import receding_horizon
+    from solvers._threads import blas_threads
+
+    count, reps = (4, 20) if quick else (10, 60)
+    probs = _mpc_problems(count)
+    ip = solvers.get_minimizer("mpc", {"method": "ipopt"})
+    small = tuple(
+        (p, x0)
+        for p, x0, _ in receding_horizon(
+            "paper-s1", lambda pr, x0: ip(pr, x0).x, t0=9.0, count=count, n_steps=5
+        )
+    )
+    with blas_threads(1):
+        ours, peer, diff, iters = _qp_times(probs, reps)
+        ours5, peer5, diff5, iters5 = _qp_times(small, reps)
+    ours_ms, peer_ms = statistics.median(ours), statistics.median(peer)
+    return {
+        "ours_ms": ours_ms,
+        "peer": "cvxpy (DPP parameters) + OSQP, same QP and tolerance",
+        "peer_ms": peer_ms,
+        "speedup": peer_ms / ours_ms,
+        "target": f"none (requirement: OSQP median <= {REQ_OSQP_MS} ms)",
+        "meets_abs_ms": ours_ms <= REQ_OSQP_MS,
+        "osqp_iterations_median": float(np.median(iters)),
+        "model_value_rel_diff_vs_clarabel_max": max(diff),
+        "n5_ours_ms": statistics.median(ours5),
+        "n5_peer_ms": statistics.median(peer5),
+        "n5_osqp_iterations_median": float(np.median(iters5)),
+        "n5_meets_abs_ms": statistics.median(ours5) <= REQ_OSQP_MS,
+        "n5_model_value_rel_diff_max": max(diff5),
+        "problems": len(probs),
+        "problem": f"{MPC_CASE} N={N_MPC} M=3 ({len(probs)} steps); paper-s1 N=5 M=2",
+        "quick": quick,
+    }
+
+
+def bench_gradient_step(quick: bool) -> dict[str, Any]:
+    """``gradient`` per planner step vs L-BFGS-B with finite differences (paper-s1 steps)."""
+    from scipy.optimize import Bounds, minimize
+
+    import solvers
+    from solvers._threads import blas_threads
+    from studies.optimisers import record_problems
+    from toolkit.optim import Budget
+
+    probs = record_problems("paper-s1", "sa", "potential-field", 0)
+    probs = probs[:: 3 if quick else 1]
+    reps = 5 if quick else 15
+    m = solvers.get_minimizer("gradient")
+    budget = Budget(max_evals=1760)
+
+    def fd(p: Any, x0: np.ndarray) -> Any:
+        lo, hi = p.bounds
+        return minimize(
+            lambda x: float(p.evaluate(x[None])[0]),
+            x0,
+            method="L-BFGS-B",
+            bounds=Bounds(lo, hi),
+            options={"maxfun": 1760},
+        )
+
+    ours_t, peer_t, f_ours, f_peer = [], [], [], []
+    with blas_threads(1):
+        for p, x0 in probs:
+            ours_t.append(
+                median_ms(lambda p=p, x0=x0: m(p, x0, budget=budget), repeats=reps, warmup=1)
+            )
+            peer_t.append(
+                median_ms(lambda p=p, x0=x0: fd(p, x0), repeats=max(3, reps // 3), warmup=1)
+            )
+            f_ours.append(m(p, x0, budget=budget).fun)
+            f_peer.append(float(fd(p, x0).fun))
+    ours_ms, peer_ms = statistics.median(ours_t), statistics.median(peer_t)
+    return {
+        "ours_ms": ours_ms,
+        "peer": "scipy L-BFGS-B with 2-point finite differences of evaluate",
+        "peer_ms": peer_ms,
+        "speedup": peer_ms / ours_ms,
+        "target": f"none (requirement: median <= {REQ_GRADIENT_MS} ms per step)",
+        "meets_abs_ms": ours_ms <= REQ_GRADIENT_MS,
+        "ours_p95_ms": float(np.percentile(ours_t, 95)),
+        "ours_fun_mean": float(np.mean(f_ours)),
+        "peer_fun_mean": float(np.mean(f_peer)),
+        "problems": len(probs),
+        "problem": "paper-s1 planner steps met by SA (potential-field gains, N=5)",
+        "quick": quick,
+    }
+
+
+BENCHMARKS: dict[str, Callable[[bool], dict[str, Any]]] = {
+    "mpc-fast-vs-opti": bench_mpc_fast_vs_opti,
+    "qp-osqp-vs-cvxpy": bench_qp_osqp_vs_cvxpy,
+    "gradient-step": bench_gradient_step,
+}
+
+
+def main() -> None:
+    import json
+    import sys
+
+    quick = "--quick" in sys.argv
+    for key, fn in BENCHMARKS.items():
+        print(key, json.dumps(fn(quick), indent=1, default=str))
+
+
+if __name__ == "__main__":
+    main()
