@@ -21,6 +21,8 @@ from studies.sweep.tasks import Task, run_task_safe
 from toolkit.errors import ConfigError
 
 EXECUTORS = ("serial", "process", "dask")
+#: Seconds to wait for a ``--scheduler`` to answer.
+CONNECT_TIMEOUT_S = 10.0
 Result = tuple[str, "dict | None", "str | None"]
 
 
@@ -101,7 +103,7 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
         client = Client(cluster)
     else:
         try:
-            client = Client(scheduler, timeout=10)
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError) as exc:
             raise ConfigError(
                 "--scheduler", "scheduler", scheduler, f"cannot connect: {exc}"

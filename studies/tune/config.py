@@ -148,6 +148,10 @@ DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
         Param(name="solver.L", type="int", low=20, high=200, log=True),
         Param(name="tracker.fuzzy.acceleration_scale", low=0.2, high=5.0, log=True),
         Param(name="tracker.fuzzy.innovation_scale", low=1.0, high=6.0),
+        Param(name="planner.cost.weights.risk", low=1.0, high=100.0, log=True),
+        Param(name="planner.cost.weights.heading", low=0.1, high=10.0, log=True),
+        Param(name="planner.cost.weights.speed", low=0.05, high=5.0, log=True),
+        Param(name="planner.cost.weights.goal", low=0.05, high=5.0, log=True),
     ),
     "tapf": (
         Param(name="planner.k_att", low=0.2, high=5.0, log=True),

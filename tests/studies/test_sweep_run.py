@@ -274,3 +274,24 @@ def test_smoke_study_pairs_tapf_and_scd_sapf(tmp_path: Path):
     (d,) = s["paired"]
     assert d["variant"] == "scd-sapf+sa" and d["pairs"] == 2
     assert {r["solver"] for r in res.rows} == {None, "sa"}
+
+
+def test_dask_executor_uses_a_given_scheduler(tmp_path: Path):
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        study = _study(tmp_path / "d.parquet", variants=[], scenarios=["paper-s5"])
+        res = run_study(study, executor="dask", scheduler=cluster.scheduler_address, quiet=True)
+    assert res.complete and res.ran == 2
+    assert read_provenance(tmp_path / "d.parquet")["runs"][-1]["scheduler"].startswith("inproc")
+
+
+def test_unreachable_scheduler_is_a_config_error(tmp_path: Path, monkeypatch):
+    from studies.sweep import executors
+
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1.0)
+    study = _study(tmp_path / "d.parquet", variants=[], scenarios=["paper-s5"], seeds=1)
+    with pytest.raises(ConfigError, match="cannot connect"):
+        run_study(study, executor="dask", scheduler="tcp://127.0.0.1:9", quiet=True)
