@@ -24,14 +24,23 @@ Cells = dict[tuple[str, str], dict[str, np.ndarray]]
 
 
 def _png(fig: Any) -> bytes:
+    """PNG bytes, quantised to a 128-colour palette: the noisy error traces would otherwise
+    make ~0.6 MB files for the docs."""
     import io
 
     import matplotlib.pyplot as plt
+    from PIL import Image  # matplotlib's own dependency
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
-    return buf.getvalue()
+    buf.seek(0)
+    out = io.BytesIO()
+    with Image.open(buf) as im:
+        im.convert("RGB").quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(
+            out, format="PNG", optimize=True
+        )
+    return out.getvalue()
 
 
 def _pyplot() -> Any:

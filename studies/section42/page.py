@@ -38,6 +38,8 @@ __all__ = ["reproduce_page"]
 
 #: Measurement noise stds (m) of the sensitivity table, beside the scenarios' own.
 NOISES = (0.1, 1.0)
+#: The piecewise motion states (Tables 6-7), the only ones the two readings differ in.
+RESTART_MOTIONS = ("motion-2", "motion-3")
 
 _PARAM_NOTES: dict[str, tuple[str, str]] = {
     "cv_sigma2": ("a_max² T (m²/s³)", "(A2) Q of CV; no value"),
@@ -258,10 +260,22 @@ def _tracker_table() -> str:
     return markdown_table(["field", "Section 4.2 value", "rule", "planner default", "paper"], fmt)
 
 
+def _jump_axes() -> list[tuple[str, int]]:
+    """(motion, axis) pairs in which Tables 6-7 as printed make the position jump."""
+    out = []
+    for mid in RESTART_MOTIONS:
+        restart = motion_setup(mid, continuity="restart").motion
+        cont = motion_setup(mid, continuity="continuous").motion
+        assert isinstance(restart, Piecewise) and isinstance(cont, Piecewise)
+        jump = np.abs(restart.start_states()[0] - cont.start_states()[0]) > 1e-9
+        out += [(mid, a) for a in (0, 1) if jump[:, a].any()]
+    return out
+
+
 def _jumps() -> str:
     """Where Tables 6-7 as printed are not continuous: the stated vs the carried-on state."""
     rows = []
-    for mid in ("motion-2", "motion-3"):
+    for mid in RESTART_MOTIONS:
         restart = motion_setup(mid, continuity="restart").motion
         cont = motion_setup(mid, continuity="continuous").motion
         assert isinstance(restart, Piecewise) and isinstance(cont, Piecewise)
@@ -325,9 +339,12 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
     write_bytes_atomic(img / "section42-rmse-me.png", figure_bars(cells))
 
     restart = _cells(
-        run_study(seeds=seeds, continuity="restart", motions=("motion-2", "motion-3")),
+        run_study(seeds=seeds, continuity="restart", motions=RESTART_MOTIONS),
         HORIZON,
         WARMUP_S,
+    )
+    jump_min = min(
+        float(np.mean(restart[(mid, m)]["rmse"][:, a])) for mid, a in _jump_axes() for m in MODELS
     )
     n5 = _cells(study, HORIZON_N, WARMUP_S)
     nowarm = _cells(study, HORIZON, 0.0)
@@ -384,8 +401,10 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
             "row's acceleration from the previous row's end state",
             "each row states its own initial position and velocity, and they do not join "
             "(table below)",
-            "a teleporting target is not a tracking problem, and the paper's figures show "
-            "smooth error curves; `restart` is reported below",
+            "a teleporting target is not a tracking problem: under the jumps every model's "
+            "error measures re-acquisition, and on the axes that jump the smallest mean RMSE "
+            f"of any model is {jump_min:.1f} m, far from the paper's [0, 1] m (`restart` "
+            "below)",
         ],
         [
             "Table 8",
@@ -413,7 +432,7 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
         ],
         [
             "predicted position",
-            f"the {HORIZON}-step prediction p̂(k | k−{HORIZON})",
+            f"the {HORIZON}-step prediction p̂(k ∣ k−{HORIZON})",
             "'the predicted positions'; horizon not given",
             "the KF prediction of Appendix A (A27), what the filter predicts every cycle; "
             f"N = {HORIZON_N} (the planner's, Section 4.1) below",
@@ -480,15 +499,15 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
     p.append(
         "Fig. 11 analogue, one seed per motion state:\n\n"
         "![1-step prediction error over time, one seed](img/section42-errors.png)\n\n"
-        "The same errors as an RMS over all seeds, where the maneuvers (motion-2 at 200 s, "
-        "the segment changes of motion-3) stand out from the noise:\n\n"
+        "The same errors as an RMS over all seeds, where the response to the maneuvers (e.g. "
+        "motion-2's acceleration step at 200 s) shows above the noise:\n\n"
         "![RMS prediction error over time](img/section42-rms-time.png)\n\n"
         "Fig. 12 analogue:\n\n"
         "![RMSE and ME per model and motion](img/section42-rmse-me.png)\n"
     )
     p.append("## Other readings\n")
     p.append('### Tables 6-7 as printed (`continuity = "restart"`)\n')
-    p.append(_compact_table(restart, ("motion-2", "motion-3")))
+    p.append(_compact_table(restart, RESTART_MOTIONS))
     p.append(
         "\nThe jumps (table above) dominate every model's error: the errors measure how long "
         "each filter needs to re-acquire a teleported target, not prediction. Motions 1 and 4 "
