@@ -9,12 +9,16 @@ from pathlib import Path
 from typing import IO
 
 
-def write_atomic(path: str | Path, writer: Callable[[IO[bytes]], None]) -> None:
+def write_atomic(path: str | Path, writer: Callable[[IO[bytes]], object]) -> None:
     """Write ``path`` by calling ``writer`` on a temporary file beside it, then renaming."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
+        # mkstemp creates 0600; give the result the permissions an ordinary write would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         with os.fdopen(fd, "wb") as fh:
             writer(fh)
             fh.flush()
