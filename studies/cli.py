@@ -68,7 +68,7 @@ def cmd_track(args: argparse.Namespace) -> int:
     from toolkit.errors import ConfigError
     from toolkit.scenarios import make
 
-    spec = make(args.motion)
+    spec = make(args.motion, {"target.continuity": args.continuity} if args.continuity else None)
     noise = spec.sensor.target_std if args.noise_std is None else args.noise_std
     if not (noise >= 0 and noise < float("inf")):
         raise ConfigError("--noise-std", "noise_std", args.noise_std, "must be finite and >= 0")
@@ -277,6 +277,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KEY=VALUE",
         help="tracker setting, e.g. tracker.igauss_alpha=0.2",
+    )
+    t.add_argument(
+        "--continuity",
+        choices=("restart", "continuous"),
+        help="piecewise motions: restart each segment from the table's state "
+        "(the files' reading) or continue the previous segment's end state",
     )
     t.add_argument("--json", action="store_true", help="print exactly one JSON object")
     t.set_defaults(func=cmd_track)
