@@ -123,6 +123,15 @@ class SAOptions:
         ``scale * width * (T/T0)**scale_decay``. Default ``"uniform"`` (a box of half-width
         ``sqrt(3)`` std): drawing uniforms is about 4x cheaper than normals, which matters at
         ~1 ms per solve; the two reach the same optima on the test problems.
+    evaluator : {"compiled", "numpy"}
+        How the proposals are evaluated. ``"compiled"`` (default): for a
+        :class:`toolkit.cost.AvoidanceProblem`, the same cost compiled to a SIMD C kernel once
+        per problem structure and machine (:mod:`solvers._compiled`; ~5x faster than numpy
+        for one ``(135, 4)`` level); the reported ``fun`` is still ``problem.evaluate`` at
+        ``x``. Any other problem, or no working C compiler, falls back to
+        ``problem.evaluate`` and records why in ``extra["evaluator_fallback"]``. ``"numpy"``:
+        always ``problem.evaluate``. The two evaluate the same cost up to rounding (~1e-15
+        relative), so a seed gives the same search unless a comparison falls within it.
     """
 
     T0: float = 1.0
@@ -135,6 +144,7 @@ class SAOptions:
     n_chains: int = 1
     start: Literal["x0", "random"] = "x0"
     proposal: Literal["uniform", "normal"] = "uniform"
+    evaluator: Literal["compiled", "numpy"] = "compiled"
 
     def __post_init__(self) -> None:
         check_real(self, "T0", low=0.0, low_open=True)
@@ -149,6 +159,7 @@ class SAOptions:
         check_int(self, "n_chains", low=1)
         check_choice(self, "start", ("x0", "random"))
         check_choice(self, "proposal", ("uniform", "normal"))
+        check_choice(self, "evaluator", ("compiled", "numpy"))
 
     @property
     def n_levels(self) -> int:
@@ -214,8 +225,10 @@ def solve_sa(
     OptimizeResult
         ``nit`` = temperature levels run; ``extra`` holds ``variant``, ``n_chains``,
         ``levels_planned``, ``T_final``, ``acceptance_rate`` (fraction of Metropolis tests that
-        moved the chain), ``uphill_acceptance_rate`` (fraction that moved it to a worse point)
-        and ``n_calls`` (evaluate calls).
+        moved the chain), ``uphill_acceptance_rate`` (fraction that moved it to a worse point),
+        ``n_calls`` (evaluate calls) and ``evaluator`` (``"compiled"`` or ``"numpy"``: what
+        evaluated the proposals), with ``evaluator_fallback`` (why not compiled) or
+        ``simd_width`` and, on the solve that built the kernel, ``compile_s``/``build_s``.
     """
     return _anneal(problem, x0, lower, upper, budget, rng, options, vector_chains=False)
 
@@ -276,7 +289,18 @@ def _anneal(
     k_cap = K if budget.max_iters is None else min(K, budget.max_iters)
     props = k_cap * L if budget.max_evals is None else min(k_cap * L, budget.max_evals // C)
     k_run = -(-props // L)
-    info = {"variant": o.variant, "n_chains": C, "levels_planned": K}
+    info: dict[str, Any] = {"variant": o.variant, "n_chains": C, "levels_planned": K}
+    evaluate: Callable[[FloatArray], FloatArray] = problem.evaluate
+    compiled = None
+    if o.evaluator == "compiled" and k_run > 0:
+        from ._compiled import compiled_evaluator
+
+        compiled, ev_info = compiled_evaluator(problem)
+        info.update(ev_info)
+        if compiled is not None:
+            evaluate = compiled
+    else:
+        info["evaluator"] = "numpy"
     if k_run == 0:
         return OptimizeResult(
             x=x0.copy(),
@@ -311,9 +335,11 @@ def _anneal(
         loop = _loop_batch
     state = _Run(starts)
     try:
-        loop(problem.evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end)
+        loop(evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end)
     except ObjectiveError as exc:
         x_fb, f_fb = state.best()
+        if compiled is not None and math.isfinite(f_fb):
+            f_fb, _ = _problem_value(problem, x_fb, f_fb, info)
         if not math.isfinite(f_fb):
             x_fb = x0
         return OptimizeResult(
@@ -328,7 +354,13 @@ def _anneal(
         )
 
     x_best, f_best = state.best()
-    if not math.isfinite(f_best):
+    why_not = None
+    if compiled is not None and math.isfinite(f_best):
+        # The result contract: fun == problem.evaluate(x[None])[0], whatever searched.
+        f_best, why_not = _problem_value(problem, x_best, f_best, info)
+    if why_not is not None:
+        status, success, message = STATUS_FAILED, False, why_not
+    elif not math.isfinite(f_best):
         status, success = STATUS_FAILED, False
         message = f"no finite objective value in {state.nfev} evaluations"
         x_best = x0
@@ -352,6 +384,28 @@ def _anneal(
         nfev=state.nfev,
         extra=_extra(info, state, temps),
     )
+
+
+def _problem_value(
+    problem: Problem, x: FloatArray, f_search: float, info: dict[str, Any]
+) -> tuple[float, str | None]:
+    """``problem.evaluate`` at the best point found by the compiled evaluator.
+
+    Returns the value and ``None``, or the compiled value and why it cannot be confirmed (the
+    solve then fails: the two evaluators disagree on finiteness, or ``evaluate`` raised).
+    ``info["fun_compiled"]`` keeps the compiled value.
+    """
+    info["fun_compiled"] = f_search
+    try:
+        f = float(np.asarray(problem.evaluate(x[None, :]), dtype=np.float64).reshape(-1)[0])
+    except Exception as exc:  # the objective's failure becomes a result, never an exception
+        return f_search, f"problem.evaluate raised {type(exc).__name__}: {exc} (at the best point)"
+    if not math.isfinite(f):
+        return f_search, (
+            f"problem.evaluate gives {f} at the best point, where the compiled cost gave "
+            f"{f_search!r}"
+        )
+    return f, None
 
 
 def _extra(info: dict[str, Any], s: _Run, temps: FloatArray) -> dict[str, Any]:
