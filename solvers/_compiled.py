@@ -167,21 +167,31 @@ def _toolchain(cc_env: str | None, width_env: str | None) -> Toolchain | str:
 
 
 def toolchain() -> Toolchain:
-    """The compiler and SIMD width for kernels (found once per process and environment).
+    """The compiler and SIMD width for kernels (found once per process: the environment
+    variables are read on the first call after import or :func:`clear_cache`).
 
     Raises
     ------
     CompileUnavailable
         Compilation disabled, or no working C compiler.
     """
-    why = _enabled()
-    if why:
-        raise CompileUnavailable(why)
-    cc_env = os.environ.get("AUVOA_CC") or os.environ.get("CC")
-    tc = _toolchain(cc_env, os.environ.get("AUVOA_COMPILE_WIDTH"))
+    global _TOOLCHAIN
+    tc = _TOOLCHAIN
+    if tc is None:
+        why = _enabled()
+        if why:
+            tc = why
+        else:
+            cc_env = os.environ.get("AUVOA_CC") or os.environ.get("CC")
+            tc = _toolchain(cc_env, os.environ.get("AUVOA_COMPILE_WIDTH"))
+        _TOOLCHAIN = tc
     if isinstance(tc, str):
         raise CompileUnavailable(tc)
     return tc
+
+
+#: The answer of :func:`toolchain`, read once from the environment (:func:`clear_cache` forgets).
+_TOOLCHAIN: Toolchain | str | None = None
 
 
 def cache_dir() -> Path:
@@ -278,17 +288,19 @@ class Kernel:
         self.n_row = n_row
         self.n_segments = n_segments
         self._fn = load_kernel(path)
-        self._plan = _pack_plan(structure)
+        plan = _pack_plan(structure)
+        self._scalars = ([n for n, _, _, k in plan if k == 0], [a for _, a, _, k in plan if k == 0])
+        self._arrays = [row for row in plan if row[3] != 0]
 
     def pack(self, problem: Problem) -> FloatArray:
         """The parameter vector of ``problem`` (same as ``_casadi_cost.pack_parameters``)."""
         ctx = problem.context  # type: ignore[attr-defined]
         p = np.empty(self.structure.n_p)
-        for name, start, stop, kind in self._plan:
+        names, index = self._scalars
+        p[index] = [getattr(ctx, n) for n in names]
+        for name, start, stop, kind in self._arrays:
             v = getattr(ctx, name)
-            if kind == 0:
-                p[start] = v
-            elif kind == 1:
+            if kind == 1:
                 p[start:stop] = v
             else:  # column-major, as CasADi reshapes the symbol slice
                 p[start:stop].reshape(v.shape[::-1])[...] = np.asarray(v, dtype=float).T
@@ -296,18 +308,29 @@ class Kernel:
 
     def __call__(self, X: FloatArray, p: FloatArray) -> FloatArray:
         """``J`` at each row of ``X`` (B, d), parameters ``p`` (n_p,) float64 contiguous."""
+        out = np.empty(np.shape(X)[0] if np.ndim(X) == 2 else 0)
+        self.run(X, p.ctypes.data, out)
+        return out
+
+    def run(self, X: FloatArray, p_address: int, out: FloatArray) -> None:
+        """Write ``J`` of each row of ``X`` (B, d) into ``out[:B]`` (float64, contiguous).
+
+        ``p_address`` is the address of the parameter vector (``p.ctypes.data``), which the
+        caller keeps alive.
+        """
         X = np.asarray(X, dtype=np.float64)
         if X.ndim != 2 or X.shape[1] != self.dim:
             raise ValueError(f"compiled evaluate: X must have shape (B, {self.dim}), got {X.shape}")
         B = X.shape[0]
-        out = np.empty(B)
-        if B:
+        if B == 0:
+            return
+        if out.shape[0] < B or out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise ValueError(f"compiled evaluate: out must be float64 (>= {B},), got {out.shape}")
+        rs, cs = X.strides
+        if rs % 8 or cs % 8:
+            X = np.ascontiguousarray(X)
             rs, cs = X.strides
-            if rs % 8 or cs % 8:
-                X = np.ascontiguousarray(X)
-                rs, cs = X.strides
-            self._fn(X.ctypes.data, rs // 8, cs // 8, B, p.ctypes.data, out.ctypes.data)
-        return out
+        self._fn(X.ctypes.data, rs // 8, cs // 8, B, p_address, out.ctypes.data)
 
 
 def load_kernel(path: Path, symbol: str = KERNEL_NAME) -> Any:
@@ -477,6 +500,9 @@ class CompiledProblem:
         self.kernel = kernel
         self.parameters = kernel.pack(problem)
         self.parameters.setflags(write=False)
+        self._p_address = self.parameters.ctypes.data
+        self._buf = np.empty(0)
+        self._buf_address = 0
 
     @property
     def bounds(self) -> tuple[FloatArray, FloatArray]:
@@ -484,7 +510,24 @@ class CompiledProblem:
 
     def evaluate(self, X: FloatArray) -> FloatArray:
         """Objective of each row of ``X`` (B, d) -> (B,), compiled."""
-        return self.kernel(X, self.parameters)
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != self.kernel.dim:
+            raise ValueError(
+                f"compiled evaluate: X must have shape (B, {self.kernel.dim}), got {X.shape}"
+            )
+        B = X.shape[0]
+        if B == 0:
+            return np.empty(0)
+        if self._buf.shape[0] < B:
+            self._buf = np.empty(B)
+            self._buf_address = self._buf.ctypes.data
+        rs, cs = X.strides
+        if rs % 8 or cs % 8:
+            X = np.ascontiguousarray(X)
+            rs, cs = X.strides
+        # The hot path of the SA: addresses of p and of the output buffer are kept.
+        self.kernel._fn(X.ctypes.data, rs // 8, cs // 8, B, self._p_address, self._buf_address)
+        return self._buf[:B].copy()
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.problem, name)
@@ -534,4 +577,6 @@ def clear_cache() -> None:
         _FAILED.clear()
         _FAST.clear()
         _VECTOR_BROKEN.clear()
+    global _TOOLCHAIN
+    _TOOLCHAIN = None
     _toolchain.cache_clear()

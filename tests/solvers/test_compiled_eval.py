@@ -132,16 +132,21 @@ def test_every_simd_width_equals_numpy(
     width: int, paper_problems: dict, monkeypatch: pytest.MonkeyPatch, toolchain_or_skip: Any
 ) -> None:
     monkeypatch.setenv("AUVOA_COMPILE_WIDTH", str(width))
+    _compiled.clear_cache()
     try:
-        tc = _compiled.toolchain()
-    except CompileUnavailable as exc:
-        pytest.skip(str(exc))
-    assert tc.width == width
-    for problem in (paper_problems["paper-s4"][0], paper_problems["paper-s1"][-1]):
-        cp = compiled_problem(problem)
-        assert cp.kernel.width in (width, 1)  # 1 only if this machine has no libmvec
-        X = _points(problem, 101, seed=width)  # odd: a partial lane group at the end
-        _close(cp.evaluate(X), problem.evaluate(X))
+        try:
+            tc = _compiled.toolchain()
+        except CompileUnavailable as exc:
+            pytest.skip(str(exc))
+        assert tc.width == width
+        for problem in (paper_problems["paper-s4"][0], paper_problems["paper-s1"][-1]):
+            cp = compiled_problem(problem)
+            assert cp.kernel.width in (width, 1)  # 1 only if this machine has no libmvec
+            X = _points(problem, 101, seed=width)  # odd: a partial lane group at the end
+            _close(cp.evaluate(X), problem.evaluate(X))
+    finally:
+        monkeypatch.undo()
+        _compiled.clear_cache()
 
 
 def test_non_finite_inputs_give_what_numpy_gives(paper_problems: dict, toolchain_or_skip: Any):
