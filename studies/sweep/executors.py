@@ -1,12 +1,15 @@
-"""Executors: run tasks serially, in spawned processes, or on a dask cluster.
+"""Executors: run tasks serially, in worker processes, or on a dask cluster.
 
 Every executor runs the same module-level :func:`studies.sweep.tasks.run_task_safe` on the same
 plain-data tasks, so a row does not depend on where it ran (only the ``step_time_ms_*`` timing
 columns do). Results are yielded as they finish; the caller journals them in the parent.
 
 * ``serial``: in this process, in grid order.
-* ``process``: :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` start method
-  (no forked state: safe with threads and on every platform).
+* ``process``: :class:`concurrent.futures.ProcessPoolExecutor`; its workers come from a
+  ``forkserver`` (a fresh single-threaded server process that imports the episode code once,
+  then forks each worker) where the platform has one, else from ``spawn``. Neither start method
+  forks this process, so both are safe with threads; tasks and results are pickled as for
+  ``spawn``, which is what runs on macOS and Windows.
 * ``dask``: :mod:`dask.distributed`, a ``LocalCluster`` of ``workers`` single-threaded worker
   processes by default, or an existing scheduler at ``scheduler`` (``tcp://host:8786``).
   Imported only when used.
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator, Sequence
+from typing import Any
 
 from studies.sweep.tasks import Task, run_task_safe
 from toolkit.errors import ConfigError
@@ -57,11 +61,26 @@ def iter_results(
         yield from _dask(tasks, workers or default_workers(), scheduler)
 
 
+#: Modules a forkserver imports once, before forking the workers.
+PRELOAD = ("studies.sweep.tasks", "studies.episodes", "toolkit.simulation", "toolkit.tracking")
+
+
+def _context(multiprocessing: Any) -> Any:
+    """``forkserver`` where available (a clean single-threaded server that imports the episode
+    code once and forks each worker from it), else ``spawn``. Neither forks this process, so
+    both are safe with threads; a worker starts without re-importing numpy and friends."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(list(PRELOAD))
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
 def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    ctx = multiprocessing.get_context("spawn")
+    ctx = _context(multiprocessing)
     pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx)
     # A bounded window of submitted tasks: an interrupted sweep leaves little queued work.
     window = 4 * workers
