@@ -248,6 +248,7 @@ def _op_zoo() -> list[Any]:
         ca.atan(a), ca.asin(a), ca.acos(a), ca.sinh(a), ca.cosh(a), ca.tanh(a), ca.asinh(a),
         ca.acosh(a), ca.atanh(a), ca.erf(a), ca.atan2(a, b), a**b, a**3.0, ca.hypot(a, b),
         ca.floor(a), ca.ceil(a), ca.fmod(a, b), ca.copysign(a, b), p[0] * p[1] + ca.cos(p[0]),
+        ca.sin(a) - 3 * ca.cos(a), ca.cos(a * b) / (2 + ca.sin(a * b)),  # paired as sincos
     ]  # fmt: skip
     return [ca.Function(f"f{i}", [x, p], [e]) for i, e in enumerate(exprs)]
 
