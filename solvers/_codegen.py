@@ -231,16 +231,6 @@ def prelude_source(width: int) -> str:
         sym = f"_ZGV{letter}N{width}{'v' * n_arg}_{fn}"
         lines.append(f"extern vd {sym}({', '.join(['vd'] * n_arg)});")
         lines.append(f"#define VF_{fn}(...) {sym}(__VA_ARGS__)")
-    # libmvec's vector sincos takes one output pointer per lane ('vvv' ABI).
-    lanes = ", ".join(f"(long long)(sp + {i})" for i in range(width))
-    lanec = lanes.replace("sp", "cp")
-    lines += [
-        f"extern void _ZGV{letter}N{width}vvv_sincos(vd, vl, vl);",
-        "static inline void v_sincos(vd x, vd *s, vd *c) {",
-        "  double *sp = (double *)s, *cp = (double *)c;",
-        f"  _ZGV{letter}N{width}vvv_sincos(x, (vl){{{lanes}}}, (vl){{{lanec}}});",
-        "}",
-    ]
     return "\n".join(lines) + "\n"
 
 
@@ -345,17 +335,12 @@ class _Emitter:
         ))  # fmt: skip
         self.n_seg = max(1, -(-len(row) // segment))
         self.seg_len = segment
-        self._pair_sincos()
-        # The segment that defines each row value (the second of a sincos pair: its mate's).
-        self.def_seg = [k // segment for k in range(len(row))]
-        for first, second in self.sincos_first.items():
-            self.def_seg[second] = self.def_seg[first]
         # Row values used outside the segment that defines them live in the spill array.
         self.spill: dict[int, int] = {}
         if self.n_seg > 1:
             for k, s in enumerate(row):
                 for a in s.args:
-                    if a[0] == "r" and self.def_seg[a[1]] != k // segment:
+                    if a[0] == "r" and a[1] // segment != k // segment:
                         self.spill.setdefault(a[1], len(self.spill))
             if result[0] == "r":
                 self.spill.setdefault(result[1], len(self.spill))
@@ -371,7 +356,7 @@ class _Emitter:
             return f"h{v}" if seg is None else f"h[{v}]"
         if kind == "x":
             return f"x{v}" if seg is None or self.n_seg == 1 else f"xs[{v}]"
-        if seg is not None and self.n_seg > 1 and self.def_seg[v] != seg:
+        if seg is not None and self.n_seg > 1 and v // self.seg_len != seg:
             return f"s[{self.spill[v]}]"
         return f"v{v}"
 
@@ -398,7 +383,8 @@ class _Emitter:
                  enumerate(self.hoisted)]  # fmt: skip
         segs: list[str] = []
         if self.n_seg == 1:
-            body = [ln for k in range(len(self.row)) for ln in self._row(k, None, "    ")]
+            body = [f"    const {t} v{k} = {self._expr(s, None, True)};" for k, s in
+                    enumerate(self.row)]  # fmt: skip
         else:
             body = self._segments(t, segs)
         kind, v = self.result
@@ -449,47 +435,13 @@ class _Emitter:
                 f"{t} *restrict s, const double *restrict h, const double *restrict p) {{"
             )
             for k in range(lo, hi):
-                segs += self._row(k, g, "  ")
-                if k in self.sincos_second:
-                    continue
-                for v in (k, self.sincos_first.get(k)):
-                    if v is not None and v in self.spill:
-                        segs.append(f"  s[{self.spill[v]}] = v{v};")
+                segs.append(f"  const {t} v{k} = {self._expr(self.row[k], g, True)};")
+                if k in self.spill:
+                    segs.append(f"  s[{self.spill[k]}] = v{k};")
             segs.append("  (void)xs; (void)h; (void)p;")
             segs.append("}")
             calls.append(f"    {self.name}_seg{g}(xs, sp.v, hv, p);")
         return calls
-
-    def _row(self, k: int, seg: int | None, indent: str) -> list[str]:
-        """The C lines of row statement ``k``."""
-        if k in self.sincos_second:
-            return []  # computed with its pair
-        other = self.sincos_first.get(k)
-        if other is None:
-            t = "vd" if self.vec else "double"
-            return [f"{indent}const {t} v{k} = {self._expr(self.row[k], seg, True)};"]
-        s_var, c_var = (k, other) if self.row[k].op == "SIN" else (other, k)
-        arg = self._ref(self.row[k].args[0], seg)
-        self.libm.update(("sin", "cos"))
-        return [f"{indent}vd v{k}, v{other};", f"{indent}v_sincos({arg}, &v{s_var}, &v{c_var});"]
-
-    def _pair_sincos(self) -> None:
-        """Pair ``sin(a)`` and ``cos(a)`` of one row operand: one libmvec call gives both
-        (computed where the first of them stood)."""
-        self.sincos_first: dict[int, int] = {}
-        self.sincos_second: set[int] = set()
-        if not self.vec:
-            return  # the C compiler pairs scalar sin and cos itself
-        seen: dict[tuple[str, Ref], int] = {}
-        for k, st in enumerate(self.row):
-            if st.op not in ("SIN", "COS") or st.args[0][0] not in ("r", "x"):
-                continue
-            mate = seen.pop(("COS" if st.op == "SIN" else "SIN", st.args[0]), None)
-            if mate is None:
-                seen[(st.op, st.args[0])] = k
-            else:
-                self.sincos_first[mate] = k
-                self.sincos_second.add(k)
 
     def _loop(self, t: str, body: list[str], res: str) -> list[str]:
         w = self.w
