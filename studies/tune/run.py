@@ -87,7 +87,7 @@ def _sampler(cfg: TuneConfig, worker: int, n_existing: int = 0) -> Any:
     return optuna.samplers.TPESampler(seed=seed, multivariate=True)
 
 
-def _directions(cfg: TuneConfig) -> list[str]:
+def _directions(cfg: TuneConfig) -> list[Any]:
     return ["minimize"] * (3 if cfg.objective == "multi" else 1)
 
 
