@@ -8,8 +8,8 @@ is most of a planner step. This module evaluates the *same* expression graph as 
    cost's own parameterisation and term code run on a context whose data fields are CasADi
    symbols, built once per problem *structure*, ``J(x, p)`` with the step's numbers in ``p``.
 2. :func:`solvers._codegen.kernel_source` translates the SX algorithm of ``J(x, p)`` into a C
-   kernel over a batch of rows, four rows per AVX2 vector (two with SSE2; scalar C elsewhere),
-   elementary functions from glibc's libmvec.
+   kernel over a batch of rows, eight rows per AVX-512 vector (four with AVX2, two with SSE2;
+   scalar C elsewhere), elementary functions from glibc's libmvec.
 3. The C compiler builds a shared object once per *machine*: the file is cached under
    ``~/.cache/auvoa/compiled`` (``$AUVOA_CACHE_DIR``, else ``$XDG_CACHE_HOME/auvoa/compiled``),
    named by a SHA-256 of the source, the compiler's version and the flags, and written by an
@@ -24,7 +24,7 @@ waits for the compiler, ~0.2 s for M = 3, N = 5, ~2 s for M = 50, N = 20; later 
 cached file in ~1 ms). When no compiler works, the cost has an op without translation, or the
 problem is not an :class:`~toolkit.cost.AvoidanceProblem` with its stock ``evaluate``,
 :func:`compiled_evaluator` says why and the caller keeps ``problem.evaluate``. Set
-``AUVOA_COMPILE=0`` to disable compilation; ``AUVOA_COMPILE_WIDTH`` = 1, 2 or 4 forces the
+``AUVOA_COMPILE=0`` to disable compilation; ``AUVOA_COMPILE_WIDTH`` = 1, 2, 4 or 8 forces the
 SIMD width (tests), ``AUVOA_CC`` (else ``CC``) the compiler.
 
 Values agree with ``problem.evaluate`` to rounding (~1e-15 relative: the operations are the
@@ -82,7 +82,7 @@ _BASE_FLAGS = (
     "-fno-math-errno", "-fno-trapping-math", "-ffp-contract=off",
     "-Wl,-z,defs",  # a missing libmvec symbol fails at link time, not at load time
 )  # fmt: skip
-_ISA_FLAGS = {1: (), 2: (), 4: ("-mavx2", "-mfma")}
+_ISA_FLAGS = {1: (), 2: (), 4: ("-mavx2", "-mfma"), 8: ("-mavx512f", "-mavx512dq", "-mfma")}
 _COMPILE_TIMEOUT_S = 300.0
 
 
@@ -101,7 +101,8 @@ class Toolchain:
     version : str
         First line of ``cc --version`` (part of the cache key).
     width : int
-        SIMD lanes: 4 (AVX2), 2 (SSE2) or 1 (portable scalar C).
+        SIMD lanes: 8 (AVX-512F), 4 (AVX2), 2 (SSE2) or 1 (portable scalar C): the widest
+        this CPU runs, unless ``AUVOA_COMPILE_WIDTH`` asks for less.
     """
 
     cc: str
@@ -139,6 +140,8 @@ def _native_width() -> int:
     if platform.machine().lower() not in ("x86_64", "amd64"):
         return 1
     flags = _cpu_flags()
+    if {"avx512f", "avx512dq", "fma"} <= flags:
+        return 8
     return 4 if {"avx2", "fma"} <= flags else 2
 
 
@@ -156,8 +159,8 @@ def _toolchain(cc_env: str | None, width_env: str | None) -> Toolchain | str:
         return f"C compiler {cc!r} does not run: {exc}"
     native = _native_width()
     if width_env:
-        if width_env not in ("1", "2", "4"):
-            return f"AUVOA_COMPILE_WIDTH must be 1, 2 or 4, got {width_env!r}"
+        if width_env not in ("1", "2", "4", "8"):
+            return f"AUVOA_COMPILE_WIDTH must be 1, 2, 4 or 8, got {width_env!r}"
         width = int(width_env)
         if width > native:
             return f"AUVOA_COMPILE_WIDTH={width} needs a CPU this one is not (native {native})"

@@ -127,7 +127,7 @@ def test_equals_numpy_at_random_points_of_every_paper_scenario(
         _close(cp.evaluate(X), problem.evaluate(X))
 
 
-@pytest.mark.parametrize("width", [1, 2, 4])
+@pytest.mark.parametrize("width", [1, 2, 4, 8])
 def test_every_simd_width_equals_numpy(
     width: int, paper_problems: dict, monkeypatch: pytest.MonkeyPatch, toolchain_or_skip: Any
 ) -> None:
@@ -261,7 +261,7 @@ def _zoo_points() -> tuple[np.ndarray, np.ndarray]:
     return X, np.array([0.7, -1.3])
 
 
-@pytest.mark.parametrize("width", [1, 2, 4])
+@pytest.mark.parametrize("width", [1, 2, 4, 8])
 def test_every_translated_op_matches_casadis_virtual_machine(
     width: int, toolchain_or_skip: _compiled.Toolchain
 ) -> None:
