@@ -276,6 +276,8 @@ class Kernel:
         Seconds from the problem to a loaded kernel (graph, source, compile or load).
     n_row, n_segments : int
         Statements per row and segment functions of the generated code.
+    reported : bool
+        Whether :func:`compiled_evaluator` has already reported ``compile_s``/``build_s``.
     """
 
     def __init__(
@@ -290,6 +292,7 @@ class Kernel:
         self.build_s = build_s
         self.n_row = n_row
         self.n_segments = n_segments
+        self.reported = False
         self._fn = load_kernel(path)
         plan = _pack_plan(structure)
         self._scalars = ([n for n, _, _, k in plan if k == 0], [a for _, a, _, k in plan if k == 0])
@@ -566,10 +569,10 @@ def compiled_evaluator(
         return None, {"evaluator": "numpy", "evaluator_fallback": str(exc)}
     k = cp.kernel
     info: dict[str, Any] = {"evaluator": "compiled", "simd_width": k.width}
-    if k.build_s:
+    if not k.reported:  # the solve that built (or loaded) the kernel says what it cost
+        k.reported = True
         info["compile_s"] = k.compile_s
         info["build_s"] = k.build_s
-        k.build_s = 0.0  # reported once
     return cp.evaluate, info
 
 

@@ -88,7 +88,17 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         solvers.minimize(problem, x0, method="dual-annealing", budget=budget, rng=s).fun
         for s in seeds
     ]
-    sa_n = solvers.minimize(problem, x0, method="sa", budget=budget, rng=0).nfev
+    sa_res = solvers.minimize(problem, x0, method="sa", budget=budget, rng=0)
+    sa_n = sa_res.nfev
+    numpy_opts = {"evaluator": "numpy"}
+    sa_numpy_ms = median_ms(
+        lambda: solvers.minimize(
+            problem, x0, method="sa", budget=budget, rng=1, options=numpy_opts
+        ),
+        repeats=30 if quick else 200,
+        warmup=5,
+    )
+    ev = _evaluate_us(problem, quick)
     return {
         "ours_ms": sa_ms,
         "peer": "scipy.optimize.dual_annealing (same cost, same max_evals)",
@@ -102,7 +112,37 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         "peer_fun_mean": float(np.mean(da_f)),
         "M": 3,
         "N": 5,
+        "sa_evaluator": sa_res.extra.get("evaluator"),
+        "sa_evaluator_fallback": sa_res.extra.get("evaluator_fallback"),
+        "sa_simd_width": sa_res.extra.get("simd_width"),
+        "sa_numpy_evaluator_ms": sa_numpy_ms,
+        "speedup_numpy_evaluator": da_ms / sa_numpy_ms,
+        **ev,
     }
+
+
+def _evaluate_us(problem: Any, quick: bool) -> dict[str, Any]:
+    """One SA level, ``evaluate`` of (135, d) in the SA's layout: numpy and compiled, in us."""
+    from solvers._compiled import CompileUnavailable, compiled_problem
+
+    lo, hi = problem.bounds
+    P = lo[:, None] + (hi - lo)[:, None] * np.random.default_rng(0).random((problem.dim, 135))
+    reps = 30 if quick else 200
+    out: dict[str, Any] = {
+        "evaluate_numpy_us": 1e3 * median_ms(lambda: problem.evaluate(P.T), repeats=reps,
+                                             warmup=5, number=10),
+        "evaluate_compiled_us": None,
+    }  # fmt: skip
+    try:
+        cp = compiled_problem(problem)
+    except CompileUnavailable:
+        return out
+    out["evaluate_compiled_us"] = 1e3 * median_ms(
+        lambda: cp.evaluate(P.T), repeats=reps, warmup=5, number=10
+    )
+    out["kernel_compile_s"] = cp.kernel.compile_s
+    out["kernel_build_s"] = cp.kernel.build_s
+    return out
 
 
 def bench_episode(quick: bool) -> dict[str, Any]:
@@ -139,6 +179,7 @@ def scaling(quick: bool) -> dict[str, Any]:
     ms_grid = SCALING_M if not quick else (1, 5, 20, 50)
     ns_grid = SCALING_N if not quick else (5, 20)
     table: dict[str, dict[str, float]] = {}
+    builds: dict[str, dict[str, Any]] = {}
     for solver in _scaling_solvers():
         row: dict[str, float] = {}
         for m in ms_grid:
@@ -154,6 +195,8 @@ def scaling(quick: bool) -> dict[str, Any]:
                     repeats=5 if quick else 25,
                     warmup=2,
                 )
+                if solver == "sa":
+                    builds[f"M{m}-N{n}"] = _kernel_build(planner.last_problem)
         table[solver] = row
     slopes = {}
     for solver, row in table.items():
@@ -179,7 +222,25 @@ def scaling(quick: bool) -> dict[str, Any]:
         "N": list(ns_grid),
         "table_ms": table,
         "slopes": slopes,
+        "sa_kernels": builds,
     }
+
+
+def _kernel_build(problem: Any) -> dict[str, Any]:
+    """The SA's compiled kernel of this structure: width, seconds in the compiler in this run
+    (0.0 when it came from the disk cache) and from problem to loaded kernel."""
+    from solvers._compiled import CompileUnavailable, kernel_for
+
+    if problem is None:
+        return {"compiled": False, "why": "no risk flagged"}
+    try:
+        k = kernel_for(problem)
+    except CompileUnavailable as exc:
+        return {"compiled": False, "why": str(exc)}
+    return {
+        "compiled": True, "simd_width": k.width, "compile_s": k.compile_s, "build_s": k.build_s,
+        "statements_per_row": k.n_row, "segments": k.n_segments,
+    }  # fmt: skip
 
 
 BENCHMARKS = {
