@@ -14,6 +14,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from studies.argtypes import nonneg_int, positive_int
+
 EXIT_BAD_INPUT = 2
 
 
@@ -23,23 +25,6 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(EXIT_BAD_INPUT)
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return v
-
-
-def _positive_int(text: str) -> int:
-    v = _nonneg_int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return v
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -229,8 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="list the registered scenario ids, or write a family's cases as files",
     )
     s.add_argument("--family", help="a scenario family (e.g. crossing-port) to write as files")
-    s.add_argument("--seed", type=_nonneg_int, default=0, help="family seed (default 0)")
-    s.add_argument("--count", type=_nonneg_int, default=10, help="number of cases (default 10)")
+    s.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
+    s.add_argument("--count", type=nonneg_int, default=10, help="number of cases (default 10)")
     s.add_argument("--out", help="directory for the family's scenario files")
     s.set_defaults(func=cmd_scenarios)
 
@@ -238,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
     r.add_argument("--planner", help="planner name (tapf, scd-sapf); default tapf")
     r.add_argument("--solver", help="solver for optimising planners (default sa)")
-    r.add_argument("--seed", type=_nonneg_int, default=0, help="episode seed (default 0)")
+    r.add_argument("--seed", type=nonneg_int, default=0, help="episode seed (default 0)")
     r.add_argument(
         "--set",
         action="append",
@@ -261,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("track", help="track a moving target; prediction errors (Section 4.2)")
     t.add_argument("motion", help="motion id (motion-1 .. motion-4) or a scenario file")
     t.add_argument("--model", choices=TRACK_MODELS, default="igauss", help="default igauss")
-    t.add_argument("--seed", type=_nonneg_int, default=0)
+    t.add_argument("--seed", type=nonneg_int, default=0)
     t.add_argument(
         "--noise-std",
         type=float,
@@ -269,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="measurement noise std per axis, m (default: the scenario's)",
     )
     t.add_argument(
-        "--horizon", type=_positive_int, default=1, help="prediction horizon in steps (default 1)"
+        "--horizon", type=positive_int, default=1, help="prediction horizon in steps (default 1)"
     )
     t.add_argument(
         "--set",

@@ -12,28 +12,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from studies.argtypes import nonneg_int, positive_int
+
 #: The executors of :mod:`studies.sweep.executors` (not imported here: it pulls in numpy).
 EXECUTOR_NAMES = ("serial", "process", "dask")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return v
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return v
 
 
 def build_study(args: argparse.Namespace) -> Any:
@@ -118,9 +100,9 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
         help="comma-separated scenario ids, files or family cases "
         "(family:NAME/seed=S/index=I, family:NAME/count=N/seed=S)",
     )
-    p.add_argument("--seeds", type=_positive_int, help="number of episode seeds (0..N-1)")
+    p.add_argument("--seeds", type=positive_int, help="number of episode seeds (0..N-1)")
     p.add_argument("--executor", choices=EXECUTOR_NAMES, default="serial", help="default serial")
-    p.add_argument("--workers", type=_positive_int, help="worker processes (default: CPUs)")
+    p.add_argument("--workers", type=positive_int, help="worker processes (default: CPUs)")
     p.add_argument("--scheduler", help="dask scheduler address (with --executor dask)")
     p.add_argument("--out", help="result file (.parquet); default from the config or NAME.parquet")
     p.add_argument("--baseline", help="variant (or planner) for paired differences")
@@ -150,6 +132,6 @@ def cmd_scenarios_family(args: argparse.Namespace) -> int:
 def add_family_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``--family --seed --count --out`` flags for ``auvoa scenarios``."""
     parser.add_argument("--family", help="write cases of a scenario family (see docs/studies.md)")
-    parser.add_argument("--seed", type=_nonneg_int, default=0, help="family seed (default 0)")
-    parser.add_argument("--count", type=_positive_int, default=10, help="cases (default 10)")
+    parser.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
+    parser.add_argument("--count", type=positive_int, default=10, help="cases (default 10)")
     parser.add_argument("--out", default="scenarios", help="output directory (default scenarios)")

@@ -10,25 +10,7 @@ import argparse
 import json
 from typing import Any
 
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return v
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return v
+from studies.argtypes import nonneg_int, positive_int
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -97,14 +79,14 @@ def register_tune(subparsers: Any) -> argparse.ArgumentParser:
         "--storage",
         help="journal file path (default STUDY.optuna.log), sqlite:///FILE or postgresql://...",
     )
-    p.add_argument("--trials", type=_positive_int, help="COMPLETE trials wanted in total")
+    p.add_argument("--trials", type=positive_int, help="COMPLETE trials wanted in total")
     p.add_argument("--suite", help="objective suite: paper, families-small, smoke")
-    p.add_argument("--workers", type=_positive_int, default=1, help="worker processes")
+    p.add_argument("--workers", type=positive_int, default=1, help="worker processes")
     p.add_argument("--objective", choices=("weighted", "multi"), help="default weighted")
     p.add_argument("--resume", action="store_true", help="continue an existing study")
     p.add_argument("--export", metavar="FILE", help="write the best settings as a run config")
     p.add_argument(
-        "--seed", type=_nonneg_int, help="sampler seed (each worker derives its own from it)"
+        "--seed", type=nonneg_int, help="sampler seed (each worker derives its own from it)"
     )
     p.add_argument("--planner", help="planner to tune (default scd-sapf)")
     p.add_argument("--solver", help="solver of an optimising planner (default sa)")

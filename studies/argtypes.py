@@ -1,0 +1,27 @@
+"""argparse value types shared by every ``auvoa`` subcommand (argparse only: fast to import)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def nonneg_int(text: str) -> int:
+    """An integer >= 0 (seeds, counts)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (trials, workers, horizons)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
