@@ -1,37 +1,5 @@
-"""Atomic file writes: a reader sees the old file or the complete new one, never a part."""
+"""Atomic writes for the studies layer (the implementation lives in :mod:`toolkit.fileio`)."""
 
-from __future__ import annotations
+from toolkit.fileio import write_atomic, write_bytes_atomic, write_text_atomic
 
-import os
-import tempfile
-from collections.abc import Callable
-from pathlib import Path
-from typing import IO
-
-
-def write_atomic(path: str | Path, writer: Callable[[IO[bytes]], object]) -> None:
-    """Write ``path`` by calling ``writer`` on a temporary file beside it, then renaming."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        # mkstemp creates 0600; give the result the permissions an ordinary write would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as fh:
-            writer(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_text_atomic(path: str | Path, text: str) -> None:
-    write_atomic(path, lambda fh: fh.write(text.encode("utf-8")))
-
-
-def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    write_atomic(path, lambda fh: fh.write(data))
+__all__ = ["write_atomic", "write_bytes_atomic", "write_text_atomic"]
