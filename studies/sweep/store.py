@@ -196,10 +196,6 @@ class ResultStore:
         )
         table = pa.Table.from_pylist([{c: r.get(c) for c in columns} for r in rows], schema=schema)
         write_atomic(self.path, lambda fh: pq.write_table(table, fh))
-        # mkstemp creates 0600; a result file gets the usual permissions of a new file.
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(self.path, 0o666 & ~mask)
         _fsync_dir(self.path.parent)
         self.close_journal()
         self.journal.unlink(missing_ok=True)
