@@ -198,14 +198,24 @@ _TOOLCHAIN: Toolchain | str | None = None
 
 
 def cache_dir() -> Path:
-    """Directory of the compiled kernels (created if missing)."""
+    """Directory of the compiled kernels (created if missing).
+
+    ``$AUVOA_CACHE_DIR``, else ``$XDG_CACHE_HOME/auvoa/compiled``, else
+    ``~/.cache/auvoa/compiled``; if that cannot be created (read-only home), a directory
+    under the system's temporary directory.
+    """
     env = os.environ.get("AUVOA_CACHE_DIR")
     if env:
         path = Path(env)
     else:
         base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
         path = Path(base) / "auvoa" / "compiled"
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        uid = getattr(os, "getuid", lambda: 0)()
+        path = Path(tempfile.gettempdir()) / f"auvoa-compiled-{uid}"
+        path.mkdir(parents=True, exist_ok=True)
     return path
 
 
@@ -217,10 +227,20 @@ def _compile(code: str, tc: Toolchain, width: int) -> tuple[Path, float]:
     flags, libs = tc.flags(width), tc.libs(width)
     key = "\0".join((code, tc.version, " ".join(flags), " ".join(libs)))
     digest = hashlib.sha256(key.encode()).hexdigest()[:40]
-    directory = cache_dir()
-    so = directory / f"cost-{digest}.so"
-    if so.exists():
-        return so, 0.0
+    try:
+        directory = cache_dir()
+        so = directory / f"cost-{digest}.so"
+        if so.exists():
+            return so, 0.0
+        return so, _build_file(code, tc, width, so)
+    except OSError as exc:
+        raise CompileUnavailable(f"cannot write the kernel to the cache: {exc}") from exc
+
+
+def _build_file(code: str, tc: Toolchain, width: int, so: Path) -> float:
+    """Compile ``code`` into ``so`` (atomically); returns the seconds spent."""
+    flags, libs = tc.flags(width), tc.libs(width)
+    directory = so.parent
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="auvoa-cc-") as work:
         src = Path(work) / "kernel.c"
@@ -230,12 +250,18 @@ def _compile(code: str, tc: Toolchain, width: int) -> tuple[Path, float]:
         os.close(fd)
         tmp = Path(tmp_name)
         try:
-            proc = subprocess.run(
-                [tc.cc, *flags, "-o", str(tmp), str(src), *libs],
-                capture_output=True,
-                text=True,
-                timeout=_COMPILE_TIMEOUT_S,
-            )
+            try:
+                proc = subprocess.run(
+                    [tc.cc, *flags, "-o", str(tmp), str(src), *libs],
+                    capture_output=True,
+                    text=True,
+                    timeout=_COMPILE_TIMEOUT_S,
+                )
+            except subprocess.TimeoutExpired as exc:
+                name = Path(tc.cc).name
+                raise CompileUnavailable(f"{name} timed out after {exc.timeout} s") from exc
+            except OSError as exc:
+                raise CompileUnavailable(f"cannot run {tc.cc!r}: {exc}") from exc
             if proc.returncode != 0:
                 tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
                 raise CompileUnavailable(
@@ -243,14 +269,10 @@ def _compile(code: str, tc: Toolchain, width: int) -> tuple[Path, float]:
                 )
             os.chmod(tmp, 0o755)
             os.replace(tmp, so)
-        except subprocess.TimeoutExpired as exc:
-            raise CompileUnavailable(f"{Path(tc.cc).name} timed out after {exc.timeout} s") from exc
-        except OSError as exc:
-            raise CompileUnavailable(f"cannot run {tc.cc!r}: {exc}") from exc
         finally:
             if tmp.exists():
                 tmp.unlink()
-    return so, time.perf_counter() - t0
+    return time.perf_counter() - t0
 
 
 class Kernel:

@@ -384,6 +384,44 @@ def test_no_compiler_falls_back_to_numpy_with_the_reason(
     assert fn is None and "not a toolkit.cost.AvoidanceProblem" in info["evaluator_fallback"]
 
 
+def test_a_failing_compiler_is_tried_once_and_reported(
+    paper_problems: dict, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    cc = tmp_path / "fakecc"
+    log = tmp_path / "calls"
+    cc.write_text(
+        "#!/bin/sh\n"
+        'if [ "$1" = "--version" ]; then echo fakecc 1.0; exit 0; fi\n'
+        f'echo run >> "{log}"; echo "kernel.c:1: error: no" >&2; exit 1\n'
+    )
+    cc.chmod(0o755)
+    monkeypatch.setenv("AUVOA_CC", str(cc))
+    monkeypatch.setenv("AUVOA_CACHE_DIR", str(tmp_path / "cache"))
+    _compiled.clear_cache()
+    try:
+        problem = paper_problems["paper-s1"][1]
+        first = _sa(problem, "compiled", 0)
+        second = _sa(paper_problems["paper-s1"][2], "compiled", 0)
+    finally:
+        monkeypatch.undo()
+        _compiled.clear_cache()
+    why = first.extra["evaluator_fallback"]
+    assert first.extra["evaluator"] == "numpy" and "fakecc failed" in why and "error: no" in why
+    assert second.extra["evaluator_fallback"] == why and first.success
+    width = _compiled._native_width()
+    assert len(log.read_text().split()) == (1 if width == 1 else 2)  # vector, then scalar C
+
+
+def test_an_unusable_cache_directory_falls_back_to_a_temporary_one(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("AUVOA_CACHE_DIR", str(blocker / "cache"))
+    path = _compiled.cache_dir()
+    assert path.is_dir() and blocker not in path.parents
+
+
 def test_other_problems_keep_their_own_evaluate(paper_problems: dict) -> None:
     class Doubled(AvoidanceProblem):
         def evaluate(self, X: np.ndarray) -> np.ndarray:
