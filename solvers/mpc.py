@@ -103,7 +103,7 @@ class MPCOptions:
     smooth : bool
         Optimise the cost's smooth variant (``CostConfig.smooth``). Default True.
     max_iter : int
-        NLP iterations when the budget sets no ``max_iters`` (>= 1). Default 50.
+        NLP iterations when the budget sets no ``max_iters`` (>= 1). Default 100.
     tol : float
         Convergence tolerance: projected-gradient infinity norm (``"sqp"``), IPOPT ``tol``,
         ``sqpmethod`` ``tol_du``/``tol_pr``. Default 1e-6 (the benchmark asks for the cost to 1e-3).
@@ -114,7 +114,7 @@ class MPCOptions:
     method: Literal["sqp", "rti", "ipopt", "sqpmethod"] = "sqp"
     risk: Literal["penalty", "constraint"] = "penalty"
     smooth: bool = True
-    max_iter: int = 50
+    max_iter: int = 100
     tol: float = 1e-6
     blas_threads: int = 1
 
