@@ -481,7 +481,9 @@ def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
     except ImportError as exc:  # pragma: no cover - casadi is a hard dependency
         raise CompileUnavailable(f"casadi is not importable: {exc}") from exc
     graph, _ = graph_for(problem)
-    fn = ca.Function("J", [graph.x, graph.p], [graph.cost_expr()])
+    # Terms rebuild some subexpressions (e.g. the wrapped first heading change of the rollout
+    # and of the heading term); CSE merges them: ~13 % fewer statements, the same values.
+    fn = ca.Function("J", [graph.x, graph.p], [ca.cse(graph.cost_expr())])
     widths = [tc.width] if tc.width == 1 else [tc.width, 1]
     errors = []
     for width in widths:
