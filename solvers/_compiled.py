@@ -37,6 +37,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import hashlib
+import operator
 import os
 import platform
 import shutil
@@ -316,23 +317,11 @@ class Kernel:
         self.n_segments = n_segments
         self.reported = False
         self._fn = load_kernel(path)
-        plan = _pack_plan(structure)
-        self._scalars = ([n for n, _, _, k in plan if k == 0], [a for _, a, _, k in plan if k == 0])
-        self._arrays = [row for row in plan if row[3] != 0]
+        self.layout = ParameterLayout(structure)
 
     def pack(self, problem: Problem) -> FloatArray:
-        """The parameter vector of ``problem`` (same as ``_casadi_cost.pack_parameters``)."""
-        ctx = problem.context  # type: ignore[attr-defined]
-        p = np.empty(self.structure.n_p)
-        names, index = self._scalars
-        p[index] = [getattr(ctx, n) for n in names]
-        for name, start, stop, kind in self._arrays:
-            v = getattr(ctx, name)
-            if kind == 1:
-                p[start:stop] = v
-            else:  # column-major, as CasADi reshapes the symbol slice
-                p[start:stop].reshape(v.shape[::-1])[...] = np.asarray(v, dtype=float).T
-        return p
+        """The kernel's parameter vector of ``problem`` (:class:`ParameterLayout`)."""
+        return self.layout.pack(problem)
 
     def __call__(self, X: FloatArray, p: FloatArray) -> FloatArray:
         """``J`` at each row of ``X`` (B, d), parameters ``p`` (n_p,) float64 contiguous."""
@@ -379,12 +368,55 @@ def load_kernel(path: Path, symbol: str = KERNEL_NAME) -> Any:
     return fn
 
 
-def _pack_plan(s: Structure) -> list[tuple[str, int, int, int]]:
-    plan = []
-    for f in s.fields:
-        kind = 0 if f.scalar else (1 if len(f.shape) == 1 else 2)
-        plan.append((f.name, f.start, f.start + f.size, kind))
-    return plan
+class ParameterLayout:
+    """The kernel's order of the step's data: every array field C-order raveled, in field
+    order, then every scalar field.
+
+    This is a permutation of :func:`solvers._casadi_cost.pack_parameters` (arrays there are
+    column-major and interleaved with the scalars), chosen because it packs with one
+    ``numpy.concatenate`` of views (~4 us instead of ~10 us a step).
+
+    Attributes
+    ----------
+    graph_index : ndarray of int, shape (n_p,)
+        ``pack_parameters(problem)[i] == pack(problem)[graph_index[i]]``.
+    """
+
+    def __init__(self, s: Structure) -> None:
+        arrays = [f for f in s.fields if not f.scalar]
+        scalars = [f for f in s.fields if f.scalar]
+        graph_index = np.empty(s.n_p, dtype=np.intp)
+        k = 0
+        for f in arrays:
+            shape = f.shape if len(f.shape) == 2 else (f.shape[0], 1)
+            rows, cols = shape
+            # graph (column-major) index of element (i, j) -> position in the C-order ravel
+            i, j = np.divmod(np.arange(f.size), cols)
+            graph_index[f.start + i + j * rows] = k + np.arange(f.size)
+            k += f.size
+        for f in scalars:
+            graph_index[f.start] = k
+            k += 1
+        self.graph_index = graph_index
+        self.n_p = s.n_p
+        self._arrays = _getter([f.name for f in arrays])
+        self._scalars = _getter([f.name for f in scalars])
+
+    def pack(self, problem: Problem) -> FloatArray:
+        """The parameter vector of ``problem``, shape ``(n_p,)``."""
+        ctx = problem.context  # type: ignore[attr-defined]
+        parts = [np.ravel(a) for a in self._arrays(ctx)]
+        parts.append(np.array(self._scalars(ctx), dtype=np.float64))
+        return np.concatenate(parts, dtype=np.float64)
+
+
+def _getter(names: list[str]) -> Callable[[Any], tuple[Any, ...]]:
+    if not names:
+        return lambda ctx: ()
+    if len(names) == 1:
+        one = names[0]
+        return lambda ctx: (getattr(ctx, one),)
+    return operator.attrgetter(*names)
 
 
 _LOCK = threading.Lock()
@@ -484,6 +516,10 @@ def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
     # Terms rebuild some subexpressions (e.g. the wrapped first heading change of the rollout
     # and of the heading term); CSE merges them: ~13 % fewer statements, the same values.
     fn = ca.Function("J", [graph.x, graph.p], [ca.cse(graph.cost_expr())])
+    # The kernel reads the data in ParameterLayout order: p = q[graph_index].
+    layout = ParameterLayout(s)
+    q = ca.SX.sym("q", s.n_p)
+    fn = ca.Function("J", [graph.x, q], [fn(graph.x, q[layout.graph_index.tolist()])])
     widths = [tc.width] if tc.width == 1 else [tc.width, 1]
     errors = []
     for width in widths:

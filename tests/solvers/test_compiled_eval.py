@@ -202,7 +202,9 @@ def test_the_wrapper_is_a_problem_and_delegates(paper_problems: dict, toolchain_
     np.testing.assert_array_equal(cp.start(), problem.start())
     from solvers._casadi_cost import pack_parameters, structure_of
 
-    np.testing.assert_array_equal(cp.parameters, pack_parameters(problem, structure_of(problem)))
+    graph_p = pack_parameters(problem, structure_of(problem))
+    np.testing.assert_array_equal(cp.parameters[cp.kernel.layout.graph_index], graph_p)
+    assert sorted(cp.kernel.layout.graph_index) == list(range(graph_p.shape[0]))
 
 
 def test_segmented_kernel_is_bitwise_the_single_function(
