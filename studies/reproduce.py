@@ -25,7 +25,9 @@ PLANNERS: dict[str, dict[str, Any]] = {
     "tapf": {"planner": "tapf", "planner_params": {}, "solver": None},
     "scd-sapf": {"planner": "scd-sapf", "planner_params": {}, "solver": "sa"},
 }
-TRACKER: dict[str, Any] = {}  # toolkit.tracking.TrackerConfig defaults (I-Gauss)
+#: The paper's state-tracking system (Section 3.2.1): IMM over three I-Gauss filters with the
+#: fuzzy lambda, for both planners; every other tracker setting at its default.
+TRACKER: dict[str, Any] = {"model": "imm-igauss"}
 
 
 @dataclass
