@@ -99,13 +99,23 @@ def section_4_1(out: Path) -> str:
         t = _run("TAPF", sc, "tapf")
         s = _run("SCD-SAPF", sc, "scd-sapf")
         tm, sm = t.metrics[0], s.metrics[0]
-        ok = (not tm["success"]) and sm["success"]
-        partly = sm["success"] or not tm["success"]
         side = ""
         if sc == "paper-s2":
             xs = s.episode.rows["auv_x"]
             side = "right (x > 0)" if max(xs) > -min(xs) else "left (x < 0)"
-            ok = ok and side.startswith("right")
+        scd_ok = sm["success"] and (sc != "paper-s2" or side.startswith("right"))
+        ok = scd_ok and tm["deadlock"] and not tm["success"]
+        partly = scd_ok or not tm["success"]
+        reasons = []
+        if not tm["success"] and not tm["deadlock"]:
+            reasons.append(
+                "TAPF fails by collision, not by the deadlock the paper shows "
+                "(constant speed: it is pushed through the obstacle, see the TAPF page)"
+            )
+        if tm["success"]:
+            reasons.append("our TAPF escapes the local minimum")
+        if not scd_ok:
+            reasons.append("SCD-SAPF does not pass as the paper's does")
         rows.append(
             [
                 sc,
@@ -114,7 +124,7 @@ def section_4_1(out: Path) -> str:
                 _outcome(t),
                 _outcome(s) + (f", passes {side}" if side else ""),
                 f"{tm['min_clearance_m']:.2f} / {sm['min_clearance_m']:.2f}",
-                _verdict(ok, partly),
+                _verdict(ok, partly) + (": " + "; ".join(reasons) if reasons else ""),
             ]
         )
         figs.append(_figure(t, out, f"{sc}-tapf"))
@@ -179,9 +189,34 @@ def section_4_3(out: Path, *, seeds: int) -> str:
             rows,
         )
     )
+    why_ok = []
+    if m1["success"]:
+        why_ok.append(
+            f"TAPF k_rep = 1 succeeds, clearance {m1['min_clearance_m']:.2f} m, where the "
+            "paper's meets obstacle 2 (a near miss that the unstated obstacle size decides)"
+        )
+    if not m10["success"]:
+        why_ok.append("TAPF k_rep = 10 fails")
+    if not ms["success"]:
+        why_ok.append("SCD-SAPF fails")
+    why_order = []
+    if ms["success"] and m10["success"]:
+        if not ms["tracking_time_s"] < m10["tracking_time_s"]:
+            why_order.append(
+                f"SCD-SAPF {ms['tracking_time_s']:.1f} s vs TAPF k_rep = 10 "
+                f"{m10['tracking_time_s']:.1f} s"
+            )
+        if not ms["max_yaw_rate_radps"] < m10["max_yaw_rate_radps"]:
+            why_order.append(
+                f"SCD-SAPF turns at {ms['max_yaw_rate_radps']:.3f} rad/s, TAPF k_rep = 10 at "
+                f"{m10['max_yaw_rate_radps']:.3f} rad/s: our linear-attraction TAPF hardly turns"
+            )
     parts.append(
-        f"Outcomes (k=1 fails, k=10 and SCD-SAPF succeed): **{_verdict(ok, ms['success'])}**. "
-        f"SCD-SAPF faster and gentler than k_rep = 10: **{_verdict(order, ms['success'])}**.\n"
+        f"Outcomes (k=1 fails, k=10 and SCD-SAPF succeed): **{_verdict(ok, ms['success'])}**"
+        + (f" ({'; '.join(why_ok)})" if why_ok else "")
+        + f". SCD-SAPF faster and gentler than k_rep = 10: **{_verdict(order, ms['success'])}**"
+        + (f" ({'; '.join(why_order)})" if why_order else "")
+        + ".\n"
     )
     parts.append(
         _figure(r1, out, "paper-s3-tapf-k1")
@@ -247,8 +282,14 @@ def section_4_3(out: Path, *, seeds: int) -> str:
     parts.append(
         f"SCD-SAPF shorter tracking time: **{_verdict(faster, b['success'])}** "
         f"(paper: 14.7 % shorter; ours: {ratio:.1f} % shorter); lower maximum yaw rate: "
-        f"**{_verdict(gentler and b['success'], b['success'])}**. TAPF succeeds here in the paper; "
-        f"ours: {_outcome(t4)}.\n"
+        f"**{_verdict(gentler and b['success'], b['success'])}**"
+        + (
+            ""
+            if gentler
+            else f" (our TAPF drives almost straight, {a['max_yaw_rate_radps']:.3f} rad/s, into "
+            "the accelerating obstacle; the paper's TAPF zigzags at 1.747 rad/s)"
+        )
+        + f". TAPF succeeds here in the paper; ours: {_outcome(t4)} (see the TAPF page).\n"
     )
     parts.append(
         _figure(t4, out, "paper-s4-tapf") + "\n" + _figure(s4, out, "paper-s4-scd-sapf") + "\n"
@@ -303,7 +344,16 @@ def section_4_3(out: Path, *, seeds: int) -> str:
     parts.append(
         f"SCD-SAPF succeeds with and without noise (>= 95 % of noisy seeds): "
         f"**{_verdict(v_scd, _rate(sn) > 0.5)}**; TAPF fails with noise and succeeds without: "
-        f"**{_verdict(v_tapf, tc.metrics[0]['success'])}**.\n"
+        f"**{_verdict(v_tapf, tc.metrics[0]['success'])}**"
+        + (
+            ""
+            if v_tapf
+            else f" (TAPF succeeds in {sum(m['success'] for m in tn.metrics)}/{len(tn.metrics)} "
+            f"noisy seeds, smallest clearance {min(m['min_clearance_m'] for m in tn.metrics):.2f} m: "
+            "with our AUV speed and heading the obstacle passes 1.5 m from the AUV's centre, and "
+            "0.3 m of noise, or the tracker's lag, does not close that gap; see the TAPF page)"
+        )
+        + ".\n"
     )
     parts.append(
         _figure(tn, out, "paper-s5-noisy-tapf")
