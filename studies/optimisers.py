@@ -15,12 +15,14 @@ Two parts, every solver minimising the **same** cost (``toolkit.cost``, default
    info), solver failures, and the planner-step latency (median and p95 over all steps).
    Each solver runs with its natural decision: SA, dual annealing and gradient on the paper's
    potential-field gains (``x = (k_1..k_M, V)``), MPC and QP on ``N`` commanded
-   (heading, speed) pairs; MPC and QP are also run on the potential-field decision.
+   (heading, speed) pairs; MPC and QP are also run on the potential-field decision, and the
+   gradient solver also with 4 random starts besides the warm start.
 2. **Same problems.** The problems met in closed loop (recorded from an SA run for the
    potential-field decision and from an MPC run for the sequence decision) are re-solved by
-   every solver from the same warm start with the same budget: latency per solve (median,
-   p95; second of two runs, so build caches are warm), evaluations, the relative gap to the
-   best value any solver found on that problem, and failures.
+   every solver from the same warm start with the same budget: latency per solve (median and
+   p95 over the problems of each problem's median of 5 timed repeats, after an untimed run
+   that warms the build caches; dual annealing: 1 repeat), evaluations, the relative gap to
+   the best value any solver found on that problem, and failures.
 
 Equal budget: the planner's ``max_evals = 1760`` for every solver. SA uses all of it, dual
 annealing stops at it, gradient counts every value-and-gradient call and usually converges
@@ -43,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from studies.atomic import write_bytes_atomic, write_text_atomic
+from studies.bench._timing import median_ms
 from studies.episodes import simulate
 from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
 
@@ -51,6 +54,8 @@ NOISY = frozenset({"paper-s5-noisy"})
 #: The planner's default per-step budget (ScdSapfConfig.max_evals), shared by every solver.
 MAX_EVALS = 1760
 SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
+#: Timed repeats per solve in the same-problems part (dual annealing: ~0.3-1.5 s a solve).
+TIMING_REPEATS = {"dual-annealing": 1}
 
 
 @dataclass(frozen=True)
@@ -67,6 +72,7 @@ VARIANTS = (
     Variant("sa", "sa", "potential-field"),
     Variant("dual-annealing", "dual-annealing", "potential-field"),
     Variant("gradient", "gradient", "potential-field"),
+    Variant("gradient (4 starts)", "gradient", "potential-field", {"n_starts": 4}),
     Variant("mpc", "mpc", "sequence"),
     Variant("qp", "qp", "sequence"),
     Variant("mpc (potential-field)", "mpc", "potential-field"),
@@ -144,16 +150,25 @@ def same_problems(*, every: int) -> list[dict[str, Any]]:
         probs = [pp for sid in SCENARIOS for pp in record_problems(sid, ref, decision, 0)][::every]
         mins = {name: solvers.get_minimizer(name) for name in SOLVER_NAMES}
         res: dict[str, list[Any]] = {name: [] for name in SOLVER_NAMES}
+        ms_: dict[str, list[float]] = {name: [] for name in SOLVER_NAMES}
         for k, (prob, x0) in enumerate(probs):
             for name, m in mins.items():
-                m(prob, x0, budget=budget, rng=k)  # warm the structure caches
-                res[name].append(m(prob, x0, budget=budget, rng=k))
+                res[name].append(m(prob, x0, budget=budget, rng=k))  # also warms the caches
+                # Deterministic given rng=k: time repeats of the same solve (median), because
+                # single timings on a shared machine are hit by preemption (up to 100x).
+                ms_[name].append(
+                    median_ms(
+                        lambda m=m, prob=prob, x0=x0, k=k: m(prob, x0, budget=budget, rng=k),
+                        repeats=TIMING_REPEATS.get(name, 5),
+                        warmup=0,
+                    )
+                )
         best = np.array([min(res[n][k].fun for n in SOLVER_NAMES) for k in range(len(probs))])
         for name in SOLVER_NAMES:
             rs = res[name]
             f = np.array([r.fun for r in rs])
             gap = (f - best) / np.maximum(1.0, np.abs(best))
-            ms = np.array([r.wall_time_s for r in rs]) * 1e3
+            ms = np.array(ms_[name])
             out.append(
                 {
                     "decision": decision,
@@ -269,6 +284,12 @@ def render(
     )
 
 
+def _marker(v: Variant) -> str:
+    if v.options.get("n_starts"):
+        return "^"
+    return "o" if v.decision == "potential-field" else "s"
+
+
 def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int = 80) -> bytes:
     """Latency vs cost gap on the same problems, and min clearance per scenario (PNG)."""
     import io
@@ -277,30 +298,40 @@ def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int =
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     colors = dict(zip(SOLVER_NAMES, ("C0", "C1", "C2", "C3", "C4"), strict=True))
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9.0, 3.4), dpi=dpi)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9.0, 3.6), dpi=dpi)
     for r in same:
         mk = "o" if r["decision"] == "potential-field" else "s"
-        a.scatter(r["median_ms"], max(r["gap_mean"], 1e-9), color=colors[r["solver"]], marker=mk)
-        a.annotate(r["solver"], (r["median_ms"], max(r["gap_mean"], 1e-9)), fontsize=7,
-                   xytext=(3, 3), textcoords="offset points")  # fmt: skip
+        y = max(r["gap_mean"], 1e-9)
+        a.scatter(r["median_ms"], y, color=colors[r["solver"]], marker=mk)
+        a.annotate(r["solver"], (r["median_ms"], y), fontsize=7, xytext=(3, 3),
+                   textcoords="offset points")  # fmt: skip
     a.set_xscale("log")
     a.set_yscale("log")
     a.set_xlabel("median solve time (ms)")
     a.set_ylabel("mean relative gap to best")
-    a.set_title("same problems (o: gains, s: sequence)", fontsize=9)
+    a.set_title("same problems", fontsize=9)
+    n = len(VARIANTS)
     for i, sid in enumerate(SCENARIOS):
         for j, v in enumerate(VARIANTS):
             r = next(x for x in loop if x["scenario"] == sid and x["variant"] == v)
             c = mean_ci([m["min_clearance_m"] for m in r["metrics"]])[0]
-            b.scatter(i + (j - 3) * 0.1, c, color=colors[v.solver],
-                      marker="o" if v.decision == "potential-field" else "s", s=14)  # fmt: skip
+            b.scatter(i + (j - (n - 1) / 2) * 0.09, c, color=colors[v.solver], marker=_marker(v),
+                      s=14)  # fmt: skip
     b.axhline(0.0, color="k", lw=0.8)
     b.set_xticks(range(len(SCENARIOS)), [s.replace("paper-", "") for s in SCENARIOS], fontsize=8)
     b.set_ylabel("min clearance (m)")
-    b.set_title("closed loop: " + ", ".join(dict.fromkeys(v.solver for v in VARIANTS)), fontsize=9)
-    fig.tight_layout()
+    b.set_title("closed loop (< 0: collision)", fontsize=9)
+    handles = [Line2D([], [], color=colors[s], marker="o", ls="", label=s) for s in SOLVER_NAMES]
+    handles += [
+        Line2D([], [], color="grey", marker="o", ls="", label="gains"),
+        Line2D([], [], color="grey", marker="s", ls="", label="sequence"),
+        Line2D([], [], color="grey", marker="^", ls="", label="gains, 4 starts"),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=8, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
