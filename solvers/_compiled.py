@@ -549,7 +549,9 @@ class CompiledProblem:
     """An avoidance problem whose ``evaluate`` is the compiled kernel.
 
     Satisfies :class:`toolkit.optim.Problem`; every other attribute (``context``, ``cost``,
-    ``start``, ``command`` ...) is the wrapped problem's.
+    ``start``, ``command`` ...) is the wrapped problem's. ``evaluate`` reuses one output
+    buffer, so one instance must not be evaluated from two threads at once (the SA builds one
+    per solve).
 
     Attributes
     ----------

@@ -11,7 +11,7 @@
   same result as with numpy, and falls back to numpy with a reason when it cannot compile.
 * The disk cache is shared safely by processes compiling at once.
 
-Kernels are compiled once per test session into a session cache directory (each compile is
+Kernels are compiled once per run of this module into its own cache directory (each compile is
 ~0.2-0.5 s here, so nothing is marked slow).
 """
 
@@ -51,9 +51,9 @@ def _close(a: np.ndarray, b: np.ndarray) -> None:
     np.testing.assert_allclose(a, b, rtol=RTOL, atol=0.0, equal_nan=True)
 
 
-@pytest.fixture(scope="session", autouse=True)
+@pytest.fixture(scope="module", autouse=True)
 def session_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """Every kernel of this module is compiled once, into a directory of this session."""
+    """Every kernel of this module is compiled once, into a directory of this module's own."""
     path = tmp_path_factory.mktemp("auvoa-compiled")
     old = os.environ.get("AUVOA_CACHE_DIR")
     os.environ["AUVOA_CACHE_DIR"] = str(path)
@@ -66,7 +66,7 @@ def session_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     _compiled.clear_cache()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def toolchain_or_skip() -> _compiled.Toolchain:
     try:
         return _compiled.toolchain()
@@ -86,7 +86,7 @@ class _Recorder:
         return self._sa(problem, x0, budget=budget, rng=rng)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def paper_problems() -> dict[str, list[AvoidanceProblem]]:
     """Three avoidance problems (first, middle, last risky step) of each paper scenario."""
     from studies.factory import planner_entry, validate_planner_params
