@@ -17,7 +17,7 @@ from toolkit.simulation import Episode
 
 #: Planner-info keys that get a time-series panel: key -> axis label.
 PANELS = {
-    "gains": "repulsion gain $k_i$",
+    "gains": "repulsion gain $k_i$ (flagged)",
     "risk_radius": "risk radius $R_i$ (m)",
 }
 
@@ -65,6 +65,13 @@ def episode_figure(ep: Episode, *, dpi: int = 110) -> bytes:
 
     r = {k: np.asarray(v) for k, v in ep.rows.items()}
     panels = [(k, lbl, s) for k, lbl in PANELS.items() if (s := _series(ep, k)) is not None]
+    risk = _series(ep, "risk")
+    if risk is not None:
+        # A gain only acts on an obstacle SCD flags; do not draw the others' (inert) values.
+        panels = [
+            (k, lbl, np.where(risk[:, : s.shape[1]] > 0, s, np.nan) if k == "gains" else s)
+            for k, lbl, s in panels
+        ]
     fig = plt.figure(figsize=(6.4 + 3.6 * bool(panels), 6.0))
     if panels:
         gs = fig.add_gridspec(len(panels), 2, width_ratios=[1.5, 1])
