@@ -246,7 +246,8 @@ def _build_file(code: str, tc: Toolchain, width: int, so: Path) -> float:
     with tempfile.TemporaryDirectory(prefix="auvoa-cc-") as work:
         src = Path(work) / "kernel.c"
         src.write_text(code)
-        # Built next to its final name (same file system), then renamed atomically.
+        # Built next to its final name (same file system), then renamed atomically: a file
+        # is never rewritten in place, which would break processes that have it mapped.
         fd, tmp_name = tempfile.mkstemp(prefix=f".{so.name}.", suffix=".tmp", dir=directory)
         os.close(fd)
         tmp = Path(tmp_name)
@@ -532,10 +533,20 @@ def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
             raise CompileUnavailable(str(exc)) from exc
         try:
             path, compile_s = _compile(src.code, tc, width)
-            return Kernel(
-                s, graph.dim, width, path, compile_s, time.perf_counter() - t0,
-                src.n_row, src.n_segments,
-            )  # fmt: skip
+            try:
+                return Kernel(
+                    s, graph.dim, width, path, compile_s, time.perf_counter() - t0,
+                    src.n_row, src.n_segments,
+                )  # fmt: skip
+            except OSError:
+                if compile_s:
+                    raise
+                path.unlink(missing_ok=True)  # a damaged cached file: build it again, once
+                path, compile_s = _compile(src.code, tc, width)
+                return Kernel(
+                    s, graph.dim, width, path, compile_s, time.perf_counter() - t0,
+                    src.n_row, src.n_segments,
+                )  # fmt: skip
         except CompileUnavailable as exc:
             errors.append(str(exc))
             if width > 1:  # e.g. no libmvec: remember, and use portable scalar C from now on

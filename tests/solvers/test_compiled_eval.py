@@ -489,6 +489,17 @@ def test_processes_compiling_at_once_share_the_disk_cache(
     assert later["compile_s"] == 0.0 and later["J"] == first[0]["J"]  # loaded, not compiled
 
 
+def test_a_damaged_cached_kernel_is_built_again(tmp_path: Path, toolchain_or_skip: Any) -> None:
+    (first,) = _children(3, 1, tmp_path)
+    path = Path(first["path"])
+    bad = tmp_path / "damaged"
+    bad.write_bytes(b"not a shared object")
+    os.replace(bad, path)  # a new file under the cached name (never rewritten in place)
+    (again,) = _children(3, 1, tmp_path)
+    assert again["path"] == first["path"] and again["compile_s"] > 0.0
+    assert again["J"] == first["J"] and path.read_bytes()[:4] == b"\x7fELF"
+
+
 def test_the_compiler_runs_once_per_structure(
     paper_problems: dict, monkeypatch: pytest.MonkeyPatch, tmp_path: Path, toolchain_or_skip: Any
 ) -> None:
