@@ -65,7 +65,7 @@ from toolkit.optim import (
 )
 
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows
-from ._options import check_choice, check_int, check_real
+from ._options import check_bool, check_choice, check_int, check_real
 from .registry import register
 
 #: Random numbers drawn per block of levels, at most (bounds the memory of long schedules).
@@ -132,6 +132,13 @@ class SAOptions:
         ``problem.evaluate`` and records why in ``extra["evaluator_fallback"]``. ``"numpy"``:
         always ``problem.evaluate``. The two evaluate the same cost up to rounding (~1e-15
         relative), so a seed gives the same search unless a comparison falls within it.
+    confirm : bool
+        With the compiled evaluator, evaluate the best point once more with
+        ``problem.evaluate`` and report that as ``fun`` (default ``True``), so that
+        ``fun == problem.evaluate(x[None])[0]`` exactly, as for every solver. ``False``
+        reports the kernel's value (``extra["fun_compiled"]`` either way), which differs from
+        it by rounding only, as the numpy evaluator's batch values do, and saves that numpy
+        evaluation (~50-90 us of a planner step). No effect with the numpy evaluator.
     """
 
     T0: float = 1.0
@@ -145,6 +152,7 @@ class SAOptions:
     start: Literal["x0", "random"] = "x0"
     proposal: Literal["uniform", "normal"] = "uniform"
     evaluator: Literal["compiled", "numpy"] = "compiled"
+    confirm: bool = True
 
     def __post_init__(self) -> None:
         check_real(self, "T0", low=0.0, low_open=True)
@@ -160,6 +168,7 @@ class SAOptions:
         check_choice(self, "start", ("x0", "random"))
         check_choice(self, "proposal", ("uniform", "normal"))
         check_choice(self, "evaluator", ("compiled", "numpy"))
+        check_bool(self, "confirm")
 
     @property
     def n_levels(self) -> int:
@@ -339,7 +348,9 @@ def _anneal(
     except ObjectiveError as exc:
         x_fb, f_fb = state.best()
         if compiled is not None and math.isfinite(f_fb):
-            f_fb, _ = _problem_value(problem, x_fb, f_fb, info)
+            info["fun_compiled"] = f_fb
+            if o.confirm:
+                f_fb, _ = _problem_value(problem, x_fb, f_fb)
         if not math.isfinite(f_fb):
             x_fb = x0
         return OptimizeResult(
@@ -356,8 +367,9 @@ def _anneal(
     x_best, f_best = state.best()
     why_not = None
     if compiled is not None and math.isfinite(f_best):
-        # The result contract: fun == problem.evaluate(x[None])[0], whatever searched.
-        f_best, why_not = _problem_value(problem, x_best, f_best, info)
+        info["fun_compiled"] = f_best
+        if o.confirm:  # the result contract: fun == problem.evaluate(x[None])[0]
+            f_best, why_not = _problem_value(problem, x_best, f_best)
     if why_not is not None:
         status, success, message = STATUS_FAILED, False, why_not
     elif not math.isfinite(f_best):
@@ -386,16 +398,12 @@ def _anneal(
     )
 
 
-def _problem_value(
-    problem: Problem, x: FloatArray, f_search: float, info: dict[str, Any]
-) -> tuple[float, str | None]:
+def _problem_value(problem: Problem, x: FloatArray, f_search: float) -> tuple[float, str | None]:
     """``problem.evaluate`` at the best point found by the compiled evaluator.
 
     Returns the value and ``None``, or the compiled value and why it cannot be confirmed (the
     solve then fails: the two evaluators disagree on finiteness, or ``evaluate`` raised).
-    ``info["fun_compiled"]`` keeps the compiled value.
     """
-    info["fun_compiled"] = f_search
     try:
         f = float(np.asarray(problem.evaluate(x[None, :]), dtype=np.float64).reshape(-1)[0])
     except Exception as exc:  # the objective's failure becomes a result, never an exception

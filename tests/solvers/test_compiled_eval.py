@@ -338,6 +338,17 @@ def test_sa_keeps_the_contract_and_finds_what_numpy_finds(
         assert fast.extra["acceptance_rate"] == ref.extra["acceptance_rate"]
 
 
+def test_without_confirmation_fun_is_the_kernels_value(paper_problems: dict, toolchain_or_skip):
+    problem = paper_problems["paper-s4"][0]
+    fast = solvers.minimize(
+        problem, problem.start(), method="sa", budget=BUDGET, rng=3, options={"confirm": False}
+    )
+    ref = _sa(problem, "compiled", 3)
+    assert fast.x.tobytes() == ref.x.tobytes() and fast.fun == ref.extra["fun_compiled"]
+    assert fast.fun == fast.extra["fun_compiled"]
+    assert fast.fun == pytest.approx(float(problem.evaluate(fast.x[None, :])[0]), rel=RTOL)
+
+
 def test_a_failed_confirmation_is_a_failed_result(paper_problems: dict, toolchain_or_skip: Any):
     # The search is compiled; the confirming problem.evaluate at the best point sees NaN
     # (patched on the instance, so the problem still passes as a stock AvoidanceProblem).
@@ -439,6 +450,8 @@ def test_other_problems_keep_their_own_evaluate(paper_problems: dict) -> None:
     assert h.extra["evaluator"] == "numpy" and h.success
     with pytest.raises(ValueError, match="evaluator"):
         solvers.SAOptions(evaluator="numba")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="confirm"):
+        solvers.SAOptions(confirm="yes")  # type: ignore[arg-type]
 
 
 # ------------------------------------------------------------------ the caches
