@@ -95,8 +95,9 @@ def _result(median: float, best: float, target: float, **extra: Any) -> dict[str
         "peer": None,
         "peer_ms": None,
         "speedup": None,
-        "target": target,
-        "meets_target": median <= target,
+        "target": None,  # no peer: the requirement is an absolute time
+        "requirement_ms": target,
+        "meets_requirement": median <= target,
         **extra,
     }
 

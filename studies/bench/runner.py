@@ -62,6 +62,8 @@ def run(*, quick: bool, only: list[str] | None = None) -> dict[str, dict[str, An
         r = dict(fn(quick))
         for f in REQUIRED:
             r.setdefault(f, None)
+        if r["target"] is not None and not isinstance(r["target"], int | float):
+            raise TypeError(f"bench {key}: target must be a number or None, got {r['target']!r}")
         if r["peer_ms"] and r["ours_ms"]:
             r["speedup"] = r["peer_ms"] / r["ours_ms"]
         results[key] = r

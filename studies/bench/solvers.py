@@ -200,7 +200,8 @@ def bench_sa_vs_dual_annealing(quick: bool) -> dict[str, Any]:
         "peer": "scipy.optimize.dual_annealing",
         "peer_ms": peer_ms,
         "speedup": peer_ms / ours_ms,
-        "target": f"SA solve <= {TARGET_MS} ms median at {N_EVALS} evaluations "
+        "target": 50.0,
+        "requirement": f"SA solve <= {TARGET_MS} ms median at {N_EVALS} evaluations "
         f"with a ~{FIXED_CALL_S * 1e6:.0f} us batch cost (see ours_ms_fixed60us)",
         "target_ms": TARGET_MS,
         "meets_target": fixed_ms <= TARGET_MS,
