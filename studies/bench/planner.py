@@ -99,6 +99,9 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         warmup=5,
     )
     ev = _evaluate_us(problem, quick)
+    # The same step with the SA reporting the kernel's value (no confirming numpy row).
+    planner_nc, obs_nc = situation(3, 5, solver_options={"confirm": False})
+    step_nc_ms = median_ms(lambda: planner_nc.plan(obs_nc), repeats=30 if quick else 200, warmup=5)
     return {
         "ours_ms": sa_ms,
         "peer": "scipy.optimize.dual_annealing (same cost, same max_evals)",
@@ -117,6 +120,7 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         "sa_simd_width": sa_res.extra.get("simd_width"),
         "sa_numpy_evaluator_ms": sa_numpy_ms,
         "speedup_numpy_evaluator": da_ms / sa_numpy_ms,
+        "planner_step_confirm_false_ms": step_nc_ms,
         **ev,
     }
 
