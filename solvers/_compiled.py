@@ -15,13 +15,13 @@ is most of a planner step. This module evaluates the *same* expression graph as 
    named by a SHA-256 of the source, the compiler's version and the flags, and written by an
    atomic rename, so concurrent processes (sweep workers) never see a partial file and at
    worst compile the same kernel twice. In-process, kernels are kept per structure.
-4. Each call passes the step's ``p`` (:func:`solvers._casadi_cost.pack_parameters` layout) and
-   a pointer to ``X`` with its strides (no copy, no CasADi ``DM`` conversion) through
-   :mod:`ctypes`.
+4. Each call passes the step's data ``p`` (:class:`ParameterLayout`, a permutation of
+   :func:`solvers._casadi_cost.pack_parameters`) and a pointer to ``X`` with its strides (no
+   copy, no CasADi ``DM`` conversion) through :mod:`ctypes`.
 
 Compilation is synchronous (deterministic: the first step of a new structure on a machine
-waits for the compiler, ~0.2 s for M = 3, N = 5, ~2 s for M = 50, N = 20; later ones load the
-cached file in ~1 ms). When no compiler works, the cost has an op without translation, or the
+waits for the compiler, ~0.25 s for M = 3, N = 5, ~3 s for M = 50, N = 20; later processes load
+the cached file in ~20 ms). When no compiler works, the cost has an op without translation, or the
 problem is not an :class:`~toolkit.cost.AvoidanceProblem` with its stock ``evaluate``,
 :func:`compiled_evaluator` says why and the caller keeps ``problem.evaluate``. Set
 ``AUVOA_COMPILE=0`` to disable compilation; ``AUVOA_COMPILE_WIDTH`` = 1, 2, 4 or 8 forces the
@@ -63,6 +63,7 @@ __all__ = [
     "CompileUnavailable",
     "CompiledProblem",
     "Kernel",
+    "ParameterLayout",
     "Toolchain",
     "cache_dir",
     "clear_cache",
@@ -280,9 +281,9 @@ def _build_file(code: str, tc: Toolchain, width: int, so: Path) -> float:
 class Kernel:
     """A loaded batch kernel of one problem structure.
 
-    ``kernel(X, p)`` evaluates ``J`` at each row of ``X`` (B, d) with parameters ``p`` (n_p,)
-    and returns (B,). Not re-entrant across threads for the same output buffer (each call
-    allocates its own).
+    ``kernel(X, p)`` evaluates ``J`` at each row of ``X`` (B, d) with parameters ``p`` (n_p,) in
+    :attr:`layout` order, and returns a new (B,) array; the kernel itself keeps no state, so
+    calls from several threads are safe.
 
     Attributes
     ----------
@@ -302,6 +303,8 @@ class Kernel:
         Statements per row and segment functions of the generated code.
     reported : bool
         Whether :func:`compiled_evaluator` has already reported ``compile_s``/``build_s``.
+    layout : ParameterLayout
+        The order in which the kernel reads the step's data.
     """
 
     def __init__(
