@@ -83,6 +83,8 @@ class SAOptions:
     * time: the planner calls the SA every step with a ~1 ms budget. A batch call of the cost
       takes ~50-100 us and the SA's own work is ~0.1 ms per solve, so only ~13-14 calls fit
       (13 x 60 us + 0.1 ms = 0.9 ms); fewer, larger levels keep the evaluations at ~1,760.
+      (That was the numpy cost; the compiled evaluator takes ~13 us a call, so the schedule
+      is no longer what bounds the step: see ``evaluator``.)
     * quality: on the test problems (2-D Rastrigin and Himmelblau, 4-D sphere and Rosenbrock,
       the 4-D Eq. 20-shaped benchmark cost; 80 seeds each) 13, 14 and 16 levels of the same
       1,760 evaluations are indistinguishable, while 8-11 levels are clearly worse.
