@@ -117,3 +117,14 @@ def test_fov_window_and_clamp():
     assert np.rad2deg(hi) == pytest.approx(150.0)
     assert clamp_to_fov(0.0, float(lo), float(hi)) == pytest.approx(float(lo))
     assert clamp_to_fov(np.pi / 2, float(lo), float(hi)) == pytest.approx(np.pi / 2)
+
+
+def test_a_nan_candidate_does_not_change_the_others():
+    # One NaN row must not switch the saturated-heading branch off for the rest of the batch.
+    p = VehicleParams(max_yaw_rate=0.5)
+    batch = rollout(
+        NUMPY, 0.0, 0.0, 0.0, 1.0, np.array([np.nan, 3.0]), 1.0, dt=0.5, n_steps=3, params=p
+    )
+    alone = rollout(NUMPY, 0.0, 0.0, 0.0, 1.0, 3.0, 1.0, dt=0.5, n_steps=3, params=p)
+    np.testing.assert_array_equal(batch[0][1], alone[0])
+    assert np.all(np.isnan(batch[0][0]))

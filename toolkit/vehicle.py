@@ -164,7 +164,8 @@ def _rollout_numpy(
     nd = max(x.ndim, y.ndim, psi.ndim, v.ndim, v_c.ndim, e0.ndim)
     if nd > 0:  # node axis first, broadcasting against inputs of any rank
         t, ev, epsi = (a.reshape((-1,) + (1,) * nd) for a in (t, ev, epsi))
-    if e0.size and np.abs(e0).max() > r * tau:
+    # "not all within": a NaN row must not switch the saturated branch off for the others.
+    if e0.size and not (np.abs(e0) <= r * tau).all():
         # heading_error(), evaluated with in-place passes (same operations, same rounding).
         t1 = np.maximum((np.abs(e0) - r * tau) / r, 0.0)
         err = np.minimum(t, t1)
