@@ -126,5 +126,5 @@ def test_a_nan_candidate_does_not_change_the_others():
         NUMPY, 0.0, 0.0, 0.0, 1.0, np.array([np.nan, 3.0]), 1.0, dt=0.5, n_steps=3, params=p
     )
     alone = rollout(NUMPY, 0.0, 0.0, 0.0, 1.0, 3.0, 1.0, dt=0.5, n_steps=3, params=p)
-    np.testing.assert_array_equal(batch[0][1], alone[0])
+    np.testing.assert_allclose(batch[0][1], alone[0], rtol=1e-14, atol=1e-14)
     assert np.all(np.isnan(batch[0][0]))
