@@ -98,6 +98,7 @@ def render(data: dict[str, Any], *, command: str) -> tuple[str, bytes | None]:
                 "N",
                 "slopes",
             )
+            and not isinstance(v, dict | list)  # per-structure details stay in the JSON
         }
         if more:
             extras.append(

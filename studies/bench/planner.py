@@ -3,7 +3,7 @@ same Eq. 20 cost at the same evaluation budget, a whole episode, and how the ste
 the number of obstacles M and the horizon N.
 
 Each situation is synthetic but realistic: the AUV cruises north at 1 m/s and M obstacles
-(safety radius 1 m) converge on a point 3 m ahead of it from 4-8 m away, tracked by the
+(safety radius 1 m) converge on a point 3 m ahead of it from 3.5-6.5 m away, tracked by the
 default I-Gauss tracker for six steps, so that SCD flags a risk and the solver runs.
 """
 
@@ -35,7 +35,7 @@ def situation(m: int, n: int, *, solver: str = "sa", solver_options: dict | None
     params = VehicleParams(cruise_speed=1.0, max_speed=2.0, max_yaw_rate=math.radians(120))
     auv = VehicleState(x=0.0, y=0.0, psi=math.pi / 2, v=1.0)
     ang = np.radians(np.linspace(30, 150, m) if m > 1 else np.array([60.0]))
-    dist = 4.0 + 4.0 * rng.random(m)
+    dist = 3.5 + 3.0 * rng.random(m)
     p = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
     aim = np.array([0.0, 3.0]) - p
     v = 0.6 * aim / np.linalg.norm(aim, axis=1, keepdims=True)
@@ -190,6 +190,8 @@ def scaling(quick: bool) -> dict[str, Any]:
             for n in ns_grid:
                 try:
                     planner, obs = situation(m, n, solver=solver)
+                    if planner.last_problem is None:  # a step without a solve is not timed
+                        raise RuntimeError("the situation flagged no risk")
                 except Exception as exc:  # a solver that cannot handle a size is reported
                     row[f"M{m}-N{n}"] = math.nan
                     row[f"M{m}-N{n}-error"] = str(exc)[:80]  # type: ignore[assignment]
