@@ -184,7 +184,17 @@ def test_bad_arguments_exit_2(tmp_path: Path, args, needle):
     assert not out.exists()
 
 
-TRACK_FIELDS = "motion model seed rmse_x rmse_y me_x me_y nees_mean nis_mean".split()
+TRACK_FIELDS = [
+    "motion",
+    "model",
+    "seed",
+    "rmse_x",
+    "rmse_y",
+    "me_x",
+    "me_y",
+    "nees_mean",
+    "nis_mean",
+]
 
 
 def test_track_json_fields_and_bad_input():
