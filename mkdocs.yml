@@ -1,5 +1,8 @@
 site_name: auvoa
 site_description: Dynamic obstacle avoidance for AUVs — the SCD-SAPF method, baselines, optimisers and studies
+# Generated tables are included into pages by pymdownx.snippets, not built on their own.
+exclude_docs: |
+  generated/
 theme:
   name: material
   features:
