@@ -199,6 +199,9 @@ class TrackerBank(ABC):
         self.dt = dt
         self.measurement_std = max(noise_std, config.min_measurement_std)
         self.n_steps = 0
+        # estimate() / predict(n) results of the current state (see _cached).
+        self._cache_key: tuple[Any, ...] = ()
+        self._cache: dict[Any, Any] = {}
 
     def _check_z(self, z: Any) -> np.ndarray:
         arr = np.asarray(z, dtype=float)
@@ -211,6 +214,32 @@ class TrackerBank(ABC):
     def _check_started(self) -> None:
         if self.n_steps == 0:
             raise RuntimeError("the tracker has no measurement yet: call step(z) first")
+
+    def _state_key(self) -> tuple[Any, ...]:
+        """The objects the outputs depend on; :meth:`step` replaces at least one of them."""
+        return (self.n_steps, self.config)
+
+    def _cached(self, key: Any, compute: Any) -> Any:
+        """``compute()`` once per bank state and ``key``: a planner step asks for the same
+        read-only estimate and predictions several times between two :meth:`step` calls.
+
+        The state key is ``n_steps`` (compared by value) and the objects the outputs depend on
+        (compared by identity: the bank replaces, never mutates, its state arrays).
+        """
+        skey = self._state_key()
+        ck = self._cache_key
+        if (
+            len(ck) != len(skey)
+            or ck[0] != skey[0]
+            or any(a is not b for a, b in zip(ck[1:], skey[1:], strict=True))
+        ):
+            self._cache_key = skey
+            self._cache = {}
+        try:
+            return self._cache[key]
+        except KeyError:
+            out = self._cache[key] = compute()
+            return out
 
     @staticmethod
     def _check_n(n: Any) -> int:
@@ -246,8 +275,14 @@ class _RawBank(TrackerBank):
         self._z = arr.copy()
         self.n_steps += 1
 
+    def _state_key(self) -> tuple[Any, ...]:
+        return (self.n_steps, self.config, self._z, self._v)
+
     def estimate(self) -> Estimate:
         self._check_started()
+        return self._cached("estimate", self._estimate)
+
+    def _estimate(self) -> Estimate:
         m = self.n_objects
         cov = np.broadcast_to(self.measurement_std**2 * np.eye(2), (m, 2, 2)).copy()
         out = (self._z.copy(), self._v.copy(), np.zeros((m, 2)), cov)
@@ -257,6 +292,9 @@ class _RawBank(TrackerBank):
     def predict(self, n: int) -> Prediction:
         self._check_started()
         n = self._check_n(n)
+        return self._cached(n, lambda: self._predict(n))
+
+    def _predict(self, n: int) -> Prediction:
         t = self.dt * np.arange(n + 1)[None, :, None]
         pos = self._z[:, None, :] + self._v[:, None, :] * t
         r2 = self.measurement_std**2
@@ -364,8 +402,16 @@ class _KalmanBank(TrackerBank):
                 floor=c.sigma2_floor,
             )
 
+    def _state_key(self) -> tuple[Any, ...]:
+        return (
+            self.n_steps, self.config, self.model, self.state, self.sigma2, self._prior_acc,
+        )  # fmt: skip
+
     def estimate(self) -> Estimate:
         self._check_started()
+        return self._cached("estimate", self._estimate)
+
+    def _estimate(self) -> Estimate:
         assert self.state is not None
         mean, cov = self.state.mean, self.state.cov
         m = self.n_objects
@@ -379,6 +425,9 @@ class _KalmanBank(TrackerBank):
     def predict(self, n: int) -> Prediction:
         self._check_started()
         n = self._check_n(n)
+        return self._cached(n, lambda: self._predict(n))
+
+    def _predict(self, n: int) -> Prediction:
         assert self.state is not None
         q = self.model.q if self.sigma2 is None else self.model.noise(self.sigma2)
         a_bar = self._a_bar(self.state)
