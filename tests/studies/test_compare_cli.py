@@ -8,9 +8,6 @@ from pathlib import Path
 
 import pytest
 
-# Bind the real `solvers` now: a test file outside a package puts tests/ on sys.path, where the
-# directory tests/solvers would otherwise shadow it for the studies code's lazy imports.
-import solvers  # noqa: F401
 from studies.sweep.cli import add_family_arguments, cmd_scenarios_family, register_compare
 from toolkit.errors import ConfigError
 from toolkit.scenarios import make

@@ -6,9 +6,6 @@ from pathlib import Path
 
 import pytest
 
-# Bind the real `solvers` now: a test file outside a package puts tests/ on sys.path, where the
-# directory tests/solvers would otherwise shadow it for the studies code's lazy imports.
-import solvers  # noqa: F401
 from studies.sweep.config import load_study, parse_out, resolve_study
 from studies.sweep.tasks import expand_tasks
 from toolkit.errors import ConfigError

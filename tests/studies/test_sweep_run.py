@@ -13,9 +13,6 @@ from pathlib import Path
 
 import pytest
 
-# Bind the real `solvers` now: a test file outside a package puts tests/ on sys.path, where the
-# directory tests/solvers would otherwise shadow it for the studies code's lazy imports.
-import solvers  # noqa: F401
 from studies.sweep import (
     COLUMNS,
     ResultStore,

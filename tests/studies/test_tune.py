@@ -13,9 +13,6 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-# Bind the real `solvers` now: a test file outside a package puts tests/ on sys.path, where the
-# directory tests/solvers would otherwise shadow it for the studies code's lazy imports.
-import solvers  # noqa: F401
 from studies.runconfig import resolve
 from studies.sweep.config import resolve_study
 from studies.tune import (
