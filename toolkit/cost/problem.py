@@ -27,6 +27,24 @@ __all__ = ["AvoidanceProblem", "SymbolicCost", "build_problem"]
 _NUMPY = NumpyBatch()
 
 
+class _CommandsOnly(NumpyBatch):
+    """:class:`NumpyBatch` whose rollout returns zeros: a parameterisation's commands
+    (``Trajectory.psi_c`` / ``v_c``) never depend on the predicted states, so the command of a
+    decision is read without integrating Eq. (1)."""
+
+    @staticmethod
+    def rollout(
+        x: Any, y: Any, psi: Any, v: Any, psi_c: Any, v_c: Any, *,
+        dt: float, n_steps: int, params: VehicleParams, substeps: int,
+    ) -> tuple[Any, Any, Any, Any]:  # fmt: skip
+        del x, y, psi, v, v_c, dt, params, substeps
+        zeros = np.zeros((n_steps, np.shape(psi_c)[-1]))
+        return zeros, zeros, zeros, zeros
+
+
+_COMMANDS = _CommandsOnly()
+
+
 @dataclass(frozen=True)
 class SymbolicCost:
     """The objective as a CasADi graph.
@@ -125,7 +143,8 @@ class AvoidanceProblem:
     def command(self, x: FloatArray) -> tuple[float, float]:
         """The command to issue now for decision ``x``: ``(psi_c, V_c)`` of the first step, rad
         and m/s (heading not wrapped)."""
-        traj = self.trajectory(x)
+        X = np.asarray(x, dtype=float).reshape(1, -1)
+        traj = self._param.predict(_COMMANDS, X, self.context)
         return float(np.asarray(traj.psi_c[0])[0]), float(np.asarray(traj.v_c[0])[0])
 
     def start(self) -> FloatArray:
