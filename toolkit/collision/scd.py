@@ -26,6 +26,7 @@ from them once per planner step.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -273,7 +274,9 @@ def detection_zones(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray,
     ra = radii[..., :-1]
     rb = radii[..., 1:]
     diff = b - a
-    dist = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
+    dx = diff[..., 0]
+    dy = diff[..., 1]
+    dist = np.sqrt(dx * dx + dy * dy)
     a_in_b = dist + ra <= rb
     b_in_a = dist + rb <= ra
     # u is only used when neither circle contains the other, which implies dist > 0.
@@ -281,8 +284,11 @@ def detection_zones(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray,
     shift = 0.5 * (dist + rb - ra) / safe
     centre = a + shift[..., None] * diff
     radius = 0.5 * (dist + ra + rb)
-    centre = np.where(a_in_b[..., None], b, np.where(b_in_a[..., None], a, centre))
-    radius = np.where(a_in_b, rb, np.where(b_in_a, ra, radius))
+    # Contained circles: the larger one (a_in_b wins when both hold, i.e. equal circles).
+    np.copyto(centre, a, where=b_in_a[..., None])
+    np.copyto(radius, ra, where=b_in_a)
+    np.copyto(centre, b, where=a_in_b[..., None])
+    np.copyto(radius, rb, where=a_in_b)
     return centre, radius
 
 
@@ -307,7 +313,7 @@ def line_geometry(
     cross : ndarray, shape (...)
         Signed distance ``h x (p - origin)``: > 0 to the left (port) of the heading, m.
     """
-    hx, hy = np.cos(heading), np.sin(heading)
+    hx, hy = math.cos(heading), math.sin(heading)
     rel = np.asarray(points, dtype=float) - np.asarray(origin, dtype=float)
     cross = hx * rel[..., 1] - hy * rel[..., 0]
     return np.abs(cross), cross
@@ -369,7 +375,7 @@ def repulsion_direction(
     tie = 1.0 if tie_break == "starboard" else -1.0
     cross = np.asarray(cross, dtype=float)
     side = np.where(cross > collinear_tol, 1.0, np.where(cross < -collinear_tol, -1.0, tie))
-    starboard = np.array([np.sin(heading), -np.cos(heading)])
+    starboard = np.array([math.sin(heading), -math.cos(heading)])
     return side[..., None] * starboard, side
 
 
@@ -456,11 +462,8 @@ def detect(
     )
     r_rep = zr if config.repulsion_radius == "zone" else radii[:, 1:]
     mag = repulsion_magnitude(dist, r_rep, config.d_min)
-    if config.zone_steps == "first":
-        use = np.zeros_like(risk)
-        use[np.arange(m)[flagged], first[flagged] - 1] = True
-    else:
-        use = risk
+    # "first": the zone of the first flagged step only (first = 0, no step, when unflagged).
+    use = np.arange(1, n + 1) == first[:, None] if config.zone_steps == "first" else risk
     rep = ((mag * use)[..., None] * unit).sum(axis=1)
     return ScdResult(
         auv_positions=auv_pos,
