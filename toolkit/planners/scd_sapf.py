@@ -164,7 +164,8 @@ class ScdSapfPlanner:
         f_att = attraction_vector(
             p0, target_now, form=c.decision.attraction, k_att=c.decision.k_att
         )
-        psi_att = math.atan2(f_att[1], f_att[0]) if np.any(f_att != 0.0) else auv.psi
+        fx, fy = float(f_att[0]), float(f_att[1])
+        psi_att = math.atan2(fy, fx) if (fx != 0.0 or fy != 0.0) else auv.psi
         cruise = params.cruise_speed if c.cruise_speed is None else c.cruise_speed
         cruise = min(cruise, params.max_speed)
 
@@ -248,4 +249,4 @@ class ScdSapfPlanner:
     @staticmethod
     def _usable(res: OptimizeResult, problem: AvoidanceProblem) -> bool:
         x = np.asarray(res.x, dtype=float)
-        return bool(res.success) and x.shape == (problem.dim,) and bool(np.all(np.isfinite(x)))
+        return bool(res.success) and x.shape == (problem.dim,) and bool(np.isfinite(x).all())
