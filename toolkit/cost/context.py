@@ -181,10 +181,9 @@ def build_context(
         mask = np.repeat(scd.flagged[:, None], n, axis=1).astype(float)
     else:
         mask = scd.risk.astype(float)
-    lo, hi = fov_heading_window(np.array([auv.x, auv.y]), tp[1], params.fov)
-    f_att = attraction_vector(
-        np.array([auv.x, auv.y]), tgt, form=decision.attraction, k_att=decision.k_att
-    )
+    p0 = np.array([auv.x, auv.y])
+    lo, hi = fov_heading_window(p0, tp[1], params.fov)
+    f_att = attraction_vector(p0, tgt, form=decision.attraction, k_att=decision.k_att)
     return CostContext(
         m=scd.n_obstacles,
         n=n,
