@@ -221,3 +221,54 @@ def test_bad_update_arguments_raise() -> None:
         )
     with pytest.raises(ValueError, match="dimension"):
         K.predict(state, M.constant_velocity(0.5))
+
+
+def _random_state(rng: np.random.Generator, batch: tuple[int, ...], n: int) -> K.GaussianState:
+    a = rng.normal(size=(*batch, n, n))
+    return K.GaussianState(rng.normal(size=(*batch, n)), a @ a.swapaxes(-1, -2) + 0.1 * np.eye(n))
+
+
+@pytest.mark.parametrize("batch", [(), (2,), (5, 2)])
+@pytest.mark.parametrize("n", [2, 3])
+def test_position_fast_path_equals_general_update(batch: tuple[int, ...], n: int) -> None:
+    # H = [[1, 0, ...]] takes the slice-based path; the general matrix-product path is the
+    # reference, over a whole filter run (errors would accumulate).
+    rng = np.random.default_rng(7)
+    model = M.singer(0.5, 0.3, 0.2) if n == 3 else M.constant_velocity(0.5, 0.3)
+    h = M.position_measurement(n)
+    r = rng.uniform(0.01, 0.5, size=(*batch, 1, 1))
+    fast = ref = _random_state(rng, batch, n)
+    for _ in range(30):
+        z = rng.normal(size=(*batch, 1)) * 3
+        rf = K.update(K.predict(fast, model), z, h, r)
+        prior = K.predict(ref, model)
+        rr = K._update_general(prior.mean, prior.cov, z, h, r)
+        fast, ref = rf.state, rr.state
+        np.testing.assert_allclose(fast.mean, ref.mean, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast.cov, ref.cov, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(rf.innovation, rr.innovation, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(rf.innovation_cov, rr.innovation_cov, rtol=1e-12)
+        np.testing.assert_array_equal(fast.cov, fast.cov.swapaxes(-1, -2))
+
+
+@pytest.mark.parametrize(
+    "h", [M.position_measurement(3), np.array([[0.5, 1.0, 0.0]])], ids=["position", "general"]
+)
+def test_predict_update_equals_predict_then_update(h: np.ndarray) -> None:
+    rng = np.random.default_rng(8)
+    model = M.current_statistical(0.5, 0.3, 0.1)
+    r = np.full((1, 1), 0.05)
+    fused = sep = _random_state(rng, (4, 2), 3)
+    for _ in range(20):
+        z = rng.normal(size=(4, 2, 1))
+        sig = rng.uniform(0.01, 1.0, size=(4, 2))
+        a_bar = rng.normal(size=(4, 2))
+        prior_f, res_f = K.predict_update(fused, model, z, h, r, sigma2=sig, a_bar=a_bar)
+        prior_s = K.predict(sep, model, sigma2=sig, a_bar=a_bar)
+        res_s = K.update(prior_s, z, h, r)
+        np.testing.assert_array_equal(prior_f.mean, prior_s.mean)
+        np.testing.assert_array_equal(prior_f.cov, prior_s.cov)
+        np.testing.assert_array_equal(res_f.state.mean, res_s.state.mean)
+        np.testing.assert_array_equal(res_f.state.cov, res_s.state.cov)
+        np.testing.assert_array_equal(res_f.innovation, res_s.innovation)
+        fused, sep = res_f.state, res_s.state

@@ -31,6 +31,7 @@ __all__ = [
     "predict",
     "predict_arrays",
     "predict_n",
+    "predict_update",
     "to_joint",
     "update",
 ]
@@ -147,7 +148,7 @@ def predict_arrays(
         Known input term, e.g. ``U a_bar`` of the current-statistical model.
     """
     # ndarray methods and operators: np.swapaxes/np.matmul cost ~1 us of dispatch each here.
-    phit = phi.swapaxes(-1, -2)
+    phit = phi.mT
     if phi.ndim == 2 and cov.ndim > 2 and cov.size >= _GEMM_MIN * phi.size:
         # One Phi for a large batch: two reshaped GEMMs instead of a stack of tiny matmuls
         # (4x faster for 200 3x3 blocks; slower for a handful). Y = P Phi^T, and since P is
@@ -161,7 +162,11 @@ def predict_arrays(
         p = phi @ cov @ phit
     if drift is not None:
         m = m + drift
-    return m, p + q
+    if q.ndim <= 2 or q.shape == p.shape:
+        p += q  # p is a fresh array here
+    else:
+        p = p + q
+    return m, p
 
 
 def _drift(model: DiscreteModel, mean: np.ndarray, a_bar: Any) -> np.ndarray | None:
@@ -261,6 +266,19 @@ def _eye(n: int) -> np.ndarray:
     return e
 
 
+@cache
+def _e0(n: int) -> np.ndarray:
+    e = np.zeros((1, n))
+    e[0, 0] = 1.0
+    e.setflags(write=False)
+    return e
+
+
+@cache
+def _unit_row(n: int) -> list[float]:
+    return [1.0] + [0.0] * (n - 1)
+
+
 def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = True) -> UpdateResult:
     """Measurement update, Eq. (A26), (A28), (A30), (A31), with the Joseph-form covariance.
 
@@ -268,6 +286,11 @@ def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = Tru
     ``P' = (I - K H) P (I - K H)^T + K R K^T``: the Joseph form of (A30), which equals
     ``(I - K H) P`` for the optimal gain but stays symmetric positive semi-definite under
     rounding (it is a sum of two congruences of PSD matrices). The result is symmetrised.
+
+    The per-axis position measurement ``H = [[1, 0, ...]]`` (shape ``(1, n)``, the paper's
+    layout) takes a fast path that reads ``P H^T`` and ``H P H^T`` as slices of ``P``
+    instead of running matrix products; it computes the same Joseph form (equal to the
+    general path to rounding).
 
     Parameters
     ----------
@@ -294,6 +317,35 @@ def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = Tru
     if validate:
         _check_update_args(state, z, h, r)
     x, p = state.mean, state.cov
+    if h.ndim == 2 and h.shape[0] == 1 and h.tolist()[0] == _unit_row(x.shape[-1]):
+        return _update_position(x, p, z, r)
+    return _update_general(x, p, z, h, r)
+
+
+def _update_position(x: np.ndarray, p: np.ndarray, z: np.ndarray, r: np.ndarray) -> UpdateResult:
+    """:func:`update` for ``H = [[1, 0, ...]]``: ``P H^T = P[:, :1]``, ``H P H^T = P[:1, :1]``.
+
+    ``I - K H`` is the identity with ``K`` subtracted from its first column; the Joseph
+    form ``A P A^T + K R K^T`` and the symmetrisation are then formed exactly as in
+    :func:`_update_general`, so both agree to rounding (pinned in tests/tracking).
+    """
+    s = p[..., :1, :1] + r  # S = H P H^T + R, (..., 1, 1)
+    k = p[..., :, :1] / s  # K = P H^T / S, (..., n, 1)
+    kt = k.mT
+    innov = z - x[..., :1]
+    x_new = x + kt[..., 0, :] * innov
+    a = _eye(x.shape[-1]) - k * _e0(x.shape[-1])
+    p_new = a @ p @ a.mT
+    p_new += (k * r) * kt
+    out = p_new + p_new.mT
+    out *= 0.5
+    return UpdateResult(GaussianState.trusted(x_new, out), innov, s)
+
+
+def _update_general(
+    x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.ndarray
+) -> UpdateResult:
+    """:func:`update` for any ``H``: the reference path (matrix products throughout)."""
     ht = h.swapaxes(-1, -2)
     innov = z - (x @ ht if h.ndim == 2 else (h @ x[..., :, None])[..., 0])
     pht = p @ ht
@@ -314,6 +366,54 @@ def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = Tru
     p_new = p_new + p_new.swapaxes(-1, -2)
     p_new *= 0.5
     return UpdateResult(GaussianState.trusted(x_new, p_new), innov, s)
+
+
+def predict_update(
+    state: GaussianState,
+    model: DiscreteModel,
+    z: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    *,
+    sigma2: Any = None,
+    a_bar: Any = None,
+) -> tuple[GaussianState, UpdateResult]:
+    """One filter cycle, :func:`predict` then :func:`update`, without validation.
+
+    The same arithmetic as ``update(predict(state, model, sigma2=sigma2, a_bar=a_bar), z, H,
+    R, validate=False)`` (Eq. (A26)-(A31), Joseph form), in one call for the tracker bank's
+    per-sample step: it skips the argument conversion and checks of the two public calls,
+    so the arguments must already be float arrays of matching shapes.
+
+    Parameters
+    ----------
+    state : GaussianState
+        ``x(k-1|k-1)``: mean ``(..., n)``, covariance ``(..., n, n)``.
+    model : DiscreteModel
+        Per-axis model, ``model.n == n``.
+    z : numpy.ndarray, shape ``(..., m)``
+        Measurements (m).
+    H : numpy.ndarray, shape ``(..., m, n)``
+        Measurement matrix (``[[1, 0, ...]]`` takes the fast position path of :func:`update`).
+    R : numpy.ndarray, shape ``(..., m, m)``
+        Measurement-noise covariance (m^2).
+    sigma2, a_bar : array_like, optional
+        As in :func:`predict`.
+
+    Returns
+    -------
+    prior : GaussianState
+        ``x(k|k-1)``, ``P(k|k-1)``.
+    result : UpdateResult
+        Posterior, innovation and innovation covariance, as from :func:`update`.
+    """
+    qq = model.q if sigma2 is None else model.noise(sigma2)
+    drift = None if model.u is None and a_bar is None else _drift(model, state.mean, a_bar)
+    m, p = predict_arrays(state.mean, state.cov, model.phi, qq, drift)
+    prior = GaussianState.trusted(m, p)
+    if H.ndim == 2 and H.shape[0] == 1 and H.tolist()[0] == _unit_row(m.shape[-1]):
+        return prior, _update_position(m, p, z, R)
+    return prior, _update_general(m, p, z, H, R)
 
 
 def nis(innovation: np.ndarray, innovation_cov: np.ndarray) -> np.ndarray:
