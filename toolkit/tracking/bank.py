@@ -366,8 +366,15 @@ class _KalmanBank(TrackerBank):
             self._history = [self.state.mean]
             self.n_steps = 1
             return
-        prior = K.predict(self.state, self.model, sigma2=self.sigma2, a_bar=self._a_bar(self.state))
-        res = K.update(prior, arr[..., None], self._h, self._r, validate=False)
+        prior, res = K.predict_update(
+            self.state,
+            self.model,
+            arr[..., None],
+            self._h,
+            self._r,
+            sigma2=self.sigma2,
+            a_bar=self._a_bar(self.state),
+        )
         self.state = res.state
         self.last_innovation = res.innovation[..., 0]
         self.last_innovation_var = res.innovation_cov[..., 0, 0]
