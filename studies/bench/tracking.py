@@ -9,9 +9,11 @@ on the same model and data, so that the shared machine's drift hits both alike.
   on the same rules and memberships, fresh inputs every call. Primary: centroid vs
   centroid (skfuzzy's method); the paper's weighted average, which skfuzzy lacks, and the
   per-input cost of a batched call are extra fields.
-- ``kalman``: one 2D Singer filter step (predict + Joseph update) for one object vs
-  filterpy's ``KalmanFilter`` on the same 6-state model; extra: 100 objects in one batched
-  call vs 100 filterpy filters.
+- ``kalman``: one 2D Singer filter step (``predict()`` then Joseph ``update()``) for one
+  object vs filterpy's ``KalmanFilter`` on the same 6-state model; extra: the fused
+  ``predict_update()`` cycle and the whole ``TrackerBank.step`` of a one-object Singer bank
+  (what the episode runner calls per sample), and 100 objects in one batched call vs 100
+  filterpy filters.
 - ``imm``: one 2D IMM step over three models vs filterpy's ``IMMEstimator``.
 - ``singer``: the same 2D Singer step vs Stone Soup's ``Singer`` model with
   ``KalmanPredictor``/``KalmanUpdater``.
@@ -183,7 +185,31 @@ def bench_kalman(quick: bool) -> dict[str, Any]:
 
     ours_ms, peer_ms = _alternate(ours, peer, quick=quick)
 
-    extra: dict[str, float] = {}
+    # What the tracker bank runs per sample: the fused cycle, and the whole bank step (z check,
+    # fused cycle, innovation and history bookkeeping) of a one-object Singer bank.
+    fused = [state[0]]
+
+    def ours_fused() -> None:
+        fused[0] = K.predict_update(fused[0], model, z_axes, h1, r1)[1].state
+
+    from toolkit.tracking.bank import TrackerConfig, make_tracker
+
+    cfg = TrackerConfig(model="singer", singer_alpha=ALPHA, singer_sigma2=SIGMA2)
+    bank = make_tracker(cfg, n_objects=1, dt=DT, noise_std=NOISE_VAR**0.5)
+    z_bank = z[None, :]
+    bank.step(z_bank)
+
+    def ours_bank() -> None:
+        bank.step(z_bank)
+
+    fused_ms, peer_f_ms = _alternate(ours_fused, peer, quick=quick)
+    bank_ms, peer_b_ms = _alternate(ours_bank, peer, quick=quick)
+    extra: dict[str, float] = {
+        "ours_predict_update_ms": fused_ms,
+        "speedup_predict_update": peer_f_ms / fused_ms,
+        "ours_bank_step_ms": bank_ms,
+        "speedup_bank_step": peer_b_ms / bank_ms,
+    }
     for n_obj in (2, 100):
         kfs = [_filterpy_kf(f, q, h, r) for _ in range(n_obj)]
         zs = np.random.default_rng(0).normal(size=(n_obj, 2))
