@@ -275,8 +275,18 @@ def _e0(n: int) -> np.ndarray:
 
 
 @cache
+def _position_constants(n: int) -> tuple[list[float], np.ndarray, np.ndarray]:
+    """``H = [[1, 0, ...]]`` as a list (to recognise it), ``I`` and ``H`` (read-only)."""
+    return [1.0] + [0.0] * (n - 1), _eye(n), _e0(n)
+
+
+# Per-dimension constants of the position fast path, looked up without a function call.
+_POSITION = {n: _position_constants(n) for n in (2, 3)}
+
+
 def _unit_row(n: int) -> list[float]:
-    return [1.0] + [0.0] * (n - 1)
+    c = _POSITION.get(n)
+    return (c if c is not None else _position_constants(n))[0]
 
 
 def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = True) -> UpdateResult:
@@ -334,7 +344,10 @@ def _update_position(x: np.ndarray, p: np.ndarray, z: np.ndarray, r: np.ndarray)
     kt = k.mT
     innov = z - x[..., :1]
     x_new = x + kt[..., 0, :] * innov
-    a = _eye(x.shape[-1]) - k * _e0(x.shape[-1])
+    n = x.shape[-1]
+    c = _POSITION.get(n)
+    _, eye, e0 = c if c is not None else _position_constants(n)
+    a = eye - k * e0
     p_new = a @ p @ a.mT
     p_new += (k * r) * kt
     out = p_new + p_new.mT
