@@ -68,7 +68,15 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
     planner, obs = situation(3, 5)
     if planner.last_problem is None:
         raise RuntimeError("bench: the benchmark situation flagged no risk")
-    step_ms = median_ms(lambda: planner.plan(obs), repeats=30 if quick else 200, warmup=5)
+    def fresh_step() -> None:
+        # In an episode the trackers take a new measurement before every step, so their
+        # cached estimate/prediction is never reused; forget it to time that real path.
+        for bank in (obs.target, obs.obstacles):
+            bank._cache_key = ()
+        planner.plan(obs)
+
+    step_ms = median_ms(fresh_step, repeats=30 if quick else 200, warmup=5)
+    cached_ms = median_ms(lambda: planner.plan(obs), repeats=30 if quick else 200, warmup=5)
     problem = planner.last_problem
     x0 = problem.start()
     budget = Budget(max_evals=SA_BUDGET)
@@ -109,6 +117,7 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         "speedup": da_ms / sa_ms,
         "target": 50.0,
         "planner_step_ms": step_ms,
+        "planner_step_cached_tracks_ms": cached_ms,
         "planner_step_requirement_ms": 1.0,
         "sa_nfev": int(sa_n),
         "ours_fun_mean": float(np.mean(sa_f)),
