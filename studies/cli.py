@@ -317,6 +317,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("auvoa: interrupted\n")
         return 130
+    except BrokenPipeError:
+        # The reader went away (`auvoa scenarios | head`): stop quietly, as a shell tool would.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":
