@@ -77,23 +77,9 @@ def figure_errors(study: dict[tuple[str, str], ErrorSeries], *, seed_index: int)
             ax.set_ylabel("error (m)", fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("t (s)")
-    axes[-1, 1].set_xlabel("t (s)")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(
-        handles,
-        labels,
-        ncol=len(MODELS),
-        fontsize=8,
-        loc="upper center",
-        bbox_to_anchor=(0.5, 0.965),
-        frameon=False,
+    return _finish_time_grid(
+        fig, axes, f"{HORIZON}-step prediction error (clipped to ±{lim:g} m; grey: warm-up)"
     )
-    fig.suptitle(
-        f"{HORIZON}-step prediction error (clipped to ±{lim:g} m; grey: warm-up)", fontsize=10
-    )
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.05, top=0.92, hspace=0.35, wspace=0.15)
-    return _png(fig)
 
 
 def figure_rms_time(study: dict[tuple[str, str], ErrorSeries]) -> bytes:
@@ -122,23 +108,9 @@ def figure_rms_time(study: dict[tuple[str, str], ErrorSeries]) -> bytes:
             ax.set_ylabel("RMS error (m)", fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3, which="both")
-    axes[-1, 0].set_xlabel("t (s)")
-    axes[-1, 1].set_xlabel("t (s)")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(
-        handles,
-        labels,
-        ncol=len(MODELS),
-        fontsize=8,
-        loc="upper center",
-        bbox_to_anchor=(0.5, 0.965),
-        frameon=False,
+    return _finish_time_grid(
+        fig, axes, f"RMS over seeds of the {HORIZON}-step prediction error (5 s moving mean)"
     )
-    fig.suptitle(
-        f"RMS over seeds of the {HORIZON}-step prediction error (5 s moving mean)", fontsize=10
-    )
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.05, top=0.92, hspace=0.35, wspace=0.15)
-    return _png(fig)
 
 
 def figure_bars(cells: Cells) -> bytes:
@@ -182,4 +154,23 @@ def figure_bars(cells: Cells) -> bytes:
         fontsize=10,
     )
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.06, top=0.91, hspace=0.3, wspace=0.15)
+    return _png(fig)
+
+
+def _finish_time_grid(fig: Any, axes: Any, title: str) -> bytes:
+    """Common finish of the per-motion time-series grids: axis labels, legend, title, PNG."""
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 1].set_xlabel("t (s)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(
+        handles,
+        labels,
+        ncol=len(MODELS),
+        fontsize=8,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.965),
+        frameon=False,
+    )
+    fig.suptitle(title, fontsize=10)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.05, top=0.92, hspace=0.35, wspace=0.15)
     return _png(fig)
