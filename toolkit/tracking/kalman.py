@@ -13,7 +13,7 @@ layout.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from typing import Any, NamedTuple
 
@@ -74,6 +74,10 @@ class GaussianState:
 
     mean: np.ndarray
     cov: np.ndarray
+    # Internal: for states made by the small-batch paths, one array ``(..., L)`` whose rows
+    # start ``[mean (n), cov row-major (n*n)]`` and end with a constant 1.0; ``mean`` and
+    # ``cov`` are views of it. :func:`predict` then runs as one affine matrix product.
+    _packed: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         mean = np.asarray(self.mean, dtype=float)
@@ -96,6 +100,22 @@ class GaussianState:
         obj = object.__new__(cls)
         object.__setattr__(obj, "mean", mean)
         object.__setattr__(obj, "cov", cov)
+        object.__setattr__(obj, "_packed", None)
+        return obj
+
+    @classmethod
+    def _from_packed(cls, buf: np.ndarray, n: int) -> GaussianState:
+        """Views ``mean``, ``cov`` of a packed ``(..., L)`` array (layout: see ``_packed``)."""
+        obj = object.__new__(cls)
+        if buf.ndim == 2:  # explicit slices: ``...`` indexing costs more
+            mean, cov = buf[:, :n], buf[:, n : n + n * n].reshape(buf.shape[0], n, n)
+        else:
+            mean = buf[..., :n]
+            cov = buf[..., n : n + n * n].reshape((*buf.shape[:-1], n, n))
+        setattr_ = object.__setattr__
+        setattr_(obj, "mean", mean)
+        setattr_(obj, "cov", cov)
+        setattr_(obj, "_packed", buf)
         return obj
 
     @property
@@ -216,12 +236,59 @@ def predict(
         raise ValueError(
             f"state has dimension {state.mean.shape[-1]} but model {model.name!r} has {model.n}"
         )
+    if state._packed is not None and sigma2 is None and q is None and a_bar is None:
+        prior = _predict_packed(state._packed, model)
+        if prior is not None:
+            return prior
     if q is not None:
         qq = np.asarray(q, dtype=float)
     else:
         qq = model.q if sigma2 is None else model.noise(sigma2)
     m, p = predict_arrays(state.mean, state.cov, model.phi, qq, _drift(model, state.mean, a_bar))
     return GaussianState.trusted(m, p)
+
+
+# Affine one-step maps of packed states, keyed by (id(model), packed width); the entry holds
+# the model, so its id cannot be reused while cached.
+_AFFINE: dict[tuple[int, int], tuple[DiscreteModel, np.ndarray | None]] = {}
+_AFFINE_MAX = 256
+
+
+def _affine_transition(model: DiscreteModel, width: int) -> np.ndarray | None:
+    """``T`` with ``[x', vec P', 1] = [x, vec P, ..., 1] @ T`` for ``model`` at default ``Q``.
+
+    Eq. (A27)/(A29) as one linear map of the packed row: ``x' = Phi x`` and, in row-major
+    ``vec``, ``vec(Phi P Phi^T) = (Phi kron Phi) vec P``, plus ``vec Q`` from the constant
+    1.0 column. Columns between ``vec P`` and that 1.0 get zero rows. ``None`` when the
+    model has a drift, a batch of ``Phi`` or a batched ``Q``.
+    """
+    key = (id(model), width)
+    hit = _AFFINE.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    phi, q = model.phi, model.q
+    n = phi.shape[-1]
+    d = n + n * n
+    t: np.ndarray | None = None
+    if model.u is None and phi.ndim == 2 and q.shape == (n, n) and width > d:
+        t = np.zeros((width, d + 1))
+        t[:n, :n] = phi.T
+        t[n:d, n:d] = np.kron(phi, phi).T
+        t[-1, n:d] = q.reshape(-1)
+        t[-1, d] = 1.0
+        t.setflags(write=False)
+    if len(_AFFINE) >= _AFFINE_MAX:
+        _AFFINE.clear()
+    _AFFINE[key] = (model, t)
+    return t
+
+
+def _predict_packed(buf: np.ndarray, model: DiscreteModel) -> GaussianState | None:
+    """:func:`predict` at the model's default ``Q`` of a packed state: one matrix product."""
+    t = _affine_transition(model, buf.shape[-1])
+    if t is None:
+        return None
+    return GaussianState._from_packed(buf @ t, model.phi.shape[-1])
 
 
 def _check_update_args(state: GaussianState, z: np.ndarray, h: np.ndarray, r: np.ndarray) -> None:
@@ -328,11 +395,133 @@ def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = Tru
         _check_update_args(state, z, h, r)
     x, p = state.mean, state.cov
     if h.ndim == 2 and h.shape[0] == 1 and h.tolist()[0] == _unit_row(x.shape[-1]):
-        return _update_position(x, p, z, r)
+        return _update_position(x, p, z, r, state._packed)
     return _update_general(x, p, z, h, r)
 
 
-def _update_position(x: np.ndarray, p: np.ndarray, z: np.ndarray, r: np.ndarray) -> UpdateResult:
+_SMALL_ROWS = 8  # batches of at most this many filters take the scalar position update
+
+
+def _update_position(
+    x: np.ndarray,
+    p: np.ndarray,
+    z: np.ndarray,
+    r: np.ndarray,
+    packed: np.ndarray | None = None,
+) -> UpdateResult:
+    """:func:`update` for ``H = [[1, 0, ...]]``: small batches by scalar arithmetic
+    (:func:`_update_position_small`), others by :func:`_update_position_arrays`."""
+    n = x.shape[-1]
+    if 0 < x.size <= _SMALL_ROWS * n and n in _SMALL_KERNELS:
+        res = _update_position_small(x, p, z, r, packed)
+        if res is not None:
+            return res
+    return _update_position_arrays(x, p, z, r)
+
+
+def _joseph_rows_3(
+    rows: list[list[float]], zs: list[list[float]], rs: list[float]
+) -> list[list[float]]:
+    """Scalar Joseph update of ``n = 3`` filters (see :func:`_update_position_small`)."""
+    out = []
+    for row, (zz,), rr in zip(rows, zs, rs, strict=True):
+        x0, x1, x2, p00, p01, p02, p10, p11, p12, p20, p21, p22 = row[:12]
+        s = p00 + rr
+        k0, k1, k2 = p00 / s, p10 / s, p20 / s
+        e = zz - x0
+        # B = A P with A = I - K H: b_ij = p_ij - k_i p_0j.
+        b00, b01, b02 = p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02
+        b10, b11, b12 = p10 - k1 * p00, p11 - k1 * p01, p12 - k1 * p02
+        b20, b21, b22 = p20 - k2 * p00, p21 - k2 * p01, p22 - k2 * p02
+        # C = B A^T + K R K^T: c_ij = b_ij - b_i0 k_j + (k_i r) k_j; then (C + C^T) / 2.
+        q0, q1, q2 = k0 * rr, k1 * rr, k2 * rr
+        c00 = b00 - b00 * k0 + q0 * k0
+        c11 = b11 - b10 * k1 + q1 * k1
+        c22 = b22 - b20 * k2 + q2 * k2
+        c01 = (b01 - b00 * k1 + q0 * k1 + (b10 - b10 * k0 + q1 * k0)) * 0.5
+        c02 = (b02 - b00 * k2 + q0 * k2 + (b20 - b20 * k0 + q2 * k0)) * 0.5
+        c12 = (b12 - b10 * k2 + q1 * k2 + (b21 - b20 * k1 + q2 * k1)) * 0.5
+        out.append(
+            [x0 + k0 * e, x1 + k1 * e, x2 + k2 * e,
+             c00, c01, c02, c01, c11, c12, c02, c12, c22, e, s, 1.0]
+        )  # fmt: skip
+    return out
+
+
+def _joseph_rows_2(
+    rows: list[list[float]], zs: list[list[float]], rs: list[float]
+) -> list[list[float]]:
+    """Scalar Joseph update of ``n = 2`` filters (see :func:`_update_position_small`)."""
+    out = []
+    for row, (zz,), rr in zip(rows, zs, rs, strict=True):
+        x0, x1, p00, p01, p10, p11 = row[:6]
+        s = p00 + rr
+        k0, k1 = p00 / s, p10 / s
+        e = zz - x0
+        b00, b01 = p00 - k0 * p00, p01 - k0 * p01
+        b10, b11 = p10 - k1 * p00, p11 - k1 * p01
+        q0, q1 = k0 * rr, k1 * rr
+        c00 = b00 - b00 * k0 + q0 * k0
+        c11 = b11 - b10 * k1 + q1 * k1
+        c01 = (b01 - b00 * k1 + q0 * k1 + (b10 - b10 * k0 + q1 * k0)) * 0.5
+        out.append([x0 + k0 * e, x1 + k1 * e, c00, c01, c01, c11, e, s, 1.0])
+    return out
+
+
+_SMALL_KERNELS = {2: _joseph_rows_2, 3: _joseph_rows_3}
+
+
+def _update_position_small(
+    x: np.ndarray,
+    p: np.ndarray,
+    z: np.ndarray,
+    r: np.ndarray,
+    packed: np.ndarray | None,
+) -> UpdateResult | None:
+    """Position update of a few filters in plain float arithmetic (numpy call overhead,
+    ~1 us an operation, dominates a handful of 3x3 blocks); ``None`` if ``z`` or ``R`` do not
+    have the plain shapes ``(..., 1)`` and ``(1, 1)`` or ``(..., 1, 1)``.
+
+    Still the Joseph form, not ``(I - K H) P``: ``A = I - K H`` differs from ``I`` only in
+    its first column (``-K``, ``1 - k_0`` on the diagonal), so ``(A P)_ij = p_ij - k_i p_0j``
+    and ``(B A^T)_ij = b_ij - b_i0 k_j`` are exactly the matrix products with the products
+    by the known zeros and ones of ``A`` left out; ``K R K^T`` is added to that congruence
+    and the sum symmetrised, as in :func:`_update_general` (agreement to rounding is pinned
+    in tests/tracking). The outputs are views of one packed array (see
+    ``GaussianState._packed``), which :func:`predict` maps in one product.
+    """
+    n = x.shape[-1]
+    batch = x.shape[:-1]
+    if z.shape[:-1] != batch or z.shape[-1] != 1:
+        return None
+    n_rows = x.size // n
+    if r.size == 1:
+        rs = [r.item()] * n_rows
+    elif r.shape[:-2] == batch and r.shape[-2:] == (1, 1):
+        rs = r.reshape(-1).tolist()
+    else:
+        return None
+    flat = len(batch) == 1
+    if packed is not None:
+        rows = (packed if flat else packed.reshape(n_rows, packed.shape[-1])).tolist()
+    else:
+        xs = (x if flat else x.reshape(n_rows, n)).tolist()
+        rows = [a + b for a, b in zip(xs, p.reshape(n_rows, n * n).tolist(), strict=True)]
+    buf = np.array(_SMALL_KERNELS[n](rows, (z if flat else z.reshape(n_rows, 1)).tolist(), rs))
+    d = n + n * n
+    if flat:
+        return UpdateResult(
+            GaussianState._from_packed(buf, n), buf[:, d : d + 1], buf[:, d + 1 : d + 2, None]
+        )
+    buf = buf.reshape((*batch, d + 3))
+    return UpdateResult(
+        GaussianState._from_packed(buf, n), buf[..., d : d + 1], buf[..., d + 1 : d + 2, None]
+    )
+
+
+def _update_position_arrays(
+    x: np.ndarray, p: np.ndarray, z: np.ndarray, r: np.ndarray
+) -> UpdateResult:
     """:func:`update` for ``H = [[1, 0, ...]]``: ``P H^T = P[:, :1]``, ``H P H^T = P[:1, :1]``.
 
     ``I - K H`` is the identity with ``K`` subtracted from its first column; the Joseph
@@ -420,12 +609,18 @@ def predict_update(
     result : UpdateResult
         Posterior, innovation and innovation covariance, as from :func:`update`.
     """
-    qq = model.q if sigma2 is None else model.noise(sigma2)
-    drift = None if model.u is None and a_bar is None else _drift(model, state.mean, a_bar)
-    m, p = predict_arrays(state.mean, state.cov, model.phi, qq, drift)
-    prior = GaussianState.trusted(m, p)
+    packed = state._packed
+    prior = None
+    if packed is not None and sigma2 is None and a_bar is None:
+        prior = _predict_packed(packed, model)
+    if prior is None:
+        qq = model.q if sigma2 is None else model.noise(sigma2)
+        drift = None if model.u is None and a_bar is None else _drift(model, state.mean, a_bar)
+        m, p = predict_arrays(state.mean, state.cov, model.phi, qq, drift)
+        prior = GaussianState.trusted(m, p)
+    m, p = prior.mean, prior.cov
     if H.ndim == 2 and H.shape[0] == 1 and H.tolist()[0] == _unit_row(m.shape[-1]):
-        return prior, _update_position(m, p, z, R)
+        return prior, _update_position(m, p, z, R, prior._packed)
     return prior, _update_general(m, p, z, H, R)
 
 
