@@ -272,3 +272,157 @@ def test_predict_update_equals_predict_then_update(h: np.ndarray) -> None:
         np.testing.assert_array_equal(res_f.state.cov, res_s.state.cov)
         np.testing.assert_array_equal(res_f.innovation, res_s.innovation)
         fused, sep = res_f.state, res_s.state
+
+
+# Small-batch paths: the scalar Joseph position update (at most K._SMALL_ROWS filters) and
+# the one-product predict of the packed states it returns. Pinned against the matrix-product
+# reference on random PSD inputs and against filterpy.
+
+_SMALL_BATCHES = [(), (1,), (2,), (3, 2), (K._SMALL_ROWS,)]
+
+
+def _model(n: int) -> M.DiscreteModel:
+    return M.singer(0.5, 0.3, 0.2) if n == 3 else M.constant_velocity(0.5, 0.3)
+
+
+@pytest.mark.parametrize("per_batch_r", [False, True], ids=["shared_r", "per_batch_r"])
+@pytest.mark.parametrize("batch", _SMALL_BATCHES, ids=str)
+@pytest.mark.parametrize("n", [2, 3])
+def test_scalar_update_equals_reference(batch: tuple[int, ...], n: int, per_batch_r: bool) -> None:
+    rng = np.random.default_rng(11)
+    h = M.position_measurement(n)
+    for _ in range(10):
+        prior = _random_state(rng, batch, n)
+        z = rng.normal(size=(*batch, 1)) * 3
+        r = rng.uniform(0.01, 2.0, size=(*batch, 1, 1) if per_batch_r else (1, 1))
+        small = K._update_position_small(prior.mean, prior.cov, z, r, None)
+        assert small is not None
+        for ref in (
+            K._update_general(prior.mean, prior.cov, z, h, r),
+            K._update_position_arrays(prior.mean, prior.cov, z, r),
+        ):
+            np.testing.assert_allclose(small.state.mean, ref.state.mean, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(small.state.cov, ref.state.cov, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(small.innovation, ref.innovation, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(small.innovation_cov, ref.innovation_cov, rtol=1e-12)
+        assert small.state.mean.shape == (*batch, n)
+        assert small.state.cov.shape == (*batch, n, n)
+        assert small.innovation.shape == (*batch, 1)
+        assert small.innovation_cov.shape == (*batch, 1, 1)
+        np.testing.assert_array_equal(small.state.cov, small.state.cov.swapaxes(-1, -2))
+        assert np.all(np.linalg.eigvalsh(small.state.cov) > 0)
+
+
+@pytest.mark.parametrize("batch", _SMALL_BATCHES, ids=str)
+@pytest.mark.parametrize("n", [2, 3])
+def test_packed_filter_run_equals_reference(batch: tuple[int, ...], n: int) -> None:
+    # The public calls on a small batch take the packed paths from the first update on; the
+    # reference is predict_arrays + _update_general on plain arrays, over a whole run.
+    rng = np.random.default_rng(12)
+    model, h = _model(n), M.position_measurement(n)
+    r = np.full((1, 1), 0.05)
+    fast = _random_state(rng, batch, n)
+    ref_m, ref_p = fast.mean, fast.cov
+    for step in range(30):
+        z = rng.normal(size=(*batch, 1)) * 3
+        prior = K.predict(fast, model)
+        assert (prior._packed is not None) == (step > 0)
+        res = K.update(prior, z, h, r)
+        assert res.state._packed is not None
+        pm, pp = K.predict_arrays(ref_m, ref_p, model.phi, model.q)
+        np.testing.assert_allclose(prior.mean, pm, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(prior.cov, pp, rtol=1e-12, atol=1e-12)
+        ref = K._update_general(pm, pp, z, h, r)
+        np.testing.assert_allclose(res.state.mean, ref.state.mean, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(res.state.cov, ref.state.cov, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(res.innovation, ref.innovation, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(res.innovation_cov, ref.innovation_cov, rtol=1e-12)
+        fast, ref_m, ref_p = res.state, ref.state.mean, ref.state.cov
+
+
+@pytest.mark.parametrize(
+    "model",
+    [M.constant_velocity(0.5, 0.3), M.constant_acceleration(0.5, 0.05), M.singer(0.5, 0.2, 0.4)],
+    ids=lambda m: m.name,
+)
+def test_packed_single_object_matches_filterpy(model: M.DiscreteModel) -> None:
+    # Random PSD (not diagonal) initial covariance, one object, the packed paths throughout.
+    rng = np.random.default_rng(13)
+    n = model.n
+    state = _random_state(rng, (2,), n)
+    kf = _fp_filter(model, state.mean.reshape(-1), K.to_joint(state).cov, 0.04)
+    h, rr = M.position_measurement(n), np.full((1, 1), 0.04)
+    for _ in range(40):
+        z = rng.normal(size=2) * 3
+        _prior, res = K.predict_update(state, model, z[:, None], h, rr)
+        kf.predict()
+        kf.update(z.reshape(2, 1))
+        state = res.state
+        assert state._packed is not None
+        joint = K.to_joint(state)
+        np.testing.assert_allclose(joint.mean, kf.x[:, 0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(joint.cov, kf.P, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(res.innovation[:, 0], kf.y[:, 0], rtol=1e-12, atol=1e-12)
+
+
+def test_small_and_large_batches_agree() -> None:
+    # Rows of a batch above the scalar threshold (matrix path) equal the same filters run
+    # a few at a time (scalar and packed paths).
+    rng = np.random.default_rng(14)
+    model, h, r = _model(3), M.position_measurement(3), np.full((1, 1), 0.05)
+    big = _random_state(rng, (K._SMALL_ROWS + 2, 1), 3)
+    parts = [big[:3], big[3:6], big[6:]]
+    for _ in range(10):
+        z = rng.normal(size=(K._SMALL_ROWS + 2, 1, 1))
+        big = K.update(K.predict(big, model), z, h, r).state
+        assert big._packed is None
+        parts = [
+            K.update(K.predict(s, model), zz, h, r).state
+            for s, zz in zip(parts, (z[:3], z[3:6], z[6:]), strict=True)
+        ]
+        np.testing.assert_allclose(
+            np.concatenate([s.cov for s in parts]), big.cov, rtol=1e-12, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            np.concatenate([s.mean for s in parts]), big.mean, rtol=1e-12, atol=1e-12
+        )
+
+
+def test_packed_state_inputs_are_not_mutated_and_fallbacks_agree() -> None:
+    rng = np.random.default_rng(15)
+    model, h, r = _model(3), M.position_measurement(3), np.full((1, 1), 0.05)
+    z = rng.normal(size=(2, 1))
+    packed = K.update(K.predict(_random_state(rng, (2,), 3), model), z, h, r).state
+    plain = K.GaussianState(packed.mean.copy(), packed.cov.copy())
+    assert packed._packed is not None and plain._packed is None
+    before = packed._packed.copy()
+    cases = [
+        {},
+        {"sigma2": np.array([0.1, 0.3])},
+        {"q": 0.2 * model.q_unit},
+    ]
+    for kw in cases:
+        a, b = K.predict(packed, model, **kw), K.predict(plain, model, **kw)
+        np.testing.assert_allclose(a.mean, b.mean, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a.cov, b.cov, rtol=1e-12, atol=1e-12)
+    cs = M.current_statistical(0.5, 0.3, 0.1)
+    a, b = K.predict(packed, cs, a_bar=[0.2, -0.1]), K.predict(plain, cs, a_bar=[0.2, -0.1])
+    np.testing.assert_array_equal(a.mean, b.mean)
+    np.testing.assert_array_equal(a.cov, b.cov)
+    a, b = K.predict(packed, cs), K.predict(plain, cs)
+    np.testing.assert_array_equal(a.mean, b.mean)
+    general = np.array([[0.5, 1.0, 0.0]])
+    ua, ub = K.update(packed, z, general, r), K.update(plain, z, general, r)
+    np.testing.assert_array_equal(ua.state.cov, ub.state.cov)
+    np.testing.assert_array_equal(packed._packed, before)
+    # dataclasses.replace and indexing give plain (unpacked) states.
+    assert dataclasses.replace(packed, mean=packed.mean + 1.0)._packed is None
+    assert packed[0]._packed is None
+
+
+def test_affine_transition_only_for_plain_models() -> None:
+    imm_like = M.singer(0.5, np.array([0.1, 0.5]), 0.2)  # a batch of Phi
+    assert K._affine_transition(imm_like, 13) is None
+    assert K._affine_transition(M.current_statistical(0.5, 0.3), 13) is None  # drift U a_bar
+    t = K._affine_transition(M.singer(0.5, 0.3, 0.2), 15)
+    assert t is not None and t.shape == (15, 13) and not t.flags.writeable
