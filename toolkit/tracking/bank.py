@@ -207,7 +207,7 @@ class TrackerBank(ABC):
         arr = np.asarray(z, dtype=float)
         if arr.shape != (self.n_objects, 2):
             raise ValueError(f"z must have shape ({self.n_objects}, 2), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():  # the method: np.all() adds ~1 us of dispatch
             raise ValueError(f"z must be finite, got {arr!r}")
         return arr
 

@@ -107,11 +107,14 @@ class GaussianState:
     def _from_packed(cls, buf: np.ndarray, n: int) -> GaussianState:
         """Views ``mean``, ``cov`` of a packed ``(..., L)`` array (layout: see ``_packed``)."""
         obj = object.__new__(cls)
+        d = n + n * n
         if buf.ndim == 2:  # explicit slices: ``...`` indexing costs more
-            mean, cov = buf[:, :n], buf[:, n : n + n * n].reshape(buf.shape[0], n, n)
+            mean, cov = buf[:, :n], buf[:, n:d].reshape(buf.shape[0], n, n)
+        elif buf.ndim == 3:  # (M, 2, L): one object bank
+            mean, cov = buf[:, :, :n], buf[:, :, n:d].reshape(buf.shape[0], buf.shape[1], n, n)
         else:
             mean = buf[..., :n]
-            cov = buf[..., n : n + n * n].reshape((*buf.shape[:-1], n, n))
+            cov = buf[..., n:d].reshape((*buf.shape[:-1], n, n))
         setattr_ = object.__setattr__
         setattr_(obj, "mean", mean)
         setattr_(obj, "cov", cov)
