@@ -108,9 +108,11 @@ class GaussianState:
         """Views ``mean``, ``cov`` of a packed ``(..., L)`` array (layout: see ``_packed``)."""
         obj = object.__new__(cls)
         d = n + n * n
+        mean: np.ndarray
+        cov: np.ndarray
         if buf.ndim == 2:  # explicit slices: ``...`` indexing costs more
             mean, cov = buf[:, :n], buf[:, n:d].reshape(buf.shape[0], n, n)
-        elif buf.ndim == 3:  # (M, 2, L): one object bank
+        elif buf.ndim == 3:  # (M, 2, L): the tracker bank's layout
             mean, cov = buf[:, :, :n], buf[:, :, n:d].reshape(buf.shape[0], buf.shape[1], n, n)
         else:
             mean = buf[..., :n]
