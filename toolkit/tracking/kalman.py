@@ -236,6 +236,13 @@ def predict(
     -------
     GaussianState
         The prior at the next sample time.
+
+    Notes
+    -----
+    A posterior from the small-batch path of :func:`update` carries its mean and covariance
+    in one packed row per filter; at the model's default ``Q``, without drift, its prediction
+    is the one product ``[x', vec P', 1] = [x, vec P, ..., 1] T`` with ``T`` holding
+    ``Phi``, ``Phi kron Phi`` and ``vec Q`` (the same Eq. (A27)/(A29), equal to rounding).
     """
     if state.mean.shape[-1] != model.phi.shape[-1]:
         raise ValueError(
@@ -372,7 +379,10 @@ def update(state: GaussianState, z: Any, H: Any, R: Any, *, validate: bool = Tru
     The per-axis position measurement ``H = [[1, 0, ...]]`` (shape ``(1, n)``, the paper's
     layout) takes a fast path that reads ``P H^T`` and ``H P H^T`` as slices of ``P``
     instead of running matrix products; it computes the same Joseph form (equal to the
-    general path to rounding).
+    general path to rounding). Up to eight filters (e.g. one or a few objects with two
+    axes) it runs in plain float arithmetic, where numpy's ~1 us per call would dominate;
+    the posterior it returns then predicts in a single matrix product (see
+    :func:`predict`). Inputs are never modified.
 
     Parameters
     ----------
