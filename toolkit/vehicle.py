@@ -206,6 +206,94 @@ def _rollout_numpy(
     return outs[0], outs[1], outs[2], outs[3]
 
 
+def rollout_sequence_numpy(
+    x: Any,
+    y: Any,
+    psi: Any,
+    v: Any,
+    psi_c: np.ndarray,
+    v_c: np.ndarray,
+    *,
+    dt: float,
+    params: VehicleParams,
+    substeps: int = 1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. (1) under a *sequence* of commands, one per step, for a batch (numpy).
+
+    The same vehicle as ``N`` chained one-step :func:`rollout` calls, each step starting where
+    the last ended, but laid out for speed: only the step-end heading and speed, which the
+    next step needs, are advanced in a loop over steps (a few operations on ``(B,)`` arrays
+    each); the quadrature nodes of all steps are then evaluated together and the position
+    increments summed in order (``x_{j+1} = x_j + dx_j``, the chained calls' additions). Equal
+    to the chained calls to rounding (``tests/cost/test_rollout_numpy.py``).
+
+    Parameters
+    ----------
+    x, y, psi, v : float or ndarray, shape (B,)
+        Initial position (m), heading (rad) and speed (m/s).
+    psi_c, v_c : ndarray, shape (N, B)
+        Commanded heading (rad) and speed (m/s) of step ``j`` (``v_c`` clipped to
+        ``[0, max_speed]``).
+    dt : float
+        Step, s (> 0).
+    params : VehicleParams
+    substeps : int
+        Simpson panels per step.
+
+    Returns
+    -------
+    px, py, psi_n, v_n : ndarray, shape (N, B)
+        Positions (m), headings (rad, unwrapped continuation of ``psi``) and speeds (m/s) at
+        the ends of steps ``1..N``.
+    """
+    if not dt > 0:
+        raise ValueError(f"rollout_sequence_numpy: dt must be > 0, got {dt!r}")
+    pc = np.asarray(psi_c, dtype=float)
+    vc = np.asarray(v_c, dtype=float)
+    if pc.ndim != 2 or vc.shape != pc.shape:
+        raise ValueError(
+            f"rollout_sequence_numpy: psi_c and v_c must both have shape (N, B), got "
+            f"{pc.shape} and {vc.shape}"
+        )
+    n, b = pc.shape
+    t, wdt, ev, epsi = _numpy_tables(1, substeps, float(dt), params.tau_v, params.tau_psi)
+    tau, r = params.tau_psi, params.max_yaw_rate
+    vc = np.fmin(np.fmax(vc, 0.0), params.max_speed)  # as rollout(): a NaN command reads 0
+    # Step starts: heading, wrapped heading error and speed of every step, advanced in order.
+    psi_s = np.empty((n, b))
+    e0 = np.empty((n, b))
+    v_s = np.empty((n, b))
+    ps = np.broadcast_to(np.asarray(psi, dtype=float), (b,))
+    vv = np.broadcast_to(np.asarray(v, dtype=float), (b,))
+    ev1, epsi1, t1_end = float(ev[-1]), float(epsi[-1]), float(t[-1])
+    for j in range(n):
+        psi_s[j] = ps
+        v_s[j] = vv
+        d = pc[j] - ps
+        e = np.arctan2(np.sin(d), np.cos(d))
+        e0[j] = e
+        within = (np.abs(e) <= r * tau).all()  # else the saturated lag (a NaN row counts)
+        err = epsi1 * e if within else heading_error(NUMPY, e, t1_end, tau, r)
+        ps = (ps + e) - err
+        vv = ev1 * (vv - vc[j])
+        vv += vc[j]
+    # All nodes of all steps at once, node axis first: (n_nodes, N, B).
+    tn = t.reshape(-1, 1, 1)
+    if (np.abs(e0) <= r * tau).all():
+        err_t = epsi.reshape(-1, 1, 1) * e0
+    else:
+        err_t = heading_error(NUMPY, e0, tn, tau, r)
+    psi_t = (psi_s + e0) - err_t
+    v_t = ev.reshape(-1, 1, 1) * (v_s - vc)
+    v_t += vc
+    k = psi_t.shape[0]
+    dx = (wdt @ (v_t * np.cos(psi_t)).reshape(k, -1)).reshape(n, b)
+    dy = (wdt @ (v_t * np.sin(psi_t)).reshape(k, -1)).reshape(n, b)
+    px = np.cumsum(np.concatenate([np.broadcast_to(x, (1, b)), dx]), axis=0)[1:]
+    py = np.cumsum(np.concatenate([np.broadcast_to(y, (1, b)), dy]), axis=0)[1:]
+    return px, py, psi_t[-1], v_t[-1]
+
+
 def rollout(
     xp: Any,
     x: Any,

@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from toolkit.ops import NUMPY, wrap_angle
-from toolkit.vehicle import VehicleParams, _simpson_weights, heading_error, rollout
+from toolkit.vehicle import (
+    VehicleParams,
+    _simpson_weights,
+    heading_error,
+    rollout,
+    rollout_sequence_numpy,
+)
 
 
 def _reference(x, y, psi, v, psi_c, v_c, *, dt, n_steps, params, substeps):
@@ -69,3 +75,62 @@ def test_fast_numpy_rollout_keeps_each_outputs_broadcast_shape(shapes):
     for g, r in zip(got, ref):
         assert g.shape == r.shape
         np.testing.assert_allclose(g, r, rtol=0, atol=1e-13)
+
+
+def _chained(x, y, psi, v, psi_c, v_c, *, dt, params, substeps):
+    """N one-step rollout() calls, each starting where the last ended (the definition)."""
+    cols = [[], [], [], []]
+    for j in range(psi_c.shape[0]):
+        out = rollout(
+            NUMPY, x, y, psi, v, psi_c[j], v_c[j], dt=dt, n_steps=1, params=params,
+            substeps=substeps,
+        )  # fmt: skip
+        x, y, psi, v = (o[..., 0] for o in out)
+        for c, val in zip(cols, (x, y, psi, v)):
+            c.append(val)
+    return tuple(np.stack(c) for c in cols)
+
+
+@pytest.mark.parametrize("regime", ["unsaturated", "saturated", "mixed"])
+@pytest.mark.parametrize("substeps", [1, 2])
+@pytest.mark.parametrize("b", [1, 6])
+def test_sequence_rollout_equals_chained_one_step_rollouts(regime, substeps, b):
+    rng = np.random.default_rng(abs(hash((regime, substeps, b, "seq"))) % 2**32)
+    params = VehicleParams(tau_psi=0.8, tau_v=1.3, max_yaw_rate=0.6, max_speed=2.5)
+    n = 12
+    span = {"unsaturated": 0.3, "saturated": 3.0, "mixed": 1.2}[regime]
+    psi_c = 0.4 + np.cumsum(rng.uniform(-span, span, (n, b)), axis=0) * 0.3
+    if regime == "saturated":
+        psi_c = 0.4 + rng.uniform(-3.0, 3.0, (n, b))
+    v_c = rng.uniform(-0.5, 3.0, (n, b))  # includes speeds the model clips
+    x0, y0 = rng.uniform(-5.0, 5.0, b), rng.uniform(-5.0, 5.0, b)
+    kw = dict(dt=0.5, params=params, substeps=substeps)
+    got = rollout_sequence_numpy(x0, y0, 0.4, 0.9, psi_c, v_c, **kw)
+    ref = _chained(x0, y0, np.full(b, 0.4), np.full(b, 0.9), psi_c, v_c, **kw)
+    for g, r in zip(got, ref, strict=True):
+        assert g.shape == r.shape == (n, b)
+        np.testing.assert_allclose(g, r, rtol=1e-13, atol=1e-13)
+
+
+def test_sequence_rollout_rows_are_independent_and_nan_stays_in_its_row():
+    rng = np.random.default_rng(11)
+    params = VehicleParams()
+    psi_c = rng.uniform(-2.0, 2.0, (8, 5))
+    v_c = rng.uniform(0.0, 2.0, (8, 5))
+    psi_c[3, 2] = np.nan
+    kw = dict(dt=0.5, params=params, substeps=1)
+    full = rollout_sequence_numpy(0.0, 0.0, 0.1, 1.0, psi_c, v_c, **kw)
+    assert np.isnan(full[0][3:, 2]).all() and np.isfinite(full[0][:, [0, 1, 3, 4]]).all()
+    for col in (0, 4):
+        one = rollout_sequence_numpy(0.0, 0.0, 0.1, 1.0, psi_c[:, [col]], v_c[:, [col]], **kw)
+        for a, o in zip(full, one, strict=True):
+            np.testing.assert_allclose(a[:, col], o[:, 0], rtol=1e-14, atol=1e-14)
+
+
+def test_sequence_rollout_rejects_bad_shapes_and_step():
+    p = VehicleParams()
+    with pytest.raises(ValueError, match="shape"):
+        rollout_sequence_numpy(0.0, 0.0, 0.0, 1.0, np.zeros(3), np.zeros(3), dt=0.5, params=p)
+    with pytest.raises(ValueError, match="dt"):
+        rollout_sequence_numpy(0.0, 0.0, 0.0, 1.0, np.zeros((3, 1)), np.zeros((3, 1)), dt=0.0,
+                               params=p)  # fmt: skip

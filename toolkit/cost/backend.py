@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.ops import NUMPY, casadi_ops
-from toolkit.vehicle import VehicleParams, rollout
+from toolkit.vehicle import VehicleParams, rollout, rollout_sequence_numpy
 
 __all__ = ["CasadiSingle", "NumpyBatch"]
 
@@ -64,6 +64,16 @@ class NumpyBatch:
             dt=dt, n_steps=n_steps, params=params, substeps=substeps,
         )  # fmt: skip
         return tuple(np.asarray(o).T for o in out)  # type: ignore[return-value]
+
+    @staticmethod
+    def rollout_sequence(
+        x: Any, y: Any, psi: Any, v: Any, psi_c: Any, v_c: Any, *,
+        dt: float, params: VehicleParams, substeps: int,
+    ) -> tuple[Any, Any, Any, Any]:  # fmt: skip
+        """Eq. (1) under one command per step: commands (N, B), outputs per step (N, B)."""
+        return rollout_sequence_numpy(
+            x, y, psi, v, psi_c, v_c, dt=dt, params=params, substeps=substeps
+        )
 
     @staticmethod
     def first(a: Any) -> Any:

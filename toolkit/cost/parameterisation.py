@@ -155,6 +155,15 @@ class Sequence(Parameterisation):
         return np.tile([ctx.psi0, _clip_speed(ctx.v0, vlo, vhi)], ctx.n)
 
     def predict(self, bk: Any, X: Any, ctx: CostContext) -> Trajectory:
+        seq = getattr(bk, "rollout_sequence", None)
+        if seq is not None:  # the numpy batch: all steps in one vectorised call
+            cmd_psi = [X[:, 2 * j] for j in range(ctx.n)]
+            cmd_v = [X[:, 2 * j + 1] for j in range(ctx.n)]
+            px, py, ps, vv = seq(
+                ctx.x0, ctx.y0, ctx.psi0, ctx.v0, X[:, 0::2].T, X[:, 1::2].T,
+                dt=ctx.dt, params=ctx.params, substeps=ctx.substeps,
+            )  # fmt: skip
+            return Trajectory(px, py, ps, vv, cmd_psi, cmd_v)
         x: Any = ctx.x0
         y: Any = ctx.y0
         psi: Any = ctx.psi0

@@ -41,6 +41,15 @@ class _CommandsOnly(NumpyBatch):
         zeros = np.zeros((n_steps, np.shape(psi_c)[-1]))
         return zeros, zeros, zeros, zeros
 
+    @staticmethod
+    def rollout_sequence(
+        x: Any, y: Any, psi: Any, v: Any, psi_c: Any, v_c: Any, *,
+        dt: float, params: VehicleParams, substeps: int,
+    ) -> tuple[Any, Any, Any, Any]:  # fmt: skip
+        del x, y, psi, v, v_c, dt, params, substeps
+        zeros = np.zeros(np.shape(psi_c))
+        return zeros, zeros, zeros, zeros
+
 
 _COMMANDS = _CommandsOnly()
 
