@@ -1,23 +1,136 @@
-"""A small dense primal active-set solver for box-constrained convex QPs (the SQP subproblem).
+"""Small dense solvers for box-constrained convex QPs (the SQP subproblem of ``mpc``).
 
 Solves ``min_d g.d + 0.5 d.B.d`` subject to ``l <= d <= u`` with ``B`` symmetric positive
-definite and ``l <= 0 <= u`` (so ``d = 0`` is feasible). The classic primal active-set
-method (Nocedal & Wright, Algorithm 16.3) specialised to bounds: the working set is a set of
-variables fixed at one of their bounds; each iteration solves the equality-constrained
-problem on the free variables (one Cholesky solve), takes the longest feasible step toward
-it, fixes the first blocking variable, or, at the working-set optimum, releases the fixed
-variable with the most negative multiplier. Finite termination (the objective decreases
-strictly between working sets); an iteration cap guards against cycling on degenerate data.
+definite and ``l <= 0 <= u`` (so ``d = 0`` is feasible). Two methods, tried in this order by
+:func:`solve_box_qp`:
+
+1. **Primal-dual active set** (:func:`solve_box_qp_pdas`; Hintermueller, Ito & Kunisch,
+   SIAM J. Optim. 13 (2003), a semismooth Newton method on the KKT system): each iteration
+   guesses the whole active set at once from ``d - c * lambda`` (``lambda = g + B d``, ``c =
+   1 / diag(B)``), solves the free block by one Cholesky solve, and stops when the guess
+   repeats, which is then an exact KKT point. Typically 2-5 iterations, however many bounds
+   change, but it can cycle on general (non-M-matrix) ``B``.
+2. **Primal active set** (:func:`solve_box_qp_primal`; Nocedal & Wright, Algorithm 16.3):
+   the working set changes one variable per iteration (fix the first blocking variable, or
+   release the one with the most negative multiplier), the objective decreases strictly
+   between working sets, so it terminates finitely: the fallback when 1. does not converge.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lapack
 
 from toolkit.optim import FloatArray
 
+__all__ = ["solve_box_qp", "solve_box_qp_pdas", "solve_box_qp_primal"]
+
+#: Iterations of the primal-dual active-set method before the primal fallback.
+PDAS_MAX_ITER = 30
+
 
 def solve_box_qp(
+    g: FloatArray,
+    B: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    *,
+    start: FloatArray | None = None,
+    fixed_lower: np.ndarray | None = None,
+    fixed_upper: np.ndarray | None = None,
+) -> tuple[FloatArray, bool, int]:
+    """Minimise ``g.d + d.B.d / 2`` over ``[lower, upper]``: primal-dual, else primal active set.
+
+    Parameters
+    ----------
+    g : ndarray, shape (n,)
+        Linear term.
+    B : ndarray, shape (n, n)
+        Symmetric positive definite Hessian.
+    lower, upper : ndarray, shape (n,)
+        Bounds of ``d`` with ``lower <= 0 <= upper``.
+    start : ndarray, shape (n,), optional
+        Initial point of the primal-dual method (clipped into the box; default 0), e.g. the
+        previous step of an SQP.
+    fixed_lower, fixed_upper : ndarray of bool, shape (n,), optional
+        Initial working set of the primal fallback (see :func:`solve_box_qp_primal`).
+
+    Returns
+    -------
+    d : ndarray, shape (n,)
+        Minimiser (feasible even when neither method certifies it).
+    optimal : bool
+        True when a KKT point was certified.
+    iters : int
+        Iterations of both methods together.
+    """
+    d, ok, it = solve_box_qp_pdas(g, B, lower, upper, start=start)
+    if ok:
+        return d, True, it
+    d, ok, it2 = solve_box_qp_primal(
+        g, B, lower, upper, fixed_lower=fixed_lower, fixed_upper=fixed_upper
+    )
+    return d, ok, it + it2
+
+
+def solve_box_qp_pdas(
+    g: FloatArray,
+    B: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    *,
+    start: FloatArray | None = None,
+    max_iter: int = PDAS_MAX_ITER,
+) -> tuple[FloatArray, bool, int]:
+    """Primal-dual active-set method for the box QP (module docstring, method 1).
+
+    Iteration: ``t = d - lambda / diag(B)``; variables with ``t <= lower`` are fixed at
+    ``lower``, with ``t >= upper`` at ``upper``, the rest are free and solve ``B_FF d_F =
+    -(g_F + B_FA d_A)`` (LAPACK ``dposv``); ``lambda = g + B d``, zero on the free set. When
+    an active set repeats, its point satisfies the KKT conditions exactly: free ``d`` lies
+    strictly inside its bounds and the multipliers of fixed variables have the right sign.
+
+    Parameters
+    ----------
+    g, B, lower, upper
+        As in :func:`solve_box_qp`.
+    start : ndarray, shape (n,), optional
+        Initial point (clipped into the box); default 0.
+    max_iter : int
+        Iterations before giving up (``optimal`` False).
+
+    Returns
+    -------
+    d, optimal, iters
+        As in :func:`solve_box_qp`; ``d`` is feasible in every case.
+    """
+    n = g.shape[0]
+    d = np.zeros(n) if start is None else np.minimum(np.maximum(start, lower), upper)
+    lam = g + B @ d
+    c = 1.0 / np.diag(B)
+    prev = b""
+    for it in range(1, max_iter + 1):
+        t = d - c * lam
+        at_lo = t <= lower
+        at_hi = (t >= upper) & ~at_lo
+        key = at_lo.tobytes() + at_hi.tobytes()
+        if key == prev:
+            return d, True, it - 1
+        prev = key
+        d = np.where(at_lo, lower, np.where(at_hi, upper, 0.0))
+        free = np.flatnonzero(~(at_lo | at_hi))
+        if free.size:
+            b_f = B.take(free, 0)
+            _, x, info = lapack.dposv(b_f.take(free, 1), -(g.take(free) + b_f @ d))
+            if info != 0 or not np.isfinite(x).all():
+                return np.minimum(np.maximum(d, lower), upper), False, it
+            d[free] = x
+        lam = g + B @ d
+        lam[free] = 0.0
+    return np.minimum(np.maximum(d, lower), upper), False, max_iter
+
+
+def solve_box_qp_primal(
     g: FloatArray,
     B: FloatArray,
     lower: FloatArray,
@@ -28,16 +141,12 @@ def solve_box_qp(
     max_iter: int | None = None,
     tol: float = 1e-12,
 ) -> tuple[FloatArray, bool, int]:
-    """Minimise ``g.d + d.B.d / 2`` over the box ``[lower, upper]`` (containing 0).
+    """Primal active-set method for the box QP (module docstring, method 2).
 
     Parameters
     ----------
-    g : ndarray, shape (n,)
-        Linear term.
-    B : ndarray, shape (n, n)
-        Symmetric positive definite Hessian.
-    lower, upper : ndarray, shape (n,)
-        Bounds of ``d`` with ``lower <= 0 <= upper``.
+    g, B, lower, upper
+        As in :func:`solve_box_qp`.
     fixed_lower, fixed_upper : ndarray of bool, shape (n,), optional
         Initial working set (variables with a zero-width side: ``lower == 0`` resp.
         ``upper == 0``). Ignored where the bound is not zero.
@@ -48,13 +157,10 @@ def solve_box_qp(
 
     Returns
     -------
-    d : ndarray, shape (n,)
-        Minimiser (feasible even when the cap is hit).
-    optimal : bool
-        False if ``max_iter`` was reached.
-    iters : int
-        Iterations performed.
+    d, optimal, iters
+        As in :func:`solve_box_qp`; ``optimal`` is False if ``max_iter`` was reached.
     """
+
     n = g.shape[0]
     d = np.zeros(n)
     at_lo = np.zeros(n, bool) if fixed_lower is None else fixed_lower & (lower == 0.0)

@@ -57,6 +57,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+from scipy.linalg import lapack
 
 from toolkit.optim import (
     STATUS_BUDGET,
@@ -73,6 +74,7 @@ from ._boxqp import solve_box_qp
 from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
 from ._options import check_bool, check_choice, check_int, check_real
+from ._sequence_hessian import sequence_hessian
 from ._threads import blas_threads
 from .registry import register
 
@@ -109,6 +111,15 @@ class MPCOptions:
         ``sqpmethod`` ``tol_du``/``tol_pr``. Default 1e-6 (the benchmark asks for the cost to 1e-3).
     blas_threads : int
         BLAS threads during the solve (``solvers._threads``; 0: leave alone). Default 1.
+    hessian : {"exact", "bfgs"}
+        Model Hessian of the own SQP (``"sqp"``) after the first iteration: the exact
+        Hessian at every accepted point (default), or damped BFGS updates of the exact
+        Hessian of the warm start (:func:`_sqp`; cheaper iterations, ~2-3x more of them).
+        Ignored by the other methods.
+    ftol : float
+        Relative-decrease stop of the own SQP (>= 0; 0 disables it): a full step that lowers
+        the cost by at most ``ftol * max(|f|, 1)`` ends the solve (:func:`_sqp`). Default 1e-6,
+        SciPy SLSQP's default ``ftol``.
     """
 
     method: Literal["sqp", "rti", "ipopt", "sqpmethod"] = "sqp"
@@ -117,6 +128,8 @@ class MPCOptions:
     max_iter: int = 100
     tol: float = 1e-6
     blas_threads: int = 1
+    hessian: Literal["exact", "bfgs"] = "exact"
+    ftol: float = 1e-6
 
     def __post_init__(self) -> None:
         check_choice(self, "method", _METHODS)
@@ -125,6 +138,8 @@ class MPCOptions:
         check_int(self, "max_iter", low=1)
         check_real(self, "tol", low=0.0, low_open=True)
         check_int(self, "blas_threads", low=0)
+        check_choice(self, "hessian", ("exact", "bfgs"))
+        check_real(self, "ftol", low=0.0)
         if self.risk == "constraint" and self.method in ("sqp", "rti"):
             raise ValueError(
                 f"MPCOptions.risk: 'constraint' needs method 'ipopt' or 'sqpmethod', "
@@ -197,7 +212,16 @@ def solve_mpc(
                 x, fs, nit, status, msg, n_evals = _rti(fns, p, x_start, lo_in, hi_in)
             else:
                 x, fs, nit, status, msg, n_evals = _sqp(
-                    fns, p, x_start, lo_in, hi_in, max_iter, options.tol, t_end
+                    fns,
+                    p,
+                    x_start,
+                    lo_in,
+                    hi_in,
+                    max_iter,
+                    options.tol,
+                    t_end,
+                    options.hessian,
+                    options.ftol,
                 )
             max_viol = None
         else:
@@ -259,25 +283,95 @@ def solve_mpc(
 
 @dataclass(frozen=True)
 class _SqpFunctions:
-    fgh: cc.FastFunction  # (x, p) -> [J, grad (d,), H (d*d,) column-major]
+    hess: Any  # (x, p) -> (J, grad (d,), H (d, d) symmetric): exact Hessian
+    fg: cc.FastFunction  # (x, p) -> [J, grad (d,)]
     f: cc.FastFunction  # (x, p) -> [J]
     dim: int
+    hessian_form: str  # "direct" (casadi.hessian of J) or "sequence" (solvers._sequence_hessian)
+
+
+class _DirectHessian:
+    """``casadi.hessian`` of the whole cost, called like
+    :class:`solvers._sequence_hessian.SequenceHessian`: ``(x, p) -> (J, grad, H (d, d))``."""
+
+    def __init__(self, fn: cc.FastFunction, dim: int) -> None:
+        self.fn = fn
+        self.dim = dim
+        self.n_instructions = int(fn.function.n_instructions())
+
+    def __call__(self, x: FloatArray, p: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+        fv, g, hv = self.fn(x, p)
+        h = hv.reshape(self.dim, self.dim, order="F")
+        return float(fv[0]), g, 0.5 * (h + h.T)
 
 
 def _sqp_functions(graph: cc.ParametricGraph, smooth: bool) -> _SqpFunctions:
+    """Value, value-gradient and exact-Hessian functions of the (smooth) cost, built once.
+
+    The Hessian of a sequence decision is assembled from the rollout's stage structure
+    (:mod:`solvers._sequence_hessian`, ~7x fewer SX instructions at N = 20); for the other
+    parameterisations (a handful of variables) it is ``casadi.hessian`` of ``J``.
+    """
     import casadi as ca
 
     def build() -> _SqpFunctions:
         cfg = graph.cost_config.smoothed(smooth) if smooth else graph.cost_config
         J = graph.cost_expr(cfg)
-        grad = ca.gradient(J, graph.x)
-        H = ca.densify(ca.hessian(J, graph.x)[0])
-        fgh = ca.Function("mpc_fgh", [graph.x, graph.p], [J, ca.densify(grad), H])
+        grad = ca.densify(ca.gradient(J, graph.x))
+        fg = ca.Function("mpc_fg", [graph.x, graph.p], [J, grad])
         f = ca.Function("mpc_f", [graph.x, graph.p], [J])
-        return _SqpFunctions(cc.FastFunction(fgh), cc.FastFunction(f), graph.dim)
+        hess: Any
+        if graph.decision.kind == "sequence":
+            hess, form = sequence_hessian(graph, cfg), "sequence"
+        else:
+            H = ca.densify(ca.hessian(J, graph.x)[0])
+            fgh = ca.Function("mpc_fgh", [graph.x, graph.p], [J, grad, H])
+            hess, form = _DirectHessian(cc.FastFunction(fgh), graph.dim), "direct"
+        return _SqpFunctions(hess, cc.FastFunction(fg), cc.FastFunction(f), graph.dim, form)
 
     fns: _SqpFunctions = graph.function(("mpc-sqp", smooth), build)
     return fns
+
+
+def _convexify(H: FloatArray) -> FloatArray:
+    """A positive definite model Hessian from the exact one (symmetric ``(d, d)``).
+
+    ``V max(|Lambda|, floor) V^T``: negative eigenvalues reflected, tiny ones raised to
+    ``_EIG_FLOOR`` of the largest magnitude (a Newton step that still descends along negative
+    curvature). Done cheaply: ``H`` itself when its Cholesky factorisation succeeds with every
+    pivot above the floor (then no eigenvalue needs changing); otherwise only the eigenpairs
+    below the floor are computed (LAPACK ``dsyevr`` over a value range, ~3x faster than a full
+    eigendecomposition here) and ``H + sum_i (max(|l_i|, floor) - l_i) v_i v_i^T`` is formed.
+    """
+    scale = max(1.0, float(np.abs(H).max(initial=0.0)))
+    floor = _EIG_FLOOR * scale
+    c, info = lapack.dpotrf(H, lower=0, clean=0)
+    if info == 0 and float(np.min(np.diag(c))) ** 2 > floor:
+        return H
+    w, V, m, _, info = lapack.dsyevr(H, compute_v=1, range="V", vl=-np.inf, vu=floor)
+    if info != 0:  # LAPACK did not converge: the full decomposition
+        w_all, V_all = np.linalg.eigh(H)
+        w_all = np.maximum(np.abs(w_all), _EIG_FLOOR * max(1.0, float(np.abs(w_all).max())))
+        return (V_all * w_all) @ V_all.T
+    w, V = w[:m], V[:, :m]
+    lift = np.maximum(np.abs(w), floor) - w
+    return H + (V * lift) @ V.T if m else H
+
+
+def _bfgs_update(B: FloatArray, s: FloatArray, y: FloatArray) -> FloatArray:
+    """Damped BFGS update of ``B`` (Powell; Nocedal & Wright, Procedure 18.2): stays PD."""
+    bs = B @ s
+    sbs = float(s @ bs)
+    if not sbs > 0.0:
+        return B
+    sy = float(s @ y)
+    if sy < 0.2 * sbs:
+        theta = 0.8 * sbs / (sbs - sy)
+        y = theta * y + (1.0 - theta) * bs
+        sy = float(s @ y)
+    if not sy > 0.0:
+        return B
+    return B - np.outer(bs, bs) / sbs + np.outer(y, y) / sy
 
 
 def _sqp(
@@ -289,64 +383,89 @@ def _sqp(
     max_iter: int,
     tol: float,
     t_end: float | None,
+    hessian: str = "exact",
+    ftol: float = 0.0,
 ) -> tuple[FloatArray | None, float, int, int, str, int]:
     """Box-constrained trust-region SQP; returns ``(x, f, nit, status, message, evals)``.
 
-    Each iteration evaluates value, gradient and Hessian once, convexifies the Hessian by
-    reflecting its negative eigenvalues (``|lambda|``, floored), and solves the QP over the
-    bounds intersected with a scaled trust-region box ``|d_i| <= delta * width_i``. A step is
-    accepted when the actual decrease is at least ``_ETA`` of the predicted one; the radius
-    shrinks on poor agreement and grows on good agreement at the boundary (Nocedal & Wright,
-    Algorithm 4.1, with the infinity norm so that the subproblem stays a box QP). Rejected
-    steps cost one value evaluation and one QP, not a new Hessian.
+    Values and gradients come from one CasADi call (``fg``) at every trial point. The model
+    Hessian at the warm start is the exact Hessian, convexified (:func:`_convexify`); after an
+    accepted step it is the exact Hessian at the new point (``hessian="exact"``, evaluated
+    only once the point is known not to be converged) or the damped BFGS update of the
+    current model (``"bfgs"``). Each iteration solves the QP over the bounds intersected with
+    a scaled trust-region box ``|d_i| <= delta * width_i`` (:func:`solvers._boxqp.solve_box_qp`,
+    warm-started from the last rejected step). A step is accepted when the actual decrease is
+    at least ``_ETA`` of the predicted one; the radius shrinks on poor agreement and grows on
+    good agreement at the boundary (Nocedal & Wright, Algorithm 4.1, with the infinity norm so
+    that the subproblem stays a box QP). Converged when the projected gradient's infinity
+    norm is at most ``tol``, or when a full (not trust-region-cut) QP step decreased the cost
+    by at most ``ftol * max(|f_k|, |f_k+1|, 1)`` (SciPy's ``ftol`` test; with the exact
+    Hessian's fast local convergence the remaining gap is then far below ``ftol``).
+    ``evals`` counts CasADi evaluations (``fg`` and Hessian calls).
     """
-    d = fns.dim
     width = np.where(hi > lo, hi - lo, 1.0)
     delta = _TR_INIT
     x = x0.copy()
-    n_evals = 0
-    fv, g, Hv = fns.fgh(x, p)
-    n_evals += 1
+    fv, g = fns.fg(x, p)
     f = float(fv[0])
+    n_evals = 1
     it = 0
     B: FloatArray | None = None
+    fresh = True  # f, g belong to x and are not yet checked
+    step: FloatArray | None = None
     while True:
-        if B is None:
-            if not (math.isfinite(f) and np.isfinite(g).all() and np.isfinite(Hv).all()):
+        if fresh:
+            if not (math.isfinite(f) and np.isfinite(g).all()):
                 return (None, f, it, STATUS_FAILED,
                         f"non-finite cost or derivative at iteration {it}", n_evals)  # fmt: skip
             pg = np.minimum(np.maximum(x - g, lo), hi) - x
             if float(np.abs(pg).max(initial=0.0)) <= tol:
                 return x, f, it, STATUS_OK, f"converged in {it} iterations", n_evals
-            H = Hv.reshape(d, d, order="F")
-            w, V = np.linalg.eigh(0.5 * (H + H.T))
-            w = np.maximum(np.abs(w), _EIG_FLOOR * max(1.0, float(np.abs(w).max())))
-            B = (V * w) @ V.T
+            if B is None:
+                H = fns.hess(x, p)[2]
+                n_evals += 1
+                if not np.isfinite(H).all():
+                    return (None, f, it, STATUS_FAILED,
+                            f"non-finite Hessian at iteration {it}", n_evals)  # fmt: skip
+                B = _convexify(H)
+            fresh = False
         if it >= max_iter:
             break
+        assert B is not None  # set on the first pass, and after every reset
         r = delta * width
         dl = np.maximum(lo - x, -r)
         du = np.minimum(hi - x, r)
-        step, _, _ = solve_box_qp(g, B, dl, du, fixed_lower=g > 0.0, fixed_upper=g < 0.0)
+        step, _, _ = solve_box_qp(
+            g, B, dl, du, start=step, fixed_lower=g > 0.0, fixed_upper=g < 0.0
+        )
         pred = -float(g @ step + 0.5 * step @ (B @ step))
         if not pred > 0.0:
             return x, f, it, STATUS_OK, f"no predicted decrease at iteration {it}", n_evals
         xn = np.minimum(np.maximum(x + step, lo), hi)
-        fn = float(fns.f(xn, p)[0][0])
-        n_evals += 1
         it += 1
+        fvn, gn = fns.fg(xn, p)
+        n_evals += 1
+        fn = float(fvn[0])
         rho = (f - fn) / pred if math.isfinite(fn) else -math.inf
         s_norm = float(np.max(np.abs(step) / width))
+        inside = s_norm < 0.99 * delta  # the QP step was not cut by the trust region
         if rho < 0.25:
             delta = 0.25 * s_norm
-        elif rho > 0.75 and s_norm >= 0.99 * delta:
+        elif rho > 0.75 and not inside:
             delta = min(2.0 * delta, _TR_MAX)
         if rho > _ETA:
-            x, f = xn, fn
-            fv, g, Hv = fns.fgh(x, p)
-            n_evals += 1
-            f = float(fv[0])
-            B = None
+            small = inside and f - fn <= ftol * max(abs(f), abs(fn), 1.0)
+            if hessian == "exact":
+                B = None
+            elif np.isfinite(gn).all():
+                B = _bfgs_update(B, xn - x, gn - g)
+            x, f, g = xn, fn, gn
+            fresh = True
+            step = None
+            if small and np.isfinite(g).all():
+                return x, f, it, STATUS_OK, (
+                    f"converged in {it} iterations (full step decreased the cost by <= ftol)"
+                ), n_evals  # fmt: skip
         elif delta < _TR_MIN:
             return x, f, it, STATUS_OK, (
                 f"trust region collapsed at iteration {it} (kink or tolerance too tight)"
@@ -360,18 +479,17 @@ def _rti(
     fns: _SqpFunctions, p: FloatArray, x0: FloatArray, lo: FloatArray, hi: FloatArray
 ) -> tuple[FloatArray | None, float, int, int, str, int]:
     """One real-time iteration: one Hessian, one QP over the bounds, Armijo backtracking."""
-    d = fns.dim
-    fv, g, Hv = fns.fgh(x0, p)
+    fv, g = fns.fg(x0, p)
     f = float(fv[0])
-    if not (math.isfinite(f) and np.isfinite(g).all() and np.isfinite(Hv).all()):
+    if not (math.isfinite(f) and np.isfinite(g).all()):
         return None, f, 1, STATUS_FAILED, "non-finite cost or derivative at the warm start", 1
-    H = Hv.reshape(d, d, order="F")
-    w, V = np.linalg.eigh(0.5 * (H + H.T))
-    w = np.maximum(np.abs(w), _EIG_FLOOR * max(1.0, float(np.abs(w).max())))
-    B = (V * w) @ V.T
+    H = fns.hess(x0, p)[2]
+    if not np.isfinite(H).all():
+        return None, f, 1, STATUS_FAILED, "non-finite Hessian at the warm start", 2
+    B = _convexify(H)
     step, _, _ = solve_box_qp(g, B, lo - x0, hi - x0, fixed_lower=g > 0.0, fixed_upper=g < 0.0)
     slope = float(g @ step)
-    n_evals = 1
+    n_evals = 2
     a = 1.0
     for _ in range(_RTI_BACKTRACKS):
         if not slope < 0.0:

@@ -1,0 +1,185 @@
+"""The exact Hessian of a *sequence* decision's cost through the rollout's stage structure.
+
+For ``DecisionConfig(kind="sequence")`` the decision is ``u = (u_0, ..., u_{N-1})``, one
+command ``u_k = (psi_c, V_c)`` per step, and the trajectory is the chained one-step Eq. (1)
+map ``s_{k+1} = F(s_k, u_k)`` with ``s = (x, y, psi, V)`` and ``s_0`` given. The cost's terms
+read the trajectory and the commands: ``J(u) = Phi(s_1, ..., s_N, u)``. Its Hessian is
+(second-order adjoint; e.g. Nocedal & Wright Sect. 18 on reduced Hessians, or the
+"condensing" of multiple-shooting MPC)::
+
+    H = A^T (hess Phi) A + sum_k Z_k^T G_k Z_k
+
+* ``A = d(s_1..s_N, u)/du = [S; I]`` with the state sensitivities ``S_k = ds_k/du``
+  (``S_{k+1} = A_k S_k + B_k E_k``, ``A_k, B_k`` the stage Jacobians, ``E_k`` picks ``u_k``);
+* ``G_k = hess_{(s_k, u_k)} (lambda_{k+1} . F(s_k, u_k))``, a 6 x 6 stage block, with the
+  adjoint ``lambda_N = dPhi/ds_N``, ``lambda_k = dPhi/ds_k + A_k^T lambda_{k+1}``;
+* ``Z_k = [S_k; E_k]``.
+
+This is the exact Hessian, the same matrix ``casadi.hessian(J, u)`` gives (to rounding;
+pinned in ``tests/solvers/test_mpc.py``). The difference is cost: differentiating the dense
+rollout twice through every term costs ~137k SX instructions at N = 20, M = 3; here CasADi
+evaluates only the stage quantities and the sparse Hessian of ``Phi`` in its own variables
+(~40k instructions), and numpy assembles ``H`` with two small matrix products.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from toolkit.optim import FloatArray
+
+__all__ = ["SequenceHessian", "sequence_hessian"]
+
+#: State size of the Eq. (1) vehicle (x, y, psi, V) and command size (psi_c, V_c).
+NS, NU = 4, 2
+
+
+class SequenceHessian:
+    """``(x, p) -> (J, grad (d,), H (d, d))`` for a sequence decision (module docstring).
+
+    Attributes
+    ----------
+    n_instructions : int
+        SX instructions of the one CasADi call per evaluation.
+    """
+
+    def __init__(self, fn: Any, n: int, hy_rows: np.ndarray, hy_cols: np.ndarray) -> None:
+        from ._casadi_cost import FastFunction
+
+        self.fn = FastFunction(fn)
+        self.n = n
+        self.dim = NU * n
+        self.n_instructions = int(fn.n_instructions())
+        self._hy_rows = hy_rows
+        self._hy_cols = hy_cols
+        ny = (NS + NU) * n
+        # A = [S; I] and Z_k = [S_k; E_k]: the constant parts, filled per call.
+        self._a = np.zeros((ny, self.dim))
+        self._a[NS * n :] = np.eye(self.dim)
+        self._z = np.zeros((n, NS + NU, self.dim))
+        for k in range(n):
+            self._z[k, NS:, NU * k : NU * k + NU] = np.eye(NU)
+
+    def __call__(self, x: FloatArray, p: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+        """Value, gradient and exact Hessian (symmetric) at ``x``."""
+        phi, gy, hy_nz, s_flat, g_flat = self.fn(x, p)
+        n, d = self.n, self.dim
+        s = s_flat.reshape(n, NS, d)  # S_1..S_N, each row-major (see sequence_hessian)
+        a = self._a.copy()
+        a[: NS * n] = s.reshape(NS * n, d)
+        # A^T (hess Phi) A over the nonzeros of hess Phi only: sum_ij h_ij a_i^T a_j.
+        h = (a[self._hy_rows].T * hy_nz) @ a[self._hy_cols]
+        # Stage blocks: Z_k = [S_k; E_k] with S_0 = 0 (s_0 is given).
+        z = self._z.copy()
+        z[1:, :NS] = s[:-1]
+        t = g_flat.reshape(n, NS + NU, NS + NU) @ z
+        h += z.reshape(-1, d).T @ t.reshape(-1, d)
+        h = 0.5 * (h + h.T)
+        return float(phi[0]), a.T @ gy, h
+
+
+def sequence_hessian(graph: Any, cost: Any) -> SequenceHessian:
+    """Build the stage-structured exact Hessian of ``graph``'s cost variant ``cost``.
+
+    Parameters
+    ----------
+    graph : solvers._casadi_cost.ParametricGraph
+        The structure's graph; its decision must be a ``"sequence"``.
+    cost : toolkit.cost.CostConfig
+        The cost variant (e.g. the smooth one).
+
+    Raises
+    ------
+    ValueError
+        The decision is not a sequence.
+    """
+    import casadi as ca
+
+    from toolkit.cost import resolve_terms, total_cost
+    from toolkit.cost.parameterisation import Trajectory
+
+    if graph.decision.kind != "sequence":
+        raise ValueError(
+            f"sequence_hessian: needs a 'sequence' decision, got {graph.decision.kind!r}"
+        )
+    ctx, bk = graph.ctx, graph.bk
+    n = int(ctx.n)
+    u = graph.x
+    # One stage of the rollout as a function, the same call Sequence.predict chains.
+    s_sym, u_sym, lam = ca.SX.sym("s", NS), ca.SX.sym("u", NU), ca.SX.sym("lam", NS)
+    out = bk.rollout(
+        s_sym[0], s_sym[1], s_sym[2], s_sym[3], u_sym[0], u_sym[1],
+        dt=ctx.dt, n_steps=1, params=ctx.params, substeps=ctx.substeps,
+    )  # fmt: skip
+    f_expr = ca.vertcat(*[bk.first(o) for o in out])
+    su = ca.vertcat(s_sym, u_sym)
+    stage = ca.Function(
+        "stage",
+        [s_sym, u_sym, lam],
+        [f_expr, ca.jacobian(f_expr, s_sym), ca.jacobian(f_expr, u_sym),
+         ca.densify(ca.hessian(ca.dot(lam, f_expr), su)[0])],
+    )  # fmt: skip
+    # Forward pass: states, stage Jacobians, sensitivities S_k (4 x d, structurally lower
+    # triangular: CasADi keeps the zeros out of the graph).
+    s0 = ca.vertcat(ctx.x0, ctx.y0, ctx.psi0, ctx.v0)
+    states, jac_s, jac_u = [], [], []
+    s_k = s0
+    lam0 = ca.SX.zeros(NS)
+    for k in range(n):
+        f_k, a_k, b_k, _ = stage(s_k, u[NU * k : NU * k + NU], lam0)
+        states.append(f_k)
+        jac_s.append(a_k)
+        jac_u.append(b_k)
+        s_k = f_k
+    sens = []
+    s_mat = ca.SX(NS, NU * n)
+    for k in range(n):
+        e_k = ca.SX(NU, NU * n)
+        e_k[:, NU * k : NU * k + NU] = ca.SX.eye(NU)
+        s_mat = ca.mtimes(jac_s[k], s_mat) + ca.mtimes(jac_u[k], e_k)
+        sens.append(s_mat)
+    # Phi in its own variables y = (s_1..s_N, u), the trajectory as free symbols.
+    ys = ca.SX.sym("ys", NS, n)
+    traj = Trajectory(
+        ys[0, :], ys[1, :], ys[2, :], ys[3, :],
+        [u[NU * k] for k in range(n)], [u[NU * k + 1] for k in range(n)],
+    )  # fmt: skip
+    phi = ca.SX(total_cost(bk, traj, ctx, cost, resolve_terms(cost, ctx)))
+    y = ca.vertcat(ca.vec(ys), u)
+    grad_y = ca.gradient(phi, y)
+    hess_y = ca.hessian(phi, y)[0]
+    # Adjoint of s_j, j = 1..N: lambda_N = dPhi/ds_N, lambda_j = dPhi/ds_j + A_j^T lambda_{j+1}
+    # (A_j: the Jacobian of stage j, s_j -> s_{j+1}); stage k (s_k -> s_{k+1}) weighs its
+    # curvature by lambda_{k+1}.
+    lam_of: dict[int, Any] = {n: grad_y[NS * (n - 1) : NS * n]}
+    for j in range(n - 1, 0, -1):
+        lam_of[j] = grad_y[NS * (j - 1) : NS * j] + ca.mtimes(jac_s[j].T, lam_of[j + 1])
+    blocks = []
+    s_prev = s0
+    for k in range(n):
+        _, _, _, g_k = stage(s_prev, u[NU * k : NU * k + NU], lam_of[k + 1])
+        blocks.append(ca.vec(g_k.T))  # row-major 6 x 6
+        s_prev = states[k]
+    # Substitute the trajectory values into Phi's derivatives.
+    traj_vals = ca.vec(ca.horzcat(*states))
+    outs = ca.substitute([phi, grad_y, hess_y], [ca.vec(ys)], [traj_vals])
+    outs += ca.substitute(
+        [ca.vertcat(*[ca.vec(sk.T) for sk in sens]), ca.vertcat(*blocks)],
+        [ca.vec(ys)],
+        [traj_vals],
+    )
+    # One graph for all outputs, common subexpressions merged (the stage calls of the forward
+    # pass and of the curvature blocks share their trigonometry): ~30k -> ~21k instructions.
+    outs = ca.cse(outs)
+    hy = outs[2]
+    sp = hy.sparsity()
+    rows = np.asarray(sp.row(), dtype=np.intp)
+    cols = np.asarray(sp.get_col(), dtype=np.intp)
+    fn = ca.Function(
+        "J_stage_hessian",
+        [graph.x, graph.p],
+        [outs[0], ca.densify(outs[1]), hy, ca.densify(outs[3]), ca.densify(outs[4])],
+    )  # fmt: skip
+    return SequenceHessian(fn, n, rows, cols)

@@ -1,0 +1,197 @@
+"""The own SQP's parts: box-QP solvers, the convexification, the stage-structured Hessian.
+
+Each is pinned against an independent computation: the box QP against SciPy's bounded
+L-BFGS-B on the same quadratic and its KKT conditions, the convexification against a full
+eigendecomposition, the sequence Hessian against ``casadi.hessian`` of the whole cost and
+against central differences of the exact gradient.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+import solvers
+from solvers import _casadi_cost as cc
+from solvers import mpc as M
+from solvers._boxqp import solve_box_qp, solve_box_qp_pdas, solve_box_qp_primal
+from solvers._cases import scenario_problem
+from solvers._sequence_hessian import sequence_hessian
+from toolkit.optim import STATUS_OK
+
+
+def _random_qp(rng: np.random.Generator, n: int, cond: float):
+    q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    w = np.geomspace(1.0, cond, n)
+    B = (q * w) @ q.T
+    B = 0.5 * (B + B.T)
+    g = rng.normal(size=n) * 5.0
+    lo = -rng.uniform(0.0, 1.0, n)
+    hi = rng.uniform(0.0, 1.0, n)
+    lo[rng.random(n) < 0.1] = 0.0  # zero-width sides, as at a bound of the SQP
+    hi[rng.random(n) < 0.1] = 0.0
+    return g, B, lo, hi
+
+
+def _kkt_residual(d, g, B, lo, hi) -> float:
+    """Projected-gradient norm of the QP at ``d`` (0 exactly at a KKT point)."""
+    q = g + B @ d
+    return float(np.abs(np.clip(d - q, lo, hi) - d).max())
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("n,cond", [(6, 10.0), (40, 1e4), (25, 1e7)])
+def test_box_qp_solvers_agree_with_lbfgsb_and_satisfy_kkt(seed: int, n: int, cond: float):
+    rng = np.random.default_rng(seed)
+    g, B, lo, hi = _random_qp(rng, n, cond)
+    ref = minimize(
+        lambda d: (g @ d + 0.5 * d @ B @ d, g + B @ d),
+        np.zeros(n),
+        jac=True,
+        method="L-BFGS-B",
+        bounds=list(zip(lo, hi, strict=True)),
+        options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 20000},
+    )
+    f_ref = float(g @ ref.x + 0.5 * ref.x @ B @ ref.x)
+    for d, ok in (
+        solve_box_qp(g, B, lo, hi)[:2],
+        solve_box_qp_primal(g, B, lo, hi)[:2],
+    ):
+        assert ok
+        assert np.all(d >= lo) and np.all(d <= hi)
+        f = float(g @ d + 0.5 * d @ B @ d)
+        assert f <= f_ref + 1e-9 * max(1.0, abs(f_ref))
+        assert _kkt_residual(d, g, B, lo, hi) <= 1e-8 * max(1.0, float(np.abs(g).max()))
+
+
+def test_pdas_warm_start_changes_iterations_not_the_answer():
+    rng = np.random.default_rng(5)
+    g, B, lo, hi = _random_qp(rng, 30, 1e3)
+    d0, ok0, _ = solve_box_qp_pdas(g, B, lo, hi)
+    d1, ok1, it1 = solve_box_qp_pdas(g, B, lo, hi, start=d0)
+    assert ok0 and ok1 and it1 <= 1
+    np.testing.assert_allclose(d1, d0, rtol=0, atol=1e-12)
+
+
+def test_pdas_that_does_not_converge_falls_back_to_the_primal_method():
+    rng = np.random.default_rng(9)
+    g, B, lo, hi = _random_qp(rng, 20, 1e3)
+    d_p, ok_p, _ = solve_box_qp_pdas(g, B, lo, hi, max_iter=1)
+    assert not ok_p and np.all(d_p >= lo) and np.all(d_p <= hi)  # feasible even unconverged
+    d, ok, _ = solve_box_qp(g, B, lo, hi)
+    d_ref, ok_ref, _ = solve_box_qp_primal(g, B, lo, hi)
+    assert ok and ok_ref
+    np.testing.assert_allclose(d, d_ref, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_convexify_equals_floored_eigenvalue_reflection(seed: int):
+    rng = np.random.default_rng(seed)
+    n = 30
+    q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    w = rng.uniform(-3.0, 300.0, n)
+    w[:3] = [-2.0, 1e-15, -1e-12] if seed % 2 else [5.0, 6.0, 7.0]
+    H = (q * w) @ q.T
+    H = 0.5 * (H + H.T)
+    B = M._convexify(H)
+    floor = M._EIG_FLOOR * max(1.0, float(np.abs(H).max()))
+    ww, vv = np.linalg.eigh(H)
+    ref = (vv * np.maximum(np.abs(ww), floor)) @ vv.T
+    np.testing.assert_allclose(B, ref, rtol=0, atol=1e-10 * float(np.abs(ref).max()))
+    assert np.linalg.eigvalsh(B).min() > 0.0
+    if np.all(w > 1.0):
+        assert B is H  # positive definite: used as is
+
+
+def _direct_hessian(graph, cfg):
+    J = graph.cost_expr(cfg)
+    fn = ca.Function(
+        "d", [graph.x, graph.p], [J, ca.densify(ca.gradient(J, graph.x)),
+                                   ca.densify(ca.hessian(J, graph.x)[0])],
+    )  # fmt: skip
+    return M._DirectHessian(cc.FastFunction(fn), graph.dim)
+
+
+@pytest.mark.parametrize(
+    "scenario,t,n,smooth",
+    [
+        ("paper-s1", 12.0, 5, True),
+        ("paper-s4", 4.0, 5, True),
+        ("paper-s4", 4.0, 5, False),
+        ("family:multi/seed=0/index=0", 2.0, 20, True),
+        ("paper-s5-noisy", 6.0, 8, True),
+    ],
+)
+def test_sequence_hessian_equals_casadi_hessian_of_the_whole_cost(scenario, t, n, smooth):
+    prob = scenario_problem(scenario, t=t, n_steps=n, kind="sequence")
+    graph, p = cc.graph_for(prob)
+    cfg = graph.cost_config.smoothed(True) if smooth else graph.cost_config
+    seq = sequence_hessian(graph, cfg)
+    ref = _direct_hessian(graph, cfg)
+    rng = np.random.default_rng(n)
+    lo, hi = prob.bounds
+    xs = [prob.start()] + [rng.uniform(lo, hi) for _ in range(4)]
+    for x in xs:
+        f, g, h = seq(x, p)
+        fr, gr, hr = ref(x, p)
+        assert f == pytest.approx(fr, rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(g, gr, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(gr).max()))
+        np.testing.assert_allclose(h, hr, rtol=0, atol=1e-10 * max(1.0, np.abs(hr).max()))
+        assert np.array_equal(h, h.T)
+
+
+def test_sequence_hessian_matches_differences_of_the_gradient():
+    prob = scenario_problem("paper-s4", t=4.0, n_steps=5, kind="sequence")
+    graph, p = cc.graph_for(prob)
+    cfg = graph.cost_config.smoothed(True)
+    seq = sequence_hessian(graph, cfg)
+    x = prob.start() + 0.05
+    _, _, h = seq(x, p)
+    eps = 1e-6
+    fd = np.empty_like(h)
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = eps
+        fd[:, i] = (seq(x + e, p)[1] - seq(x - e, p)[1]) / (2 * eps)
+    np.testing.assert_allclose(h, fd, rtol=0, atol=1e-5 * max(1.0, np.abs(h).max()))
+
+
+def test_sequence_hessian_refuses_other_decisions():
+    prob = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="potential-field")
+    graph, _ = cc.graph_for(prob)
+    with pytest.raises(ValueError, match="sequence"):
+        sequence_hessian(graph, graph.cost_config)
+
+
+def test_sqp_uses_the_sequence_hessian_for_sequences_only():
+    seq = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="sequence")
+    pf = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="potential-field")
+    assert M._sqp_functions(cc.graph_for(seq)[0], True).hessian_form == "sequence"
+    assert M._sqp_functions(cc.graph_for(pf)[0], True).hessian_form == "direct"
+
+
+@pytest.mark.parametrize("hessian", ["exact", "bfgs"])
+def test_hessian_options_reach_the_same_minimum(hessian: str):
+    prob = scenario_problem("paper-s4", t=4.0, n_steps=5, kind="sequence")
+    exact = solvers.minimize(
+        prob, prob.start(), method="mpc", options={"method": "sqp", "ftol": 0.0, "tol": 1e-9}
+    )
+    res = solvers.minimize(
+        prob, prob.start(), method="mpc", options={"method": "sqp", "hessian": hessian}
+    )
+    assert exact.status == STATUS_OK and res.status == STATUS_OK
+    assert res.extra["fun_smooth"] == pytest.approx(exact.extra["fun_smooth"], rel=1e-5)
+
+
+def test_ftol_stop_is_reported_and_off_when_zero():
+    prob = scenario_problem("paper-s4", t=4.0, n_steps=5, kind="sequence")
+    loose = solvers.minimize(prob, prob.start(), method="mpc", options={"ftol": 1e-2})
+    strict = solvers.minimize(prob, prob.start(), method="mpc", options={"ftol": 0.0})
+    assert "ftol" in loose.message and "ftol" not in strict.message
+    assert loose.nit <= strict.nit
+    with pytest.raises(ValueError, match="ftol"):
+        solvers.get_minimizer("mpc", {"ftol": -1.0})
+    with pytest.raises(ValueError, match="hessian"):
+        solvers.get_minimizer("mpc", {"hessian": "newton"})
