@@ -24,10 +24,45 @@ def _controller() -> Any:
     return ThreadpoolController()
 
 
+class _Limit:
+    """Set the BLAS libraries' thread counts to ``n`` on entry, restore them on exit.
+
+    The libraries are threadpoolctl's controllers (found once); entry and exit are a few
+    direct ``get/set_num_threads`` calls (~1 us) instead of ``ThreadpoolController.limit``
+    (~20 us per entry and exit), which matters around a millisecond-scale solve.
+    """
+
+    def __init__(self, libs: list[Any], n: int) -> None:
+        self.libs = libs
+        self.n = n
+        self.restore: list[tuple[Any, int]] = []
+
+    def __enter__(self) -> None:
+        restore = []
+        for lc in self.libs:
+            old = lc.get_num_threads()
+            if old != self.n:
+                lc.set_num_threads(self.n)
+                restore.append((lc, old))
+        self.restore = restore
+
+    def __exit__(self, *exc: object) -> None:
+        for lc, old in self.restore:
+            lc.set_num_threads(old)
+        self.restore = []
+
+
+@cache
+def _blas_libs() -> list[Any]:
+    ctl = _controller()
+    if ctl is None:
+        return []
+    return [lc for lc in ctl.lib_controllers if lc.user_api == "blas"]
+
+
 def blas_threads(n: int) -> contextlib.AbstractContextManager[Any]:
     """Context manager limiting BLAS to ``n`` threads (``n = 0``: leave BLAS alone)."""
-    ctl = _controller() if n > 0 else None
-    if ctl is None:
+    libs = _blas_libs() if n > 0 else []
+    if not libs:
         return contextlib.nullcontext()
-    limiter: contextlib.AbstractContextManager[Any] = ctl.limit(limits=n, user_api="blas")
-    return limiter
+    return _Limit(libs, n)

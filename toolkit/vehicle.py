@@ -206,6 +206,22 @@ def _rollout_numpy(
     return outs[0], outs[1], outs[2], outs[3]
 
 
+#: ``ndarray.all`` without its Python-level wrapper (~2 us per call in the step loop below).
+_all = np.logical_and.reduce
+
+
+@cache
+def _speed_lag(n: int, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """``L`` (n, n) and ``c^j`` (n, 1) with ``v_s = L vc + c^j v``: the speed lag's step starts."""
+    j = np.arange(n)
+    p = j[:, None] - 1 - j[None, :]
+    lag = np.where(p >= 0, (1.0 - c) * c ** np.maximum(p, 0), 0.0)
+    decay = (c**j)[:, None]
+    lag.setflags(write=False)
+    decay.setflags(write=False)
+    return lag, decay
+
+
 def rollout_sequence_numpy(
     x: Any,
     y: Any,
@@ -223,9 +239,10 @@ def rollout_sequence_numpy(
     The same vehicle as ``N`` chained one-step :func:`rollout` calls, each step starting where
     the last ended, but laid out for speed: only the step-end heading and speed, which the
     next step needs, are advanced in a loop over steps (a few operations on ``(B,)`` arrays
-    each); the quadrature nodes of all steps are then evaluated together and the position
-    increments summed in order (``x_{j+1} = x_j + dx_j``, the chained calls' additions). Equal
-    to the chained calls to rounding (``tests/cost/test_rollout_numpy.py``).
+    each; the linear speed lag in closed form); the quadrature nodes of all steps are then
+    evaluated together and the position increments summed in order (``x_{j+1} = x_j +
+    dx_j``, the chained calls' additions). Equal to the chained calls to rounding
+    (``tests/cost/test_rollout_numpy.py``).
 
     Parameters
     ----------
@@ -259,24 +276,25 @@ def rollout_sequence_numpy(
     t, wdt, ev, epsi = _numpy_tables(1, substeps, float(dt), params.tau_v, params.tau_psi)
     tau, r = params.tau_psi, params.max_yaw_rate
     vc = np.fmin(np.fmax(vc, 0.0), params.max_speed)  # as rollout(): a NaN command reads 0
-    # Step starts: heading, wrapped heading error and speed of every step, advanced in order.
+    # Step starts: heading and wrapped heading error of every step, advanced in order (the
+    # yaw-rate saturation makes this recursion nonlinear); the speed lag is linear, so its step
+    # starts come from one matrix product: v_s[j] = c^j v + sum_{i<j} c^(j-1-i) (1 - c) vc_i.
     psi_s = np.empty((n, b))
     e0 = np.empty((n, b))
-    v_s = np.empty((n, b))
     ps = np.broadcast_to(np.asarray(psi, dtype=float), (b,))
-    vv = np.broadcast_to(np.asarray(v, dtype=float), (b,))
-    ev1, epsi1, t1_end = float(ev[-1]), float(epsi[-1]), float(t[-1])
+    epsi1, t1_end, rt = float(epsi[-1]), float(t[-1]), r * tau
     for j in range(n):
         psi_s[j] = ps
-        v_s[j] = vv
         d = pc[j] - ps
         e = np.arctan2(np.sin(d), np.cos(d))
         e0[j] = e
-        within = (np.abs(e) <= r * tau).all()  # else the saturated lag (a NaN row counts)
+        # Unsaturated unless some |e| exceeds r tau ("not all within": a NaN row counts).
+        within = _all(np.abs(e) <= rt)
         err = epsi1 * e if within else heading_error(NUMPY, e, t1_end, tau, r)
         ps = (ps + e) - err
-        vv = ev1 * (vv - vc[j])
-        vv += vc[j]
+    lag, decay = _speed_lag(n, float(ev[-1]))
+    v_s = lag @ vc
+    v_s += decay * np.asarray(v, dtype=float)
     # All nodes of all steps at once, node axis first: (n_nodes, N, B).
     tn = t.reshape(-1, 1, 1)
     if (np.abs(e0) <= r * tau).all():
@@ -289,9 +307,9 @@ def rollout_sequence_numpy(
     k = psi_t.shape[0]
     dx = (wdt @ (v_t * np.cos(psi_t)).reshape(k, -1)).reshape(n, b)
     dy = (wdt @ (v_t * np.sin(psi_t)).reshape(k, -1)).reshape(n, b)
-    px = np.cumsum(np.concatenate([np.broadcast_to(x, (1, b)), dx]), axis=0)[1:]
-    py = np.cumsum(np.concatenate([np.broadcast_to(y, (1, b)), dy]), axis=0)[1:]
-    return px, py, psi_t[-1], v_t[-1]
+    dx[0] += x  # x_{j+1} = x_j + dx_j, summed in order
+    dy[0] += y
+    return np.cumsum(dx, axis=0), np.cumsum(dy, axis=0), psi_t[-1], v_t[-1]
 
 
 def rollout(
