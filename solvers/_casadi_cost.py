@@ -36,6 +36,7 @@ import dataclasses
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -112,30 +113,41 @@ def structure_of(problem: Problem) -> Structure:
     ctx = problem.context  # type: ignore[attr-defined]
     cost = problem.cost  # type: ignore[attr-defined]
     decision = problem.decision  # type: ignore[attr-defined]
-    layout: list[DataField] = []
-    none_fields: list[str] = []
-    start = 0
-    for f in dataclasses.fields(ctx):
-        if f.name in STRUCTURAL_FIELDS:
-            continue
-        v = getattr(ctx, f.name)
-        if v is None:
-            none_fields.append(f.name)
-            continue
-        a = np.asarray(v, dtype=float)
-        layout.append(DataField(f.name, a.shape, start, int(a.size), a.ndim == 0))
-        start += int(a.size)
-    struct = tuple(getattr(ctx, n) for n in STRUCTURAL_FIELDS)
-    key = (
-        type(ctx).__qualname__,
-        decision.kind,
-        struct,
-        tuple((d.name, d.shape) for d in layout),
-        tuple(none_fields),
-        cost,
-        decision,
+    # The data fields' names and shapes, read without converting (a float has shape ()).
+    ctx_type: Any = type(ctx)
+    names = _data_field_names(ctx_type)
+    sig = tuple(
+        None if (v := getattr(ctx, name)) is None else getattr(v, "shape", ()) for name in names
     )
-    return Structure(key=key, fields=tuple(layout), n_p=start)
+    layout_key = (type(ctx), sig)
+    cached = _LAYOUTS.get(layout_key)
+    if cached is None:
+        fields: list[DataField] = []
+        none_fields: list[str] = []
+        start = 0
+        for name, shape in zip(names, sig, strict=True):
+            if shape is None:
+                none_fields.append(name)
+                continue
+            size = int(np.prod(shape, dtype=int))
+            fields.append(DataField(name, tuple(shape), start, size, len(shape) == 0))
+            start += size
+        cached = (tuple(fields), tuple(none_fields), start,
+                  tuple((d.name, d.shape) for d in fields))  # fmt: skip
+        _LAYOUTS[layout_key] = cached
+    layout, none_fields_t, n_p, shapes = cached
+    struct = tuple(getattr(ctx, n) for n in STRUCTURAL_FIELDS)
+    key = (type(ctx).__qualname__, decision.kind, struct, shapes, none_fields_t, cost, decision)
+    return Structure(key=key, fields=layout, n_p=n_p)
+
+
+#: Data layouts by (context type, field shapes): structure_of runs once per planner step.
+_LAYOUTS: dict[Any, tuple[Any, ...]] = {}
+
+
+@cache
+def _data_field_names(ctx_type: Any) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(ctx_type) if f.name not in STRUCTURAL_FIELDS)
 
 
 def pack_parameters(problem: Problem, structure: Structure) -> FloatArray:

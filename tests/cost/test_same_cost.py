@@ -86,13 +86,14 @@ def test_every_backend_gives_the_same_cost(scenario: str, kind: str, cost: str) 
         sym = prob.symbolic().function
         graph, p = cc.graph_for(prob)
         value = graph.value(False)
-        fgh = mpc._sqp_functions(graph, False).fgh  # the MPC's own value/gradient/Hessian
+        fns = mpc._sqp_functions(graph, False)  # the MPC's own value-gradient and Hessian
         lay = qp._layout(graph, "l1")
         for x, r in zip(X, ref, strict=True):
             assert close(float(sym(x)), r)
             assert close(prob.value_and_grad(x)[0], r)
             assert close(value(x, p)[0][0], r)
-            assert close(fgh(x, p)[0][0], r)
+            assert close(fns.fg(x, p)[0][0], r)
+            assert close(fns.hess(x, p)[0], r)
             assert close(qp.exact_model_value(lay, x, p), r)
 
 
