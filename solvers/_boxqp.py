@@ -53,7 +53,9 @@ def solve_box_qp(
         Initial point of the primal-dual method (clipped into the box; default 0), e.g. the
         previous step of an SQP.
     fixed_lower, fixed_upper : ndarray of bool, shape (n,), optional
-        Initial working set of the primal fallback (see :func:`solve_box_qp_primal`).
+        Initial working set of the primal fallback (see :func:`solve_box_qp_primal`);
+        default: where ``g > 0`` resp. ``g < 0`` (the gradient pushes the variable against a
+        zero-width side).
 
     Returns
     -------
@@ -67,6 +69,9 @@ def solve_box_qp(
     d, ok, it = solve_box_qp_pdas(g, B, lower, upper, start=start)
     if ok:
         return d, True, it
+    if fixed_lower is None and fixed_upper is None:
+        # Variables pushed against a zero-width side by the gradient start fixed there.
+        fixed_lower, fixed_upper = g > 0.0, g < 0.0
     d, ok, it2 = solve_box_qp_primal(
         g, B, lower, upper, fixed_lower=fixed_lower, fixed_upper=fixed_upper
     )
@@ -104,26 +109,31 @@ def solve_box_qp_pdas(
     d, optimal, iters
         As in :func:`solve_box_qp`; ``d`` is feasible in every case.
     """
-    n = g.shape[0]
-    d = np.zeros(n) if start is None else np.minimum(np.maximum(start, lower), upper)
-    lam = g + B @ d
-    c = 1.0 / np.diag(B)
+    if start is None:
+        d = np.zeros(g.shape[0])
+        lam = g
+    else:
+        d = np.minimum(np.maximum(start, lower), upper)
+        lam = g + B @ d
+    c = 1.0 / B.diagonal()
     prev = b""
     for it in range(1, max_iter + 1):
         t = d - c * lam
         at_lo = t <= lower
-        at_hi = (t >= upper) & ~at_lo
+        at_hi = t >= upper
         key = at_lo.tobytes() + at_hi.tobytes()
         if key == prev:
             return d, True, it - 1
         prev = key
-        d = np.where(at_lo, lower, np.where(at_hi, upper, 0.0))
+        # Fixed variables at their bound (t beyond it), free ones overwritten by the solve.
+        d = np.minimum(np.maximum(t, lower), upper)
         free = np.flatnonzero(~(at_lo | at_hi))
         if free.size:
             b_f = B.take(free, 0)
+            d[free] = 0.0
             _, x, info = lapack.dposv(b_f.take(free, 1), -(g.take(free) + b_f @ d))
             if info != 0 or not np.isfinite(x).all():
-                return np.minimum(np.maximum(d, lower), upper), False, it
+                return d, False, it
             d[free] = x
         lam = g + B @ d
         lam[free] = 0.0

@@ -70,7 +70,7 @@ from toolkit.optim import (
 )
 
 from . import _casadi_cost as cc
-from ._boxqp import solve_box_qp
+from ._boxqp import solve_box_qp, solve_box_qp_pdas
 from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
 from ._options import check_bool, check_choice, check_int, check_real
@@ -87,6 +87,8 @@ _TR_MAX = 1.0
 _TR_MIN = 1e-9
 #: Step halvings tried by one real-time iteration.
 _RTI_BACKTRACKS = 20
+#: ``ndarray.all`` without its Python wrapper (the SQP loop runs it a few times per iteration).
+_all = np.logical_and.reduce
 #: Eigenvalue floor of the convexified Hessian, relative to its largest |eigenvalue|.
 _EIG_FLOOR = 1e-8
 
@@ -411,23 +413,26 @@ def _sqp(
     n_evals = 1
     it = 0
     B: FloatArray | None = None
+    convex = True  # B known positive definite
     fresh = True  # f, g belong to x and are not yet checked
     step: FloatArray | None = None
     while True:
         if fresh:
-            if not (math.isfinite(f) and np.isfinite(g).all()):
+            if not (math.isfinite(f) and _all(np.isfinite(g))):
                 return (None, f, it, STATUS_FAILED,
                         f"non-finite cost or derivative at iteration {it}", n_evals)  # fmt: skip
             pg = np.minimum(np.maximum(x - g, lo), hi) - x
             if float(np.abs(pg).max(initial=0.0)) <= tol:
                 return x, f, it, STATUS_OK, f"converged in {it} iterations", n_evals
             if B is None:
-                H = fns.hess(x, p)[2]
+                B = fns.hess(x, p)[2]
                 n_evals += 1
-                if not np.isfinite(H).all():
+                if not _all(np.isfinite(B).ravel()):
                     return (None, f, it, STATUS_FAILED,
                             f"non-finite Hessian at iteration {it}", n_evals)  # fmt: skip
-                B = _convexify(H)
+                convex = False  # convexified on demand (below); BFGS starts from it
+                if hessian == "bfgs":
+                    B, convex = _convexify(B), True
             fresh = False
         if it >= max_iter:
             break
@@ -435,9 +440,19 @@ def _sqp(
         r = delta * width
         dl = np.maximum(lo - x, -r)
         du = np.minimum(hi - x, r)
-        step, _, _ = solve_box_qp(
-            g, B, dl, du, start=step, fixed_lower=g > 0.0, fixed_upper=g < 0.0
-        )
+        if not convex:
+            # The exact Hessian as it is, if the QP's free block is positive definite at the
+            # active set the primal-dual method settles on (then the step is a local QP
+            # minimiser that descends): negative curvature among the variables held at their
+            # bounds needs no convexification. Otherwise convexify (_convexify) and re-solve.
+            trial, ok, _ = solve_box_qp_pdas(g, B, dl, du, start=step)
+            if ok and -float(g @ trial + 0.5 * trial @ (B @ trial)) > 0.0:
+                step = trial
+            else:
+                B, convex = _convexify(B), True
+                step, _, _ = solve_box_qp(g, B, dl, du, start=step)
+        else:
+            step, _, _ = solve_box_qp(g, B, dl, du, start=step)
         pred = -float(g @ step + 0.5 * step @ (B @ step))
         if not pred > 0.0:
             return x, f, it, STATUS_OK, f"no predicted decrease at iteration {it}", n_evals
@@ -457,12 +472,12 @@ def _sqp(
             small = inside and f - fn <= ftol * max(abs(f), abs(fn), 1.0)
             if hessian == "exact":
                 B = None
-            elif np.isfinite(gn).all():
+            elif _all(np.isfinite(gn)):
                 B = _bfgs_update(B, xn - x, gn - g)
             x, f, g = xn, fn, gn
             fresh = True
             step = None
-            if small and np.isfinite(g).all():
+            if small and _all(np.isfinite(g)):
                 return x, f, it, STATUS_OK, (
                     f"converged in {it} iterations (full step decreased the cost by <= ftol)"
                 ), n_evals  # fmt: skip
@@ -487,7 +502,7 @@ def _rti(
     if not np.isfinite(H).all():
         return None, f, 1, STATUS_FAILED, "non-finite Hessian at the warm start", 2
     B = _convexify(H)
-    step, _, _ = solve_box_qp(g, B, lo - x0, hi - x0, fixed_lower=g > 0.0, fixed_upper=g < 0.0)
+    step, _, _ = solve_box_qp(g, B, lo - x0, hi - x0)
     slope = float(g @ step)
     n_evals = 2
     a = 1.0

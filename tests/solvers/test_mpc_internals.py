@@ -195,3 +195,41 @@ def test_ftol_stop_is_reported_and_off_when_zero():
         solvers.get_minimizer("mpc", {"ftol": -1.0})
     with pytest.raises(ValueError, match="hessian"):
         solvers.get_minimizer("mpc", {"hessian": "newton"})
+
+
+class _Quartic:
+    """f(x) = -x0^2 + (x1 - 0.3)^2 + 0.1 x0^4: negative curvature near 0 along x0."""
+
+    dim = 2
+
+    @staticmethod
+    def value(x):
+        return -(x[0] ** 2) + (x[1] - 0.3) ** 2 + 0.1 * x[0] ** 4
+
+    def fg(self, x, p):
+        g = np.array([-2 * x[0] + 0.4 * x[0] ** 3, 2 * (x[1] - 0.3)])
+        return [np.array([self.value(x)]), g]
+
+    def f(self, x, p):
+        return [np.array([self.value(x)])]
+
+    def hess(self, x, p):
+        h = np.array([[-2.0 + 1.2 * x[0] ** 2, 0.0], [0.0, 2.0]])
+        return self.value(x), self.fg(x, p)[1], h
+
+
+@pytest.mark.parametrize("upper0", [1.0, 5.0])
+def test_sqp_handles_negative_curvature_at_a_bound_and_inside(upper0: float):
+    """With x0 <= 1 the negative curvature ends at the active bound (exact Hessian used as is);
+    with x0 <= 5 the minimum is interior at x0 = sqrt(5) and the indefinite start needs the
+    convexification. Both reach the true minimiser."""
+    q = _Quartic()
+    fns = M._SqpFunctions(q.hess, q.fg, q.f, 2, "direct")
+    lo, hi = np.array([-1.0, -1.0]), np.array([upper0, 1.0])
+    x, f, _, status, msg, _ = M._sqp(
+        fns, np.zeros(0), np.array([0.1, 0.0]), lo, hi, 200, 1e-10, None, "exact", 0.0
+    )
+    assert status == STATUS_OK, msg
+    x0_star = 1.0 if upper0 == 1.0 else np.sqrt(5.0)
+    np.testing.assert_allclose(x, [x0_star, 0.3], atol=1e-7)
+    assert f == pytest.approx(q.value(np.array([x0_star, 0.3])), abs=1e-12)
