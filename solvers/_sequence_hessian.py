@@ -50,15 +50,21 @@ class SequenceHessian:
 
         self.fn = FastFunction(fn)
         self.n = n
-        self.dim = NU * n
+        self.dim = d = NU * n
         self.n_instructions = int(fn.n_instructions())
-        self._hy_rows = hy_rows
-        self._hy_cols = hy_cols
-        ny = (NS + NU) * n
-        # A = [S; I] and Z_k = [S_k; E_k]: the constant parts, filled per call.
-        self._a = np.zeros((ny, self.dim))
-        self._a[NS * n :] = np.eye(self.dim)
-        self._z = np.zeros((n, NS + NU, self.dim))
+        ns = NS * n
+        # The nonzeros of hess Phi by block of y = (states, u); A = [S; I], so a state row of
+        # A is a row of S and a command row is a unit vector.
+        ss = (hy_rows < ns) & (hy_cols < ns)
+        uu = (hy_rows >= ns) & (hy_cols >= ns)
+        su = (hy_rows < ns) & (hy_cols >= ns)
+        us = (hy_rows >= ns) & (hy_cols < ns)
+        self._ss = np.flatnonzero(ss), hy_rows[ss], hy_cols[ss]
+        self._uu = np.flatnonzero(uu), hy_rows[uu] - ns, hy_cols[uu] - ns
+        # Mixed blocks: S^T (hess_su) as (S rows scaled) @ one-hot columns, and its mirror.
+        self._su = np.flatnonzero(su), hy_rows[su], np.eye(d)[hy_cols[su] - ns]
+        self._us = np.flatnonzero(us), hy_cols[us], np.eye(d)[hy_rows[us] - ns]
+        self._z = np.zeros((n, NS + NU, d))
         for k in range(n):
             self._z[k, NS:, NU * k : NU * k + NU] = np.eye(NU)
 
@@ -66,18 +72,27 @@ class SequenceHessian:
         """Value, gradient and exact Hessian (symmetric) at ``x``."""
         phi, gy, hy_nz, s_flat, g_flat = self.fn(x, p)
         n, d = self.n, self.dim
-        s = s_flat.reshape(n, NS, d)  # S_1..S_N, each row-major (see sequence_hessian)
-        a = self._a.copy()
-        a[: NS * n] = s.reshape(NS * n, d)
-        # A^T (hess Phi) A over the nonzeros of hess Phi only: sum_ij h_ij a_i^T a_j.
-        h = (a[self._hy_rows].T * hy_nz) @ a[self._hy_cols]
+        s3 = s_flat.reshape(n, NS, d)  # S_1..S_N, each row-major (see sequence_hessian)
+        s = s_flat.reshape(NS * n, d)
+        # A^T (hess Phi) A block by block, over the nonzeros of hess Phi only.
+        k, r, c = self._ss
+        h = (s.take(r, 0).T * hy_nz[k]) @ s.take(c, 0)
+        k, r, c = self._uu
+        h[r, c] += hy_nz[k]
+        k, r, e = self._su
+        if k.size:
+            h += (s.take(r, 0).T * hy_nz[k]) @ e
+        k, c, e = self._us
+        if k.size:
+            h += e.T @ (hy_nz[k][:, None] * s.take(c, 0))
         # Stage blocks: Z_k = [S_k; E_k] with S_0 = 0 (s_0 is given).
         z = self._z.copy()
-        z[1:, :NS] = s[:-1]
+        z[1:, :NS] = s3[:-1]
         t = g_flat.reshape(n, NS + NU, NS + NU) @ z
         h += z.reshape(-1, d).T @ t.reshape(-1, d)
         h = 0.5 * (h + h.T)
-        return float(phi[0]), a.T @ gy, h
+        grad = s.T @ gy[: NS * n] + gy[NS * n :]
+        return float(phi[0]), grad, h
 
 
 def sequence_hessian(graph: Any, cost: Any) -> SequenceHessian:
