@@ -25,6 +25,8 @@ from toolkit.optim import FloatArray
 
 __all__ = ["solve_box_qp", "solve_box_qp_pdas", "solve_box_qp_primal"]
 
+#: ``ndarray.all`` without its Python wrapper.
+_all = np.logical_and.reduce
 #: Iterations of the primal-dual active-set method before the primal fallback.
 PDAS_MAX_ITER = 30
 
@@ -89,7 +91,9 @@ def solve_box_qp_pdas(
 ) -> tuple[FloatArray, bool, int]:
     """Primal-dual active-set method for the box QP (module docstring, method 1).
 
-    Iteration: ``t = d - lambda / diag(B)``; variables with ``t <= lower`` are fixed at
+    ``B`` may be indefinite: a non-positive diagonal entry or a free block whose Cholesky
+    factorisation fails ends the method with ``optimal`` False. Iteration: ``t = d - lambda /
+    diag(B)``; variables with ``t <= lower`` are fixed at
     ``lower``, with ``t >= upper`` at ``upper``, the rest are free and solve ``B_FF d_F =
     -(g_F + B_FA d_A)`` (LAPACK ``dposv``); ``lambda = g + B d``, zero on the free set. When
     an active set repeats, its point satisfies the KKT conditions exactly: free ``d`` lies
@@ -115,7 +119,10 @@ def solve_box_qp_pdas(
     else:
         d = np.minimum(np.maximum(start, lower), upper)
         lam = g + B @ d
-    c = 1.0 / B.diagonal()
+    diag = B.diagonal()
+    if not _all(diag > 0.0):  # not positive definite: let the caller convexify
+        return np.zeros_like(g) if start is None else d, False, 0
+    c = 1.0 / diag
     prev = b""
     for it in range(1, max_iter + 1):
         t = d - c * lam

@@ -233,3 +233,11 @@ def test_sqp_handles_negative_curvature_at_a_bound_and_inside(upper0: float):
     x0_star = 1.0 if upper0 == 1.0 else np.sqrt(5.0)
     np.testing.assert_allclose(x, [x0_star, 0.3], atol=1e-7)
     assert f == pytest.approx(q.value(np.array([x0_star, 0.3])), abs=1e-12)
+
+
+def test_pdas_refuses_a_matrix_that_cannot_be_positive_definite():
+    B = np.array([[2.0, 0.0], [0.0, 0.0]])  # a zero diagonal entry: not PD
+    g = np.array([1.0, -1.0])
+    with np.errstate(all="raise"):  # no division by zero on the way
+        d, ok, it = solve_box_qp_pdas(g, B, -np.ones(2), np.ones(2))
+    assert not ok and it == 0 and np.array_equal(d, np.zeros(2))
