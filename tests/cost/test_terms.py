@@ -338,3 +338,29 @@ def test_numpy_backend_layout():
     assert bk.per_obstacle_step(a, 4).shape == (1, 2, 3)
     np.testing.assert_array_equal(bk.total(np.ones((4, 2, 3))), [8.0, 8.0, 8.0])
     np.testing.assert_array_equal(bk.last(a), [3.0, 4.0, 5.0])
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+@pytest.mark.parametrize("term", ["heading", "speed"])
+def test_vectorised_sequence_changes_equal_the_per_command_loop_bitwise(smooth, term):
+    """The numpy batch sums the N command changes in one pass; same bits as the loop the
+    CasADi backend (and a one-command decision) runs."""
+    from types import SimpleNamespace
+
+    from toolkit.cost.backend import NumpyBatch
+    from toolkit.cost.terms import heading_term, speed_term
+
+    rng = np.random.default_rng(7)
+    cmds = list(rng.uniform(-4.0, 4.0, (12, 9)))  # 12 commands for 9 candidates, wrapping
+    traj = SimpleNamespace(psi_c=cmds, v_c=cmds)
+    ctx = SimpleNamespace(psi0=0.3, v0=1.1)
+    cfg = CostConfig(smooth=smooth)
+    fn = heading_term if term == "heading" else speed_term
+
+    class Looping(NumpyBatch):
+        name = "numpy-looping"  # not "numpy": takes the per-command loop
+
+    fast = fn(NumpyBatch(), traj, ctx, cfg)
+    loop = fn(Looping(), traj, ctx, cfg)
+    assert fast.shape == (9,)
+    assert np.array_equal(fast, loop)

@@ -28,10 +28,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from toolkit.cost.config import CostConfig
 from toolkit.cost.context import CostContext
 from toolkit.cost.parameterisation import Trajectory
-from toolkit.ops import wrap_angle
+from toolkit.ops import NUMPY, wrap_angle
 
 __all__ = ["TERMS", "penalty", "resolve_terms", "risk_margin", "total_cost"]
 
@@ -100,6 +102,8 @@ def heading_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -
     """``sum_c change(wrap(psi_c - psi_{c-1}))`` from the current heading (Eq. 20)."""
     xp = bk.xp
     kind = cfg.effective_change
+    if bk.name == "numpy" and len(traj.psi_c) > 1:  # a sequence: all changes at once
+        return _changes_numpy(traj.psi_c, ctx.psi0, kind, cfg.smooth_eps, wrap=True)
     acc: Any = 0.0
     prev: Any = ctx.psi0
     for c in traj.psi_c:
@@ -108,10 +112,26 @@ def heading_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -
     return acc
 
 
+def _changes_numpy(cmds: list[Any], first: Any, kind: str, eps: float, *, wrap: bool) -> Any:
+    """``sum_c change(c - c_prev)`` over stacked commands ``(N, B)``: the loop of
+    :func:`heading_term` / :func:`speed_term` vectorised (same operations, summed in the same
+    order: ``np.add.reduce`` over the leading axis adds row by row)."""
+    c = np.stack(cmds)
+    prev = np.empty_like(c)
+    prev[0] = first
+    prev[1:] = c[:-1]
+    d = c - prev
+    if wrap:
+        d = wrap_angle(NUMPY, d)
+    return np.add.reduce(penalty(NUMPY, kind, d, eps=eps, beta=1.0), axis=0)
+
+
 def speed_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> Any:
     """``sum_c change(V_c - V_{c-1})`` from the current speed (Eq. 20)."""
     xp = bk.xp
     kind = cfg.effective_change
+    if bk.name == "numpy" and len(traj.v_c) > 1:
+        return _changes_numpy(traj.v_c, ctx.v0, kind, cfg.smooth_eps, wrap=False)
     acc: Any = 0.0
     prev: Any = ctx.v0
     for c in traj.v_c:
