@@ -121,29 +121,37 @@ def solve_box_qp_pdas(
         lam = g + B @ d
     diag = B.diagonal()
     if not _all(diag > 0.0):  # not positive definite: let the caller convexify
-        return np.zeros_like(g) if start is None else d, False, 0
+        return np.zeros_like(g) if start is None else np.minimum(
+            np.maximum(start, lower), upper
+        ), False, 0  # fmt: skip
     c = 1.0 / diag
+    if start is None:
+        d = np.zeros_like(g)
+        t = -c * g  # d - c * lambda with lambda = g + B d = g
+    else:
+        d = np.minimum(np.maximum(start, lower), upper)
+        t = d - c * (g + B @ d)
     prev = b""
     for it in range(1, max_iter + 1):
-        t = d - c * lam
         at_lo = t <= lower
         at_hi = t >= upper
         key = at_lo.tobytes() + at_hi.tobytes()
         if key == prev:
             return d, True, it - 1
         prev = key
-        # Fixed variables at their bound (t beyond it), free ones overwritten by the solve.
-        d = np.minimum(np.maximum(t, lower), upper)
-        free = np.flatnonzero(~(at_lo | at_hi))
+        # Fixed variables at their bound; the free ones are zeroed, then solved for.
+        d = np.where(at_lo, lower, upper)
+        free = (~(at_lo | at_hi)).nonzero()[0]
         if free.size:
-            b_f = B.take(free, 0)
             d[free] = 0.0
+            b_f = B.take(free, 0)
             _, x, info = lapack.dposv(b_f.take(free, 1), -(g.take(free) + b_f @ d))
-            if info != 0 or not np.isfinite(x).all():
+            if info != 0 or not _all(np.isfinite(x)):
                 return d, False, it
             d[free] = x
         lam = g + B @ d
         lam[free] = 0.0
+        t = d - c * lam
     return np.minimum(np.maximum(d, lower), upper), False, max_iter
 
 

@@ -319,10 +319,15 @@ class FastFunction:
             self._buf.set_res(i, memoryview(r))  # type: ignore[arg-type]
 
     def __call__(self, *args: Any) -> list[FloatArray]:
+        return [r.copy() for r in self.views(*args)]
+
+    def views(self, *args: Any) -> list[FloatArray]:
+        """Like calling, but the outputs are the instance's own buffers (no copies): valid
+        only until the next call, for callers that consume them at once."""
         for buf, a in zip(self._args, args, strict=True):
-            buf[:] = np.ravel(a)
+            buf[:] = a.reshape(-1) if isinstance(a, np.ndarray) else np.ravel(a)
         self._eval()
-        return [r.copy() for r in self._res]
+        return self._res
 
 
 def clear_cache() -> None:

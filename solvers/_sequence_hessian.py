@@ -70,7 +70,8 @@ class SequenceHessian:
 
     def __call__(self, x: FloatArray, p: FloatArray) -> tuple[float, FloatArray, FloatArray]:
         """Value, gradient and exact Hessian (symmetric) at ``x``."""
-        phi, gy, hy_nz, s_flat, g_flat = self.fn(x, p)
+        # The CasADi call's own output buffers: every array built below is new.
+        phi, gy, hy_nz, s_flat, g_flat = self.fn.views(x, p)
         n, d = self.n, self.dim
         s3 = s_flat.reshape(n, NS, d)  # S_1..S_N, each row-major (see sequence_hessian)
         s = s_flat.reshape(NS * n, d)
@@ -86,7 +87,7 @@ class SequenceHessian:
         if k.size:
             h += e.T @ (hy_nz[k][:, None] * s.take(c, 0))
         # Stage blocks: Z_k = [S_k; E_k] with S_0 = 0 (s_0 is given).
-        z = self._z.copy()
+        z = self._z  # E_k fixed, S_0 = 0; rows of S_1..S_{N-1} refreshed (not re-entrant)
         z[1:, :NS] = s3[:-1]
         t = g_flat.reshape(n, NS + NU, NS + NU) @ z
         h += z.reshape(-1, d).T @ t.reshape(-1, d)

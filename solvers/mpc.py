@@ -446,14 +446,16 @@ def _sqp(
             # minimiser that descends): negative curvature among the variables held at their
             # bounds needs no convexification. Otherwise convexify (_convexify) and re-solve.
             trial, ok, _ = solve_box_qp_pdas(g, B, dl, du, start=step)
-            if ok and -float(g @ trial + 0.5 * trial @ (B @ trial)) > 0.0:
+            pred = -float(g @ trial + 0.5 * trial @ (B @ trial)) if ok else 0.0
+            if pred > 0.0:
                 step = trial
             else:
                 B, convex = _convexify(B), True
                 step, _, _ = solve_box_qp(g, B, dl, du, start=step)
+                pred = -float(g @ step + 0.5 * step @ (B @ step))
         else:
             step, _, _ = solve_box_qp(g, B, dl, du, start=step)
-        pred = -float(g @ step + 0.5 * step @ (B @ step))
+            pred = -float(g @ step + 0.5 * step @ (B @ step))
         if not pred > 0.0:
             return x, f, it, STATUS_OK, f"no predicted decrease at iteration {it}", n_evals
         xn = np.minimum(np.maximum(x + step, lo), hi)
