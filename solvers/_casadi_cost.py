@@ -113,12 +113,15 @@ def structure_of(problem: Problem) -> Structure:
     ctx = problem.context  # type: ignore[attr-defined]
     cost = problem.cost  # type: ignore[attr-defined]
     decision = problem.decision  # type: ignore[attr-defined]
-    # The data fields' names and shapes, read without converting (a float has shape ()).
+    # The data fields' names and shapes, read without converting arrays (np.shape of a float
+    # is (), of a list its array shape).
     ctx_type: Any = type(ctx)
     names = _data_field_names(ctx_type)
     sig = tuple(
-        None if (v := getattr(ctx, name)) is None else getattr(v, "shape", ()) for name in names
-    )
+        None if (v := getattr(ctx, name)) is None
+        else v.shape if isinstance(v, np.ndarray) else np.shape(v)
+        for name in names
+    )  # fmt: skip
     layout_key = (type(ctx), sig)
     cached = _LAYOUTS.get(layout_key)
     if cached is None:

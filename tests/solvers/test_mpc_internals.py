@@ -241,3 +241,21 @@ def test_pdas_refuses_a_matrix_that_cannot_be_positive_definite():
     with np.errstate(all="raise"):  # no division by zero on the way
         d, ok, it = solve_box_qp_pdas(g, B, -np.ones(2), np.ones(2))
     assert not ok and it == 0 and np.array_equal(d, np.zeros(2))
+
+
+def test_structure_layout_cache_reads_list_and_scalar_fields_like_arrays():
+    import dataclasses
+
+    prob = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="sequence")
+    ctx = prob.context
+    listed = dataclasses.replace(ctx, centre_x=ctx.centre_x.tolist(), x0=np.float64(ctx.x0))
+
+    class Listed:
+        context, cost, decision = listed, prob.cost, prob.decision
+
+    a, b = cc.structure_of(prob), cc.structure_of(Listed())
+    assert a.key == b.key and a.n_p == b.n_p
+    np.testing.assert_array_equal(cc.pack_parameters(prob, a), cc.pack_parameters(Listed(), b))
+    # A different shape is a different structure, not a stale cached layout.
+    fewer = scenario_problem("paper-s1", t=12.0, n_steps=4, kind="sequence")
+    assert cc.structure_of(fewer).key != a.key
