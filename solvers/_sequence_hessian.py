@@ -67,6 +67,22 @@ class SequenceHessian:
         self._z = np.zeros((n, NS + NU, d))
         for k in range(n):
             self._z[k, NS:, NU * k : NU * k + NU] = np.eye(NU)
+        # Fast path, when hess Phi couples states only within a step (the risk and goal terms
+        # read each step's position alone) and never states with commands: then
+        # S^T (hess_ss) S = sum_j S_j^T H_j S_j, and H_j (j < N) is added to the state block of
+        # stage j's G_j (whose Z_j = [S_j; E_j] holds the same S_j); H_N goes to an extra
+        # stage N with Z_N = [S_N; 0]. One product over n + 1 stages then replaces the
+        # gathers and the product over the nonzeros of hess_ss.
+        step_r, step_c = hy_rows[ss] // NS, hy_cols[ss] // NS
+        self._folded = bool(np.all(step_r == step_c)) and not su.any() and not us.any()
+        if self._folded:
+            m = NS + NU
+            # Flat index into the (n + 1, 6, 6) stage blocks of each nonzero of hess_ss.
+            self._fold_k = self._ss[0]
+            self._fold_at = (step_r + 1) * m * m + (hy_rows[ss] % NS) * m + hy_cols[ss] % NS
+            self._g = np.zeros((n + 1, m, m))
+            self._zf = np.zeros((n + 1, m, d))
+            self._zf[:n] = self._z
 
     def __call__(self, x: FloatArray, p: FloatArray) -> tuple[float, FloatArray, FloatArray]:
         """Value, gradient and exact Hessian (symmetric) at ``x``."""
@@ -75,6 +91,20 @@ class SequenceHessian:
         n, d = self.n, self.dim
         s3 = s_flat.reshape(n, NS, d)  # S_1..S_N, each row-major (see sequence_hessian)
         s = s_flat.reshape(NS * n, d)
+        if self._folded:  # hess_ss folded into the stage blocks (see __init__)
+            g = self._g  # G_0..G_{N-1}, then the state block of step N (not re-entrant)
+            g[:n] = g_flat.reshape(n, NS + NU, NS + NU)
+            g[n] = 0.0
+            g.reshape(-1)[self._fold_at] += hy_nz[self._fold_k]
+            zf = self._zf  # Z_0..Z_{N-1}, then [S_N; 0]
+            zf[1:, :NS] = s3
+            t = g @ zf
+            h = zf.reshape(-1, d).T @ t.reshape(-1, d)
+            k, r, c = self._uu
+            h[r, c] += hy_nz[k]
+            h = 0.5 * (h + h.T)
+            grad = s.T @ gy[: NS * n] + gy[NS * n :]
+            return float(phi[0]), grad, h
         # A^T (hess Phi) A block by block, over the nonzeros of hess Phi only.
         k, r, c = self._ss
         h = (s.take(r, 0).T * hy_nz[k]) @ s.take(c, 0)
