@@ -281,23 +281,36 @@ def rollout_sequence_numpy(
     # starts come from one matrix product: v_s[j] = c^j v + sum_{i<j} c^(j-1-i) (1 - c) vc_i.
     psi_s = np.empty((n, b))
     e0 = np.empty((n, b))
-    ps = np.broadcast_to(np.asarray(psi, dtype=float), (b,))
+    ps0 = np.broadcast_to(np.asarray(psi, dtype=float), (b,))
     epsi1, t1_end, rt = float(epsi[-1]), float(t[-1]), r * tau
+    # First optimistically: every step unsaturated (the usual case), without a check per
+    # step; if some |e| then exceeds r tau (or is NaN), the exact loop below redoes it all.
+    # The unsaturated steps do the same operations in both loops, so the result is bitwise
+    # the one of the exact loop.
+    ps = ps0
     for j in range(n):
         psi_s[j] = ps
         d = pc[j] - ps
-        e = np.arctan2(np.sin(d), np.cos(d))
-        e0[j] = e
-        # Unsaturated unless some |e| exceeds r tau ("not all within": a NaN row counts).
-        within = _all(np.abs(e) <= rt)
-        err = epsi1 * e if within else heading_error(NUMPY, e, t1_end, tau, r)
-        ps = (ps + e) - err
+        e = np.arctan2(np.sin(d), np.cos(d), out=e0[j])
+        ps = (ps + e) - epsi1 * e
+    unsaturated = bool(_all(np.abs(e0) <= rt, axis=None))
+    if not unsaturated:
+        ps = ps0
+        for j in range(n):
+            psi_s[j] = ps
+            d = pc[j] - ps
+            e = np.arctan2(np.sin(d), np.cos(d))
+            e0[j] = e
+            # Unsaturated unless some |e| exceeds r tau ("not all within": a NaN row counts).
+            within = _all(np.abs(e) <= rt)
+            err = epsi1 * e if within else heading_error(NUMPY, e, t1_end, tau, r)
+            ps = (ps + e) - err
     lag, decay = _speed_lag(n, float(ev[-1]))
     v_s = lag @ vc
     v_s += decay * np.asarray(v, dtype=float)
     # All nodes of all steps at once, node axis first: (n_nodes, N, B).
     tn = t.reshape(-1, 1, 1)
-    if (np.abs(e0) <= r * tau).all():
+    if unsaturated or (np.abs(e0) <= r * tau).all():
         err_t = epsi.reshape(-1, 1, 1) * e0
     else:
         err_t = heading_error(NUMPY, e0, tn, tau, r)
