@@ -18,6 +18,8 @@ definite and ``l <= 0 <= u`` (so ``d = 0`` is feasible). Two methods, tried in t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import lapack
 
@@ -113,12 +115,6 @@ def solve_box_qp_pdas(
     d, optimal, iters
         As in :func:`solve_box_qp`; ``d`` is feasible in every case.
     """
-    if start is None:
-        d = np.zeros(g.shape[0])
-        lam = g
-    else:
-        d = np.minimum(np.maximum(start, lower), upper)
-        lam = g + B @ d
     diag = B.diagonal()
     if not _all(diag > 0.0):  # not positive definite: let the caller convexify
         return np.zeros_like(g) if start is None else np.minimum(
@@ -146,7 +142,8 @@ def solve_box_qp_pdas(
             d[free] = 0.0
             b_f = B.take(free, 0)
             _, x, info = lapack.dposv(b_f.take(free, 1), -(g.take(free) + b_f @ d))
-            if info != 0 or not _all(np.isfinite(x)):
+            # Finite x <=> finite x.x, unless x.x overflows: then the exact check decides.
+            if info != 0 or not (math.isfinite(float(x @ x)) or _all(np.isfinite(x))):
                 return d, False, it
             d[free] = x
         lam = g + B @ d

@@ -89,6 +89,8 @@ _TR_MIN = 1e-9
 _RTI_BACKTRACKS = 20
 #: ``ndarray.all`` without its Python wrapper (the SQP loop runs it a few times per iteration).
 _all = np.logical_and.reduce
+#: ``ndarray.max`` likewise.
+_max = np.maximum.reduce
 #: Eigenvalue floor of the convexified Hessian, relative to its largest |eigenvalue|.
 _EIG_FLOOR = 1e-8
 
@@ -376,6 +378,12 @@ def _bfgs_update(B: FloatArray, s: FloatArray, y: FloatArray) -> FloatArray:
     return B - np.outer(bs, bs) / sbs + np.outer(y, y) / sy
 
 
+def _predicted(g: FloatArray, B: FloatArray, step: FloatArray) -> float:
+    """The QP model's decrease ``-(g.step + step.B.step / 2)`` (Python floats: no numpy
+    scalar arithmetic; the same IEEE operations in the same order)."""
+    return -(float(g @ step) + 0.5 * float(step @ (B @ step)))
+
+
 def _sqp(
     fns: _SqpFunctions,
     p: FloatArray,
@@ -406,8 +414,10 @@ def _sqp(
     ``evals`` counts CasADi evaluations (``fg`` and Hessian calls).
     """
     width = np.where(hi > lo, hi - lo, 1.0)
+    neg_width = -width  # (-w) * delta == -(delta * w) exactly: the box's lower side
     delta = _TR_INIT
     x = x0.copy()
+    lo_x, hi_x = lo - x, hi - x  # the bounds of a step from x (x changes only on acceptance)
     fv, g = fns.fg(x, p)
     f = float(fv[0])
     n_evals = 1
@@ -422,7 +432,7 @@ def _sqp(
                 return (None, f, it, STATUS_FAILED,
                         f"non-finite cost or derivative at iteration {it}", n_evals)  # fmt: skip
             pg = np.minimum(np.maximum(x - g, lo), hi) - x
-            if float(np.abs(pg).max(initial=0.0)) <= tol:
+            if float(_max(np.abs(pg), initial=0.0)) <= tol:
                 return x, f, it, STATUS_OK, f"converged in {it} iterations", n_evals
             if B is None:
                 B = fns.hess(x, p)[2]
@@ -437,25 +447,24 @@ def _sqp(
         if it >= max_iter:
             break
         assert B is not None  # set on the first pass, and after every reset
-        r = delta * width
-        dl = np.maximum(lo - x, -r)
-        du = np.minimum(hi - x, r)
+        dl = np.maximum(lo_x, neg_width * delta)
+        du = np.minimum(hi_x, width * delta)
         if not convex:
             # The exact Hessian as it is, if the QP's free block is positive definite at the
             # active set the primal-dual method settles on (then the step is a local QP
             # minimiser that descends): negative curvature among the variables held at their
             # bounds needs no convexification. Otherwise convexify (_convexify) and re-solve.
             trial, ok, _ = solve_box_qp_pdas(g, B, dl, du, start=step)
-            pred = -float(g @ trial + 0.5 * trial @ (B @ trial)) if ok else 0.0
+            pred = _predicted(g, B, trial) if ok else 0.0
             if pred > 0.0:
                 step = trial
             else:
                 B, convex = _convexify(B), True
                 step, _, _ = solve_box_qp(g, B, dl, du, start=step)
-                pred = -float(g @ step + 0.5 * step @ (B @ step))
+                pred = _predicted(g, B, step)
         else:
             step, _, _ = solve_box_qp(g, B, dl, du, start=step)
-            pred = -float(g @ step + 0.5 * step @ (B @ step))
+            pred = _predicted(g, B, step)
         if not pred > 0.0:
             return x, f, it, STATUS_OK, f"no predicted decrease at iteration {it}", n_evals
         xn = np.minimum(np.maximum(x + step, lo), hi)
@@ -464,7 +473,7 @@ def _sqp(
         n_evals += 1
         fn = float(fvn[0])
         rho = (f - fn) / pred if math.isfinite(fn) else -math.inf
-        s_norm = float(np.max(np.abs(step) / width))
+        s_norm = float(_max(np.abs(step) / width))
         inside = s_norm < 0.99 * delta  # the QP step was not cut by the trust region
         if rho < 0.25:
             delta = 0.25 * s_norm
@@ -477,6 +486,7 @@ def _sqp(
             elif _all(np.isfinite(gn)):
                 B = _bfgs_update(B, xn - x, gn - g)
             x, f, g = xn, fn, gn
+            lo_x, hi_x = lo - x, hi - x
             fresh = True
             step = None
             if small and _all(np.isfinite(g)):
