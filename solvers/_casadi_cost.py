@@ -162,8 +162,11 @@ def pack_parameters(problem: Problem, structure: Structure) -> FloatArray:
     ctx = problem.context  # type: ignore[attr-defined]
     p = np.empty(structure.n_p)
     for f in structure.fields:
-        a = np.asarray(getattr(ctx, f.name), dtype=float)
-        p[f.start : f.start + f.size] = a.ravel(order="F")
+        v = getattr(ctx, f.name)
+        if f.scalar:  # stored as a float, as np.asarray(v, dtype=float) would (no array made)
+            p[f.start] = v
+        else:
+            p[f.start : f.start + f.size] = np.asarray(v, dtype=float).ravel(order="F")
     return p
 
 
