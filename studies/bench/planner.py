@@ -68,6 +68,7 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
     planner, obs = situation(3, 5)
     if planner.last_problem is None:
         raise RuntimeError("bench: the benchmark situation flagged no risk")
+
     def fresh_step() -> None:
         # In an episode the trackers take a new measurement before every step, so their
         # cached estimate/prediction is never reused; forget it to time that real path.
