@@ -23,12 +23,11 @@ import math
 import numpy as np
 from scipy.linalg import lapack
 
+from toolkit.ops import all_true
 from toolkit.optim import FloatArray
 
 __all__ = ["solve_box_qp", "solve_box_qp_pdas", "solve_box_qp_primal"]
 
-#: ``ndarray.all`` without its Python wrapper.
-_all = np.logical_and.reduce
 #: Iterations of the primal-dual active-set method before the primal fallback.
 PDAS_MAX_ITER = 30
 
@@ -116,7 +115,7 @@ def solve_box_qp_pdas(
         As in :func:`solve_box_qp`; ``d`` is feasible in every case.
     """
     diag = B.diagonal()
-    if not _all(diag > 0.0):  # not positive definite: let the caller convexify
+    if not all_true(diag > 0.0):  # not positive definite: let the caller convexify
         return np.zeros_like(g) if start is None else np.minimum(
             np.maximum(start, lower), upper
         ), False, 0  # fmt: skip
@@ -143,7 +142,7 @@ def solve_box_qp_pdas(
             b_f = B.take(free, 0)
             _, x, info = lapack.dposv(b_f.take(free, 1), -(g.take(free) + b_f @ d))
             # Finite x <=> finite x.x, unless x.x overflows: then the exact check decides.
-            if info != 0 or not (math.isfinite(float(x @ x)) or _all(np.isfinite(x))):
+            if info != 0 or not (math.isfinite(float(x @ x)) or all_true(np.isfinite(x))):
                 return d, False, it
             d[free] = x
         lam = g + B @ d

@@ -91,25 +91,36 @@ class SequenceHessian:
         n, d = self.n, self.dim
         s3 = s_flat.reshape(n, NS, d)  # S_1..S_N, each row-major (see sequence_hessian)
         s = s_flat.reshape(NS * n, d)
-        if self._folded:  # hess_ss folded into the stage blocks (see __init__)
-            g = self._g  # G_0..G_{N-1}, then the state block of step N (not re-entrant)
-            g[:n] = g_flat.reshape(n, NS + NU, NS + NU)
-            g[n] = 0.0
-            g.reshape(-1)[self._fold_at] += hy_nz[self._fold_k]
-            zf = self._zf  # Z_0..Z_{N-1}, then [S_N; 0]
-            zf[1:, :NS] = s3
-            t = g @ zf
-            h = zf.reshape(-1, d).T @ t.reshape(-1, d)
-            k, r, c = self._uu
-            h[r, c] += hy_nz[k]
-            h = 0.5 * (h + h.T)
-            grad = s.T @ gy[: NS * n] + gy[NS * n :]
-            return float(phi[0]), grad, h
-        # A^T (hess Phi) A block by block, over the nonzeros of hess Phi only.
-        k, r, c = self._ss
-        h = (s.take(r, 0).T * hy_nz[k]) @ s.take(c, 0)
-        k, r, c = self._uu
+        g_stages = g_flat.reshape(n, NS + NU, NS + NU)
+        h = (self._folded_part if self._folded else self._generic_part)(s3, s, hy_nz, g_stages)
+        k, r, c = self._uu  # command rows of A are unit vectors: hess_uu enters as it is
         h[r, c] += hy_nz[k]
+        h = 0.5 * (h + h.T)
+        grad = s.T @ gy[: NS * n] + gy[NS * n :]
+        return float(phi[0]), grad, h
+
+    def _folded_part(
+        self, s3: FloatArray, s: FloatArray, hy_nz: FloatArray, g_stages: FloatArray
+    ) -> FloatArray:
+        """``S^T hess_ss S + sum_k Z_k^T G_k Z_k`` with hess_ss folded into the stage blocks."""
+        n, d = self.n, self.dim
+        g = self._g  # G_0..G_{N-1}, then the state block of step N (not re-entrant)
+        g[:n] = g_stages
+        g[n] = 0.0
+        g.reshape(-1)[self._fold_at] += hy_nz[self._fold_k]
+        zf = self._zf  # Z_0..Z_{N-1}, then [S_N; 0]
+        zf[1:, :NS] = s3
+        t = g @ zf
+        h: FloatArray = zf.reshape(-1, d).T @ t.reshape(-1, d)
+        return h
+
+    def _generic_part(
+        self, s3: FloatArray, s: FloatArray, hy_nz: FloatArray, g_stages: FloatArray
+    ) -> FloatArray:
+        """The same sum for any sparsity of hess Phi: block by block over its nonzeros."""
+        d = self.dim
+        k, r, c = self._ss
+        h: FloatArray = (s.take(r, 0).T * hy_nz[k]) @ s.take(c, 0)
         k, r, e = self._su
         if k.size:
             h += (s.take(r, 0).T * hy_nz[k]) @ e
@@ -119,11 +130,9 @@ class SequenceHessian:
         # Stage blocks: Z_k = [S_k; E_k] with S_0 = 0 (s_0 is given).
         z = self._z  # E_k fixed, S_0 = 0; rows of S_1..S_{N-1} refreshed (not re-entrant)
         z[1:, :NS] = s3[:-1]
-        t = g_flat.reshape(n, NS + NU, NS + NU) @ z
+        t = g_stages @ z
         h += z.reshape(-1, d).T @ t.reshape(-1, d)
-        h = 0.5 * (h + h.T)
-        grad = s.T @ gy[: NS * n] + gy[NS * n :]
-        return float(phi[0]), grad, h
+        return h
 
 
 def sequence_hessian(graph: Any, cost: Any) -> SequenceHessian:

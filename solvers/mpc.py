@@ -59,6 +59,7 @@ from typing import Any, Literal
 import numpy as np
 from scipy.linalg import lapack
 
+from toolkit.ops import all_true
 from toolkit.optim import (
     STATUS_BUDGET,
     STATUS_FAILED,
@@ -87,8 +88,6 @@ _TR_MAX = 1.0
 _TR_MIN = 1e-9
 #: Step halvings tried by one real-time iteration.
 _RTI_BACKTRACKS = 20
-#: ``ndarray.all`` without its Python wrapper (the SQP loop runs it a few times per iteration).
-_all = np.logical_and.reduce
 #: ``ndarray.max`` likewise.
 _max = np.maximum.reduce
 #: Eigenvalue floor of the convexified Hessian, relative to its largest |eigenvalue|.
@@ -428,7 +427,7 @@ def _sqp(
     step: FloatArray | None = None
     while True:
         if fresh:
-            if not (math.isfinite(f) and _all(np.isfinite(g))):
+            if not (math.isfinite(f) and all_true(np.isfinite(g))):
                 return (None, f, it, STATUS_FAILED,
                         f"non-finite cost or derivative at iteration {it}", n_evals)  # fmt: skip
             pg = np.minimum(np.maximum(x - g, lo), hi) - x
@@ -437,7 +436,7 @@ def _sqp(
             if B is None:
                 B = fns.hess(x, p)[2]
                 n_evals += 1
-                if not _all(np.isfinite(B).ravel()):
+                if not all_true(np.isfinite(B).ravel()):
                     return (None, f, it, STATUS_FAILED,
                             f"non-finite Hessian at iteration {it}", n_evals)  # fmt: skip
                 convex = False  # convexified on demand (below); BFGS starts from it
@@ -483,13 +482,13 @@ def _sqp(
             small = inside and f - fn <= ftol * max(abs(f), abs(fn), 1.0)
             if hessian == "exact":
                 B = None
-            elif _all(np.isfinite(gn)):
+            elif all_true(np.isfinite(gn)):
                 B = _bfgs_update(B, xn - x, gn - g)
             x, f, g = xn, fn, gn
             lo_x, hi_x = lo - x, hi - x
             fresh = True
             step = None
-            if small and _all(np.isfinite(g)):
+            if small and all_true(np.isfinite(g)):
                 return x, f, it, STATUS_OK, (
                     f"converged in {it} iterations (full step decreased the cost by <= ftol)"
                 ), n_evals  # fmt: skip

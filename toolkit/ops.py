@@ -57,6 +57,11 @@ def casadi_ops() -> Any:
     )
 
 
+#: ``ndarray.all`` without its Python-level wrapper (~2 us a call): for hot loops on small
+#: arrays (``all_true(mask)``, ``all_true(mask2d, axis=None)``).
+all_true = np.logical_and.reduce
+
+
 def wrap_angle(xp: Any, a: Any) -> Any:
     """Wrap an angle (rad) to (-pi, pi] using ``atan2(sin a, cos a)``; works for any backend."""
     return xp.atan2(xp.sin(a), xp.cos(a))

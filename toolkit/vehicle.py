@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from toolkit.ops import NUMPY, wrap_angle
+from toolkit.ops import NUMPY, all_true, wrap_angle
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -206,10 +206,6 @@ def _rollout_numpy(
     return outs[0], outs[1], outs[2], outs[3]
 
 
-#: ``ndarray.all`` without its Python-level wrapper (~2 us per call in the step loop below).
-_all = np.logical_and.reduce
-
-
 @cache
 def _speed_lag(n: int, c: float) -> tuple[np.ndarray, np.ndarray]:
     """``L`` (n, n) and ``c^j`` (n, 1) with ``v_s = L vc + c^j v``: the speed lag's step starts."""
@@ -293,7 +289,7 @@ def rollout_sequence_numpy(
         d = pc[j] - ps
         e = np.arctan2(np.sin(d), np.cos(d), out=e0[j])
         ps = (ps + e) - epsi1 * e
-    unsaturated = bool(_all(np.abs(e0) <= rt, axis=None))
+    unsaturated = bool(all_true(np.abs(e0) <= rt, axis=None))
     if not unsaturated:
         ps = ps0
         for j in range(n):
@@ -302,18 +298,16 @@ def rollout_sequence_numpy(
             e = np.arctan2(np.sin(d), np.cos(d))
             e0[j] = e
             # Unsaturated unless some |e| exceeds r tau ("not all within": a NaN row counts).
-            within = _all(np.abs(e) <= rt)
+            within = all_true(np.abs(e) <= rt)
             err = epsi1 * e if within else heading_error(NUMPY, e, t1_end, tau, r)
             ps = (ps + e) - err
     lag, decay = _speed_lag(n, float(ev[-1]))
     v_s = lag @ vc
     v_s += decay * np.asarray(v, dtype=float)
     # All nodes of all steps at once, node axis first: (n_nodes, N, B).
+    # (When the exact loop ran, some step is saturated or NaN: no need to check again.)
     tn = t.reshape(-1, 1, 1)
-    if unsaturated or (np.abs(e0) <= r * tau).all():
-        err_t = epsi.reshape(-1, 1, 1) * e0
-    else:
-        err_t = heading_error(NUMPY, e0, tn, tau, r)
+    err_t = epsi.reshape(-1, 1, 1) * e0 if unsaturated else heading_error(NUMPY, e0, tn, tau, r)
     psi_t = (psi_s + e0) - err_t
     v_t = ev.reshape(-1, 1, 1) * (v_s - vc)
     v_t += vc

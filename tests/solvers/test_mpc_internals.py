@@ -122,20 +122,29 @@ def _direct_hessian(graph, cfg):
         ("paper-s4", 4.0, 5, False),
         ("family:multi/seed=0/index=0", 2.0, 20, True),
         ("paper-s5-noisy", 6.0, 8, True),
+        ("paper-s4-paper-cost", 4.0, 5, True),  # clearance "paper": positions x first command
     ],
 )
 def test_sequence_hessian_equals_casadi_hessian_of_the_whole_cost(scenario, t, n, smooth):
-    prob = scenario_problem(scenario, t=t, n_steps=n, kind="sequence")
+    cost = "paper" if scenario.endswith("-paper-cost") else None
+    scenario = scenario.removesuffix("-paper-cost")
+    prob = scenario_problem(scenario, t=t, n_steps=n, kind="sequence", cost=cost)
     graph, p = cc.graph_for(prob)
     cfg = graph.cost_config.smoothed(True) if smooth else graph.cost_config
     seq = sequence_hessian(graph, cfg)
     ref = _direct_hessian(graph, cfg)
+    assert seq._folded == (cost is None)  # the paper clearance couples positions and psi_1
     rng = np.random.default_rng(n)
     lo, hi = prob.bounds
     xs = [prob.start()] + [rng.uniform(lo, hi) for _ in range(4)]
     for x in xs:
         f, g, h = seq(x, p)
         fr, gr, hr = ref(x, p)
+        # Both assemblies: the stage-folded one (when hess Phi is stage-local) and the generic.
+        folded, seq._folded = seq._folded, False
+        h_generic = seq(x, p)[2]
+        seq._folded = folded
+        np.testing.assert_allclose(h_generic, h, rtol=0, atol=1e-12 * max(1.0, np.abs(h).max()))
         assert f == pytest.approx(fr, rel=1e-12, abs=1e-12)
         np.testing.assert_allclose(g, gr, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(gr).max()))
         np.testing.assert_allclose(h, hr, rtol=0, atol=1e-10 * max(1.0, np.abs(hr).max()))
