@@ -48,23 +48,32 @@ TRACK_MODELS = ("raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss")
 
 
 def cmd_track(args: argparse.Namespace) -> int:
-    from studies.runconfig import parse_sets
-    from studies.track import track_motion
-    from toolkit.errors import ConfigError
-    from toolkit.scenarios import make
+    from pydantic import ValidationError
 
-    spec = make(args.motion, {"target.continuity": args.continuity} if args.continuity else None)
+    from studies.runconfig import parse_sets
+    from studies.section42.study import CONTINUITY, SECTION42_TRACKER
+    from studies.track import track_motion
+    from toolkit.errors import ConfigError, from_pydantic
+    from toolkit.motion import Piecewise
+    from toolkit.scenarios import make
+    from toolkit.tracking import TrackerConfig
+
+    # The Section 4.2 page's reading: Tables 6-7 as continuous motion (the printed rows
+    # teleport the target) and the study's one tracker parameter set; flags and --set win.
+    spec = make(args.motion)
+    if isinstance(spec.target, Piecewise):
+        spec = make(args.motion, {"target.continuity": args.continuity or CONTINUITY})
+    elif args.continuity:
+        spec = make(args.motion, {"target.continuity": args.continuity})
     noise = spec.sensor.target_std if args.noise_std is None else args.noise_std
     if not (noise >= 0 and noise < float("inf")):
         raise ConfigError("--noise-std", "noise_std", args.noise_std, "must be finite and >= 0")
-    from pydantic import ValidationError
-
-    from toolkit.errors import from_pydantic
-    from toolkit.tracking import TrackerConfig
-
-    overrides = {}
+    overrides = {k: v for k, v in SECTION42_TRACKER.items() if k != "model"}
     for key, value in parse_sets(args.set):
-        overrides[key.removeprefix("tracker.")] = value
+        set_key = key.removeprefix("tracker.")
+        if set_key == "model":
+            raise ConfigError("--set", key, value, "use --model to choose the tracker")
+        overrides[set_key] = value
     try:
         TrackerConfig.model_validate({**overrides, "model": args.model})
     except ValidationError as exc:
@@ -221,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="simulate one episode and report its metrics")
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
-    r.add_argument("--planner", help="planner name (tapf, scd-sapf); default tapf")
+    r.add_argument("--planner", help="planner name (scd-sapf, tapf); default scd-sapf")
     r.add_argument("--solver", help="solver for optimising planners (default sa)")
     r.add_argument("--seed", type=nonneg_int, default=0, help="episode seed (default 0)")
     r.add_argument(
@@ -229,7 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a parameter: planner.k_rep=10, solver.L=50, tracker.model=cv, "
+        help="override a parameter: planner.n_steps=8, solver.L=50, tracker.model=cv, "
         "sim.substeps=20, or a scenario field (sensor.noise_std=0.3, obstacles.0.radius=2)",
     )
     r.add_argument(
@@ -245,7 +254,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("track", help="track a moving target; prediction errors (Section 4.2)")
     t.add_argument("motion", help="motion id (motion-1 .. motion-4) or a scenario file")
-    t.add_argument("--model", choices=TRACK_MODELS, default="igauss", help="default igauss")
+    t.add_argument(
+        "--model",
+        choices=TRACK_MODELS,
+        default="imm-igauss",
+        help="default imm-igauss (the paper's tracker, as the reproduction uses it)",
+    )
     t.add_argument("--seed", type=nonneg_int, default=0)
     t.add_argument(
         "--noise-std",
@@ -261,13 +275,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="tracker setting, e.g. tracker.igauss_alpha=0.2",
+        help="tracker setting over the Section 4.2 study's set, e.g. tracker.igauss_alpha=0.2",
     )
     t.add_argument(
         "--continuity",
         choices=("restart", "continuous"),
-        help="piecewise motions: restart each segment from the table's state "
-        "(the files' reading) or continue the previous segment's end state",
+        help="piecewise motions: continue the previous segment's end state (default, the "
+        "Section 4.2 page's reading) or restart each segment from the table's state (the "
+        "rows as printed, which teleport the target)",
     )
     t.add_argument("--json", action="store_true", help="print exactly one JSON object")
     t.set_defaults(func=cmd_track)

@@ -29,6 +29,11 @@ from toolkit.simulation import SimConfig
 
 SECTIONS = ("scenario", "planner", "solver", "tracker", "sim")
 
+#: What ``auvoa run`` uses unless told otherwise: the primary reproduction's planner and
+#: tracker (the paper's state-tracking system, Section 3.2.1: IMM over three I-Gauss filters).
+DEFAULT_PLANNER = "scd-sapf"
+DEFAULT_TRACKER: dict[str, Any] = {"model": "imm-igauss"}
+
 
 def parse_value(text: str) -> Any:
     """A ``--set`` value: TOML syntax (``3``, ``0.5``, ``true``, ``[1, 2]``, ``"x"``) or a bare string."""
@@ -87,9 +92,13 @@ def resolve(
     solver: str | None = None,
     config_file: str | None = None,
     sets: Sequence[str] = (),
-    default_planner: str = "tapf",
+    default_planner: str = DEFAULT_PLANNER,
 ) -> Resolved:
-    """Resolve everything a run needs; every error is a one-line :class:`ConfigError`."""
+    """Resolve everything a run needs; every error is a one-line :class:`ConfigError`.
+
+    Without a planner (flag or ``[planner] name``) the run uses ``default_planner``; the tracker
+    starts from :data:`DEFAULT_TRACKER`, which ``[tracker]`` and ``--set tracker.*`` override.
+    """
     from toolkit.tracking import TrackerConfig
 
     cfg: dict[str, Any] = {}
@@ -105,7 +114,7 @@ def resolve(
     sc = _section(cfg, "scenario", src)
     pl = _section(cfg, "planner", src)
     so = _section(cfg, "solver", src)
-    tr = _section(cfg, "tracker", src)
+    tr = {**DEFAULT_TRACKER, **_section(cfg, "tracker", src)}
     sm = _section(cfg, "sim", src)
 
     planner_name = planner or pl.pop("name", None) or default_planner

@@ -60,6 +60,8 @@ def test_run_out_writes_files_and_config_reproduces(tmp_path: Path):
     r = auvoa(
         "run",
         "paper-s5-noisy",
+        "--planner",
+        "tapf",
         "--seed",
         "4",
         "--set",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 from typing import Any
 
@@ -328,10 +327,8 @@ def _noise_table(by_noise: dict[float, Cells]) -> str:
 
 def reproduce_page(out_dir: Path, *, quick: bool) -> str:
     """Run the study, write its figures under ``out_dir / "img"``; return the page body."""
-    t_start = time.perf_counter()
     seeds = 3 if quick else 20
     study = run_study(seeds=seeds, horizons=(HORIZON, HORIZON_N))
-    t_main = time.perf_counter() - t_start
     cells = _cells(study, HORIZON, WARMUP_S)
     img = Path(out_dir) / "img"
     write_bytes_atomic(img / "section42-errors.png", figure_errors(study, seed_index=0))
@@ -354,7 +351,6 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
         if quick
         else {s: _cells(run_study(seeds=seeds, noise_std=s), HORIZON, WARMUP_S) for s in NOISES}
     )
-    elapsed = time.perf_counter() - t_start
 
     setup1 = motion_setup("motion-1")
     env = Envelope()
@@ -557,7 +553,7 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
     p.append(
         f"\n## Run\n\nSeeds 0 … {seeds - 1}; main study ({len(MODELS)} models × "
         f"{len(MOTIONS)} motions, horizons 1 and {HORIZON_N}, all seeds of a cell in one "
-        f"batched tracker bank): {t_main:.1f} s; whole page including the other readings and "
-        f"figures: {elapsed:.1f} s.\n"
+        "batched tracker bank). Wall times are left out so that a rerun on the same code "
+        "changes no byte of this page.\n"
     )
     return "\n".join(p)

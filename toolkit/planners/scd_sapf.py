@@ -18,6 +18,7 @@ The planner never imports :mod:`solvers`: the studies layer passes the minimiser
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Literal
 
@@ -30,7 +31,7 @@ from toolkit.cost.context import attraction_vector
 from toolkit.cost.problem import AvoidanceProblem, build_problem
 from toolkit.optim import Budget, Minimizer, OptimizeResult
 from toolkit.planners.base import Command, Observation
-from toolkit.vehicle import clamp_to_fov, fov_heading_window
+from toolkit.vehicle import VehicleParams, clamp_to_fov, fov_heading_window
 
 __all__ = ["MODE_AVOID", "MODE_CRUISE", "MODE_FALLBACK", "ScdSapfConfig", "ScdSapfPlanner"]
 
@@ -62,6 +63,12 @@ class ScdSapfConfig(BaseModel):
         planner would do without avoidance), or the current heading and speed held.
     cruise_speed : float or None
         Speed without risk, m/s; ``None`` = ``VehicleParams.cruise_speed``.
+    avoid_speed_factor : float or None
+        Speed policy of avoidance: the solver's speed bound is
+        ``min(max_speed, avoid_speed_factor * cruise)``; ``None`` = the vehicle's
+        ``max_speed``. A factor of 1 lets the AUV slow down or turn to avoid, never sprint:
+        passing ahead of a crossing obstacle by outrunning it is a race whose end the
+        ``N``-step horizon does not see (``docs/scd-sapf.md``, "Speed policy").
     max_evals, max_iters, max_time_s
         Solver budget per step (:class:`toolkit.optim.Budget`); 1760 evaluations is the SA's
         default schedule (16 levels of 110 proposals).
@@ -87,6 +94,7 @@ class ScdSapfConfig(BaseModel):
     decision: DecisionConfig = Field(default_factory=DecisionConfig)
     nominal: Literal["attraction", "hold"] = "attraction"
     cruise_speed: float | None = Field(default=None, ge=0.0)
+    avoid_speed_factor: float | None = Field(default=1.0, ge=1.0)
     max_evals: int | None = Field(default=1760, ge=1)
     max_iters: int | None = Field(default=None, ge=1)
     max_time_s: float | None = Field(default=None, gt=0.0)
@@ -139,6 +147,7 @@ class ScdSapfPlanner:
         self._consecutive = 0
         self.last_problem: AvoidanceProblem | None = None
         self.last_scd: ScdResult | None = None
+        self._plan_params: tuple[VehicleParams, float, VehicleParams] | None = None
 
     def reset(self, *, rng: np.random.Generator) -> None:
         """Start an episode: keep ``rng`` for the solver, forget the warm start and counts."""
@@ -197,7 +206,7 @@ class ScdSapfPlanner:
             self.last_problem = None
         else:
             problem = build_problem(
-                scd, auv, params, obs.dt, target_now, target_pred, c.cost, c.decision,
+                scd, auv, self._avoid_params(params, cruise), obs.dt, target_now, target_pred, c.cost, c.decision,
                 substeps=c.substeps,
             )  # fmt: skip
             self.last_problem = problem
@@ -229,6 +238,27 @@ class ScdSapfPlanner:
         info["solver_failures"] = self._failures
         info["solver_consecutive_failures"] = self._consecutive
         return Command(psi_c=float(psi_c), v_c=float(v_c), info=info)
+
+    def _avoid_params(self, params: VehicleParams, cruise: float) -> VehicleParams:
+        """The vehicle the avoidance problem plans with: ``max_speed`` lowered to the speed
+        policy's ceiling (its commands are clipped there and the speed bound is there).
+
+        Cached: the solver's compiled kernels are keyed by these parameters, and they change
+        only when the scenario's vehicle or cruise speed does.
+        """
+        factor = self.config.avoid_speed_factor
+        if factor is None:
+            return params
+        cached = self._plan_params
+        if cached is not None and cached[0] == params and cached[1] == cruise:
+            return cached[2]
+        # Never below the decision's own speed floor (a slow cruise still leaves that range).
+        cap = min(params.max_speed, max(factor * cruise, self.config.decision.v_min))
+        out = dataclasses.replace(
+            params, max_speed=cap, cruise_speed=min(params.cruise_speed, cap)
+        )
+        self._plan_params = (params, cruise, out)
+        return out
 
     def _start(self, problem: AvoidanceProblem) -> np.ndarray:
         """Warm start (clipped into the new bounds) or the problem's no-avoidance start."""
