@@ -106,8 +106,12 @@ def cmd_track(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from studies.reproduce import main_reproduce
+    from studies.reproduce.main import check_writable, default_out
 
-    for p in main_reproduce(out=Path(args.out), quick=args.quick):
+    out = Path(args.out) if args.out else default_out()
+    check_writable(out)  # before minutes of work, not after
+    print(f"writing to {out}", flush=True)
+    for p in main_reproduce(out=out, quick=args.quick):
         print(f"wrote {p}")
     return 0
 
@@ -288,9 +292,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=cmd_track)
 
     rp = sub.add_parser(
-        "reproduce", help="regenerate the paper's Sections 4.1-4.3 into docs/reproduction"
+        "reproduce",
+        help="regenerate the paper's Sections 4.1-4.3 (pages, figures) with verdicts",
     )
-    rp.add_argument("--out", default="docs/reproduction", help="default docs/reproduction")
+    rp.add_argument(
+        "--out",
+        help="output directory (default: docs/reproduction inside a checkout of this "
+        "repository, else ./reproduction)",
+    )
     rp.add_argument("--quick", action="store_true", help="fewer noisy seeds (CI)")
     rp.set_defaults(func=cmd_reproduce)
 

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from studies.episodes import simulate
+from studies.progress import note
+from studies.runconfig import DEFAULT_TRACKER
 from studies.stats import fmt_ci, mean_ci, wilson
 
 #: The one parameter set per planner used on every page (planner params, solver, tracker).
@@ -14,8 +16,9 @@ PLANNERS: dict[str, dict[str, Any]] = {
     "scd-sapf": {"planner": "scd-sapf", "planner_params": {}, "solver": "sa"},
 }
 #: The paper's state-tracking system (Section 3.2.1): IMM over three I-Gauss filters with the
-#: fuzzy lambda, for both planners; every other tracker setting at its default.
-TRACKER: dict[str, Any] = {"model": "imm-igauss"}
+#: fuzzy lambda, for both planners; every other tracker setting at its default. The same
+#: object is ``auvoa run``'s default tracker.
+TRACKER: dict[str, Any] = DEFAULT_TRACKER
 
 
 @dataclass
@@ -33,6 +36,7 @@ def _run(label: str, scenario: str, planner: str, *, seeds: int = 1, **override:
     params = {**base["planner_params"], **override}
     ms, first = [], None
     for s in range(seeds):
+        note(f"{scenario} {label} seed {s}")
         ep, m = simulate(
             scenario,
             planner=base["planner"],

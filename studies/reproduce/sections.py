@@ -10,11 +10,22 @@ from studies.reproduce.runs import Run, _outcome, _rate, _run, _stat
 from studies.stats import markdown_table
 
 
-def _figure(run: Run, out_dir: Path, name: str) -> str:
+def _figure(run: Run, out_dir: Path, name: str, *, fig: str | None = None) -> str:
     from studies.plots import episode_figure
 
-    write_bytes_atomic(out_dir / "img" / f"{name}.png", episode_figure(run.episode, dpi=90))
-    return f"![{run.label} on {run.scenario}](img/{name}.png)"
+    label = f"{fig}: {run.label}" if fig else run.label
+    png = episode_figure(run.episode, label=label, dpi=90)
+    write_bytes_atomic(out_dir / "img" / f"{name}.png", png)
+    return f"![{label} on {run.scenario}](img/{name}.png)"
+
+
+def _comparison(runs: list[tuple[str, Run]], out_dir: Path, name: str, *, title: str) -> str:
+    """Side-by-side figure of the first episode of each run (Figs. 14, 15)."""
+    from studies.plots import comparison_figure
+
+    png = comparison_figure([(label, r.episode) for label, r in runs], title=title, dpi=90)
+    write_bytes_atomic(out_dir / "img" / f"{name}.png", png)
+    return f"![{title}](img/{name}.png)"
 
 
 def _verdict(ok: bool | None, partly: bool = False) -> str:
@@ -153,11 +164,11 @@ def section_4_3(out: Path, *, seeds: int) -> str:
         + ".\n"
     )
     parts.append(
-        _figure(r1, out, "paper-s3-tapf-k1")
+        _figure(r1, out, "paper-s3-tapf-k1", fig="Fig. 13a")
         + "\n"
-        + _figure(r10, out, "paper-s3-tapf-k10")
+        + _figure(r10, out, "paper-s3-tapf-k10", fig="Fig. 13b")
         + "\n"
-        + _figure(rs, out, "paper-s3-scd-sapf")
+        + _figure(rs, out, "paper-s3-scd-sapf", fig="Fig. 13c,d")
         + "\n"
     )
     # Table 12, scenario 4.
@@ -226,7 +237,17 @@ def section_4_3(out: Path, *, seeds: int) -> str:
         + f". TAPF succeeds here in the paper; ours: {_outcome(t4)} (see the TAPF page).\n"
     )
     parts.append(
-        _figure(t4, out, "paper-s4-tapf") + "\n" + _figure(s4, out, "paper-s4-scd-sapf") + "\n"
+        _comparison(
+            [("TAPF", t4), ("SCD-SAPF", s4)],
+            out,
+            "paper-s4-fig14",
+            title="Fig. 14: scenario 4, paths, speed and course of TAPF and SCD-SAPF",
+        )
+        + "\n\n"
+        + _figure(t4, out, "paper-s4-tapf")
+        + "\n"
+        + _figure(s4, out, "paper-s4-scd-sapf")
+        + "\n"
     )
     # Table 14, scenario 5.
     rows = []
@@ -290,7 +311,21 @@ def section_4_3(out: Path, *, seeds: int) -> str:
         + ".\n"
     )
     parts.append(
-        _figure(tn, out, "paper-s5-noisy-tapf")
+        _comparison(
+            [("SCD-SAPF, noiseless", sc), ("SCD-SAPF, noisy (seed 0)", sn)],
+            out,
+            "paper-s5-scd-sapf-fig15",
+            title="Fig. 15: SCD-SAPF in scenario 5 without and with noise",
+        )
+        + "\n\n"
+        + _comparison(
+            [("TAPF, noiseless", tc), ("TAPF, noisy (seed 0)", tn)],
+            out,
+            "paper-s5-tapf-fig15",
+            title="TAPF in scenario 5 without and with noise",
+        )
+        + "\n\n"
+        + _figure(tn, out, "paper-s5-noisy-tapf")
         + "\n"
         + _figure(sn, out, "paper-s5-noisy-scd-sapf")
         + "\n"

@@ -322,3 +322,24 @@ def test_closed_loop_paper_scenario_2_passes_to_starboard():
     x, y = np.array(ep.rows["auv_x"]), np.array(ep.rows["auv_y"])
     passing = (y > 12.0) & (y < 20.0)  # where the AUV meets the obstacle (it starts at y = 20)
     assert np.all(x[passing] > 0.0)
+
+
+def test_avoid_speed_factor_sets_the_speed_ceiling_of_the_problem():
+    for factor, ceiling in ((None, 2.0), (1.0, 1.0), (1.5, 1.5), (5.0, 2.0)):
+        mini = GridMinimizer(points=3)
+        _planner(ScdSapfConfig(avoid_speed_factor=factor), mini).plan(_obs(AUV, HEAD_ON))
+        (call,) = mini.calls
+        assert call["problem"].bounds[1][-1] == ceiling, factor
+        assert call["problem"].context.params.max_speed == ceiling
+
+
+def test_closed_loop_scenario_4_at_the_derived_speed_passes_without_sprinting():
+    # The AUV speed the paper's own TAPF time implies (19 / (V - 0.5) = 50.154 s): with the
+    # old speed weight SCD-SAPF sprinted to max_speed and was hit (clearance -0.001 m).
+    from toolkit.scenarios import make
+    from toolkit.simulation import run_episode
+
+    spec = make("paper-s4", {"auv.cruise_speed": 0.88, "auv.speed": 0.88})
+    ep = run_episode(spec, ScdSapfPlanner(ScdSapfConfig(), _sa()), seed=0)
+    assert ep.metrics.success and ep.metrics.min_clearance_m > 0.5
+    assert max(ep.rows["auv_speed"]) <= 0.88 + 0.01  # slows down, never speeds up

@@ -65,10 +65,12 @@ class ScdSapfConfig(BaseModel):
         Speed without risk, m/s; ``None`` = ``VehicleParams.cruise_speed``.
     avoid_speed_factor : float or None
         Speed policy of avoidance: the solver's speed bound is
-        ``min(max_speed, avoid_speed_factor * cruise)``; ``None`` = the vehicle's
-        ``max_speed``. A factor of 1 lets the AUV slow down or turn to avoid, never sprint:
-        passing ahead of a crossing obstacle by outrunning it is a race whose end the
-        ``N``-step horizon does not see (``docs/scd-sapf.md``, "Speed policy").
+        ``min(max_speed, avoid_speed_factor * cruise)``; ``None`` (default) = the vehicle's
+        ``max_speed``. A factor of 1 lets the AUV slow down or turn to avoid, never speed up.
+        The default leaves the range open and makes sprinting unattractive through the cost
+        instead (``Weights.speed``): a hard ceiling of 1 or 1.25 times cruise loses 7 or 4 of
+        32 family encounters that the open range wins (``docs/scd-sapf.md``, "Speed
+        policy").
     max_evals, max_iters, max_time_s
         Solver budget per step (:class:`toolkit.optim.Budget`); 1760 evaluations is the SA's
         default schedule (16 levels of 110 proposals).
@@ -94,7 +96,7 @@ class ScdSapfConfig(BaseModel):
     decision: DecisionConfig = Field(default_factory=DecisionConfig)
     nominal: Literal["attraction", "hold"] = "attraction"
     cruise_speed: float | None = Field(default=None, ge=0.0)
-    avoid_speed_factor: float | None = Field(default=1.0, ge=1.0)
+    avoid_speed_factor: float | None = Field(default=None, ge=1.0)
     max_evals: int | None = Field(default=1760, ge=1)
     max_iters: int | None = Field(default=None, ge=1)
     max_time_s: float | None = Field(default=None, gt=0.0)
@@ -254,9 +256,7 @@ class ScdSapfPlanner:
             return cached[2]
         # Never below the decision's own speed floor (a slow cruise still leaves that range).
         cap = min(params.max_speed, max(factor * cruise, self.config.decision.v_min))
-        out = dataclasses.replace(
-            params, max_speed=cap, cruise_speed=min(params.cruise_speed, cap)
-        )
+        out = dataclasses.replace(params, max_speed=cap, cruise_speed=min(params.cruise_speed, cap))
         self._plan_params = (params, cruise, out)
         return out
 
