@@ -32,18 +32,20 @@ class Weights(BaseModel):
     Units: ``risk`` per metre of ``R - l`` per obstacle-step, ``heading`` per radian, ``speed``
     per m/s, ``goal`` per metre, ``fov`` per radian outside the Eq. (3) window.
 
-    ``speed`` (1.5) is three times ``goal``: a held speed change ``dV`` moves the predicted
+    ``speed`` (0.9) exceeds ``1.58 * goal``: a held speed change ``dV`` moves the predicted
     position at step N by at most ``dV (N dt - tau_v (1 - exp(-N dt / tau_v)))``, 1.58 dV for
     the paper's N = 5, dt = 0.5 s, tau_v = 1 s, so a speed change never pays for itself by
-    goal progress alone, only by lowering the risk term (``docs/scd-sapf.md``, "Speed
-    policy"). With 0.5 the optimiser sprinted to ``max_speed`` whenever SCD flagged a risk.
+    goal progress alone, only by lowering the risk term. With the former 0.5 the optimiser
+    sprinted to ``max_speed`` whenever SCD flagged a risk. 0.9 is the middle of the range
+    that ``auvoa tune`` found best on the scenario families and that satisfies the bound
+    (``docs/scd-sapf.md``, "Speed policy").
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     risk: float = Field(default=10.0, ge=0.0)
     heading: float = Field(default=1.0, ge=0.0)
-    speed: float = Field(default=1.5, ge=0.0)
+    speed: float = Field(default=0.9, ge=0.0)
     goal: float = Field(default=0.5, ge=0.0)
     fov: float = Field(default=10.0, ge=0.0)
 
