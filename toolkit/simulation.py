@@ -1,8 +1,9 @@
 """The episode loop: scenario -> sensor -> trackers -> planner -> vehicle -> metrics.
 
-One planner step every ``dt``. Within a step the true vehicle (Eq. 1) is integrated on
-``SimConfig.substeps`` sub-intervals (each with the closed-form lags and a Simpson panel,
-:func:`toolkit.vehicle.rollout`); collisions, capture, clearance and path length are evaluated
+One planner step every ``dt``. Within a step the true vehicle is integrated on
+``SimConfig.substeps`` sub-intervals by the scenario's plant (:mod:`toolkit.plant`): the
+paper's Eq. (1) with its closed-form lags and a Simpson panel (:func:`toolkit.vehicle.rollout`,
+the default), or the Eq. (2) 3-DOF dynamics under a speed and heading controller; collisions, capture, clearance and path length are evaluated
 on those sub-samples, so a fast crossing between two planner steps is not missed.
 
 Randomness: one ``numpy.random.SeedSequence(seed)`` is split into independent streams for the
@@ -22,9 +23,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from toolkit.metrics import EpisodeMetrics, compute_metrics
 from toolkit.ops import NUMPY, wrap_angle
 from toolkit.planners.base import Command, Observation, Planner
+from toolkit.plant import crab_command, make_plant, planner_params
 from toolkit.scenarios.spec import ScenarioSpec
 from toolkit.sensor import measure
-from toolkit.vehicle import VehicleState, initial_rates, rollout
 
 
 class SimConfig(BaseModel):
@@ -71,11 +72,18 @@ class Episode:
     metrics: EpisodeMetrics
 
 
-def _true_positions(points: list[Any], t: np.ndarray) -> np.ndarray:
-    """True positions of moving points at times ``t``: shape (len(points), len(t), 2)."""
+def _true_positions(points: list[Any], t: np.ndarray, drift: Any = None) -> np.ndarray:
+    """True positions of moving points at times ``t``: shape (len(points), len(t), 2).
+
+    ``drift``, if given, is a :class:`toolkit.plant.CurrentSpec` whose uniform part carries the
+    points along (``current.drifts_obstacles``).
+    """
     if not points:
         return np.zeros((0, t.size, 2))
-    return np.stack([p.state(t)[0] for p in points])
+    pos = np.stack([p.state(t)[0] for p in points])
+    if drift is not None:
+        pos = pos + drift.uniform_displacement(t)[None]
+    return pos
 
 
 def run_episode(
@@ -112,7 +120,14 @@ def run_episode(
         scenario.stop_on_collision if sim.stop_on_collision is None else sim.stop_on_collision
     )
     dt, n_steps, K = scenario.dt, scenario.n_steps, sim.substeps
-    params = scenario.auv.params
+    true_params = scenario.auv.params
+    # What the planners predict with: the scenario's Eq. (1) parameters, or (Eq. 2 plant) the
+    # Eq. (1) fit to the plant's step responses.
+    params = planner_params(scenario.vehicle, true_params)
+    current = scenario.current if scenario.current.active else None
+    plant = make_plant(scenario.vehicle, true_params, current)
+    current_est = current.estimate_vector() if current is not None else None
+    drift = current if current is not None and current.drifts_obstacles else None
     obstacles = [o.motion for o in scenario.obstacles]
     radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
     M = len(obstacles)
@@ -130,6 +145,7 @@ def run_episode(
     )
 
     auv = scenario.auv.initial_state
+    plant.reset(auv)
     rows: dict[str, list[float]] = {}
     infos: list[dict[str, Any]] = []
 
@@ -139,8 +155,8 @@ def run_episode(
     # Sub-sampled time series for the metrics (times, AUV xy, distances).
     sub_t = [0.0]
     sub_xy = [auv.position]
-    tgt0 = _true_positions([scenario.target], np.array([0.0]))[:, 0]
-    obs0 = _true_positions(obstacles, np.array([0.0]))[:, 0]
+    tgt0 = _true_positions([scenario.target], np.array([0.0]), drift)[:, 0]
+    obs0 = _true_positions(obstacles, np.array([0.0]), drift)[:, 0]
     sub_dist_tgt = [float(np.hypot(*(auv.position - tgt0[0])))]
     sub_clear = [np.hypot(*(auv.position - obs0).T) - radii if M else np.zeros(0)]
     yaw_rates: list[float] = []
@@ -174,6 +190,10 @@ def run_episode(
         if not (np.isfinite(psi_c) and np.isfinite(v_c)):
             # A planner that returns NaN must not crash the episode: hold heading and speed.
             psi_c, v_c = auv.psi, auv.v
+        elif current_est is not None and current_est.any():
+            # The planner's command is read as a velocity over ground; with a current estimate
+            # the AUV steers through the water to make it good (crab angle).
+            psi_c, v_c = crab_command(psi_c, v_c, current_est, true_params.max_speed)
         info = dict(cmd.info)
         # Optimising planners report `solver_failures` (cumulative) and
         # `solver_consecutive_failures`; the metrics keep the total and the longest run.
@@ -194,14 +214,14 @@ def run_episode(
         add("auv_speed", auv.v)
         add("cmd_heading_deg", np.rad2deg(float(wrap_angle(NUMPY, psi_c))))
         add("cmd_speed", v_c)
-        tp = _true_positions([scenario.target], np.array([t]))[0, 0]
+        tp = _true_positions([scenario.target], np.array([t]), drift)[0, 0]
         add("target_x", tp[0])
         add("target_y", tp[1])
         add("target_meas_x", z_tgt[0, 0])
         add("target_meas_y", z_tgt[0, 1])
         add("target_est_x", est_t.position[0, 0])
         add("target_est_y", est_t.position[0, 1])
-        op = _true_positions(obstacles, np.array([t]))[:, 0]
+        op = _true_positions(obstacles, np.array([t]), drift)[:, 0]
         for i in range(M):
             add(f"obs{i}_x", op[i, 0])
             add(f"obs{i}_y", op[i, 1])
@@ -210,29 +230,17 @@ def run_episode(
             add(f"obs{i}_est_x", est_o.position[i, 0])
             add(f"obs{i}_est_y", est_o.position[i, 1])
 
-        r, a = initial_rates(auv, psi_c, v_c, params)
-        yaw_rates.append(abs(r))
-        accels.append(abs(a))
-
         # True vehicle over the step, sampled at K sub-times.
-        px, py, ps, vv = rollout(
-            NUMPY,
-            auv.x,
-            auv.y,
-            auv.psi,
-            auv.v,
-            psi_c,
-            v_c,
-            dt=dt / K,
-            n_steps=K,
-            params=params,
-            substeps=2,
-        )
+        ps_step = plant.advance(psi_c, v_c, t, dt, K)
+        for name, value in ps_step.extra.items():
+            add(name, value)
+        yaw_rates.append(ps_step.max_yaw_rate)
+        accels.append(ps_step.max_accel)
         ts = t + dt * np.arange(1, K + 1) / K
-        xy = np.stack([px, py], axis=-1)
-        d_tgt = np.hypot(*(xy - _true_positions([scenario.target], ts)[0]).T)
+        xy = ps_step.xy
+        d_tgt = np.hypot(*(xy - _true_positions([scenario.target], ts, drift)[0]).T)
         if M:
-            rel = xy[None, :, :] - _true_positions(obstacles, ts)
+            rel = xy[None, :, :] - _true_positions(obstacles, ts, drift)
             clear = np.hypot(rel[..., 0], rel[..., 1]) - radii[:, None]
         else:
             clear = np.zeros((0, K))
@@ -247,14 +255,12 @@ def run_episode(
         hit = np.nonzero(d_tgt <= scenario.capture_radius)[0]
         if hit.size:
             captured_at = float(ts[hit[0]])
-        auv = VehicleState(
-            x=float(px[-1]), y=float(py[-1]), psi=float(wrap_angle(NUMPY, ps[-1])), v=float(vv[-1])
-        )
+        auv = ps_step.state
         t = (k + 1) * dt
         if captured_at is not None or (collided and stop_on_collision):
             break
-        tgt_t = _true_positions([scenario.target], np.array([t]))[:, 0]
-        obs_t = _true_positions(obstacles, np.array([t]))[:, 0]
+        tgt_t = _true_positions([scenario.target], np.array([t]), drift)[:, 0]
+        obs_t = _true_positions(obstacles, np.array([t]), drift)[:, 0]
         z_tgt = measure(tgt_t, noise.target_std, rng_tgt)
         z_obs = measure(obs_t, noise.noise_std, rng_obs)
         target_track.step(z_tgt)

@@ -13,6 +13,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from toolkit.motion import MovingPoint, Obstacle, Vec2, infer_kind
+from toolkit.plant import CurrentSpec, VehicleModelSpec
 from toolkit.vehicle import VehicleParams, VehicleState
 
 
@@ -78,7 +79,11 @@ class SensorSpec(_Spec):
 
 
 class ScenarioSpec(_Spec):
-    """A complete scenario: timing, AUV, target, obstacles, sensor, termination rules."""
+    """A complete scenario: timing, AUV, target, obstacles, sensor, termination rules.
+
+    ``vehicle`` chooses the simulated plant (Eq. 1, the default, or the Eq. 2 dynamics) and
+    ``current`` an ocean current (none by default); see :mod:`toolkit.plant`.
+    """
 
     id: str = Field(min_length=1)
     description: str = ""
@@ -89,6 +94,8 @@ class ScenarioSpec(_Spec):
     target: MovingPoint
     obstacles: tuple[Obstacle, ...] = ()
     sensor: SensorSpec = SensorSpec()
+    vehicle: VehicleModelSpec = VehicleModelSpec()
+    current: CurrentSpec = CurrentSpec()
     stop_on_collision: bool = False
     deadlock_window_s: float = Field(default=20.0, gt=0.0)
     deadlock_min_progress_m: float = Field(default=0.5, ge=0.0)

@@ -1,0 +1,510 @@
+"""The simulated vehicle ("plant"): the paper's Eq. (1) lags, or its Eq. (2) 3-DOF dynamics.
+
+The paper states two vehicle models (Section 2): the first-order lags of Eq. (1), which its
+simulations and every planner here use for prediction, and the surge/sway/yaw dynamics of
+Eq. (2),
+
+.. math::
+
+    \\dot u - r v = X / m, \\qquad \\dot v + r u = Y / m, \\qquad \\dot r = N / I_z,
+
+with the forces ``X, Y, N`` "unknown parameters". :class:`Eq2Plant` gives them the published
+hydrodynamic model of a real vehicle, the REMUS 100 of Prestero (2001), *Verification of a
+six-degree of freedom simulation model for the REMUS autonomous underwater vehicle* (MIT/WHOI
+thesis), reduced to the horizontal plane (``w = p = q = 0``, ``z`` fixed): rigid body plus added
+mass, Coriolis and centripetal terms, linear (body and fin lift) and quadratic (cross-flow)
+damping, and rudder forces. In the body frame, with ``x_g = y_g = 0``,
+
+.. math::
+
+    (m - X_{\\dot u}) \\dot u &= X_{u|u|} u|u| + (X_{vr} + m) v r + X_{rr} r^2 + X_{prop} \\\\
+    (m - Y_{\\dot v}) \\dot v - Y_{\\dot r} \\dot r &= Y_{v|v|} v|v| + Y_{r|r|} r|r|
+        + (Y_{ur} - m) u r + Y_{uv} u v + Y_\\delta \\\\
+    -N_{\\dot v} \\dot v + (I_z - N_{\\dot r}) \\dot r &= N_{v|v|} v|v| + N_{r|r|} r|r|
+        + N_{ur} u r + N_{uv} u v + N_\\delta
+
+(Prestero's Eq. 3.x with his "combined" coefficients, which already hold the added-mass
+Coriolis and Munk-moment terms), and the kinematics
+``dx/dt = u cos psi - v sin psi + c_x``, ``dy/dt = u sin psi + v cos psi + c_y``,
+``dpsi/dt = r``.
+
+Frames. Prestero writes the model in NED axes (``y`` to starboard, ``psi`` clockwise); this
+project's frame has ``psi`` counter-clockwise from +x and the body ``y`` axis to port. For a
+port-starboard symmetric hull the planar equations are unchanged by the reflection
+``y -> -y`` (``v, r, Y, N`` all change sign), so the coefficients apply as published; only the
+rudder terms change sign, and here a positive rudder angle ``delta`` turns the vehicle to port
+(counter-clockwise): ``Y_delta = -Y_{uu delta} u^2 delta``, ``N_delta = -N_{uu delta} u^2 delta``.
+
+Current. ``u, v`` are velocities *relative to the water*; the current ``c(x, y, t)`` (earth
+frame) enters only the kinematics. This is exact for a uniform, constant current (Fossen 2011,
+Section 10.3) and the usual approximation for one that varies slowly in space and time.
+
+Control. A digital controller, updated at every simulator sub-step (``dt / substeps``) and held
+in between, follows the planner's commanded speed and heading: a PI loop with drag feed-forward
+on the propeller thrust, and a PID loop with yaw-rate damping on the rudder, both saturated at
+stated actuator limits (integrators frozen while saturated: anti-windup by clamping). The ODE is
+integrated with the classical RK4 scheme, ``rk4_steps`` steps per sub-step;
+``tests/test_plant.py`` checks it against ``scipy.integrate.solve_ivp`` (DOP853, tight
+tolerances) over 60 s and against the model's steady turn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cache
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from toolkit.ops import NUMPY, wrap_angle
+from toolkit.vehicle import VehicleParams, VehicleState, initial_rates, rollout
+
+__all__ = [
+    "REMUS100",
+    "ControllerSpec",
+    "CurrentSpec",
+    "Eq1Plant",
+    "Eq2Plant",
+    "HullCoefficients",
+    "PlantStep",
+    "VehicleModelSpec",
+    "make_plant",
+]
+
+
+@dataclass(frozen=True, kw_only=True)
+class HullCoefficients:
+    """Planar hydrodynamic coefficients of an AUV (SI units; NED sign convention as published).
+
+    Names follow Prestero (2001): ``X_uu`` is :math:`X_{u|u|}`, ``Y_uudr`` is
+    :math:`Y_{uu\\delta_r}`, ``X_ud`` is the added mass :math:`X_{\\dot u}`, and so on.
+    """
+
+    name: str
+    source: str
+    m: float  # kg, mass (W = 299 N)
+    Iz: float  # kg m^2, yaw moment of inertia
+    X_ud: float  # kg, added mass in surge
+    Y_vd: float  # kg, added mass in sway
+    Y_rd: float  # kg m / rad, added mass cross term
+    N_vd: float  # kg m, added mass cross term
+    N_rd: float  # kg m^2 / rad, added mass in yaw
+    X_uu: float  # kg / m, axial drag
+    X_vr: float  # kg / rad, added-mass cross term
+    X_rr: float  # kg m / rad, added-mass cross term
+    Y_vv: float  # kg / m, cross-flow drag
+    Y_rr: float  # kg m / rad^2, cross-flow drag
+    Y_ur: float  # kg / rad, added mass cross term and fin lift
+    Y_uv: float  # kg / m, body lift and fin lift
+    Y_uudr: float  # kg / (m rad), rudder lift
+    N_vv: float  # kg, cross-flow drag
+    N_rr: float  # kg m^2 / rad^2, cross-flow drag
+    N_ur: float  # kg m / rad, added mass cross term and fin lift
+    N_uv: float  # kg, body and fin lift and Munk moment
+    N_uudr: float  # kg / rad, rudder lift moment
+    max_rudder: float  # rad, rudder deflection limit
+
+    @property
+    def mass_matrix(self) -> np.ndarray:
+        """The 3x3 rigid-body plus added mass matrix of ``(u, v, r)``."""
+        return np.array(
+            [
+                [self.m - self.X_ud, 0.0, 0.0],
+                [0.0, self.m - self.Y_vd, -self.Y_rd],
+                [0.0, -self.N_vd, self.Iz - self.N_rd],
+            ]
+        )
+
+
+#: REMUS 100, Prestero (2001), Tables 4.1-4.2 (mass properties) and the combined nonlinear
+#: force and moment coefficients of his Chapter 4. Some transcriptions of the thesis give
+#: Y_vv and N_rr ten times smaller (-131 kg/m, -9.4 kg m^2); with those the hull settles into
+#: a 1.1 m steady turn at any rudder angle (its linearised sway-yaw dynamics are unstable and
+#: the weak cross-flow damping cannot bound them), which contradicts the REMUS's known
+#: straight-line behaviour; the thesis values kept here give a 6 m turn at full rudder
+#: (``tests/test_plant.py``, ``docs/vehicle.md``).
+REMUS100 = HullCoefficients(
+    name="remus100",
+    source="Prestero (2001), MIT/WHOI thesis, REMUS 100 coefficients",
+    m=30.48,
+    Iz=3.45,
+    X_ud=-0.93,
+    Y_vd=-35.5,
+    Y_rd=1.93,
+    N_vd=1.93,
+    N_rd=-4.88,
+    X_uu=-1.62,
+    X_vr=35.5,
+    X_rr=-1.93,
+    Y_vv=-1310.0,
+    Y_rr=0.632,
+    Y_ur=5.22,
+    Y_uv=-28.6,
+    Y_uudr=9.64,
+    N_vv=-3.18,
+    N_rr=-94.0,
+    N_ur=-2.00,
+    N_uv=-24.0,
+    N_uudr=-6.15,
+    max_rudder=math.radians(13.6),
+)
+
+HULLS = {"remus100": REMUS100}
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class ControllerSpec(_Spec):
+    """Low-level speed and heading controller of the Eq. (2) plant (scenario ``[vehicle.controller]``).
+
+    Gains are stated for the REMUS 100 at about 1 m/s: the heading loop places the linearised
+    yaw dynamics ``(I_z - N_rdot) r' = -2 u r + N`` at a natural frequency of about
+    0.8 rad/s with damping 0.9. Limits are the vehicle's: the rudder limit comes from the hull
+    (13.6 deg for the REMUS 100); the thrust limit is an assumption (Prestero gives the thrust
+    at 1.5 m/s, 3.86 N; 10 N holds about 2.5 m/s, the REMUS 100's top speed).
+    """
+
+    speed_kp: float = Field(default=20.0, ge=0.0, le=1e4, description="N per m/s")
+    speed_ki: float = Field(default=4.0, ge=0.0, le=1e4, description="N per m")
+    heading_kp: float = Field(default=5.3, ge=0.0, le=1e4, description="N m per rad")
+    heading_ki: float = Field(default=0.2, ge=0.0, le=1e4, description="N m per rad s")
+    heading_kd: float = Field(default=10.0, ge=0.0, le=1e4, description="N m per rad/s")
+    max_thrust_n: float = Field(default=10.0, gt=0.0, le=1e4)
+    min_thrust_n: float = Field(default=-5.0, le=0.0, ge=-1e4)
+    min_rudder_speed: float = Field(
+        default=0.3, gt=0.0, le=5.0, description="m/s floor of u in the rudder's u^2 gain"
+    )
+
+
+class CurrentSpec(_Spec):
+    """Ocean current (scenario ``[current]``): a uniform flow, optionally sheared and slowly varying.
+
+    .. math::
+
+        c(x, y, t) = s(t) [\\cos\\beta, \\sin\\beta] + \\gamma\\, n \\,
+            ((x, y) \\cdot n^{\\perp}), \\qquad
+        s(t) = s_0 (1 + a \\sin(2 \\pi t / T))
+
+    ``speed`` ``s_0`` (m/s) flowing *towards* ``direction_deg`` ``beta`` (degrees from +x,
+    counter-clockwise); ``amplitude`` ``a`` and ``period_s`` ``T`` vary it in time; ``shear_per_s``
+    ``gamma`` adds a linear shear across the flow (``n`` the flow direction, ``n_perp`` its left
+    normal: the flow is faster to port of the origin for ``gamma > 0``). ``estimate`` is what the
+    AUV knows: ``"none"`` (it does not know there is a current) or ``"true-mean"`` (the uniform
+    part ``s_0 [cos beta, sin beta]``). With an estimate, the commanded heading and speed are
+    corrected so that the velocity over ground points where the planner asked (crab angle);
+    ``drifts_obstacles`` moves obstacles and the target with the uniform part too.
+    """
+
+    speed: float = Field(default=0.0, ge=0.0, le=5.0)
+    direction_deg: float = Field(default=0.0, ge=-360.0, le=360.0)
+    shear_per_s: float = Field(default=0.0, ge=-1.0, le=1.0)
+    amplitude: float = Field(default=0.0, ge=0.0, le=1.0)
+    period_s: float = Field(default=600.0, gt=1.0, le=1e6)
+    estimate: Literal["none", "true-mean"] = "none"
+    drifts_obstacles: bool = False
+
+    @property
+    def active(self) -> bool:
+        return self.speed > 0.0 or self.shear_per_s != 0.0
+
+    @property
+    def mean(self) -> np.ndarray:
+        """Uniform part of the current, m/s, shape (2,)."""
+        b = math.radians(self.direction_deg)
+        return np.array([self.speed * math.cos(b), self.speed * math.sin(b)])
+
+    def velocity(self, x: float, y: float, t: float) -> tuple[float, float]:
+        """Current at ``(x, y)`` (m) and time ``t`` (s), m/s."""
+        b = math.radians(self.direction_deg)
+        nx, ny = math.cos(b), math.sin(b)
+        s = self.speed * (1.0 + self.amplitude * math.sin(2.0 * math.pi * t / self.period_s))
+        s += self.shear_per_s * (-ny * x + nx * y)
+        return s * nx, s * ny
+
+    def uniform_displacement(self, t: np.ndarray) -> np.ndarray:
+        """``integral_0^t`` of the uniform part (with its time variation): shape ``t.shape + (2,)``."""
+        t = np.asarray(t, dtype=float)
+        w = 2.0 * math.pi / self.period_s
+        integral = t + self.amplitude * (1.0 - np.cos(w * t)) / w
+        return integral[..., None] * self.mean
+
+    def estimate_vector(self) -> np.ndarray:
+        """The AUV's estimate of the current, m/s, shape (2,)."""
+        return self.mean if self.estimate == "true-mean" else np.zeros(2)
+
+
+class VehicleModelSpec(_Spec):
+    """Which plant simulates the AUV (scenario ``[vehicle]``; ``--set vehicle.plant=eq2``).
+
+    ``plant = "eq1"`` (default) integrates the paper's Eq. (1), the planners' own prediction
+    model, exactly. ``plant = "eq2"`` simulates the 3-DOF dynamics of Eq. (2) for ``hull`` under
+    its low-level ``controller``, with ``rk4_steps`` RK4 steps per simulator sub-step.
+    ``planner_model`` is what the planners predict with: ``"scenario"`` (the ``[auv]`` Eq. (1)
+    parameters as written) or ``"identified"`` (the Eq. (1) parameters fitted to the plant's
+    step responses by :func:`toolkit.identification.identify_eq1`, as a lab would do; the
+    default for ``eq2``, ignored for ``eq1``).
+    """
+
+    plant: Literal["eq1", "eq2"] = "eq1"
+    hull: Literal["remus100"] = "remus100"
+    rk4_steps: int = Field(default=4, ge=1, le=100)
+    planner_model: Literal["scenario", "identified"] = "identified"
+    controller: ControllerSpec = ControllerSpec()
+
+
+@dataclass(frozen=True)
+class PlantStep:
+    """One planner step of the plant: sub-sampled positions and the state at its end."""
+
+    xy: np.ndarray  # (K, 2) positions at the K sub-sample times, m
+    state: VehicleState
+    max_yaw_rate: float  # rad/s, largest |r| over the step
+    max_accel: float  # m/s^2, largest |du/dt| over the step
+    extra: dict[str, float] = field(default_factory=dict)  # trajectory columns at the step start
+
+
+class Eq1Plant:
+    """The paper's Eq. (1) vehicle, integrated exactly as the planners predict it."""
+
+    name = "eq1"
+
+    def __init__(self, params: VehicleParams, current: CurrentSpec | None = None) -> None:
+        self.params = params
+        self.current = current if current is not None and current.active else None
+
+    def reset(self, state: VehicleState) -> None:
+        self._state = state
+
+    def advance(self, psi_c: float, v_c: float, t: float, dt: float, substeps: int) -> PlantStep:
+        s, K = self._state, substeps
+        px, py, ps, vv = rollout(
+            NUMPY, s.x, s.y, s.psi, s.v, psi_c, v_c,
+            dt=dt / K, n_steps=K, params=self.params, substeps=2,
+        )  # fmt: skip
+        xy = np.stack([px, py], axis=-1)
+        extra: dict[str, float] = {}
+        if self.current is not None:
+            # Drift: the current integrated along the path (explicit midpoint per sub-step on
+            # the sub-sampled positions; exact for a uniform current).
+            cur, drift, h = self.current, np.zeros(2), dt / K
+            prev = np.array([s.x, s.y])
+            for j in range(K):
+                t0 = t + j * h
+                if cur.shear_per_s == 0.0:  # uniform: the exact integral of s(t)
+                    d = cur.uniform_displacement(np.array([t0, t0 + h]))
+                    drift = drift + (d[1] - d[0])
+                else:  # midpoint rule on the drifted path
+                    mid = 0.5 * (prev + xy[j] + drift)
+                    cx, cy = cur.velocity(float(mid[0]), float(mid[1]), t0 + 0.5 * h)
+                    drift = drift + h * np.array([cx, cy])
+                xy[j] = xy[j] + drift
+                prev = xy[j].copy()
+            cx, cy = cur.velocity(s.x, s.y, t)
+            extra = {"current_x": cx, "current_y": cy}
+        r, a = initial_rates(s, psi_c, v_c, self.params)
+        end = VehicleState(
+            x=float(xy[-1, 0]), y=float(xy[-1, 1]),
+            psi=float(wrap_angle(NUMPY, ps[-1])), v=float(vv[-1]),
+        )  # fmt: skip
+        self._state = end
+        return PlantStep(xy=xy, state=end, max_yaw_rate=abs(r), max_accel=abs(a), extra=extra)
+
+
+class Eq2Plant:
+    """The Eq. (2) 3-DOF plant (:data:`REMUS100`) under its speed and heading controller.
+
+    The state is ``(x, y, psi, u, v, r)`` plus the two controller integrators; ``u, v`` are
+    relative to the water. The :class:`VehicleState` handed to the planners carries the surge
+    speed ``u`` as ``v`` (the speed Eq. (1) models).
+    """
+
+    name = "eq2"
+
+    def __init__(
+        self,
+        params: VehicleParams,
+        spec: VehicleModelSpec | None = None,
+        current: CurrentSpec | None = None,
+    ) -> None:
+        self.params = params
+        self.spec = spec or VehicleModelSpec(plant="eq2")
+        self.hull = HULLS[self.spec.hull]
+        self.ctl = self.spec.controller
+        self.current = current if current is not None and current.active else None
+        mi = np.linalg.inv(self.hull.mass_matrix)
+        self._mi = (float(mi[0, 0]), float(mi[1, 1]), float(mi[1, 2]), float(mi[2, 1]),
+                    float(mi[2, 2]))  # fmt: skip
+
+    # -- dynamics ------------------------------------------------------------------------
+    def derivatives(self, s: tuple, thrust: float, rudder: float, t: float) -> tuple:
+        """``d/dt (x, y, psi, u, v, r)`` under constant thrust (N) and rudder (rad)."""
+        x, y, psi, u, v, r = s
+        h = self.hull
+        c, sn = math.cos(psi), math.sin(psi)
+        fx = h.X_uu * u * abs(u) + (h.X_vr + h.m) * v * r + h.X_rr * r * r + thrust
+        uu = u * u
+        fy = (
+            h.Y_vv * v * abs(v) + h.Y_rr * r * abs(r) + (h.Y_ur - h.m) * u * r
+            + h.Y_uv * u * v - h.Y_uudr * uu * rudder
+        )  # fmt: skip
+        fn = (
+            h.N_vv * v * abs(v) + h.N_rr * r * abs(r) + h.N_ur * u * r
+            + h.N_uv * u * v - h.N_uudr * uu * rudder
+        )  # fmt: skip
+        m00, m11, m12, m21, m22 = self._mi
+        du = m00 * fx
+        dv = m11 * fy + m12 * fn
+        dr = m21 * fy + m22 * fn
+        dx, dy = u * c - v * sn, u * sn + v * c
+        if self.current is not None:
+            cx, cy = self.current.velocity(x, y, t)
+            dx, dy = dx + cx, dy + cy
+        return dx, dy, r, du, dv, dr
+
+    def rk4(self, s: tuple, thrust: float, rudder: float, t: float, h: float) -> tuple:
+        """One classical RK4 step of length ``h`` (s) with the actuators held."""
+        f = self.derivatives
+        x, y, p, u, v, r = s
+        h2 = 0.5 * h
+        a = f(s, thrust, rudder, t)
+        b = f(
+            (x + h2 * a[0], y + h2 * a[1], p + h2 * a[2], u + h2 * a[3], v + h2 * a[4],
+             r + h2 * a[5]), thrust, rudder, t + h2,
+        )  # fmt: skip
+        c = f(
+            (x + h2 * b[0], y + h2 * b[1], p + h2 * b[2], u + h2 * b[3], v + h2 * b[4],
+             r + h2 * b[5]), thrust, rudder, t + h2,
+        )  # fmt: skip
+        d = f(
+            (x + h * c[0], y + h * c[1], p + h * c[2], u + h * c[3], v + h * c[4], r + h * c[5]),
+            thrust, rudder, t + h,
+        )  # fmt: skip
+        w = h / 6.0
+        return (
+            x + w * (a[0] + 2.0 * (b[0] + c[0]) + d[0]),
+            y + w * (a[1] + 2.0 * (b[1] + c[1]) + d[1]),
+            p + w * (a[2] + 2.0 * (b[2] + c[2]) + d[2]),
+            u + w * (a[3] + 2.0 * (b[3] + c[3]) + d[3]),
+            v + w * (a[4] + 2.0 * (b[4] + c[4]) + d[4]),
+            r + w * (a[5] + 2.0 * (b[5] + c[5]) + d[5]),
+        )
+
+    # -- control -------------------------------------------------------------------------
+    def control(self, s: tuple, psi_c: float, v_c: float, h: float) -> tuple[float, float]:
+        """Thrust (N) and rudder (rad) for the next ``h`` seconds; updates the integrators."""
+        _, _, psi, u, _, r = s
+        g, hull = self.ctl, self.hull
+        v_c = min(max(v_c, 0.0), self.params.max_speed)
+        ev = v_c - u
+        ff = -hull.X_uu * v_c * v_c  # drag at the commanded speed
+        raw = ff + g.speed_kp * ev + g.speed_ki * self._iv
+        thrust = min(max(raw, g.min_thrust_n), g.max_thrust_n)
+        if thrust == raw or (raw > thrust) != (ev > 0):  # integrate unless it deepens saturation
+            self._iv += ev * h
+        e = float(wrap_angle(NUMPY, psi_c - psi))
+        moment = g.heading_kp * e + g.heading_ki * self._ipsi - g.heading_kd * r
+        ueff = max(abs(u), g.min_rudder_speed)
+        gain = -hull.N_uudr * ueff * ueff  # N m per rad of rudder (> 0: rudder turns to port)
+        raw_d = moment / gain
+        rudder = min(max(raw_d, -hull.max_rudder), hull.max_rudder)
+        if rudder == raw_d or (raw_d > rudder) != (e > 0):
+            self._ipsi += e * h
+        return thrust, rudder
+
+    # -- plant interface -----------------------------------------------------------------
+    @property
+    def body_state(self) -> tuple[float, float, float, float, float, float]:
+        """``(x, y, psi, u, v, r)`` now (m, rad unwrapped, m/s, rad/s)."""
+        return self._s
+
+    def reset(self, state: VehicleState) -> None:
+        self._s = (state.x, state.y, state.psi, state.v, 0.0, 0.0)
+        self._iv = 0.0
+        self._ipsi = 0.0
+        self._du = 0.0
+
+    def advance(self, psi_c: float, v_c: float, t: float, dt: float, substeps: int) -> PlantStep:
+        K, m = substeps, self.spec.rk4_steps
+        hc = dt / K
+        h = hc / m
+        s = self._s
+        start = s
+        xy = np.empty((K, 2))
+        max_r = abs(s[5])
+        max_a = 0.0
+        thrust0 = rudder0 = 0.0
+        for j in range(K):
+            thrust, rudder = self.control(s, psi_c, v_c, hc)
+            if j == 0:
+                thrust0, rudder0 = thrust, rudder
+                max_a = abs(self.derivatives(s, thrust, rudder, t)[3])
+            tj = t + j * hc
+            for i in range(m):
+                s = self.rk4(s, thrust, rudder, tj + i * h, h)
+                max_r = max(max_r, abs(s[5]))
+            # |du/dt| at the sub-step's end, under the actuators just applied (the sampled
+            # acceleration; within a sub-step it changes smoothly)
+            max_a = max(max_a, abs(self.derivatives(s, thrust, rudder, tj + hc)[3]))
+            xy[j] = (s[0], s[1])
+        self._s = s
+        end = VehicleState(
+            x=s[0], y=s[1], psi=float(wrap_angle(NUMPY, s[2])), v=s[3]
+        )
+        extra = {
+            "auv_surge": start[3],
+            "auv_sway": start[4],
+            "auv_yaw_rate_deg_s": math.degrees(start[5]),
+            "thrust_n": thrust0,
+            "rudder_deg": math.degrees(rudder0),
+        }
+        if self.current is not None:
+            cx, cy = self.current.velocity(start[0], start[1], t)
+            extra.update(current_x=cx, current_y=cy)
+        return PlantStep(xy=xy, state=end, max_yaw_rate=max_r, max_accel=max_a, extra=extra)
+
+
+def make_plant(
+    spec: VehicleModelSpec, params: VehicleParams, current: CurrentSpec | None = None
+) -> Eq1Plant | Eq2Plant:
+    """The plant a scenario asks for."""
+    if spec.plant == "eq2":
+        return Eq2Plant(params, spec, current)
+    return Eq1Plant(params, current)
+
+
+@cache
+def planner_params(spec: VehicleModelSpec, params: VehicleParams) -> VehicleParams:
+    """The Eq. (1) parameters the planners predict with under ``spec`` (see ``planner_model``)."""
+    if spec.plant != "eq2" or spec.planner_model == "scenario":
+        return params
+    from toolkit.identification import identify_eq1
+
+    fit = identify_eq1(spec, params)
+    from dataclasses import replace
+
+    return replace(params, tau_v=fit.tau_v, tau_psi=fit.tau_psi, max_yaw_rate=fit.max_yaw_rate)
+
+
+def crab_command(
+    psi_c: float, v_c: float, current: np.ndarray, max_speed: float
+) -> tuple[float, float]:
+    """Heading and speed through the water that make good ``(psi_c, v_c)`` over ground.
+
+    The water-relative velocity is ``v_c [cos psi_c, sin psi_c] - c``; if that needs more than
+    ``max_speed``, the speed is capped and the heading kept (the course is then not made good).
+    """
+    wx = v_c * math.cos(psi_c) - float(current[0])
+    wy = v_c * math.sin(psi_c) - float(current[1])
+    speed = math.hypot(wx, wy)
+    if speed == 0.0:
+        return psi_c, 0.0
+    return math.atan2(wy, wx), min(speed, max_speed)
+
+
+def describe(spec: VehicleModelSpec) -> dict[str, Any]:
+    """A JSON-able description of the plant (for result files)."""
+    return {"plant": spec.plant, "hull": spec.hull if spec.plant == "eq2" else None}
