@@ -70,9 +70,7 @@ class Eq1Fit:
         return r.command - e
 
 
-def _experiment(
-    spec: VehicleModelSpec, params: VehicleParams, kind: str, value: float
-) -> Response:
+def _experiment(spec: VehicleModelSpec, params: VehicleParams, kind: str, value: float) -> Response:
     from toolkit.plant import Eq2Plant
 
     plant = Eq2Plant(params, spec)
@@ -80,7 +78,7 @@ def _experiment(
     plant.reset(VehicleState(x=0.0, y=0.0, psi=0.0, v=u0))
     # A straight run at u0 with v = r = 0 is already the steady state: the controller's drag
     # feed-forward holds it with zero error and zero integrator.
-    n = int(round(DURATION / SAMPLE_DT))
+    n = round(DURATION / SAMPLE_DT)
     t = np.arange(n + 1) * SAMPLE_DT
     y = np.empty(n + 1)
     s = plant.body_state
@@ -97,9 +95,7 @@ def _experiment(
 def step_responses(spec: VehicleModelSpec, params: VehicleParams) -> tuple[Response, ...]:
     """The identification experiments (speed steps, then heading steps)."""
     u0 = params.cruise_speed if params.cruise_speed > 0 else 1.0
-    out = [
-        _experiment(spec, params, "speed", min(f * u0, params.max_speed)) for f in SPEED_FACTORS
-    ]
+    out = [_experiment(spec, params, "speed", min(f * u0, params.max_speed)) for f in SPEED_FACTORS]
     out += [_experiment(spec, params, "heading", math.radians(d)) for d in HEADING_STEPS_DEG]
     return tuple(out)
 

@@ -161,18 +161,22 @@ class _Spec(BaseModel):
 class ControllerSpec(_Spec):
     """Low-level speed and heading controller of the Eq. (2) plant (scenario ``[vehicle.controller]``).
 
-    Gains are stated for the REMUS 100 at about 1 m/s: the heading loop places the linearised
-    yaw dynamics ``(I_z - N_rdot) r' = -2 u r + N`` at a natural frequency of about
-    0.8 rad/s with damping 0.9. Limits are the vehicle's: the rudder limit comes from the hull
+    The heading gains are stated at 1 m/s and scheduled with the surge speed ``q = max(|u|,
+    min_rudder_speed)``: every hydrodynamic force of the model scales with ``u^2`` and its
+    time scales with ``1/u``, so ``kp q^2``, ``kd q`` and ``ki q^3`` give the same closed-loop
+    response in distance travelled at every speed (a 60 deg step overshoots by about 3 deg from
+    0.5 to 2 m/s; without the schedule the linearly yaw-unstable hull limit-cycles above
+    1.4 m/s). The commanded moment is turned into a rudder angle through the rudder's own
+    ``u^2`` gain. Limits are the vehicle's: the rudder limit comes from the hull
     (13.6 deg for the REMUS 100); the thrust limit is an assumption (Prestero gives the thrust
     at 1.5 m/s, 3.86 N; 10 N holds about 2.5 m/s, the REMUS 100's top speed).
     """
 
     speed_kp: float = Field(default=20.0, ge=0.0, le=1e4, description="N per m/s")
     speed_ki: float = Field(default=4.0, ge=0.0, le=1e4, description="N per m")
-    heading_kp: float = Field(default=5.3, ge=0.0, le=1e4, description="N m per rad")
-    heading_ki: float = Field(default=0.2, ge=0.0, le=1e4, description="N m per rad s")
-    heading_kd: float = Field(default=10.0, ge=0.0, le=1e4, description="N m per rad/s")
+    heading_kp: float = Field(default=12.0, ge=0.0, le=1e4, description="N m per rad at 1 m/s")
+    heading_ki: float = Field(default=1.0, ge=0.0, le=1e4, description="N m per rad s at 1 m/s")
+    heading_kd: float = Field(default=16.0, ge=0.0, le=1e4, description="N m s per rad at 1 m/s")
     max_thrust_n: float = Field(default=10.0, gt=0.0, le=1e4)
     min_thrust_n: float = Field(default=-5.0, le=0.0, ge=-1e4)
     min_rudder_speed: float = Field(
@@ -406,9 +410,9 @@ class Eq2Plant:
         if thrust == raw or (raw > thrust) != (ev > 0):  # integrate unless it deepens saturation
             self._iv += ev * h
         e = float(wrap_angle(NUMPY, psi_c - psi))
-        moment = g.heading_kp * e + g.heading_ki * self._ipsi - g.heading_kd * r
-        ueff = max(abs(u), g.min_rudder_speed)
-        gain = -hull.N_uudr * ueff * ueff  # N m per rad of rudder (> 0: rudder turns to port)
+        q = max(abs(u), g.min_rudder_speed)
+        moment = g.heading_kp * q * q * e + g.heading_ki * q**3 * self._ipsi - g.heading_kd * q * r
+        gain = -hull.N_uudr * q * q  # N m per rad of rudder (> 0: rudder turns to port)
         raw_d = moment / gain
         rudder = min(max(raw_d, -hull.max_rudder), hull.max_rudder)
         if rudder == raw_d or (raw_d > rudder) != (e > 0):
@@ -451,9 +455,7 @@ class Eq2Plant:
             max_a = max(max_a, abs(self.derivatives(s, thrust, rudder, tj + hc)[3]))
             xy[j] = (s[0], s[1])
         self._s = s
-        end = VehicleState(
-            x=s[0], y=s[1], psi=float(wrap_angle(NUMPY, s[2])), v=s[3]
-        )
+        end = VehicleState(x=s[0], y=s[1], psi=float(wrap_angle(NUMPY, s[2])), v=s[3])
         extra = {
             "auv_surge": start[3],
             "auv_sway": start[4],

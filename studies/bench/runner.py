@@ -24,6 +24,7 @@ MODULES = (
     "studies.bench.solvers",
     "studies.bench.optimisers",
     "studies.bench.studies",
+    "studies.bench.plant",
 )
 
 REQUIRED = ("ours_ms", "peer", "peer_ms", "speedup", "target")

@@ -26,6 +26,10 @@ A study config is a TOML file validated into :class:`StudyConfig` (unknown keys 
     scenario_overrides = { "sensor.noise_std" = 0.3 }
     sim = { substeps = 10 }
 
+    [[conditions]]                         # optional: every variant runs under each condition
+    name = "eq2-current"                   # variant "no-imm" becomes "no-imm@eq2-current"
+    scenario_overrides = { "vehicle.plant" = "eq2", "current.speed" = 0.5 }
+
 Every variant is resolved at load time: planner parameters, solver options, tracker and
 simulator settings are validated and filled with their defaults, so a variant's
 :attr:`Variant.config_hash` names exactly what ran. Errors are one-line
@@ -34,6 +38,7 @@ simulator settings are validated and filled with their defaults, so a variant's
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import re
@@ -82,6 +87,14 @@ class VariantSpec(_Model):
     sim: dict[str, Any] = {}
 
 
+class ConditionSpec(_Model):
+    """A named set of scenario overrides applied to every variant (a robustness axis)."""
+
+    name: str
+    description: str = ""
+    scenario_overrides: dict[str, Any] = {}
+
+
 class StudyConfig(_Model):
     """The raw study config (before variants are resolved)."""
 
@@ -90,6 +103,7 @@ class StudyConfig(_Model):
     planners: list[str] = []
     solvers: list[str] = []
     variants: list[VariantSpec] = []
+    conditions: list[ConditionSpec] = []
     scenarios: list[str | FamilyRef] = []
     seeds: int | list[int] = 1
     seed_entropy: int | None = Field(default=None, ge=0)
@@ -523,6 +537,7 @@ def resolve_study(
                 source, f"{field}.planner", MISSING, "a variant needs planner or config"
             )
         variants.append(_resolve_variant(spec, cfg, source, field))
+    variants = _apply_conditions(variants, cfg, source)
     names = [v.name for v in variants]
     for i, v in enumerate(variants):
         if names.index(v.name) != i:
@@ -560,6 +575,32 @@ def resolve_study(
         out=out_path,
         source=source,
     )
+
+
+def _apply_conditions(variants: Sequence[Variant], cfg: StudyConfig, source: str) -> list[Variant]:
+    """Every variant under every condition, named ``VARIANT@CONDITION`` (none: unchanged)."""
+    if not cfg.conditions:
+        return list(variants)
+    names = [c.name for c in cfg.conditions]
+    for i, c in enumerate(cfg.conditions):
+        if not _NAME_RE.match(c.name):
+            raise ConfigError(
+                source,
+                f"conditions.{i}.name",
+                c.name,
+                "condition names are letters, digits and _.+-",
+            )
+        if names.index(c.name) != i:
+            raise ConfigError(source, f"conditions.{i}.name", c.name, "condition name used twice")
+    return [
+        dataclasses.replace(
+            v,
+            name=f"{v.name}@{c.name}",
+            scenario_overrides={**v.scenario_overrides, **c.scenario_overrides},
+        )
+        for v in variants
+        for c in cfg.conditions
+    ]
 
 
 def match_baseline(name: str, variants: Sequence[Variant], source: str) -> Variant:
