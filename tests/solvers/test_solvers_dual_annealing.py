@@ -108,16 +108,22 @@ def test_start_in_the_nan_region_is_not_a_scipy_error() -> None:
     assert res.success and math.isfinite(res.fun) and res.fun < 0.26
 
 
-def test_time_interrupt_reports_unknown_nit() -> None:
-    import time
+def test_time_interrupt_reports_unknown_nit(monkeypatch: pytest.MonkeyPatch) -> None:
+    # A clock that only advances inside the objective (3 ms a call): the budget runs out after
+    # a few evaluations whatever the machine's load (a wall clock made this test flaky).
+    import solvers.dual_annealing as da
+
+    clock = [0.0]
 
     class Slow(ShiftedSphere):
         def evaluate(self, X: np.ndarray) -> np.ndarray:
-            time.sleep(0.003)
+            clock[0] += 0.003
             return super().evaluate(X)
 
+    monkeypatch.setattr(da.time, "perf_counter", lambda: clock[0])
     res = solvers.minimize(
         Slow(), np.zeros(4), method="dual-annealing", budget=Budget(max_time_s=0.01)
     )
     assert res.status == STATUS_BUDGET and res.extra["nit_known"] is False and res.nit == 0
+    assert 1 <= res.nfev <= 5
     assert "max_time_s" in res.message
