@@ -268,15 +268,24 @@ def _zoom(
     # Five times across the window, the closest approach (or collision) among them.
     snaps = np.unique(np.r_[np.linspace(w[0], w[-1], 5).round().astype(int), enc.step])
     cmap = mpl.colormaps["viridis"]
+    # Time labels beside the circles, alternating sides across the obstacle's motion so that
+    # labels of overlapping circles do not overlap.
+    ox_w, oy_w = r[f"obs{i}_x"][w], r[f"obs{i}_y"][w]
+    mx, my = ox_w[-1] - ox_w[0], oy_w[-1] - oy_w[0]
+    norm = math.hypot(mx, my)
+    nx, ny = (-my / norm, mx / norm) if norm > 1e-9 else (0.0, 1.0)
     for k, s in enumerate(snaps):
         c = cmap(k / max(len(snaps) - 1, 1) * 0.85)
         ox, oy = r[f"obs{i}_x"][s], r[f"obs{i}_y"][s]
         lw = 1.6 if s == enc.step else 0.9
         ax.add_patch(Circle((ox, oy), rad, fill=False, color=c, lw=lw))
         ax.plot([r["auv_x"][s]], [r["auv_y"][s]], "o", color=c, ms=5, mec="k", mew=0.4)
+        side = 1.0 if k % 2 == 0 else -1.0
+        lx, ly = ox + side * nx * rad * 1.05, oy + side * ny * rad * 1.05
         ax.annotate(
-            f"{r['t'][s]:.1f} s", (ox, oy + rad), xytext=(0, 2), textcoords="offset points",
-            ha="center", va="bottom", fontsize=7, color=c,
+            f"{r['t'][s]:.1f} s", (lx, ly), fontsize=7, color=c,
+            ha="left" if side * nx > 0.3 else ("right" if side * nx < -0.3 else "center"),
+            va="bottom" if side * ny > 0.3 else ("top" if side * ny < -0.3 else "center"),
         )  # fmt: skip
     if enc.collision is not None:
         _mark_outcome(ax, ep, r, enc)
@@ -324,26 +333,32 @@ def _shade_risk(ax: Any, ep: Episode, t: np.ndarray) -> None:
         ax.axvspan(t[a], t[b - 1] + dt, color="tab:orange", alpha=0.15, lw=0)
 
 
-def _finish(fig: Any, dpi: int) -> bytes:
-    import matplotlib.pyplot as plt
-
+def png_bytes(fig: Any, *, dpi: int = 110) -> bytes:
+    """A figure as PNG bytes (no software or time stamp in the file: reruns give equal bytes)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
-    plt.close(fig)
     return buf.getvalue()
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def _new_figure(figsize: tuple[float, float]) -> Any:
+    # A bare Figure, never registered with pyplot: no global state, nothing to close.
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(figsize=figsize)
 
 
-def episode_figure(ep: Episode, *, label: str | None = None, dpi: int = 110) -> bytes:
-    """Render one episode (module docstring) to PNG bytes.
+def episode_png(ep: Episode, *, label: str | None = None, dpi: int = 110) -> bytes:
+    """:func:`episode_figure` rendered to PNG bytes."""
+    return png_bytes(episode_figure(ep, label=label), dpi=dpi)
+
+
+def comparison_png(episodes: Sequence[tuple[str, Episode]], *, title: str, dpi: int = 110) -> bytes:
+    """:func:`comparison_figure` rendered to PNG bytes."""
+    return png_bytes(comparison_figure(episodes, title=title), dpi=dpi)
+
+
+def episode_figure(ep: Episode, *, label: str | None = None) -> Any:
+    """One episode (module docstring) as a :class:`matplotlib.figure.Figure`.
 
     Parameters
     ----------
@@ -351,15 +366,12 @@ def episode_figure(ep: Episode, *, label: str | None = None, dpi: int = 110) -> 
         The episode.
     label : str, optional
         What ran, for the title (e.g. ``"TAPF, k_rep = 10"``); default the planner name.
-    dpi : int
-        Resolution.
     """
-    plt = _pyplot()
     r = _rows(ep)
     enc = _encounter(ep, r)
     panels = _time_panels(ep)
     n_right = 2 + len(panels)
-    fig = plt.figure(figsize=(13.0, max(6.0, 1.75 * n_right)))
+    fig = _new_figure((13.0, max(6.0, 1.75 * n_right)))
     gs = fig.add_gridspec(n_right, 3, width_ratios=[1.0, 1.15, 1.25])
     _overview(fig.add_subplot(gs[:, 0]), ep, r, enc)
     if enc is not None:
@@ -392,17 +404,18 @@ def episode_figure(ep: Episode, *, label: str | None = None, dpi: int = 110) -> 
         if enc is not None and enc.collision is not None:
             ax.axvline(enc.collision[0], color="red", lw=0.8, ls=":")
     axes[-1].set_xlabel("t (s)")
-    axes[0].set_title("over the whole run (shaded: SCD flags a risk)", fontsize=9)
+    has_risk = _series(ep, "risk") is not None
+    axes[0].set_title(
+        "over the whole run" + (" (shaded: SCD flags a risk)" if has_risk else ""), fontsize=9
+    )
     who = label or ep.planner
     fig.suptitle(f"{ep.scenario.id} / {who}: {_outcome(ep, enc)}", fontsize=11)
     fig.tight_layout()
-    return _finish(fig, dpi)
+    return fig
 
 
-def comparison_figure(
-    episodes: Sequence[tuple[str, Episode]], *, title: str, dpi: int = 110
-) -> bytes:
-    """Several episodes side by side (Fig. 14, Fig. 15) to PNG bytes.
+def comparison_figure(episodes: Sequence[tuple[str, Episode]], *, title: str) -> Any:
+    """Several episodes side by side (Fig. 14, Fig. 15) as a :class:`matplotlib.figure.Figure`.
 
     Parameters
     ----------
@@ -410,15 +423,12 @@ def comparison_figure(
         One to four episodes; each label names its run (e.g. ``"SCD-SAPF, noisy (seed 0)"``).
     title : str
         Figure title.
-    dpi : int
-        Resolution.
     """
     if not 1 <= len(episodes) <= len(_EPISODE_COLOURS):
         raise ValueError(
             f"comparison_figure: episodes must hold 1-{len(_EPISODE_COLOURS)} episodes, "
             f"got {len(episodes)}"
         )
-    plt = _pyplot()
     data = []
     for label, ep in episodes:
         r = _rows(ep)
@@ -430,7 +440,7 @@ def comparison_figure(
     if any(_series(ep, "risk_radius") is not None for _, ep, _, _ in data):
         series.append(("risk radius $R_1$ (m)", lambda ep, r: _first_column(ep, "risk_radius")))
     k = len(data)
-    fig = plt.figure(figsize=(max(4.6 * k, 9.0), 9.0))
+    fig = _new_figure((max(4.6 * k, 9.0), 8.0))
     gs = fig.add_gridspec(2, max(k, len(series)), height_ratios=[1.6, 1.0])
     top = gs[0, :].subgridspec(1, k)
     for c, (label, ep, r, enc) in enumerate(data):
@@ -460,7 +470,7 @@ def comparison_figure(
             ax.legend(fontsize=7, loc="best")
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    return _finish(fig, dpi)
+    return fig
 
 
 def _first_column(ep: Episode, key: str) -> np.ndarray | None:

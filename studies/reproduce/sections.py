@@ -11,19 +11,19 @@ from studies.stats import markdown_table
 
 
 def _figure(run: Run, out_dir: Path, name: str, *, fig: str | None = None) -> str:
-    from studies.plots import episode_figure
+    from studies.plots import episode_png
 
     label = f"{fig}: {run.label}" if fig else run.label
-    png = episode_figure(run.episode, label=label, dpi=90)
+    png = episode_png(run.episode, label=label, dpi=90)
     write_bytes_atomic(out_dir / "img" / f"{name}.png", png)
     return f"![{label} on {run.scenario}](img/{name}.png)"
 
 
 def _comparison(runs: list[tuple[str, Run]], out_dir: Path, name: str, *, title: str) -> str:
     """Side-by-side figure of the first episode of each run (Figs. 14, 15)."""
-    from studies.plots import comparison_figure
+    from studies.plots import comparison_png
 
-    png = comparison_figure([(label, r.episode) for label, r in runs], title=title, dpi=90)
+    png = comparison_png([(label, r.episode) for label, r in runs], title=title, dpi=90)
     write_bytes_atomic(out_dir / "img" / f"{name}.png", png)
     return f"![{title}](img/{name}.png)"
 

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from studies.episodes import simulate
-from studies.plots import collision_point, comparison_figure, encounter_window, episode_figure
+from studies.plots import (
+    collision_point,
+    comparison_figure,
+    comparison_png,
+    encounter_window,
+    episode_figure,
+    episode_png,
+)
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -53,11 +60,19 @@ def test_encounter_window_is_a_zoom_around_the_closest_approach(collided, clean)
 
 
 def test_figures_are_png_and_byte_identical_on_rerun(collided, clean):
-    a = episode_figure(collided, label="TAPF, k_rep = 5", dpi=50)
-    assert a[:8] == PNG and a == episode_figure(collided, label="TAPF, k_rep = 5", dpi=50)
-    assert a != episode_figure(collided, label="TAPF, k_rep = 10", dpi=50)  # the title shows it
-    c = comparison_figure([("noiseless", clean), ("collided", collided)], title="x", dpi=50)
+    a = episode_png(collided, label="TAPF, k_rep = 5", dpi=50)
+    assert a[:8] == PNG and a == episode_png(collided, label="TAPF, k_rep = 5", dpi=50)
+    assert a != episode_png(collided, label="TAPF, k_rep = 10", dpi=50)  # the title shows it
+    c = comparison_png([("noiseless", clean), ("collided", collided)], title="x", dpi=50)
     assert c[:8] == PNG
+
+
+def test_figures_are_matplotlib_figures_with_the_label_in_the_title(collided):
+    from matplotlib.figure import Figure
+
+    fig = episode_figure(collided, label="TAPF, k_rep = 10")
+    assert isinstance(fig, Figure) and "k_rep = 10" in fig.get_suptitle()
+    assert "collision at" in fig.get_suptitle()
 
 
 def test_comparison_figure_refuses_no_episodes():
