@@ -38,4 +38,6 @@ nav:
       - Section 4.2: reproduction/section-4-2.md
       - Section 4.3: reproduction/section-4-3.md
       - Parameter sets: reproduction/parameters.md
+      - Claims and verdicts: reproduction/claims.md
+      - Readings of the paper: reproduction/readings.md
   - Performance: performance.md

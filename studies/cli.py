@@ -97,9 +97,25 @@ def cmd_track(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from studies.reproduce import main_reproduce
+    from studies.reproduce.readings import load_reading
 
-    for p in main_reproduce(out=Path(args.out), quick=args.quick):
-        print(f"wrote {p}")
+    reading = load_reading(args.reading) if args.reading else None
+    if args.search:
+        from studies.reproduce.search import main_search
+
+        result = main_search(
+            out=Path(args.out), quick=args.quick, executor=args.executor, workers=args.workers
+        )
+        if args.json:
+            print(json.dumps(result, allow_nan=False))
+        return 0
+    rep = main_reproduce(
+        out=Path(args.out), quick=args.quick, reading=reading, reading_arg=args.reading
+    )
+    for p in rep.written:
+        print(f"wrote {p}", file=sys.stderr if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps(rep.claims, allow_nan=False))
     return 0
 
 
@@ -150,13 +166,21 @@ def run_one(
     config: str | None,
     sets: Sequence[str],
     seed: int,
+    reading: str | None = None,
 ) -> tuple[Any, dict[str, Any], str]:
     """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML)."""
     from studies.factory import make_planner
     from studies.runconfig import resolve, resolved_config_toml
     from toolkit.simulation import run_episode
 
-    res = resolve(scenario, planner=planner, solver=solver, config_file=config, sets=sets)
+    rs = None
+    if reading is not None:
+        from studies.reproduce.readings import load_reading, primary_reading
+
+        rs = primary_reading() if reading == "primary" else load_reading(reading)
+    res = resolve(
+        scenario, planner=planner, solver=solver, config_file=config, sets=sets, reading=rs
+    )
     pl, cfg, solver_name = make_planner(
         res.planner, res.planner_params, solver=res.solver, solver_options=res.solver_options
     )
@@ -185,6 +209,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         config=args.config,
         sets=args.set,
         seed=args.seed,
+        reading=args.reading,
     )
     if args.out:
         write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
@@ -222,6 +247,12 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="simulate one episode and report its metrics")
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
     r.add_argument("--planner", help="planner name (tapf, scd-sapf); default tapf")
+    r.add_argument(
+        "--reading",
+        default=None,
+        metavar="FILE",
+        help="apply a reading set (TOML, or 'primary': the reproduction's) below --config/--set",
+    )
     r.add_argument("--solver", help="solver for optimising planners (default sa)")
     r.add_argument("--seed", type=nonneg_int, default=0, help="episode seed (default 0)")
     r.add_argument(
@@ -277,6 +308,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument("--out", default="docs/reproduction", help="default docs/reproduction")
     rp.add_argument("--quick", action="store_true", help="fewer noisy seeds (CI)")
+    rp.add_argument(
+        "--reading",
+        default=None,
+        metavar="FILE",
+        help="reading set (TOML; default the primary set, studies/configs/readings/primary.toml)",
+    )
+    rp.add_argument(
+        "--json", action="store_true", help="print the claims (claims.json) as one JSON object"
+    )
+    rp.add_argument(
+        "--search",
+        action="store_true",
+        help="evaluate every claim over the combinations of reading alternatives",
+    )
+    rp.add_argument(
+        "--executor", default="process", help="--search: serial or process (default process)"
+    )
+    rp.add_argument("--workers", type=int, default=None, help="--search: worker processes")
     rp.set_defaults(func=cmd_reproduce)
 
     b = sub.add_parser("bench", help="benchmarks: ours beside the peer library, same run")

@@ -88,8 +88,13 @@ def resolve(
     config_file: str | None = None,
     sets: Sequence[str] = (),
     default_planner: str = "tapf",
+    reading: Any = None,
 ) -> Resolved:
-    """Resolve everything a run needs; every error is a one-line :class:`ConfigError`."""
+    """Resolve everything a run needs; every error is a one-line :class:`ConfigError`.
+
+    ``reading`` (a :class:`studies.reproduce.readings.ReadingSet`) applies its scenario
+    overrides and planner parameters below the config file, flags and ``--set``.
+    """
     from toolkit.tracking import TrackerConfig
 
     cfg: dict[str, Any] = {}
@@ -114,6 +119,12 @@ def resolve(
     so.pop("name", None)
 
     raw, scen_source = load_raw(scenario)
+    from_reading = False
+    if reading is not None:
+        pl = {**reading.planner_params(planner_name), **pl}
+        for k, v in reading.scenario_overrides(scenario).items():
+            set_dotted(raw, k, v, "--reading")
+            from_reading = True
     raw = deep_merge(raw, {k: v for k, v in sc.items() if "." not in k})
     for k, v in sc.items():
         if "." in k:
@@ -126,7 +137,10 @@ def resolve(
         else:
             set_dotted(raw, key, value, "--set")
     spec = validate(
-        raw, source=scen_source if not sets and not sc else f"{scen_source} (with overrides)"
+        raw,
+        source=scen_source
+        if not sets and not sc and not from_reading
+        else f"{scen_source} (with overrides)",
     )
     try:
         tracker = TrackerConfig.model_validate(tr)

@@ -27,17 +27,15 @@ def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float,
 
 
 def wilson(successes: int, n: int, level: float = 0.95) -> tuple[float, float, float]:
-    """Success rate and its Wilson score interval."""
+    """Success rate and its Wilson score interval (``scipy.stats.binomtest``)."""
     from scipy import stats
 
     if n == 0:
         return (math.nan, math.nan, math.nan)
-    z = float(stats.norm.ppf(0.5 + level / 2))
-    p = successes / n
-    den = 1 + z**2 / n
-    centre = (p + z**2 / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / den
-    return (p, max(0.0, centre - half), min(1.0, centre + half))
+    ci = stats.binomtest(int(successes), int(n)).proportion_ci(
+        confidence_level=level, method="wilson"
+    )
+    return (successes / n, float(ci.low), float(ci.high))
 
 
 def fmt_ci(m: float, lo: float, hi: float, digits: int = 2) -> str:

@@ -13,6 +13,9 @@ Definitions (``docs/metrics.md`` has the full table):
 * ``max_accel_mps2``, ``max_yaw_rate_radps``: largest ``|dV/dt|``, ``|dpsi/dt|`` of the
   vehicle (reached right after each command, since both lags decay within a step).
 * ``path_length_m``: length of the sub-sampled true path.
+* ``lateral_offset_m``: the signed largest distance of the path from the line through the
+  start along the initial heading, positive to starboard (right of the initial heading); the
+  side on which the AUV went round (Section 4.1, scenario 2: "to the right").
 * ``step_time_ms_median`` / ``_max``: planner compute time per step (wall clock; excluded from
   determinism checks).
 """
@@ -45,6 +48,7 @@ class EpisodeMetrics:
     max_accel_mps2: float
     max_yaw_rate_radps: float
     path_length_m: float
+    lateral_offset_m: float
     steps: int
     final_time_s: float
     solver_failures: int
@@ -99,6 +103,11 @@ def compute_metrics(
     seg = np.diff(sub_xy, axis=0)
     path = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) if len(seg) else 0.0
     clear = float(sub_clearance.min()) if sub_clearance.size else None
+    psi0 = float(np.deg2rad(scenario.auv.heading_deg))
+    rel = sub_xy - sub_xy[0]
+    # Cross product with the initial heading: > 0 to port (left), so starboard is its negative.
+    side = rel[:, 1] * np.cos(psi0) - rel[:, 0] * np.sin(psi0)
+    lateral = float(-side[np.argmax(np.abs(side))]) if side.size else 0.0
     dl = detect_deadlock(
         sub_t,
         sub_dist_target,
@@ -120,6 +129,7 @@ def compute_metrics(
         max_accel_mps2=float(np.max(accels)) if accels.size else 0.0,
         max_yaw_rate_radps=float(np.max(yaw_rates)) if yaw_rates.size else 0.0,
         path_length_m=path,
+        lateral_offset_m=lateral,
         steps=int(steps),
         final_time_s=float(sub_t[-1]),
         solver_failures=int(solver_failures),

@@ -6,8 +6,15 @@ One planner step every ``dt``. Within a step the true vehicle (Eq. 1) is integra
 on those sub-samples, so a fast crossing between two planner steps is not missed.
 
 Randomness: one ``numpy.random.SeedSequence(seed)`` is split into independent streams for the
-obstacle sensor, the target sensor and the planner, so the same seed gives bit-identical
-trajectories, and a noiseless sensor draws nothing.
+obstacle sensor, the target sensor, the planner and the obstacles' path noise, so the same seed
+gives bit-identical trajectories, and a noiseless sensor draws nothing.
+
+Path noise (``ScenarioSpec.obstacle_path_noise = q``, m^2/s) moves the obstacles themselves:
+a random walk ``W_{k+1} = W_k + N(0, q dt I)`` (``W_0 = 0``, one per obstacle, at the planner
+steps, linear between them) is added to each obstacle's scripted path, and the sensor, the
+collision check and the recorded rows all see the walked path. This is one reading of the
+paper's "noise ... introduced along the obstacle's path" (Section 4.3, scenario 5); the
+sensor's ``noise_std`` is the other.
 """
 
 from __future__ import annotations
@@ -71,11 +78,25 @@ class Episode:
     metrics: EpisodeMetrics
 
 
-def _true_positions(points: list[Any], t: np.ndarray) -> np.ndarray:
-    """True positions of moving points at times ``t``: shape (len(points), len(t), 2)."""
+def _true_positions(
+    points: list[Any], t: np.ndarray, walk: np.ndarray | None = None, dt: float = 1.0
+) -> np.ndarray:
+    """True positions of moving points at times ``t``: shape (len(points), len(t), 2).
+
+    ``walk`` (shape ``(n_steps + 1, len(points), 2)``, m) is a path-noise offset at the planner
+    steps ``k dt``, interpolated linearly between them.
+    """
     if not points:
         return np.zeros((0, t.size, 2))
-    return np.stack([p.state(t)[0] for p in points])
+    p = np.stack([pt.state(t)[0] for pt in points])
+    if walk is None:
+        return p
+    s = np.clip(np.asarray(t, dtype=float) / dt, 0.0, walk.shape[0] - 1)
+    i = np.minimum(np.floor(s + 1e-9).astype(int), walk.shape[0] - 1)
+    j = np.minimum(i + 1, walk.shape[0] - 1)
+    frac = (s - i)[:, None, None]
+    w = walk[i] + (walk[j] - walk[i]) * frac  # (len(t), M, 2)
+    return p + w.transpose(1, 0, 2)
 
 
 def run_episode(
@@ -117,9 +138,17 @@ def run_episode(
     radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
     M = len(obstacles)
 
-    ss_obs, ss_tgt, ss_plan = np.random.SeedSequence(int(seed)).spawn(3)
+    # Spawned children depend only on their index, so the fourth stream leaves the other
+    # three (and every run without path noise) exactly as they were.
+    ss_obs, ss_tgt, ss_plan, ss_walk = np.random.SeedSequence(int(seed)).spawn(4)
     rng_obs, rng_tgt = np.random.default_rng(ss_obs), np.random.default_rng(ss_tgt)
     planner.reset(rng=np.random.default_rng(ss_plan))
+    walk: np.ndarray | None = None
+    if M and scenario.obstacle_path_noise > 0.0:
+        steps_ = np.random.default_rng(ss_walk).normal(
+            0.0, np.sqrt(scenario.obstacle_path_noise * dt), size=(n_steps, M, 2)
+        )
+        walk = np.concatenate([np.zeros((1, M, 2)), np.cumsum(steps_, axis=0)])
 
     noise = scenario.sensor
     target_track = make_tracker(tracker_config, n_objects=1, dt=dt, noise_std=noise.target_std)
@@ -140,7 +169,7 @@ def run_episode(
     sub_t = [0.0]
     sub_xy = [auv.position]
     tgt0 = _true_positions([scenario.target], np.array([0.0]))[:, 0]
-    obs0 = _true_positions(obstacles, np.array([0.0]))[:, 0]
+    obs0 = _true_positions(obstacles, np.array([0.0]), walk, dt)[:, 0]
     sub_dist_tgt = [float(np.hypot(*(auv.position - tgt0[0])))]
     sub_clear = [np.hypot(*(auv.position - obs0).T) - radii if M else np.zeros(0)]
     yaw_rates: list[float] = []
@@ -201,7 +230,7 @@ def run_episode(
         add("target_meas_y", z_tgt[0, 1])
         add("target_est_x", est_t.position[0, 0])
         add("target_est_y", est_t.position[0, 1])
-        op = _true_positions(obstacles, np.array([t]))[:, 0]
+        op = _true_positions(obstacles, np.array([t]), walk, dt)[:, 0]
         for i in range(M):
             add(f"obs{i}_x", op[i, 0])
             add(f"obs{i}_y", op[i, 1])
@@ -232,7 +261,7 @@ def run_episode(
         xy = np.stack([px, py], axis=-1)
         d_tgt = np.hypot(*(xy - _true_positions([scenario.target], ts)[0]).T)
         if M:
-            rel = xy[None, :, :] - _true_positions(obstacles, ts)
+            rel = xy[None, :, :] - _true_positions(obstacles, ts, walk, dt)
             clear = np.hypot(rel[..., 0], rel[..., 1]) - radii[:, None]
         else:
             clear = np.zeros((0, K))
@@ -254,7 +283,7 @@ def run_episode(
         if captured_at is not None or (collided and stop_on_collision):
             break
         tgt_t = _true_positions([scenario.target], np.array([t]))[:, 0]
-        obs_t = _true_positions(obstacles, np.array([t]))[:, 0]
+        obs_t = _true_positions(obstacles, np.array([t]), walk, dt)[:, 0]
         z_tgt = measure(tgt_t, noise.target_std, rng_tgt)
         z_obs = measure(obs_t, noise.noise_std, rng_obs)
         target_track.step(z_tgt)

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from studies.episodes import simulate
+from studies.reproduce.readings import ReadingSet, primary_reading
 from studies.stats import fmt_ci, mean_ci, wilson
 
 #: The one parameter set per planner used on every page (planner params, solver, tracker).
@@ -28,9 +29,20 @@ class Run:
     episode: Any
 
 
-def _run(label: str, scenario: str, planner: str, *, seeds: int = 1, **override: Any) -> Run:
+def _run(
+    label: str,
+    scenario: str,
+    planner: str,
+    *,
+    seeds: int = 1,
+    reading: ReadingSet | None = None,
+    **override: Any,
+) -> Run:
+    """Run ``planner`` on ``scenario`` for seeds ``0 .. seeds-1`` under ``reading``."""
+    reading = reading or primary_reading()
     base = PLANNERS[planner]
-    params = {**base["planner_params"], **override}
+    params = {**base["planner_params"], **reading.planner_params(planner), **override}
+    over = reading.scenario_overrides(scenario)
     ms, first = [], None
     for s in range(seeds):
         ep, m = simulate(
@@ -39,11 +51,26 @@ def _run(label: str, scenario: str, planner: str, *, seeds: int = 1, **override:
             planner_params=params,
             solver=base["solver"],
             tracker=TRACKER,
+            scenario_overrides=over,
             seed=s,
         )
         ms.append(m)
         first = first or ep
     return Run(label, scenario, planner, params, ms, first)
+
+
+def collect_runs(reading: ReadingSet, *, seeds: int) -> dict[str, Run]:
+    """Every run the claims need (:data:`studies.reproduce.claims.RUNS`) under ``reading``."""
+    from studies.reproduce.claims import RUNS
+
+    names = {"tapf": "TAPF", "scd-sapf": "SCD-SAPF"}
+    out = {}
+    for key, (scenario, planner, extra, noisy) in RUNS.items():
+        label = names[planner] + (f" k_rep={extra['k_rep']:g}" if "k_rep" in extra else "")
+        out[key] = _run(
+            label, scenario, planner, seeds=seeds if noisy else 1, reading=reading, **extra
+        )
+    return out
 
 
 def _outcome(run: Run) -> str:

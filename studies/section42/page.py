@@ -47,7 +47,10 @@ _PARAM_NOTES: dict[str, tuple[str, str]] = {
     "singer_alpha": ("1/τ_m (1/s)", "α, 'the target maneuvering frequency'; no value"),
     "singer_sigma2": ("a_max²/3 (m²/s⁴)", "σ_a², 'the acceleration variance'; no value"),
     "agauss_alpha": ("1/τ_m", "Eq. 11 α; no value"),
-    "agauss_b": ("default", "Eq. 13: b 'takes a constant value'; no value"),
+    "agauss_b": (
+        "the reading's `agauss_b` (readings page)",
+        "Eq. 13: b 'takes a constant value'; no value",
+    ),
     "igauss_alpha": ("1/τ_m", "Eq. 11 α; no value"),
     "sigma2_init": ("a_max²/3", "–"),
     "sigma2_floor": ("((a_max/τ_m) T)²", "– (Eq. 14/15 can reach 0)"),
@@ -141,17 +144,21 @@ def _better_counts(cells: Cells, model: str, other: str) -> tuple[int, int, int]
     return better, worse, n - better - worse
 
 
-def _verdict(hits: int, total: int) -> str:
+def _verdict(hits: int, total: int, reversed_: int = 0) -> str:
+    """Better-than verdict: any significantly reversed cell is "not reproduced"."""
+    if reversed_:
+        return "not reproduced"
     return "reproduced" if hits == total else ("partly" if hits > 0 else "not reproduced")
 
 
 def _claim_verdicts(cells: Cells, model: str) -> tuple[str, str, str]:
     """Verdicts of the three claims (RMSE band, ME band, better than CV/CA/adaptive Gauss)."""
     wins = sum(_better_counts(cells, model, o)[0] for o in COMPARED)
+    losses = sum(_better_counts(cells, model, o)[1] for o in COMPARED)
     return (
         _band_verdict(*_band_check(cells, model, "rmse", RMSE_BAND)[:3]),
         _band_verdict(*_band_check(cells, model, "me", ME_BAND)[:3]),
-        _verdict(wins, 2 * len(MOTIONS) * len(COMPARED)),
+        _verdict(wins, 2 * len(MOTIONS) * len(COMPARED), losses),
     )
 
 
@@ -186,11 +193,11 @@ def _verdicts(cells: Cells) -> str:
                     f"**{_band_verdict(k, n, frac)}**",
                 ]
             )
-        parts, hits, total, short = [], 0, 0, []
+        parts, hits, total, short, losses = [], 0, 0, [], 0
         for other in COMPARED:
             b, w, t = _better_counts(cells, model, other)
             parts.append(f"vs {LABELS[other]}: better {b}, worse {w}, tied {t}")
-            hits, total = hits + b, total + b + w + t
+            hits, total, losses = hits + b, total + b + w + t, losses + w
             if b < b + w + t:
                 short.append(LABELS[other])
         reason = (
@@ -204,7 +211,7 @@ def _verdicts(cells: Cells) -> str:
                 LABELS[model],
                 "lower RMSE than CV, CA and adaptive Gauss",
                 "; ".join(parts) + f" (of {2 * len(MOTIONS)} motion-axis cells each)" + reason,
-                f"**{_verdict(hits, total)}**",
+                f"**{_verdict(hits, total, losses)}**",
             ]
         )
     return markdown_table(
@@ -245,8 +252,8 @@ def _fmt_value(v: Any) -> str:
     return str(v)
 
 
-def _tracker_table() -> str:
-    resolved = TrackerConfig.model_validate(SECTION42_TRACKER)
+def _tracker_table(overrides: dict[str, Any] | None = None) -> str:
+    resolved = TrackerConfig.model_validate(overrides or SECTION42_TRACKER)
     default = TrackerConfig()
     rows = []
     for name, (rule, paper) in _PARAM_NOTES.items():
@@ -326,11 +333,24 @@ def _noise_table(by_noise: dict[float, Cells]) -> str:
     )
 
 
-def reproduce_page(out_dir: Path, *, quick: bool) -> str:
-    """Run the study, write its figures under ``out_dir / "img"``; return the page body."""
+def reading_inputs(reading: Any = None) -> dict[str, Any]:
+    """``run_study`` keywords for a reading set (``studies.reproduce.readings``): its tracker
+    ``agauss_b`` / ``sigma2_floor`` and its Tables 6-7 corrections; ``{}`` for none."""
+    if reading is None:
+        return {}
+    return {
+        "tracker_overrides": reading.section42_tracker(SECTION42_TRACKER),
+        "scenario_overrides": {m: reading.scenario_overrides(m) for m in MOTIONS},
+    }
+
+
+def reproduce_page(out_dir: Path, *, quick: bool, reading: Any = None) -> tuple[str, Cells]:
+    """Run the study, write its figures under ``out_dir / "img"``; return the page body and
+    the scored cells (the claims of ``studies.reproduce.claims`` are judged on them)."""
     t_start = time.perf_counter()
     seeds = 3 if quick else 20
-    study = run_study(seeds=seeds, horizons=(HORIZON, HORIZON_N))
+    kw = reading_inputs(reading)
+    study = run_study(seeds=seeds, horizons=(HORIZON, HORIZON_N), **kw)
     t_main = time.perf_counter() - t_start
     cells = _cells(study, HORIZON, WARMUP_S)
     img = Path(out_dir) / "img"
@@ -339,7 +359,7 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
     write_bytes_atomic(img / "section42-rmse-me.png", figure_bars(cells))
 
     restart = _cells(
-        run_study(seeds=seeds, continuity="restart", motions=RESTART_MOTIONS),
+        run_study(seeds=seeds, continuity="restart", motions=RESTART_MOTIONS, **kw),
         HORIZON,
         WARMUP_S,
     )
@@ -352,11 +372,14 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
     noise_cells = (
         {}
         if quick
-        else {s: _cells(run_study(seeds=seeds, noise_std=s), HORIZON, WARMUP_S) for s in NOISES}
+        else {
+            s: _cells(run_study(seeds=seeds, noise_std=s, **kw), HORIZON, WARMUP_S) for s in NOISES
+        }
     )
     elapsed = time.perf_counter() - t_start
 
     setup1 = motion_setup("motion-1")
+    m2 = motion_setup("motion-2", overrides=kw.get("scenario_overrides", {}).get("motion-2"))
     env = Envelope()
     vmax = max(
         float(np.max(np.abs(motion_setup(m).motion.state(study[(m, "cv")].t)[1]))) for m in MOTIONS
@@ -466,9 +489,10 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
     p.append(
         "\nAll other rows of Table 7 are exactly the previous row carried on, and Table 6's second "
         f"row would be too if its first row's y acceleration were {2 * 20000.0 / 200.0**2:g} m/s² "
-        "instead of 10 (both the stated position 20000 m and velocity 200 m/s imply it); we keep "
-        "the printed accelerations and let the motion run on (motion-2 then reaches about "
-        f"{abs(motion_setup('motion-2').motion.state(np.array([200.0]))[1][0, 1]):.0f} m/s).\n"
+        "instead of 10 (both the stated position 20000 m and velocity 200 m/s imply it). This "
+        f"run uses a_y = {m2.motion.segments[0].acceleration[1]:g} m/s² (reading axis "  # type: ignore[union-attr]
+        "`table6_ay`, [readings](readings.md)) and lets the motion run on (motion-2 then "
+        f"reaches about {abs(m2.motion.state(np.array([200.0]))[1][0, 1]):.0f} m/s).\n"
     )
     p.append("## The tracker parameter set\n")
     p.append(
@@ -485,7 +509,7 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
         "sample's acceleration change at the envelope's jerk. Nothing was tuned on the results; "
         "the noise levels below show how the verdicts move with the sensor.\n"
     )
-    p.append(_tracker_table())
+    p.append(_tracker_table(kw.get("tracker_overrides")))
     p.append(
         f"\n## Prediction errors (Tables 5-8 motions, Fig. 12): {HORIZON}-step, {seeds} seeds\n"
     )
@@ -541,7 +565,7 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
     p.append(
         "Fraction of steps (after the warm-up; per axis, and per mode for the IMM) at which "
         "Eq. 14 or Eq. 15 gives a variance at or below the floor "
-        f"{SECTION42_TRACKER['sigma2_floor']:g} m²/s⁴:\n\n"
+        f"{study[(MOTIONS[0], 'agauss')].floor:g} m²/s⁴:\n\n"
     )
     p.append(markdown_table(["model", *MOTIONS], rows))
     p.append(
@@ -560,4 +584,4 @@ def reproduce_page(out_dir: Path, *, quick: bool) -> str:
         f"batched tracker bank): {t_main:.1f} s; whole page including the other readings and "
         f"figures: {elapsed:.1f} s.\n"
     )
-    return "\n".join(p)
+    return "\n".join(p), cells

@@ -164,18 +164,23 @@ class MotionSetup:
 
 
 def motion_setup(
-    motion_id: str, *, continuity: Literal["restart", "continuous"] = CONTINUITY
+    motion_id: str,
+    *,
+    continuity: Literal["restart", "continuous"] = CONTINUITY,
+    overrides: dict[str, Any] | None = None,
 ) -> MotionSetup:
     """The scenario ``motion_id`` (e.g. "motion-3") with Tables 6-7 read as ``continuity``.
 
     ``dt``, the duration (``t_max``: 300 s, Table 8 62 s) and the noise std come from the
     scenario file; a piecewise motion gets ``continuity`` (see ``toolkit.motion.Piecewise``).
+    ``overrides`` are dotted scenario overrides (a reading's data corrections, e.g.
+    ``{"target.segments.0.acceleration": [0.5, 1.0]}``).
     """
     from toolkit.scenarios import make
 
     if continuity not in ("restart", "continuous"):
         raise ValueError(f"continuity must be 'restart' or 'continuous', got {continuity!r}")
-    spec = make(motion_id)
+    spec = make(motion_id, overrides)
     motion = spec.target
     if isinstance(motion, Piecewise):
         motion = Piecewise.model_validate({**motion.model_dump(), "continuity": continuity})
@@ -315,15 +320,28 @@ def run_study(
     noise_std: float | None = None,
     models: tuple[str, ...] = MODELS,
     motions: tuple[str, ...] = MOTIONS,
+    tracker_overrides: dict[str, Any] | None = None,
+    scenario_overrides: dict[str, dict[str, Any]] | None = None,
 ) -> dict[tuple[str, str], ErrorSeries]:
-    """Every model on every motion with seeds ``0 .. seeds-1``, :data:`SECTION42_TRACKER`."""
+    """Every model on every motion with seeds ``0 .. seeds-1``.
+
+    ``tracker_overrides`` default to :data:`SECTION42_TRACKER`; ``scenario_overrides`` maps a
+    motion id to its dotted scenario overrides (a reading's data corrections).
+    """
     if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
         raise ValueError(f"seeds must be an int >= 1, got {seeds!r}")
     out = {}
     for mid in motions:
-        setup = motion_setup(mid, continuity=continuity)
+        setup = motion_setup(
+            mid, continuity=continuity, overrides=(scenario_overrides or {}).get(mid)
+        )
         for model in models:
             out[(mid, model)] = prediction_errors(
-                setup, model=model, seeds=range(seeds), horizons=horizons, noise_std=noise_std
+                setup,
+                model=model,
+                seeds=range(seeds),
+                horizons=horizons,
+                noise_std=noise_std,
+                tracker_overrides=tracker_overrides,
             )
     return out

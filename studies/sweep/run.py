@@ -80,6 +80,7 @@ def run_study(
     scheduler: str | None = None,
     quiet: bool = False,
     prune: bool = False,
+    tasks: list[Task] | None = None,
 ) -> StudyRun:
     """Run every task of ``study`` not already in its result store.
 
@@ -87,8 +88,12 @@ def run_study(
     interrupted, all rows are consolidated into ``study.out``. Rows of tasks that are not in
     this study are an error unless ``prune`` (then they are dropped). A task that raises is
     recorded as an error (not a row) and retried by the next run.
+
+    ``tasks`` replaces the study's grid (:func:`expand_tasks`) with tasks built elsewhere
+    (e.g. one scenario override per task, as ``auvoa reproduce --search`` needs); the study
+    then only names the store and the provenance.
     """
-    tasks = expand_tasks(study)
+    tasks = expand_tasks(study) if tasks is None else list(tasks)
     by_key = {t.task_key: t for t in tasks}
     store = ResultStore(study.out)
     with store.locked():

@@ -14,7 +14,16 @@ Eq. (4)-(8), with the signs corrected (``docs/tapf.md``):
 
   ("gradient"); the paper's Eq. (7) drops the ``1/rho`` that normalises ``x - x_o``
   ("paper" form keeps that, with the direction corrected);
-* Eq. (8): ``F = F_att + sum F_rep``. The AUV moves at constant speed along ``F``.
+* Eq. (8): ``F = F_att + sum F_rep``. The AUV moves along ``F`` at constant speed
+  (``speed_mode = "constant"``: Section 3.1, "the robot moves at a constant speed in the
+  direction of the resulting force"), or, as a named reading of Section 4.1's deadlock
+  "causing it to stop moving", at the speed of the net force's projection on the attraction
+  (``"projection"``)::
+
+      V_c = V_cruise * clip(F . F_att / |F_att|^2, 0, 1)
+
+  which is the cruise speed when no obstacle acts and 0 where the repulsion cancels the
+  attraction (the local minimum).
 
 TAPF acts on the tracked estimates it is given (``Observation.target`` / ``.obstacles``).
 """
@@ -45,6 +54,11 @@ class TapfConfig(BaseModel):
     attraction_cap: float = Field(default=5.0, gt=0.0, description="|F_att| cap of 'capped'")
     repulsion: Literal["gradient", "paper"] = "gradient"
     speed: float | None = Field(default=None, ge=0.0, description="m/s; None = cruise speed")
+    speed_mode: Literal["constant", "projection"] = Field(
+        default="constant",
+        description="constant speed (Section 3.1) or the net force's projection on the "
+        "attraction times the speed (Section 4.1's 'stop moving')",
+    )
     rho_min: float = Field(default=1e-3, gt=0.0, description="floor on rho, m")
 
 
@@ -118,8 +132,28 @@ def repulsion_forces(
     return mag[:, None] * direction
 
 
+def projection_speed_factor(f: np.ndarray, f_att: np.ndarray) -> float:
+    """``clip(F . F_att / |F_att|^2, 0, 1)``: the share of the attraction the net force keeps.
+
+    Parameters
+    ----------
+    f, f_att : ndarray, shape (2,)
+        Net force (Eq. 8) and attraction (Eq. 6), in the same (force) units.
+
+    Returns
+    -------
+    float
+        1 when no repulsion acts (or it is perpendicular to the attraction), 0 when the
+        repulsion cancels or reverses the attraction; 1 if ``F_att`` is zero (at the goal).
+    """
+    a2 = float(f_att[0] ** 2 + f_att[1] ** 2)
+    if a2 <= 0.0:
+        return 1.0
+    return float(np.clip((f[0] * f_att[0] + f[1] * f_att[1]) / a2, 0.0, 1.0))
+
+
 class TapfPlanner:
-    """TAPF: head along ``F_att + sum F_rep`` at constant speed (Eq. 8)."""
+    """TAPF: head along ``F_att + sum F_rep`` (Eq. 8) at constant or projected speed."""
 
     name = "tapf"
 
@@ -149,6 +183,8 @@ class TapfPlanner:
         # An exactly zero net force (the local minimum) leaves the heading unchanged.
         psi_c = float(np.arctan2(f[1], f[0])) if norm > 1e-12 else obs.auv.psi
         speed = obs.vehicle.cruise_speed if c.speed is None else c.speed
+        if c.speed_mode == "projection":
+            speed *= projection_speed_factor(f, f_att)
         return Command(
             psi_c=psi_c,
             v_c=speed,

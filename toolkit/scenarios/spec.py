@@ -89,6 +89,12 @@ class ScenarioSpec(_Spec):
     target: MovingPoint
     obstacles: tuple[Obstacle, ...] = ()
     sensor: SensorSpec = SensorSpec()
+    obstacle_path_noise: float = Field(
+        default=0.0,
+        ge=0.0,
+        description="variance rate q (m^2/s) of a random walk added to every obstacle's true "
+        "path, per axis: each step adds N(0, q dt); 0 = the file's motion exactly",
+    )
     stop_on_collision: bool = False
     deadlock_window_s: float = Field(default=20.0, gt=0.0)
     deadlock_min_progress_m: float = Field(default=0.5, ge=0.0)

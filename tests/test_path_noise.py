@@ -1,0 +1,62 @@
+"""Obstacle path noise (a random walk on the true path), TAPF's projection speed, lateral offset."""
+
+import numpy as np
+import pytest
+
+from studies.episodes import simulate
+from toolkit.planners.tapf import projection_speed_factor
+from toolkit.scenarios import make
+
+
+def test_path_noise_moves_the_true_obstacle_reproducibly():
+    over = {"obstacle_path_noise": 0.1, "sensor.noise_std": 0.0}
+    a, _ = simulate("paper-s5", planner="tapf", scenario_overrides=over, seed=3)
+    b, _ = simulate("paper-s5", planner="tapf", scenario_overrides=over, seed=3)
+    c, _ = simulate("paper-s5", planner="tapf", seed=3)
+    assert a.rows["obs0_x"] == b.rows["obs0_x"]
+    dx = np.asarray(a.rows["obs0_x"]) - np.asarray(c.rows["obs0_x"][: len(a.rows["obs0_x"])])
+    assert dx[0] == 0.0 and np.max(np.abs(dx)) > 0.1
+    # The sensor is noiseless: it measures the walked path exactly.
+    assert a.rows["obs0_meas_x"] == a.rows["obs0_x"]
+    # Steps of the walk have variance q dt per axis.
+    steps = np.diff(dx)
+    assert np.var(steps) == pytest.approx(0.1 * 0.5, rel=0.6)
+
+
+def test_zero_path_noise_changes_nothing():
+    a, _ = simulate("paper-s5-noisy", planner="tapf", seed=1)
+    b, _ = simulate(
+        "paper-s5-noisy", planner="tapf", scenario_overrides={"obstacle_path_noise": 0.0}, seed=1
+    )
+    assert a.rows["auv_x"] == b.rows["auv_x"]
+
+
+def test_path_noise_must_be_non_negative():
+    with pytest.raises(ValueError, match="obstacle_path_noise"):
+        make("paper-s5", {"obstacle_path_noise": -1.0})
+
+
+def test_projection_speed_factor():
+    att = np.array([0.0, 1.0])
+    assert projection_speed_factor(att, att) == 1.0
+    assert projection_speed_factor(np.array([0.0, 0.0]), att) == 0.0
+    assert projection_speed_factor(np.array([1.0, -0.5]), att) == 0.0
+    assert projection_speed_factor(np.array([3.0, 0.25]), att) == 0.25
+    assert projection_speed_factor(att, np.zeros(2)) == 1.0
+
+
+def test_projection_mode_slows_tapf_near_an_obstacle():
+    _, const = simulate("paper-s1", planner="tapf", planner_params={"speed_mode": "constant"})
+    ep, _ = simulate(
+        "paper-s1",
+        planner="tapf",
+        planner_params={"speed_mode": "projection", "attraction": "linear"},
+    )
+    assert const["max_accel_mps2"] == 0.0
+    assert min(ep.rows["cmd_speed"]) < 0.5
+
+
+def test_lateral_offset_is_positive_to_starboard():
+    # Heading north (+y): a path bending to +x goes to starboard.
+    _, m = simulate("paper-s5", planner="tapf")  # the target moves to +x
+    assert m["lateral_offset_m"] > 0
