@@ -102,6 +102,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     reading = load_reading(args.reading) if args.reading else None
     if args.search:
         from studies.reproduce.search import main_search
+        from toolkit.errors import ConfigError
+
+        if reading is not None:
+            raise ConfigError(
+                "--reading", "reading", args.reading, "not with --search (it varies every axis)"
+            )
 
         result = main_search(
             out=Path(args.out), quick=args.quick, executor=args.executor, workers=args.workers

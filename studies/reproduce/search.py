@@ -62,22 +62,31 @@ def _combos(axes: Sequence[str], fixed: Mapping[str, Any]) -> list[dict[str, Any
 # --------------------------------------------------------------------------- planner group
 def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
     """Sweep tasks of every run the planner claims need, by run label."""
+    from studies.factory import validate_planner_params
     from studies.sweep.config import stable_hash
+    from studies.sweep.provenance import git_describe
     from studies.sweep.tasks import Task, scenario_hash, task_key
+    from toolkit.tracking import TrackerConfig
 
     out: dict[str, list[Any]] = {}
+    tracker = TrackerConfig.model_validate(TRACKER).model_dump(mode="json")
     for label, (scenario, planner, extra, noisy) in RUNS.items():
         base = PLANNERS[planner]
-        params = {**base["planner_params"], **reading.planner_params(planner), **extra}
+        raw = {**base["planner_params"], **reading.planner_params(planner), **extra}
+        # Resolved (every default filled in), as the sweep's variants are: a changed default
+        # is a different task. The code version keys it too, so a rerun after a code change
+        # never reuses an episode of the old code.
+        params = validate_planner_params(planner, raw, "reading").model_dump(mode="json")
         over = reading.scenario_overrides(scenario)
         cfg = {
             "planner": base["planner"],
             "solver": base["solver"],
             "planner_params": params,
             "solver_options": {},
-            "tracker": TRACKER,
+            "tracker": tracker,
             "scenario_overrides": over,
             "sim": {},
+            "code": git_describe(),
         }
         h = stable_hash(cfg)
         sha = scenario_hash(scenario)
@@ -91,7 +100,7 @@ def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
                 solver=base["solver"],
                 planner_params=params,
                 solver_options={},
-                tracker=dict(TRACKER),
+                tracker=tracker,
                 scenario_overrides=over,
                 sim={},
                 scenario=scenario,
@@ -340,11 +349,13 @@ def readings_page(summary: Mapping[str, Any], cmd: str, seeds: tuple[int, int]) 
         "to the primary under which it holds.\n",
     ]
     abbrev = {"reproduced": "R", "partly": "p", "not reproduced": "n", "not comparable": "c"}
-    cols: list[str] = []
-    for v in summary["claims"].values():
-        for k in v["one_axis_changes"]:
-            if k not in cols:
-                cols.append(k)
+    present = {k for v in summary["claims"].values() for k in v["one_axis_changes"]}
+    cols = [
+        f"{a.name}={alt}"
+        for a in AXES.values()
+        for alt in a.alternatives
+        if f"{a.name}={alt}" in present
+    ]
     rows = []
     for cid, v in summary["claims"].items():
         near = v["holds_nearest"]
@@ -388,7 +399,8 @@ def main_search(
         raise ValueError(f"main_search: unknown axis {unknown[0]!r} (known: {', '.join(AXES)})")
     noisy_seeds, s42_seeds = SEEDS["quick" if quick else "full"]
     out.mkdir(parents=True, exist_ok=True)
-    store = out / "search" / ("quick.parquet" if quick else "episodes.parquet")
+    # A dot directory: mkdocs skips it, and .gitignore keeps it out of the repository.
+    store = out / ".search" / ("quick.parquet" if quick else "episodes.parquet")
     store.parent.mkdir(parents=True, exist_ok=True)
     groups = [
         planner_group(

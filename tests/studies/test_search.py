@@ -57,7 +57,7 @@ def test_quick_search_is_journaled_and_resumable(tmp_path):
     doc = main_search(out=tmp_path, quick=True, executor="serial", fixed=fixed)
     assert len(doc["claims"]) == 19
     assert [g["combinations"] for g in doc["groups"]] == [2, 2]
-    assert (tmp_path / "search" / "quick.parquet").exists()
+    assert (tmp_path / ".search" / "quick.parquet").exists()
     page = (tmp_path / "readings.md").read_text()
     assert "tapf_attraction=linear" in page and "table6_ay=printed" in page
     # A rerun finds every episode in the store and writes the same bytes.

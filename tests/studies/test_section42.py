@@ -186,7 +186,8 @@ def test_adaptive_models_record_their_variance_and_the_floor():
 @pytest.fixture(scope="module")
 def page(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
     out = tmp_path_factory.mktemp("repro")
-    return reproduce_page(out, quick=True), out
+    text, _ = reproduce_page(out, quick=True)
+    return text, out
 
 
 def test_page_has_verdicts_tables_and_figures(page: tuple[str, Path]):
