@@ -372,11 +372,39 @@ def readings_page(summary: Mapping[str, Any], cmd: str, seeds: tuple[int, int]) 
         )
     p.append(markdown_table(["claim", "primary", *cols, "holds in", "nearest"], rows))
     p.append(
-        "\nA claim whose *nearest* column names a change is short under the primary set only "
-        "because of that reading; the primary keeps the reading its rule gives (axes table), "
-        "since choosing a reading because it makes a claim hold would be fitting the paper to "
-        "itself. A claim with `–` is short under every reading tried.\n"
+        "\nA claim with `–` under *nearest* is short under every reading tried. For the others "
+        "short under the primary set, the readings that would reproduce them and why the "
+        "primary keeps its own (choosing a reading because it makes a claim hold would fit the "
+        "paper to itself; the rule of each axis is in the axes table):\n"
     )
+    short = []
+    for cid, v in summary["claims"].items():
+        near = v["holds_nearest"]
+        if v["primary"] == "reproduced" or near is None:
+            continue
+        changed = [a for a in near if near[a] != getattr(primary, a)]
+        short.append(
+            [
+                f"`{cid}`",
+                v["primary"],
+                ", ".join(f"`{a}={near[a]}`" for a in changed),
+                "; ".join(f"{a}: primary {RULES[a]}" for a in changed),
+            ]
+        )
+    if short:
+        p.append(
+            markdown_table(
+                [
+                    "claim",
+                    "primary verdict",
+                    "would hold under",
+                    "why the primary keeps its reading",
+                ],
+                short,
+            )
+        )
+    else:
+        p.append("None: every claim short under the primary set is short under every reading.\n")
     return "\n".join(p)
 
 
