@@ -221,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="simulate one episode and report its metrics")
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
-    r.add_argument("--planner", help="planner name (tapf, scd-sapf); default tapf")
+    r.add_argument("--planner", help="planner name (tapf, scd-sapf, vo, dwa, sbmpc); default tapf")
     r.add_argument("--solver", help="solver for optimising planners (default sa)")
     r.add_argument("--seed", type=nonneg_int, default=0, help="episode seed (default 0)")
     r.add_argument(

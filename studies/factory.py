@@ -48,9 +48,26 @@ def _scd_build(cfg: BaseModel, minimizer: Any) -> Planner:
     return ScdSapfPlanner(cfg, minimizer)  # type: ignore[arg-type]
 
 
+def _sampling(module: str, config: str, planner: str) -> PlannerEntry:
+    """Entry of a planner without a solver: ``toolkit.planners.<module>.<config>/<planner>``."""
+    import importlib
+
+    def model() -> type[BaseModel]:
+        return getattr(importlib.import_module(f"toolkit.planners.{module}"), config)  # type: ignore[no-any-return]
+
+    def build(cfg: BaseModel, minimizer: Any) -> Planner:
+        del minimizer
+        return getattr(importlib.import_module(f"toolkit.planners.{module}"), planner)(cfg)  # type: ignore[no-any-return]
+
+    return PlannerEntry(model, build, needs_solver=False)
+
+
 PLANNERS: dict[str, PlannerEntry] = {
     "tapf": PlannerEntry(_tapf_model, _tapf_build, needs_solver=False),
     "scd-sapf": PlannerEntry(_scd_model, _scd_build, needs_solver=True),
+    "vo": _sampling("vo", "VoConfig", "VoPlanner"),
+    "dwa": _sampling("dwa", "DwaConfig", "DwaPlanner"),
+    "sbmpc": _sampling("sbmpc", "SbmpcConfig", "SbmpcPlanner"),
 }
 
 DEFAULT_SOLVER = "sa"
