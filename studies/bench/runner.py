@@ -20,6 +20,7 @@ from typing import Any
 MODULES = (
     "studies.bench.tracking",
     "studies.bench.planner",
+    "studies.bench.planners",
     "studies.bench.cost",
     "studies.bench.solvers",
     "studies.bench.optimisers",

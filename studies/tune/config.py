@@ -158,6 +158,29 @@ DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
         Param(name="planner.k_rep", low=0.5, high=50.0, log=True),
         Param(name="planner.rho_0", low=1.0, high=8.0),
     ),
+    # The baselines of docs/planners.md: horizon, widening and the terms each one weighs.
+    "vo": (
+        Param(name="planner.horizon_s", low=2.0, high=20.0, log=True),
+        Param(name="planner.safety.margin", low=0.0, high=2.0),
+        Param(name="planner.safety.sqrt_scale", low=0.0, high=4.0),
+    ),
+    "dwa": (
+        Param(name="planner.n_steps", type="int", low=4, high=20),
+        Param(name="planner.weights.heading", low=0.1, high=5.0, log=True),
+        Param(name="planner.weights.clearance", low=0.05, high=5.0, log=True),
+        Param(name="planner.weights.velocity", low=0.05, high=5.0, log=True),
+        Param(name="planner.clearance_cap", low=1.0, high=8.0),
+        Param(name="planner.safety.margin", low=0.0, high=2.0),
+    ),
+    "sbmpc": (
+        Param(name="planner.n_steps", type="int", low=8, high=40),
+        Param(name="planner.k_coll", low=0.05, high=5.0, log=True),
+        Param(name="planner.close_distance", low=1.0, high=15.0),
+        Param(name="planner.k_p", low=0.5, high=10.0, log=True),
+        Param(name="planner.k_chi_starboard", low=0.2, high=5.0, log=True),
+        Param(name="planner.k_chi_port", low=0.2, high=10.0, log=True),
+        Param(name="planner.safety.margin", low=0.0, high=2.0),
+    ),
 }
 
 _STUDY_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")

@@ -80,3 +80,32 @@ def test_bad_parameters_exit_2_with_one_line(planner, setting, capsys):
 
 def test_the_cli_process_runs_a_new_planner():
     _run("paper-s5", "sbmpc")
+
+
+@pytest.mark.parametrize("planner", ["vo", "dwa", "sbmpc"])
+def test_default_tuning_space_resolves(planner):
+    # load_tune builds the planner at the low end, middle and high end of every range.
+    from studies.tune.config import load_tune
+
+    cfg = load_tune(None, overrides={"planner": planner, "suite": "smoke", "trials": 1})
+    assert cfg.solver is None
+    assert {p.name.split(".")[0] for p in cfg.space} == {"planner"}
+
+
+@pytest.mark.parametrize("planner", ["vo", "dwa", "sbmpc"])
+def test_shipped_tuning_configs_load(planner):
+    from pathlib import Path
+
+    from studies.tune.config import load_tune
+
+    root = Path(__file__).resolve().parents[2]
+    cfg = load_tune(root / "studies" / "configs" / "tune" / f"{planner}.toml")
+    assert cfg.planner == planner and cfg.suite == "families-small"
+
+
+def test_bench_reports_every_planner_step():
+    from studies.bench import planners
+    from studies.bench.runner import collect
+
+    assert collect()["planner_steps"] is planners.bench_planner_steps
+    assert {name for _, name, _ in planners.PLANNERS} == set(PLANNERS)
