@@ -1,10 +1,10 @@
 """Study summaries: per-variant rates and means with 95 % intervals, paired differences, plots.
 
 Per variant (planner, solver): the success rate with its Wilson interval; tracking time (over
-captured episodes), maximum yaw rate and minimum clearance (over episodes with obstacles) as
-means with Student-t 95 % intervals. Against a baseline variant, paired by (scenario, seed):
-the mean difference ``variant - baseline`` of each metric with its 95 % interval, over the
-pairs where both values exist (success as 0/1).
+captured episodes), maximum yaw rate, maximum acceleration and minimum clearance (over episodes
+with obstacles) as means with Student-t 95 % intervals. Against a baseline variant, paired by
+(scenario, seed): the mean difference ``variant - baseline`` of each metric with its 95 %
+interval, over the pairs where both values exist (success as 0/1).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
 MEAN_METRICS = (
     ("tracking_time_s", "tracking time", "s"),
     ("max_yaw_rate_radps", "max yaw rate", "rad/s"),
+    ("max_accel_mps2", "max acceleration", "m/s^2"),
     ("min_clearance_m", "min clearance", "m"),
 )
 

@@ -8,7 +8,6 @@ from pydantic import ValidationError
 
 from tests.planners.fakes import DT, PARAMS, observation
 from toolkit.ops import NUMPY
-from toolkit.planners._common import SafetyRadiusConfig
 from toolkit.planners.dwa import (
     MODE_ADMISSIBLE,
     MODE_BLOCKED,
@@ -18,7 +17,7 @@ from toolkit.planners.dwa import (
 )
 from toolkit.vehicle import VehicleState, rollout
 
-NO_WIDEN = SafetyRadiusConfig(margin=0.0, uncertainty="none")
+NO_WIDEN = {"margin": 0.0, "uncertainty": "none"}
 
 
 def test_window_bounds_are_the_one_step_reach():

@@ -7,10 +7,9 @@ import pytest
 from pydantic import ValidationError
 
 from tests.planners.fakes import observation
-from toolkit.planners._common import SafetyRadiusConfig
 from toolkit.planners.sbmpc import SbmpcConfig, SbmpcPlanner, behaviour_costs
 
-NO_WIDEN = SafetyRadiusConfig(margin=0.0, uncertainty="none")
+NO_WIDEN = {"margin": 0.0, "uncertainty": "none"}
 
 
 def test_cost_without_obstacles_is_deviation_plus_change():

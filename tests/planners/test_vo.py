@@ -18,7 +18,7 @@ from toolkit.planners.vo import (
     collision_time,
 )
 
-NO_WIDEN = SafetyRadiusConfig(margin=0.0, uncertainty="none")
+NO_WIDEN = {"margin": 0.0, "uncertainty": "none"}
 
 
 def _unit(deg):
@@ -138,3 +138,9 @@ def test_candidates_respect_the_one_step_window():
 def test_config_is_validated(field, value):
     with pytest.raises(ValidationError):
         VoConfig.model_validate({field: value})
+
+
+def test_a_partial_safety_setting_keeps_the_other_documented_defaults():
+    cfg = VoConfig.model_validate({"safety": {"uncertainty": "none"}})
+    assert cfg.safety.margin == VoConfig().safety.margin
+    assert cfg.safety.uncertainty == "none"

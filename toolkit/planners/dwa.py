@@ -56,13 +56,23 @@ class DwaWeights(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    heading: float = Field(default=1.0, ge=0.0)
-    clearance: float = Field(default=0.5, ge=0.0)
-    velocity: float = Field(default=0.2, ge=0.0)
+    heading: float = Field(default=4.8, ge=0.0)
+    clearance: float = Field(default=0.09, ge=0.0)
+    velocity: float = Field(default=0.56, ge=0.0)
+
+
+class DwaSafety(SafetyRadiusConfig):
+    """DWA's widened radii; defaults of the documented set."""
+
+    margin: float = Field(default=1.8, ge=0.0, description="added to the safety radius, m")
 
 
 class DwaConfig(BaseModel):
-    """Parameters of the dynamic-window planner (chosen once: ``docs/planners.md``).
+    """Parameters of the dynamic-window planner.
+
+    The defaults are the one documented set, chosen once with
+    ``auvoa tune --config studies/configs/tune/dwa.toml`` (best of 11 trials, rounded; see
+    ``docs/planners.md``).
 
     Attributes
     ----------
@@ -92,10 +102,10 @@ class DwaConfig(BaseModel):
     n_headings: int = Field(default=21, ge=1, le=361)
     n_speeds: int = Field(default=5, ge=1, le=51)
     weights: DwaWeights = Field(default_factory=DwaWeights)
-    clearance_cap: float = Field(default=3.0, gt=0.0)
+    clearance_cap: float = Field(default=5.1, gt=0.0)
     heading_step: int = Field(default=1, ge=1, le=200)
     speed_cap: float | None = Field(default=None, ge=0.0)
-    safety: SafetyRadiusConfig = Field(default_factory=SafetyRadiusConfig)
+    safety: DwaSafety = Field(default_factory=lambda: DwaSafety())
 
 
 def dynamic_window(

@@ -50,8 +50,20 @@ MODE_DEFLECT = 1  #: the closest free velocity differs from the preferred one
 MODE_BLOCKED = 2  #: no free admissible velocity: latest first collision taken
 
 
+class VoSafety(SafetyRadiusConfig):
+    """The widening of VO's cones; defaults of the documented set (a partial ``--set
+    planner.safety.X`` keeps the others)."""
+
+    margin: float = Field(default=0.65, ge=0.0, description="added to the safety radius, m")
+    sqrt_scale: float = Field(default=0.5, ge=0.0, description="c of 'sqrt', -")
+
+
 class VoConfig(BaseModel):
-    """Parameters of the velocity-obstacle planner (chosen once: ``docs/planners.md``).
+    """Parameters of the velocity-obstacle planner.
+
+    The defaults are the one documented set, chosen once with
+    ``auvoa tune --config studies/configs/tune/vo.toml`` (best of 27 trials, rounded; see
+    ``docs/planners.md``).
 
     Attributes
     ----------
@@ -69,8 +81,8 @@ class VoConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    horizon_s: float = Field(default=8.0, gt=0.0, le=600.0)
-    safety: SafetyRadiusConfig = Field(default_factory=SafetyRadiusConfig)
+    horizon_s: float = Field(default=5.6, gt=0.0, le=600.0)
+    safety: VoSafety = Field(default_factory=lambda: VoSafety())
     n_headings: int = Field(default=41, ge=3, le=721)
     n_speeds: int = Field(default=6, ge=1, le=101)
     tie_tol: float = Field(default=1e-6, ge=0.0)
