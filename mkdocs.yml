@@ -30,6 +30,7 @@ nav:
   - SCD-SAPF: scd-sapf.md
   - Solvers: solvers.md
   - Optimisers compared: optimisers.md
+  - Planners compared: planners.md
   - Studies: studies.md
   - Tuning: tuning.md
   - Reproduction:
