@@ -69,7 +69,7 @@ def summarize(
             "deadlocks": sum(bool(r["deadlock"]) for r in g),
         }
         for col, _, _ in MEAN_METRICS:
-            entry[col] = _ci([r[col] for r in g])
+            entry[col] = _ci([r.get(col) for r in g])
         variants.append(entry)
     paired = []
     if baseline is not None and baseline in groups:
@@ -88,7 +88,11 @@ def summarize(
             )
             for col, _, _ in MEAN_METRICS:
                 d[col] = _ci(
-                    [a[col] - b[col] for a, b in pairs if a[col] is not None and b[col] is not None]
+                    [
+                        a[col] - b[col]
+                        for a, b in pairs
+                        if a.get(col) is not None and b.get(col) is not None
+                    ]
                 )
             paired.append(d)
     return {"baseline": baseline, "variants": variants, "paired": paired}
@@ -167,7 +171,7 @@ def plot_summary(
     for ax, (col, label, unit) in zip(axes[1:], MEAN_METRICS, strict=True):
         rng = np.random.default_rng(0)  # fixed jitter: the figure is reproducible
         for i, name in enumerate(names):
-            vals = np.array([r[col] for r in groups[name] if r[col] is not None], dtype=float)
+            vals = np.array([r[col] for r in groups[name] if r.get(col) is not None], dtype=float)
             if vals.size:
                 ax.plot(
                     i + rng.uniform(-0.15, 0.15, vals.size), vals, ".", alpha=0.35, color="grey"
