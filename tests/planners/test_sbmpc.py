@@ -91,3 +91,17 @@ def test_previous_behaviour_enters_the_change_cost():
 def test_config_is_validated(field, value):
     with pytest.raises(ValidationError):
         SbmpcConfig.model_validate({field: value})
+
+
+@pytest.mark.parametrize("k_p,k_dp,resumes", [(2.5, 2.0, True), (0.64, 2.0, False)])
+def test_a_stop_is_left_only_if_k_p_exceeds_k_dp(k_p, k_dp, resumes):
+    # After a stop (P_last = 0) in open water, staying costs k_p and full speed costs k_dp:
+    # with k_p < k_dp the stop is absorbing (why the documented set keeps k_p > k_dp).
+    cfg = SbmpcConfig(k_p=k_p, k_dp=k_dp)
+    factor = np.array([0.0, 0.5, 1.0])
+    z = np.zeros((3, 4, 2))
+    h, _ = behaviour_costs(
+        cfg, chi=np.zeros(3), factor=factor, auv_xy=z, auv_vel=z, obstacles=np.zeros((0, 4, 2)),
+        obstacle_vel=np.zeros((0, 4, 2)), radii=np.zeros((0, 4)), dt=0.5, last=(0.0, 0.0),
+    )  # fmt: skip
+    assert (factor[np.argmin(h)] == 1.0) == resumes

@@ -54,15 +54,18 @@ _OFFSETS_DEG = [-90.0, -75.0, -60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0,
 class SbmpcSafety(SafetyRadiusConfig):
     """SB-MPC's ``d_safe``; defaults of the documented set."""
 
-    margin: float = Field(default=0.37, ge=0.0, description="added to the safety radius, m")
+    margin: float = Field(default=1.0, ge=0.0, description="added to the safety radius, m")
 
 
 class SbmpcConfig(BaseModel):
     """Parameters of SB-MPC, in Johansen et al.'s symbols.
 
-    The defaults are the one documented set, chosen once with
-    ``auvoa tune --config studies/configs/tune/sbmpc.toml`` (best of 10 trials, rounded),
-    starting from Johansen et al.'s weights (``docs/planners.md``); distances at AUV scale.
+    The defaults are the one documented set: Johansen et al.'s weights (port course weight
+    twice the starboard one), distances at AUV scale. ``auvoa tune --config
+    studies/configs/tune/sbmpc.toml`` found a better objective on families-small with
+    ``k_p < k_dp``, which makes a stop absorbing (from ``P_last = 0`` staying costs ``k_p``,
+    leaving at least ``k_dp``): it deadlocked in every noise-free paper scenario, so it was
+    not adopted (``docs/planners.md``). Keep ``k_p > k_dp`` when ``0`` is a speed factor.
 
     Attributes
     ----------
@@ -90,18 +93,18 @@ class SbmpcConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    n_steps: int = Field(default=18, ge=1, le=400)
+    n_steps: int = Field(default=20, ge=1, le=400)
     substeps: int = Field(default=1, ge=1, le=20)
     course_offsets_deg: list[float] = Field(default_factory=lambda: list(_OFFSETS_DEG))
     speed_factors: list[float] = Field(default_factory=lambda: [0.0, 0.5, 1.0])
     p: float = Field(default=1.0, ge=0.0, le=4.0)
     q: float = Field(default=4.0, ge=0.0, le=16.0)
-    k_coll: float = Field(default=2.6, ge=0.0)
-    close_distance: float = Field(default=13.5, ge=0.0)
-    k_p: float = Field(default=0.64, ge=0.0)
+    k_coll: float = Field(default=0.5, ge=0.0)
+    close_distance: float = Field(default=5.0, ge=0.0)
+    k_p: float = Field(default=2.5, ge=0.0)
     k_dp: float = Field(default=2.0, ge=0.0)
-    k_chi_starboard: float = Field(default=0.3, ge=0.0)
-    k_chi_port: float = Field(default=1.7, ge=0.0)
+    k_chi_starboard: float = Field(default=1.3, ge=0.0)
+    k_chi_port: float = Field(default=2.6, ge=0.0)
     k_dchi_starboard: float = Field(default=0.9, ge=0.0)
     k_dchi_port: float = Field(default=1.2, ge=0.0)
     safety: SbmpcSafety = Field(default_factory=lambda: SbmpcSafety())
