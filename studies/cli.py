@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from studies.argtypes import nonneg_int, positive_int
+from studies.argtypes import family_count, horizon_steps, nonneg_int
 
 EXIT_BAD_INPUT = 2
 
@@ -32,10 +32,12 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     from toolkit.scenarios import ids, make
 
     if args.family:
+        from studies.atomic import check_output_dir
         from studies.sweep.cli import family_command
 
         if not args.out:
             raise ValueError("--family needs --out DIR")
+        check_output_dir(args.out, "--out")
         return family_command(args.family, seed=args.seed, count=args.count, out=args.out)
     for sid in ids():
         desc = make(sid).description
@@ -51,12 +53,22 @@ def cmd_track(args: argparse.Namespace) -> int:
     from studies.runconfig import parse_sets
     from studies.track import track_motion
     from toolkit.errors import ConfigError
+    from toolkit.limits import MAX_NOISE_STD
     from toolkit.scenarios import make
 
     spec = make(args.motion, {"target.continuity": args.continuity} if args.continuity else None)
     noise = spec.sensor.target_std if args.noise_std is None else args.noise_std
-    if not (noise >= 0 and noise < float("inf")):
-        raise ConfigError("--noise-std", "noise_std", args.noise_std, "must be finite and >= 0")
+    if not (noise >= 0 and noise <= MAX_NOISE_STD):
+        raise ConfigError(
+            "--noise-std", "noise_std", args.noise_std, f"must be in 0..{MAX_NOISE_STD:g} m"
+        )
+    if args.horizon > spec.n_steps:
+        raise ConfigError(
+            "--horizon",
+            "horizon",
+            args.horizon,
+            f"must be at most the {spec.n_steps} steps of {spec.id} (t_max / dt)",
+        )
     from pydantic import ValidationError
 
     from toolkit.errors import from_pydantic
@@ -96,8 +108,10 @@ def cmd_track(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from studies.atomic import check_output_dir
     from studies.reproduce import main_reproduce
 
+    check_output_dir(args.out, "--out")
     for p in main_reproduce(out=Path(args.out), quick=args.quick):
         print(f"wrote {p}")
     return 0
@@ -149,9 +163,11 @@ def run_one(
     solver: str | None,
     config: str | None,
     sets: Sequence[str],
-    seed: int,
+    seed: int | None,
 ) -> tuple[Any, dict[str, Any], str]:
-    """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML)."""
+    """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML).
+
+    ``seed`` None takes the config file's ``seed`` (or 0)."""
     from studies.factory import make_planner
     from studies.runconfig import resolve, resolved_config_toml
     from toolkit.simulation import run_episode
@@ -160,6 +176,8 @@ def run_one(
     pl, cfg, solver_name = make_planner(
         res.planner, res.planner_params, solver=res.solver, solver_options=res.solver_options
     )
+    if seed is None:
+        seed = res.seed if res.seed is not None else 0
     ep = run_episode(res.scenario, pl, tracker_config=res.tracker, seed=seed, sim=res.sim)
     metrics = ep.metrics.with_solver(solver_name).to_dict()
     toml = resolved_config_toml(res, cfg, solver_name, seed, {"auvoa_version": _version()})
@@ -176,8 +194,12 @@ def _version() -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from studies.episode_io import write_episode
+    from studies.episode_io import RUN_FILES, write_episode
 
+    if args.out:
+        from studies.atomic import check_replaceable_dir
+
+        check_replaceable_dir(args.out, RUN_FILES, "--out")
     ep, metrics, toml = run_one(
         args.scenario,
         planner=args.planner,
@@ -215,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--family", help="a scenario family (e.g. crossing-port) to write as files")
     s.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
-    s.add_argument("--count", type=nonneg_int, default=10, help="number of cases (default 10)")
+    s.add_argument("--count", type=family_count, default=10, help="number of cases (default 10)")
     s.add_argument("--out", help="directory for the family's scenario files")
     s.set_defaults(func=cmd_scenarios)
 
@@ -223,7 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
     r.add_argument("--planner", help="planner name (tapf, scd-sapf); default tapf")
     r.add_argument("--solver", help="solver for optimising planners (default sa)")
-    r.add_argument("--seed", type=nonneg_int, default=0, help="episode seed (default 0)")
+    r.add_argument(
+        "--seed", type=nonneg_int, default=None, help="episode seed (default: the config's, or 0)"
+    )
     r.add_argument(
         "--set",
         action="append",
@@ -254,7 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="measurement noise std per axis, m (default: the scenario's)",
     )
     t.add_argument(
-        "--horizon", type=positive_int, default=1, help="prediction horizon in steps (default 1)"
+        "--horizon", type=horizon_steps, default=1, help="prediction horizon in steps (default 1)"
     )
     t.add_argument(
         "--set",
@@ -302,8 +326,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from toolkit.errors import ReportedError
+
     try:
         return int(args.func(args) or 0)
+    except ReportedError as exc:  # already said on stderr (by a worker)
+        return exc.status
     except ValueError as exc:  # ConfigError and the library's argument checks
         from pydantic import ValidationError
 
@@ -323,6 +351,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    except OSError as exc:  # a full disk, a vanished directory: name the path and the reason
+        sys.stderr.write(f"auvoa {args.command}: error: {os_error_line(exc)}\n")
+        return EXIT_BAD_INPUT
+
+
+def os_error_line(exc: OSError) -> str:
+    """``PATH: reason`` of an ``OSError`` on one line."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    where = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
+    return f"{' -> '.join(where)}: {reason}" if where else reason.splitlines()[0]
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.atomic import write_bytes_atomic, write_text_atomic
+from studies.atomic import write_dir_atomic
 from toolkit.simulation import Episode
 
 
@@ -61,12 +61,24 @@ def metrics_json(metrics: dict[str, Any]) -> str:
     return json.dumps(metrics, indent=2, sort_keys=False, allow_nan=False) + "\n"
 
 
+#: The files ``auvoa run --out DIR`` writes (and the only ones it replaces).
+RUN_FILES = ("metrics.json", "trajectory.csv", "config.toml", "path.png")
+
+
 def write_episode(ep: Episode, out: Path, *, metrics: dict[str, Any], config_toml: str) -> None:
-    """Write the four output files into ``out`` (each atomically)."""
+    """Write the four output files into ``out``, all or nothing.
+
+    Everything is rendered in memory first, then :func:`studies.atomic.write_dir_atomic`
+    puts the set in place: ``out`` holds this run's four files or the previous run's four,
+    never some of each (a full disk or a kill mid-write leaves the previous run).
+    """
     from studies.plots import episode_figure
 
-    out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "metrics.json", metrics_json(metrics))
-    write_text_atomic(out / "trajectory.csv", trajectory_csv(ep))
-    write_text_atomic(out / "config.toml", config_toml)
-    write_bytes_atomic(out / "path.png", episode_figure(ep))
+    files = {
+        "metrics.json": metrics_json(metrics).encode("utf-8"),
+        "trajectory.csv": trajectory_csv(ep).encode("utf-8"),
+        "config.toml": config_toml.encode("utf-8"),
+        "path.png": episode_figure(ep),
+    }
+    assert tuple(files) == RUN_FILES
+    write_dir_atomic(out, files)

@@ -9,8 +9,9 @@ Precedence, lowest first: defaults < ``--config FILE`` < command-line flags (``-
 
 A config file is TOML with optional tables ``[scenario]`` (overrides, nested or dotted),
 ``[planner]`` (``name`` plus parameters), ``[solver]`` (``name`` plus options), ``[tracker]``
-and ``[sim]``; the ``config.toml`` that ``auvoa run --out`` writes is such a file and
-reproduces the run.
+and ``[sim]``, and an optional top-level ``seed`` (``--seed`` overrides it); the
+``config.toml`` that ``auvoa run --out`` writes is such a file and reproduces the run, seed
+included.
 """
 
 from __future__ import annotations
@@ -61,7 +62,10 @@ def deep_merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class Resolved:
-    """A fully resolved run: validated scenario and the raw sections that build the rest."""
+    """A fully resolved run: validated scenario and the raw sections that build the rest.
+
+    ``seed`` is the config file's top-level ``seed`` (None if it has none; ``--seed`` wins).
+    """
 
     scenario: ScenarioSpec
     planner: str
@@ -71,6 +75,7 @@ class Resolved:
     tracker: BaseModel
     sim: SimConfig
     source: str
+    seed: int | None = None
 
 
 def _section(cfg: Mapping[str, Any], name: str, source: str) -> dict[str, Any]:
@@ -78,6 +83,60 @@ def _section(cfg: Mapping[str, Any], name: str, source: str) -> dict[str, Any]:
     if not isinstance(v, Mapping):
         raise ConfigError(source, name, v, "must be a table")
     return dict(v)
+
+
+def _config_seed(cfg: Mapping[str, Any], source: str) -> int | None:
+    from toolkit.limits import MAX_SEED
+
+    if "seed" not in cfg:
+        return None
+    seed = cfg["seed"]
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(source, "seed", seed, f"must be an integer in 0..{MAX_SEED}")
+    return seed
+
+
+def check_planner_solver(
+    planner: tuple[str, str, str],
+    solver: tuple[str | None, str, str],
+    options: Mapping[str, Any],
+    options_source: str,
+) -> None:
+    """The rules every front end applies to a planner and its solver.
+
+    ``planner`` and ``solver`` are ``(name, source, field)``: where the user wrote them
+    (``("tapf", "--planner", "planner")``, ``("nope", "run.toml", "solver.name")``). An
+    unknown planner or solver, a solver or solver options for a planner that takes none,
+    and an unknown or invalid solver option are each a :class:`ConfigError` naming that place.
+    """
+    from studies.factory import DEFAULT_SOLVER, PLANNERS
+
+    name, psrc, pfield = planner
+    if name not in PLANNERS:
+        raise ConfigError(psrc, pfield, name, f"unknown planner (known: {', '.join(PLANNERS)})")
+    sname, ssrc, sfield = solver
+    if not PLANNERS[name].needs_solver:
+        if sname is not None:
+            raise ConfigError(ssrc, sfield, sname, f"planner {name!r} takes no solver")
+        if options:
+            key = next(iter(options))
+            raise ConfigError(
+                options_source, f"solver.{key}", options[key], f"planner {name!r} takes no solver"
+            )
+        return
+    import solvers
+
+    sname = sname or DEFAULT_SOLVER
+    if sname not in solvers.available():
+        raise ConfigError(
+            ssrc, sfield, sname, f"unknown solver (known: {', '.join(solvers.available())})"
+        )
+    try:
+        solvers.make_options(sname, dict(options))
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(
+            options_source, "solver", dict(options), str(exc).splitlines()[0]
+        ) from None
 
 
 def resolve(
@@ -97,37 +156,67 @@ def resolve(
     if config_file:
         cfg = read_toml(config_file)
         src = str(config_file)
-        unknown = [k for k in cfg if k not in SECTIONS]
+        unknown = [k for k in cfg if k not in (*SECTIONS, "seed")]
         if unknown:
             raise ConfigError(
-                src, unknown[0], cfg[unknown[0]], f"unknown section (known: {', '.join(SECTIONS)})"
+                src,
+                unknown[0],
+                cfg[unknown[0]],
+                f"unknown section (known: {', '.join(SECTIONS)}, and seed)",
             )
+    seed = _config_seed(cfg, src)
     sc = _section(cfg, "scenario", src)
     pl = _section(cfg, "planner", src)
     so = _section(cfg, "solver", src)
     tr = _section(cfg, "tracker", src)
     sm = _section(cfg, "sim", src)
 
-    planner_name = planner or pl.pop("name", None) or default_planner
-    pl.pop("name", None)
-    solver_name = solver or so.pop("name", None)
-    so.pop("name", None)
+    file_planner = pl.pop("name", None)
+    file_solver = so.pop("name", None)
+    if planner:
+        pwhere = (planner, "--planner", "planner")
+    elif file_planner is not None:
+        pwhere = (file_planner, src, "planner.name")
+    else:
+        pwhere = (default_planner, "--planner", "planner")
+    if solver:
+        swhere: tuple[str | None, str, str] = (solver, "--solver", "solver")
+    else:
+        swhere = (file_solver, src, "solver.name")
+    options_from = src if so else "--set"
 
     raw, scen_source = load_raw(scenario)
     raw = deep_merge(raw, {k: v for k, v in sc.items() if "." not in k})
     for k, v in sc.items():
         if "." in k:
             set_dotted(raw, k, v, src)
+    scenario_sets: set[str] = set()
     for key, value in parse_sets(sets):
         head, _, rest = key.partition(".")
         if head in ("planner", "solver", "tracker", "sim") and rest:
             target = {"planner": pl, "solver": so, "tracker": tr, "sim": sm}[head]
             set_dotted(target, rest, value, "--set")
+            if head == "solver":
+                options_from = "--set"
         else:
             set_dotted(raw, key, value, "--set")
-    spec = validate(
-        raw, source=scen_source if not sets and not sc else f"{scen_source} (with overrides)"
-    )
+            scenario_sets.add(key)
+    check_planner_solver(pwhere, swhere, so, options_from)
+    spec_source = scen_source if not sets and not sc else f"{scen_source} (with overrides)"
+    try:
+        spec = validate(raw, source=spec_source)
+    except ConfigError as exc:
+        # Blame the user's own words: the --set or the config key that set the field.
+        if exc.field in scenario_sets:
+            raise ConfigError("--set", exc.field, exc.value, exc.reason) from None
+        if exc.field == "t_max" and "dt" in scenario_sets:  # the step count t_max / dt
+            raise ConfigError("--set", "dt", raw.get("dt"), exc.reason) from None
+        if exc.field in sc or any(exc.field.startswith(f"{k}.") for k in sc):
+            raise ConfigError(src, f"scenario.{exc.field}", exc.value, exc.reason) from None
+        raise
+    why = spec.episode_error()
+    if why:
+        raise ConfigError(spec_source, "capture_radius", spec.capture_radius, why)
     try:
         tracker = TrackerConfig.model_validate(tr)
     except ValidationError as exc:
@@ -138,13 +227,14 @@ def resolve(
         raise from_pydantic(exc, src if not sets else "--set", prefix="sim") from None
     return Resolved(
         scenario=spec,
-        planner=planner_name,
+        planner=pwhere[0],
         planner_params=pl,
-        solver=solver_name,
+        solver=swhere[0],
         solver_options=so,
         tracker=tracker,
         sim=sim,
         source=src,
+        seed=seed,
     )
 
 
@@ -170,5 +260,7 @@ def resolved_config_toml(
     }
     if solver is not None:
         doc["solver"] = {"name": solver, **res.solver_options}
-    header = "".join(f"# {k} = {v}\n" for k, v in {"seed": seed, **extra}.items())
-    return header + tomli_w.dumps(_drop_none(doc))
+    header = "".join(f"# {k} = {v}\n" for k, v in extra.items())
+    # The seed is a key, not a comment: `auvoa run SCENARIO --config D/config.toml` repeats
+    # the run exactly (`--seed` still overrides it).
+    return header + tomli_w.dumps({"seed": seed, **_drop_none(doc)})

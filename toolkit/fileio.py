@@ -27,9 +27,19 @@ def write_atomic(path: str | Path, writer: Callable[[IO[bytes]], object]) -> Non
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, p)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise with_path(exc, p) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def with_path(exc: OSError, path: str | Path) -> OSError:
+    """``exc`` naming ``path`` if it names no file (a failed ``write`` names none)."""
+    if exc.filename is not None:
+        return exc
+    return type(exc)(exc.errno, exc.strerror or str(exc), str(path))
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from toolkit.limits import MAX_SUBSTEPS
 from toolkit.metrics import EpisodeMetrics, compute_metrics
 from toolkit.ops import NUMPY, wrap_angle
 from toolkit.planners.base import Command, Observation, Planner
@@ -32,7 +33,9 @@ class SimConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    substeps: int = Field(default=10, ge=1, description="true-vehicle sub-intervals per dt")
+    substeps: int = Field(
+        default=10, ge=1, le=MAX_SUBSTEPS, description="true-vehicle sub-intervals per dt"
+    )
     stop_on_collision: bool | None = Field(
         default=None, description="override the scenario's stop_on_collision"
     )
@@ -106,6 +109,9 @@ def run_episode(
 
     if not (isinstance(seed, int | np.integer) and seed >= 0):
         raise ValueError(f"run_episode: seed must be a non-negative integer, got {seed!r}")
+    why = scenario.episode_error()
+    if why:
+        raise ValueError(f"run_episode: scenario {scenario.id!r}: {why}")
     sim = sim or SimConfig()
     tracker_config = tracker_config or TrackerConfig()
     stop_on_collision = (

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from studies.argtypes import nonneg_int, positive_int
+from studies.argtypes import family_count, nonneg_int, seed_count, worker_count
 
 #: The executors of :mod:`studies.sweep.executors` (not imported here: it pulls in numpy).
 EXECUTOR_NAMES = ("serial", "process", "dask")
@@ -21,6 +21,7 @@ EXECUTOR_NAMES = ("serial", "process", "dask")
 def build_study(args: argparse.Namespace) -> Any:
     """The study of a ``compare`` command line: ``--config`` with flag overrides, or flags."""
     from studies.sweep.config import load_study, resolve_study, split_list
+    from toolkit.errors import blame_flags
 
     overrides = {
         "planners": split_list(args.planners),
@@ -29,18 +30,23 @@ def build_study(args: argparse.Namespace) -> Any:
         "seeds": args.seeds,
         "baseline": args.baseline,
     }
-    if args.config:
-        return load_study(args.config, out=args.out, **overrides)
-    raw = {"name": "compare", **{k: v for k, v in overrides.items() if v is not None}}
-    return resolve_study(raw, source="compare", out=args.out)
+    flags = {k: f"--{k}" for k, v in overrides.items() if v is not None}
+    with blame_flags(flags):
+        if args.config:
+            return load_study(args.config, out=args.out, **overrides)
+        raw = {"name": "compare", **{k: v for k, v in overrides.items() if v is not None}}
+        return resolve_study(raw, source="compare", out=args.out)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Run (or resume) a study and print its summary; exit 1 if some episodes failed."""
+    from studies.atomic import check_output_file
     from studies.sweep.run import run_study
     from studies.sweep.summary import format_summary, plot_summary, summarize
 
     study = build_study(args)
+    # Before any episode runs: the result file (and the figure beside it) can be written.
+    check_output_file(study.out, "--out" if args.out else study.source)
     res = run_study(
         study,
         executor=args.executor,
@@ -100,9 +106,9 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
         help="comma-separated scenario ids, files or family cases "
         "(family:NAME/seed=S/index=I, family:NAME/count=N/seed=S)",
     )
-    p.add_argument("--seeds", type=positive_int, help="number of episode seeds (0..N-1)")
+    p.add_argument("--seeds", type=seed_count, help="number of episode seeds (0..N-1)")
     p.add_argument("--executor", choices=EXECUTOR_NAMES, default="serial", help="default serial")
-    p.add_argument("--workers", type=positive_int, help="worker processes (default: CPUs)")
+    p.add_argument("--workers", type=worker_count, help="worker processes (default: CPUs)")
     p.add_argument("--scheduler", help="dask scheduler address (with --executor dask)")
     p.add_argument("--out", help="result file (.parquet); default from the config or NAME.parquet")
     p.add_argument("--baseline", help="variant (or planner) for paired differences")
@@ -133,5 +139,5 @@ def add_family_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``--family --seed --count --out`` flags for ``auvoa scenarios``."""
     parser.add_argument("--family", help="write cases of a scenario family (see docs/studies.md)")
     parser.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
-    parser.add_argument("--count", type=positive_int, default=10, help="cases (default 10)")
+    parser.add_argument("--count", type=family_count, default=10, help="cases (default 10)")
     parser.add_argument("--out", default="scenarios", help="output directory (default scenarios)")

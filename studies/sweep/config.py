@@ -45,6 +45,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from toolkit.errors import MISSING, ConfigError, from_pydantic
+from toolkit.limits import MAX_FAMILY_COUNT, MAX_SEED, MAX_SEED_COUNT
 
 #: Default result file name when neither the config nor ``--out`` gives one.
 DEFAULT_OUT = "{name}.parquet"
@@ -59,8 +60,8 @@ class FamilyRef(_Model):
     """``count`` cases (``index = 0 .. count - 1``) of a scenario family under ``seed``."""
 
     family: str
-    count: int = Field(ge=1)
-    seed: int = Field(default=0, ge=0)
+    count: int = Field(ge=1, le=MAX_FAMILY_COUNT)
+    seed: int = Field(default=0, ge=0, le=MAX_SEED)
 
 
 class VariantSpec(_Model):
@@ -92,7 +93,7 @@ class StudyConfig(_Model):
     variants: list[VariantSpec] = []
     scenarios: list[str | FamilyRef] = []
     seeds: int | list[int] = 1
-    seed_entropy: int | None = Field(default=None, ge=0)
+    seed_entropy: int | None = Field(default=None, ge=0, le=MAX_SEED)
     baseline: str | None = None
     out: str | None = None
     tracker: dict[str, Any] = {}
@@ -443,6 +444,17 @@ def _check_solvers(cfg: StudyConfig, source: str) -> None:
                 s,
                 f"unknown solver (known: {', '.join(solvers.available())})",
             )
+    from studies.factory import PLANNERS
+
+    named = [p for p in cfg.planners if p in PLANNERS]
+    if named and not any(PLANNERS[p].needs_solver for p in named):
+        # The same rule as `run --solver` with a planner that takes none.
+        raise ConfigError(
+            source,
+            "solvers",
+            cfg.solvers,
+            f"no planner in planners ({', '.join(named)}) takes a solver",
+        )
 
 
 def _seeds(cfg: StudyConfig, source: str) -> tuple[int, ...]:
@@ -452,6 +464,8 @@ def _seeds(cfg: StudyConfig, source: str) -> tuple[int, ...]:
         n = cfg.seeds
         if n < 1:
             raise ConfigError(source, "seeds", n, "empty grid: need at least one seed")
+        if n > MAX_SEED_COUNT:
+            raise ConfigError(source, "seeds", n, f"at most {MAX_SEED_COUNT} seeds")
         if cfg.seed_entropy is None:
             return tuple(range(n))
         state = np.random.SeedSequence(cfg.seed_entropy).generate_state(n, dtype=np.uint32)
@@ -462,8 +476,9 @@ def _seeds(cfg: StudyConfig, source: str) -> tuple[int, ...]:
     if not cfg.seeds:
         raise ConfigError(source, "seeds", [], "empty grid: no seeds")
     for i, s in enumerate(cfg.seeds):
-        if s < 0:
-            raise ConfigError(source, f"seeds.{i}", s, "seeds must be >= 0")
+        if not 0 <= s <= MAX_SEED:
+            # Seeds are stored as signed 64-bit integers (the Parquet column is int64).
+            raise ConfigError(source, f"seeds.{i}", s, f"seeds must be in 0..{MAX_SEED}")
     if len(set(cfg.seeds)) != len(cfg.seeds):
         raise ConfigError(source, "seeds", cfg.seeds, "seeds must be distinct")
     if cfg.seed_entropy is not None:
@@ -492,7 +507,10 @@ def _check_scenarios(scenarios: Sequence[str], variants: Sequence[Variant], sour
             for key, value in v.scenario_overrides.items():
                 set_dotted(raw, key, value, source)
             try:
-                validate(raw, source=src)
+                spec = validate(raw, source=src)
+                why = spec.episode_error()
+                if why:
+                    raise ConfigError(src, "capture_radius", spec.capture_radius, why)
             except ConfigError as exc:
                 raise ConfigError(
                     source, f"{field}.{exc.field}", exc.value, f"{exc.reason} (scenario {name})"

@@ -13,11 +13,20 @@ columns do). Results are yielded as they finish; the caller journals them in the
 * ``dask``: :mod:`dask.distributed`, a ``LocalCluster`` of ``workers`` single-threaded worker
   processes by default, or an existing scheduler at ``scheduler`` (``tcp://host:8786``).
   Imported only when used.
+
+Thread rule: one episode at a time per process. The compiled-cost caches (their preallocated
+argument buffers) and the OSQP solver objects are process-global and not re-entrant, so two
+episodes must not run in threads of one process at once. The serial and process executors
+never do; the ``LocalCluster`` is started with ``threads_per_worker=1``; and on a user's
+cluster, whose workers may run several threads, every task goes through :func:`run_pinned`,
+which holds a process-wide lock while its episode runs (extra threads then wait rather than
+race). ``tests/faults`` runs two episodes in threads through it and gets the serial results.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -25,6 +34,7 @@ from studies.sweep.tasks import Task, run_task_safe
 from toolkit.errors import ConfigError
 
 EXECUTORS = ("serial", "process", "dask")
+_EPISODE_LOCK = threading.Lock()
 #: Seconds to wait for a ``--scheduler`` to answer.
 CONNECT_TIMEOUT_S = 10.0
 Result = tuple[str, "dict | None", "str | None"]
@@ -61,6 +71,12 @@ def iter_results(
         yield from _dask(tasks, workers or default_workers(), scheduler)
 
 
+def run_pinned(task: Task) -> Result:
+    """:func:`run_task_safe` under this process's episode lock (the thread rule above)."""
+    with _EPISODE_LOCK:
+        return run_task_safe(task)
+
+
 #: Modules a forkserver imports once, before forking the workers.
 PRELOAD = ("studies.sweep.tasks", "studies.episodes", "toolkit.simulation", "toolkit.tracking")
 
@@ -80,8 +96,17 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+    from studies.lifeline import end_processes, worker_init
+
     ctx = _context(multiprocessing)
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx)
+    before = set(multiprocessing.active_children())
+    # Workers die with this process (kill -9 included) and leave Ctrl-C to it.
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(tasks)),
+        mp_context=ctx,
+        initializer=worker_init,
+        initargs=(os.getpid(),),
+    )
     # A bounded window of submitted tasks: an interrupted sweep leaves little queued work.
     window = 4 * workers
     todo = iter(tasks)
@@ -98,6 +123,12 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
                 nxt = next(todo, None)
                 if nxt is not None:
                     pending.add(pool.submit(run_task_safe, nxt))
+    except BaseException:
+        # Interrupted (Ctrl-C) or the consumer failed (a full disk): end the episodes still
+        # running instead of waiting for them; finished ones are already journaled.
+        pool.shutdown(wait=False, cancel_futures=True)
+        end_processes([p for p in multiprocessing.active_children() if p not in before])
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -129,7 +160,7 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
             ) from None
     try:
         futures = [
-            client.submit(run_task_safe, t, key=f"auvoa-{t.task_key}", pure=False) for t in tasks
+            client.submit(run_pinned, t, key=f"auvoa-{t.task_key}", pure=False) for t in tasks
         ]
         for fut in as_completed(futures):
             yield fut.result()

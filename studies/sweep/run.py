@@ -128,6 +128,7 @@ def run_study(
         errors: dict[str, str] = {}
         if todo:
             bar = _progress(len(tasks), len(done), quiet)
+            ok = False
             try:
                 for key, row, err in iter_results(
                     todo, executor=executor, workers=workers, scheduler=scheduler
@@ -145,9 +146,13 @@ def run_study(
                             f"seed {by_key[key].seed}: {err}"
                         )
                     bar.update(1)
+                ok = True
             finally:
                 bar.close()
-                consolidate()
+                # After a failure (an unreachable --scheduler, a full disk) the file is
+                # rewritten only if this run journaled something: bad input writes nothing.
+                if ok or run["ran"] or run["errors"]:
+                    consolidate()
         elif not study.out.exists():
             consolidate()  # an empty study file, with its provenance
     rows = [done[t.task_key] for t in tasks if t.task_key in done]

@@ -13,7 +13,9 @@ Guarantees (``docs/studies.md``):
 * **A torn last line is harmless.** A line cut by a crash (no newline, or not JSON) is dropped
   on reading and truncated away before the next append.
 * **One writer.** A sweep holds an exclusive ``flock`` on ``RESULTS.parquet.lock``; a second
-  sweep on the same file fails at once with a :class:`~toolkit.errors.ConfigError`.
+  sweep on the same file fails at once with a :class:`~toolkit.errors.ConfigError`. The lock
+  file is removed (still locked) when the sweep ends, however it ends; only a ``kill -9``
+  leaves one, and the next sweep simply takes it.
 """
 
 from __future__ import annotations
@@ -94,19 +96,37 @@ class ResultStore:
         """Hold the store's exclusive lock (non-blocking: a busy store is an error)."""
         import fcntl
 
+        created = [d for d in (self.path.parent, *self.path.parent.parents) if not d.exists()]
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.lockfile, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
+        while True:
+            fd = os.open(self.lockfile, os.O_RDWR | os.O_CREAT, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
+                os.close(fd)
                 raise ConfigError(
                     "--out", "out", str(self.path), "in use by another running sweep"
                 ) from None
+            # The holder before us may have removed the file between our open and our lock:
+            # then we hold a lock on a name nobody else sees, and must take the new file.
+            try:
+                same = os.stat(self.lockfile).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        try:
             yield self
         finally:
             self.close_journal()
+            # Removed while still locked, so no run is left behind holding a stale name.
+            with contextlib.suppress(OSError):
+                os.unlink(self.lockfile)
             os.close(fd)
+            for d in created:  # a run that wrote nothing leaves no directories either
+                with contextlib.suppress(OSError):
+                    d.rmdir()
 
     # ------------------------------------------------------------------ reading
     def load(self) -> Loaded:
@@ -168,10 +188,15 @@ class ResultStore:
         else:
             rec["error"] = error
         line = json.dumps(rec, allow_nan=False, separators=(",", ":")).encode("utf-8") + b"\n"
-        fh = self._open_journal()
-        fh.write(line)
-        fh.flush()
-        os.fsync(fh.fileno())
+        try:
+            fh = self._open_journal()
+            fh.write(line)
+            fh.flush()
+            os.fsync(fh.fileno())
+        except OSError as exc:
+            from toolkit.fileio import with_path
+
+            raise with_path(exc, self.journal) from None
 
     def close_journal(self) -> None:
         if self._fh is not None:

@@ -10,27 +10,35 @@ import argparse
 import json
 from typing import Any
 
-from studies.argtypes import nonneg_int, positive_int
+from studies.argtypes import nonneg_int, trial_count, worker_count
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Run or resume a tuning study; print its best trial; export and plot on request."""
-    from studies.tune.config import load_tune
+    from studies.atomic import check_output_file
+    from studies.tune.config import load_tune, parse_storage
     from studies.tune.run import best_trial, export_best, plot_study, run_tune
+    from toolkit.errors import blame_flags
 
-    cfg = load_tune(
-        args.config,
-        overrides={
-            "study": args.study,
-            "storage": args.storage,
-            "trials": args.trials,
-            "suite": args.suite,
-            "objective": args.objective,
-            "seed": args.seed,
-            "planner": args.planner,
-            "solver": args.solver,
-        },
-    )
+    overrides = {
+        "study": args.study,
+        "storage": args.storage,
+        "trials": args.trials,
+        "suite": args.suite,
+        "objective": args.objective,
+        "seed": args.seed,
+        "planner": args.planner,
+        "solver": args.solver,
+    }
+    with blame_flags({k: f"--{k}" for k, v in overrides.items() if v is not None}):
+        cfg = load_tune(args.config, overrides=overrides)
+    # Every output is checked before the first trial, not after the whole tune.
+    kind, target = parse_storage(cfg.storage)
+    if kind == "journal":
+        check_output_file(target, "--storage" if args.storage else args.config or "tune", "storage")
+    for flag, path in (("--export", args.export), ("--plot", args.plot)):
+        if path:
+            check_output_file(path, flag, flag.removeprefix("--"))
     res = run_tune(cfg, workers=args.workers, resume=args.resume)
     best = best_trial(res.study, cfg)
     doc: dict[str, Any] = {
@@ -79,9 +87,9 @@ def register_tune(subparsers: Any) -> argparse.ArgumentParser:
         "--storage",
         help="journal file path (default STUDY.optuna.log), sqlite:///FILE or postgresql://...",
     )
-    p.add_argument("--trials", type=positive_int, help="COMPLETE trials wanted in total")
+    p.add_argument("--trials", type=trial_count, help="COMPLETE trials wanted in total")
     p.add_argument("--suite", help="objective suite: paper, families-small, smoke")
-    p.add_argument("--workers", type=positive_int, default=1, help="worker processes")
+    p.add_argument("--workers", type=worker_count, default=1, help="worker processes")
     p.add_argument("--objective", choices=("weighted", "multi"), help="default weighted")
     p.add_argument("--resume", action="store_true", help="continue an existing study")
     p.add_argument("--export", metavar="FILE", help="write the best settings as a run config")

@@ -47,12 +47,13 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from studies.sweep.config import stable_hash
 from toolkit.errors import ConfigError, from_pydantic
+from toolkit.limits import MAX_SEED, MAX_TRIALS
 
 SECTIONS = ("planner", "solver", "tracker", "sim")
 
@@ -114,7 +115,7 @@ class SuiteSpec(_Model):
     """A custom suite: every scenario with every seed."""
 
     scenarios: list[str] = Field(min_length=1)
-    seeds: list[int] = [0]
+    seeds: list[Annotated[int, Field(ge=0, le=MAX_SEED)]] = [0]
 
 
 class Base(_Model):
@@ -130,8 +131,8 @@ class TuneFile(_Model):
     solver: str | None = None
     suite: str | SuiteSpec = "paper"
     objective: Literal["weighted", "multi"] = "weighted"
-    trials: int = Field(default=50, ge=1)
-    seed: int = Field(default=0, ge=0)
+    trials: int = Field(default=50, ge=1, le=MAX_TRIALS)
+    seed: int = Field(default=0, ge=0, le=MAX_SEED)
     storage: str | None = None
     weights: Weights = Weights()
     base: Base = Base()

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from studies.tune.config import TuneConfig, parse_storage
-from toolkit.errors import ConfigError
+from toolkit.errors import ConfigError, ReportedError
 
 #: Seconds between heartbeats of a running trial.
 HEARTBEAT_S = 10.0
@@ -55,9 +55,10 @@ IDENTITY_ATTR = "auvoa.identity"
 # --------------------------------------------------------------------------- storage
 def open_storage(url: str) -> Any:
     """An Optuna storage for ``url`` (see :func:`studies.tune.config.parse_storage`)."""
-    import optuna
     from optuna.storages import JournalStorage, RDBStorage
-    from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
+    from optuna.storages.journal import JournalFileOpenLock
+
+    from studies.tune.journal import RepairingJournalFileBackend
 
     kind, target = parse_storage(url)
     if kind == "journal":
@@ -66,13 +67,23 @@ def open_storage(url: str) -> Any:
         # The open(O_EXCL) lock is the one optuna-dashboard uses for journal files too. A
         # worker killed while holding it leaves the lock file behind; it is broken after
         # JOURNAL_LOCK_GRACE_S (Optuna's default is 30 s; an append holds it for milliseconds).
+        # Every append first repairs a tail torn by a crash (studies.tune.journal).
         lock = JournalFileOpenLock(str(path), grace_period=JOURNAL_LOCK_GRACE_S)
-        return JournalStorage(JournalFileBackend(str(path), lock_obj=lock))
-    if target.startswith("sqlite:"):
-        # Concurrent SQLite writers wait (up to 60 s) for the file lock instead of failing.
-        return RDBStorage(target, engine_kwargs={"connect_args": {"timeout": 60}})
-    del optuna
-    return RDBStorage(target)
+        return JournalStorage(RepairingJournalFileBackend(str(path), lock_obj=lock))
+    try:
+        if target.startswith("sqlite:"):
+            # Concurrent SQLite writers wait (up to 60 s) for the file lock instead of failing.
+            return RDBStorage(target, engine_kwargs={"connect_args": {"timeout": 60}})
+        return RDBStorage(target)
+    except ImportError as exc:  # postgresql:// without its driver (psycopg2, ...)
+        raise ConfigError(
+            "--storage", "storage", url, f"needs a database driver that is not installed ({exc})"
+        ) from None
+    except Exception as exc:  # sqlalchemy's OperationalError, ArgumentError: bad URL or server
+        if type(exc).__module__.split(".")[0] != "sqlalchemy":
+            raise
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError("--storage", "storage", url, f"cannot open: {reason}") from None
 
 
 def _sampler(cfg: TuneConfig, worker: int, n_existing: int = 0) -> Any:
@@ -318,11 +329,18 @@ def work(
         stats.complete += 1
 
 
-def _worker_main(cfg: TuneConfig, worker: int, stale_after: float) -> None:
+def _worker_main(cfg: TuneConfig, worker: int, stale_after: float, root_pid: int) -> None:
+    from studies.lifeline import worker_init
+
+    worker_init(root_pid)  # dies with the parent, leaves Ctrl-C to it
     try:
         work(cfg, worker=worker, resume=True, stale_after=stale_after)
+    except (OSError, ValueError) as exc:  # a full disk, a bad setting: the user's to fix
+        text = f"{exc.filename}: {exc.strerror}" if isinstance(exc, OSError) else str(exc)
+        sys.stderr.write(f"auvoa tune: worker {worker}: {text.splitlines()[0]}\n")
+        raise SystemExit(2) from None
     except Exception as exc:
-        sys.stderr.write(f"auvoa tune: worker {worker}: {exc}\n")
+        sys.stderr.write(f"auvoa tune: worker {worker}: {type(exc).__name__}: {exc}\n")
         raise SystemExit(1) from None
 
 
@@ -360,24 +378,61 @@ def run_tune(
 
     if workers < 1:
         raise ConfigError("--workers", "workers", workers, "must be >= 1")
+    if resume:
+        import optuna
+
+        kind, target = parse_storage(cfg.storage)
+        if kind == "journal" and not Path(target).exists():
+            raise ConfigError("--resume", "study", cfg.study, f"no journal {target} to resume")
+        summaries = optuna.get_all_study_summaries(
+            open_storage(cfg.storage), include_best_trial=False
+        )
+        if cfg.study not in {s.study_name for s in summaries}:
+            raise ConfigError(
+                "--resume", "study", cfg.study, f"no such study in {cfg.storage} to resume"
+            )
     study = open_study(cfg, resume=resume)  # creates it, or checks the configuration
     if resume:
         recover_stale(study, stale_after=stale_after)
     if workers == 1:
         work(cfg, worker=0, resume=True, stale_after=stale_after)
     else:
+        import signal
+
+        from studies.lifeline import end_processes
+
         ctx = multiprocessing.get_context("spawn")
         procs = [
-            ctx.Process(target=_worker_main, args=(cfg, k, stale_after), name=f"auvoa-tune-{k}")
+            ctx.Process(
+                target=_worker_main,
+                args=(cfg, k, stale_after, os.getpid()),
+                name=f"auvoa-tune-{k}",
+            )
             for k in range(workers)
         ]
-        for p in procs:
-            p.start()
-        for p in procs:
-            p.join()
+        # Started with SIGINT ignored (a spawned Python keeps that), so a Ctrl-C while they
+        # import prints nothing; this process answers it and ends them.
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            for p in procs:
+                p.start()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old)
+        try:
+            for p in procs:
+                p.join()
+        except BaseException:
+            end_processes(procs)
+            with contextlib.suppress(Exception):  # their RUNNING trials are retried on resume
+                recover_stale(open_study(cfg, resume=True), stale_after=stale_after)
+            raise
         bad = [p.exitcode for p in procs if p.exitcode != 0]
         if bad:
-            raise RuntimeError(f"auvoa tune: {len(bad)} worker(s) failed (exit codes {bad})")
+            # Each worker said why on stderr; the exit status is the worst of theirs.
+            status = 2 if set(bad) == {2} else 1
+            raise ReportedError(f"{len(bad)} tune worker(s) failed (exit codes {bad})", status)
     study = open_study(cfg, resume=True)
     c = summary_counts(study)
     return TuneResult(study, c["complete"], c["failed"], c["recovered"], c["attempts"])

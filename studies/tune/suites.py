@@ -59,6 +59,15 @@ def suite_episodes(suite: Any, source: str) -> tuple[str, tuple[tuple[str, int],
             load_raw(name)
         except ConfigError as exc:
             raise ConfigError(source, f"suite.scenarios.{i}", name, exc.reason) from None
+        from toolkit.scenarios import make
+
+        try:
+            why = make(name).episode_error()  # the rule of run and compare
+        except ConfigError as exc:
+            field = f"suite.scenarios.{i}.{exc.field}"
+            raise ConfigError(source, field, exc.value, exc.reason) from None
+        if why:
+            raise ConfigError(source, f"suite.scenarios.{i}", name, why)
         for j, seed in enumerate(suite.seeds):
             if seed < 0:
                 raise ConfigError(source, f"suite.seeds.{j}", seed, "seeds must be >= 0")

@@ -28,6 +28,7 @@ from toolkit.collision.scd import ScdConfig, ScdResult, detect
 from toolkit.cost.config import CostConfig, DecisionConfig
 from toolkit.cost.context import attraction_vector
 from toolkit.cost.problem import AvoidanceProblem, build_problem
+from toolkit.limits import MAX_HORIZON, MAX_SUBSTEPS
 from toolkit.optim import Budget, Minimizer, OptimizeResult
 from toolkit.planners.base import Command, Observation
 from toolkit.vehicle import clamp_to_fov, fov_heading_window
@@ -80,8 +81,8 @@ class ScdSapfConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    n_steps: int = Field(default=5, ge=1)
-    substeps: int = Field(default=1, ge=1)
+    n_steps: int = Field(default=5, ge=1, le=MAX_HORIZON)
+    substeps: int = Field(default=1, ge=1, le=MAX_SUBSTEPS)
     scd: ScdConfig = Field(default_factory=ScdConfig)
     cost: CostConfig = Field(default_factory=CostConfig)
     decision: DecisionConfig = Field(default_factory=DecisionConfig)

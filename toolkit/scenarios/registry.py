@@ -40,10 +40,20 @@ def ids() -> list[str]:
 
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file, turning syntax errors into a one-line :class:`ConfigError`."""
+    from toolkit.limits import MAX_CONFIG_BYTES
+
     p = Path(path)
     try:
+        if p.is_dir():
+            raise ConfigError(str(p), "<file>", str(p), "is a directory, not a TOML file")
         with p.open("rb") as fh:
-            return tomllib.load(fh)
+            # Read at most one byte past the limit: /dev/zero or a huge file stops here.
+            data = fh.read(MAX_CONFIG_BYTES + 1)
+        if len(data) > MAX_CONFIG_BYTES:
+            raise ConfigError(
+                str(p), "<file>", str(p), f"larger than the {MAX_CONFIG_BYTES} byte limit"
+            )
+        return tomllib.loads(data.decode("utf-8"))
     except FileNotFoundError:
         raise ConfigError(str(p), "<file>", str(p), "file not found") from None
     except tomllib.TOMLDecodeError as exc:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from toolkit.limits import MAX_NOISE_STD, MAX_STEPS
 from toolkit.motion import MovingPoint, Obstacle, Vec2, infer_kind
 from toolkit.vehicle import VehicleParams, VehicleState
 
@@ -69,8 +70,8 @@ class SensorSpec(_Spec):
     target too.
     """
 
-    noise_std: float = Field(default=0.0, ge=0.0)
-    target_noise_std: float | None = Field(default=None, ge=0.0)
+    noise_std: float = Field(default=0.0, ge=0.0, le=MAX_NOISE_STD)
+    target_noise_std: float | None = Field(default=None, ge=0.0, le=MAX_NOISE_STD)
 
     @property
     def target_std(self) -> float:
@@ -102,7 +103,32 @@ class ScenarioSpec(_Spec):
     def _times(self) -> ScenarioSpec:
         if self.t_max < self.dt:
             raise ValueError(f"@t_max={self.t_max!r} must be >= dt ({self.dt})")
+        if self.t_max / self.dt > MAX_STEPS:
+            raise ValueError(
+                f"@t_max={self.t_max!r} gives {self.t_max / self.dt:.3g} steps of dt {self.dt!r}; "
+                f"the limit is {MAX_STEPS} steps (t_max / dt)"
+            )
         return self
+
+    def start_gap(self) -> float:
+        """Distance (m) between the AUV and the target at ``t = 0``."""
+        p0, _, _ = self.target.state(0.0)
+        return float(np.hypot(p0[0] - self.auv.position[0], p0[1] - self.auv.position[1]))
+
+    def episode_error(self) -> str | None:
+        """Why this scenario cannot be an episode (None if it can).
+
+        The rule for ``run``, ``compare`` and ``tune``: the target starts outside the capture
+        radius, or the episode would be "captured" before its first step. Tracking-only
+        scenarios (``motion-*``, used by ``auvoa track``) may put the AUV anywhere.
+        """
+        gap = self.start_gap()
+        if gap <= self.capture_radius:
+            return (
+                f"the target starts {gap:.3g} m from the AUV, inside the capture radius "
+                f"{self.capture_radius:g} m (an episode needs it outside)"
+            )
+        return None
 
     @property
     def n_steps(self) -> int:

@@ -1,0 +1,99 @@
+"""The tuning journal file: Optuna's ``JournalFileBackend`` with a torn tail repaired.
+
+A journal line cut by a crash (a full disk, a ``kill -9`` mid-write, a power cut) is harmless
+to Optuna while it is the last line, since a line without its newline is skipped. But the next
+append would glue a complete record to those bytes: the glued line is not JSON, and from then
+on every read of the journal fails and every trial is unreachable. So every append first
+repairs the tail under the journal's lock, as the sweep store does (``studies.sweep.store``):
+a last line that is a complete JSON record lacking only its newline gets the newline; any
+other partial line is cut away. No complete record is ever dropped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
+
+#: Bytes read from the end at a time when looking for the last newline.
+_CHUNK = 1 << 16
+
+
+def _tail_start(fh: Any, size: int) -> int:
+    """Offset just past the last newline of an open file of ``size`` bytes (0 if none)."""
+    end = size
+    while end > 0:
+        start = max(0, end - _CHUNK)
+        fh.seek(start)
+        block = fh.read(end - start)
+        i = block.rfind(b"\n")
+        if i >= 0:
+            return start + i + 1
+        end = start
+    return 0
+
+
+def repair_tail(path: str | Path) -> int:
+    """Make the journal end with a newline; returns the number of bytes cut (0: none).
+
+    A last line that parses as a JSON object (only its newline was lost) is kept and
+    completed; a partial line is truncated. The caller holds the journal lock.
+    """
+    p = Path(path)
+    try:
+        fh = p.open("r+b")
+    except FileNotFoundError:
+        return 0
+    with fh:
+        size = os.fstat(fh.fileno()).st_size
+        if size == 0:
+            return 0
+        fh.seek(size - 1)
+        if fh.read(1) == b"\n":
+            return 0
+        cut = _tail_start(fh, size)
+        fh.seek(cut)
+        tail = fh.read(size - cut)
+        try:
+            whole = isinstance(json.loads(tail), dict)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            whole = False
+        if whole:
+            fh.seek(size)
+            fh.write(b"\n")
+            dropped = 0
+        else:
+            fh.truncate(cut)
+            dropped = size - cut
+        fh.flush()
+        os.fsync(fh.fileno())
+    return dropped
+
+
+class RepairingJournalFileBackend(JournalFileBackend):
+    """``JournalFileBackend`` whose appends repair a torn tail first (module docstring)."""
+
+    def __init__(self, file_path: str, lock_obj: JournalFileOpenLock) -> None:
+        super().__init__(file_path, lock_obj=lock_obj)
+        self._path = file_path
+        self._journal_lock = lock_obj
+
+    def append_logs(self, logs: list[dict[str, Any]]) -> None:
+        # Optuna's own append, with the repair inside the same lock.
+        text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"
+        self._journal_lock.acquire()
+        try:
+            repair_tail(self._path)
+            with open(self._path, "ab") as f:
+                f.write(text.encode("utf-8"))
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as exc:
+            from toolkit.fileio import with_path
+
+            raise with_path(exc, self._path) from None
+        finally:
+            self._journal_lock.release()
