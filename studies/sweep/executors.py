@@ -25,6 +25,7 @@ race). ``tests/faults`` runs two episodes in threads through it and gets the ser
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 from collections.abc import Iterator, Sequence
@@ -92,6 +93,42 @@ def _context(multiprocessing: Any) -> Any:
     return multiprocessing.get_context("spawn")
 
 
+def _start_forkserver_quietly() -> None:
+    """Start the forkserver with SIGINT ignored: it and the workers it forks keep that
+    disposition, so Ctrl-C reaches this process alone instead of printing a traceback from
+    each of them (the server ignores SIGINT only once its imports are done)."""
+    import signal
+    from multiprocessing import forkserver
+
+    if threading.current_thread() is not threading.main_thread():
+        forkserver.ensure_running()
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold a Ctrl-C back until the block ends. ``submit`` may be starting a worker; a
+    KeyboardInterrupt in the middle leaves a half-started one that prints a traceback."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if caught:
+        raise KeyboardInterrupt
+
+
 def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -99,6 +136,8 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     from studies.lifeline import end_processes, worker_init
 
     ctx = _context(multiprocessing)
+    if ctx.get_start_method() == "forkserver":
+        _start_forkserver_quietly()
     before = set(multiprocessing.active_children())
     # Workers die with this process (kill -9 included) and leave Ctrl-C to it.
     pool = ProcessPoolExecutor(
@@ -113,7 +152,8 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     pending = set()
     try:
         for t in todo:
-            pending.add(pool.submit(run_task_safe, t))
+            with _sigint_deferred():
+                pending.add(pool.submit(run_task_safe, t))
             if len(pending) >= window:
                 break
         while pending:
@@ -122,7 +162,8 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
                 yield fut.result()
                 nxt = next(todo, None)
                 if nxt is not None:
-                    pending.add(pool.submit(run_task_safe, nxt))
+                    with _sigint_deferred():
+                        pending.add(pool.submit(run_task_safe, nxt))
     except BaseException:
         # Interrupted (Ctrl-C) or the consumer failed (a full disk): end the episodes still
         # running instead of waiting for them; finished ones are already journaled.

@@ -196,9 +196,16 @@ def recover_stale(study: Any, *, stale_after: float = STALE_AFTER_S) -> list[int
 
     recovered = []
     storage = study._storage
+    here = (socket.gethostname(), os.getpid())
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         started = t.datetime_start.timestamp() if t.datetime_start else time.time()
-        if _worker_alive(
+        info = t.user_attrs.get("worker") or {}
+        mine = (info.get("host"), info.get("pid")) == here
+        # A trial of this very process that it is not evaluating was left by an exception
+        # (a full disk) in an earlier run_tune here: its worker is gone although the PID lives.
+        if mine and t._trial_id in _EVALUATING:
+            continue
+        if not mine and _worker_alive(
             t.user_attrs.get("worker"), t.user_attrs.get("heartbeat"), started, stale_after
         ):
             continue
@@ -214,6 +221,10 @@ def recover_stale(study: Any, *, stale_after: float = STALE_AFTER_S) -> list[int
 
 
 # --------------------------------------------------------------------------- worker
+#: Trial ids this process is evaluating right now (see recover_stale).
+_EVALUATING: set[int] = set()
+
+
 @contextlib.contextmanager
 def _heartbeat(study: Any, trial_id: int, every: float) -> Iterator[None]:
     stop = threading.Event()
@@ -311,21 +322,25 @@ def work(
             continue
         trial.set_user_attr("worker", me)
         trial.set_user_attr("heartbeat", time.time())
+        _EVALUATING.add(trial._trial_id)
         try:
-            with _heartbeat(study, trial._trial_id, heartbeat_s):
-                result = evaluate(cfg, trial.params)
-        except Exception as exc:  # a bad point fails its trial, not the run
-            trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
-            study.tell(trial, state=TrialState.FAIL)
-            stats.failed += 1
-            if stats.failed >= limit:
-                raise RuntimeError(
-                    f"tune worker {worker}: {stats.failed} failed trials (last: {exc})"
-                ) from exc
-            continue
-        for k in ("failure", "time", "yaw", "weighted", "episodes", "eval_s"):
-            trial.set_user_attr(k, result[k])
-        study.tell(trial, values(cfg, result))
+            try:
+                with _heartbeat(study, trial._trial_id, heartbeat_s):
+                    result = evaluate(cfg, trial.params)
+            except Exception as exc:  # a bad point fails its trial, not the run
+                trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
+                study.tell(trial, state=TrialState.FAIL)
+                stats.failed += 1
+                if stats.failed >= limit:
+                    raise RuntimeError(
+                        f"tune worker {worker}: {stats.failed} failed trials (last: {exc})"
+                    ) from exc
+                continue
+            for k in ("failure", "time", "yaw", "weighted", "episodes", "eval_s"):
+                trial.set_user_attr(k, result[k])
+            study.tell(trial, values(cfg, result))
+        finally:
+            _EVALUATING.discard(trial._trial_id)
         stats.complete += 1
 
 

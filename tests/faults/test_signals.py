@@ -1,0 +1,166 @@
+"""kill -9 and Ctrl-C at random points of ``compare`` and ``tune``.
+
+``kill -9`` of the parent: no worker survives it by more than 10 s. Ctrl-C (SIGINT to the
+whole process group, as a terminal sends it): exit status 130, one line on stderr, no worker
+left, and a rerun finishes the work with nothing lost or duplicated. The random points come
+from a seeded generator, so a failure can be replayed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from ._cli import run, session_members, spawn
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
+
+COMPARE = (
+    "compare",
+    "--planners",
+    "tapf",
+    "--scenarios",
+    "paper-s4,paper-s2",
+    "--seeds",
+    "4",
+    "--executor",
+    "process",
+    "--workers",
+    "2",
+    "--out",
+    "r.parquet",
+    "--quiet",
+)
+TUNE_CONFIG = """
+study = "sig"
+planner = "tapf"
+trials = 4
+storage = "t.log"
+suite = { scenarios = ["paper-s4", "paper-s2"], seeds = [0, 1] }
+"""
+
+
+def _wait_for_workers(proc, n: int, timeout: float = 120.0) -> list[int]:
+    """Wait until ``proc``'s session has ``n`` processes besides ``proc`` itself."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        others = [p for p in session_members(proc.pid) if p != proc.pid]
+        if len(others) >= n:
+            return others
+        time.sleep(0.1)
+    raise AssertionError(f"fewer than {n} workers after {timeout} s")
+
+
+def _none_left(sid: int, within: float = 10.0) -> list[int]:
+    deadline = time.monotonic() + within
+    while (left := session_members(sid)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    return left
+
+
+def _tune_dir(tmp_path: Path) -> Path:
+    (tmp_path / "tune.toml").write_text(TUNE_CONFIG)
+    return tmp_path
+
+
+def _start(kind: str, tmp_path: Path):
+    if kind == "compare":
+        return spawn(COMPARE, tmp_path), 2  # two pool workers (and the forkserver)
+    return spawn(("tune", "--config", "tune.toml", "--workers", "2"), _tune_dir(tmp_path)), 2
+
+
+@pytest.mark.parametrize("kind", ["compare", "tune"])
+def test_kill_9_of_the_parent_leaves_no_worker(tmp_path: Path, kind: str):
+    proc, n = _start(kind, tmp_path)
+    try:
+        _wait_for_workers(proc, n)
+        time.sleep(float(np.random.default_rng(9).uniform(0.0, 1.0)))
+        proc.kill()  # SIGKILL of the parent alone
+        proc.wait(timeout=30)
+        left = _none_left(proc.pid)
+        assert not left, f"processes of the killed run still alive after 10 s: {left}"
+    finally:
+        for pid in session_members(proc.pid):
+            os.kill(pid, signal.SIGKILL)
+        proc.communicate()
+
+
+def _interrupt(kind: str, tmp_path: Path, delay: float) -> tuple[int, str]:
+    proc, n = _start(kind, tmp_path)
+    try:
+        _wait_for_workers(proc, n)
+        time.sleep(delay)
+        os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+        _, err = proc.communicate(timeout=60)
+        assert not _none_left(proc.pid), "workers left after Ctrl-C"
+        return proc.returncode, err
+    finally:
+        for pid in session_members(proc.pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _check_interrupted(rc: int, err: str) -> None:
+    lines = [line for line in err.splitlines() if line.strip()]
+    if rc == 0:  # the run finished before the signal: nothing to say
+        return
+    assert rc == 130, (rc, err)
+    assert lines == ["auvoa: interrupted"], err
+
+
+def _check_compare_resumes(tmp_path: Path) -> None:
+    r = run(COMPARE, tmp_path)
+    assert r.rc == 0, r.err
+    keys = pq.read_table(tmp_path / "r.parquet").column("task_key").to_pylist()
+    assert len(keys) == 8 == len(set(keys))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.parquet"]
+
+
+def _check_tune_resumes(tmp_path: Path) -> None:
+    import optuna
+    from optuna.trial import TrialState
+
+    from studies.tune.run import open_storage
+
+    r = run(("tune", "--config", "tune.toml", "--workers", "2", "--resume", "--json"), tmp_path)
+    assert r.rc == 0, r.err
+    study = optuna.load_study(study_name="sig", storage=open_storage(str(tmp_path / "t.log")))
+    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    assert len(complete) == 4
+
+
+def test_ctrl_c_of_compare_is_one_line_and_loses_nothing(tmp_path: Path):
+    delay = float(np.random.default_rng(1).uniform(0.0, 2.0))
+    _check_interrupted(*_interrupt("compare", tmp_path, delay))
+    _check_compare_resumes(tmp_path)
+
+
+def test_ctrl_c_of_tune_is_one_line_and_loses_nothing(tmp_path: Path):
+    delay = float(np.random.default_rng(2).uniform(0.0, 2.0))
+    _check_interrupted(*_interrupt("tune", tmp_path, delay))
+    _check_tune_resumes(tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["compare", "tune"])
+@pytest.mark.parametrize("point", range(4))
+def test_ctrl_c_and_kill_9_at_random_points(tmp_path: Path, kind: str, point: int):
+    rng = np.random.default_rng([13, point])
+    if rng.random() < 0.5:
+        _check_interrupted(*_interrupt(kind, tmp_path, float(rng.uniform(0.0, 6.0))))
+    else:
+        proc, n = _start(kind, tmp_path)
+        _wait_for_workers(proc, n)
+        time.sleep(float(rng.uniform(0.0, 6.0)))
+        proc.kill()
+        proc.wait(timeout=30)
+        assert not _none_left(proc.pid)
+        proc.communicate()
+    (_check_compare_resumes if kind == "compare" else _check_tune_resumes)(tmp_path)
