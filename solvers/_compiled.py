@@ -4,9 +4,10 @@
 70 small numpy calls per batch, ~100 us for one SA level of ``(135, 4)`` on this machine, which
 is most of a planner step. This module evaluates the *same* expression graph as native code:
 
-1. :func:`solvers._casadi_cost.graph_for` gives the problem's :class:`ParametricGraph`: the
-   cost's own parameterisation and term code run on a context whose data fields are CasADi
-   symbols, built once per problem *structure*, ``J(x, p)`` with the step's numbers in ``p``.
+1. :meth:`toolkit.cost.AvoidanceProblem.compile` gives the problem's compiled cost: the
+   cost's own parameterisation and terms run on a context whose data fields are CasADi
+   symbols, built once per problem *structure*, ``J(x, p)`` with the step's numbers and the
+   weights in ``p`` (so a new weight is a new ``p``, never a new kernel).
 2. :func:`solvers._codegen.kernel_source` translates the SX algorithm of ``J(x, p)`` into a C
    kernel over a batch of rows, eight rows per AVX-512 vector (four with AVX2, two with SSE2;
    scalar C elsewhere), elementary functions from glibc's libmvec.
@@ -15,9 +16,8 @@ is most of a planner step. This module evaluates the *same* expression graph as 
    named by a SHA-256 of the source, the compiler's version and the flags, and written by an
    atomic rename, so concurrent processes (sweep workers) never see a partial file and at
    worst compile the same kernel twice. In-process, kernels are kept per structure.
-4. Each call passes the step's data ``p`` (:class:`ParameterLayout`, a permutation of
-   :func:`solvers._casadi_cost.pack_parameters`) and a pointer to ``X`` with its strides (no
-   copy, no CasADi ``DM`` conversion) through :mod:`ctypes`.
+4. Each call passes the step's ``p`` (``problem.parameters()``) and a pointer to ``X`` with
+   its strides (no copy, no CasADi ``DM`` conversion) through :mod:`ctypes`.
 
 Compilation is synchronous (deterministic: the first step of a new structure on a machine
 waits for the compiler, ~0.25 s for M = 3, N = 5, ~3 s for M = 50, N = 20; later processes load
@@ -35,9 +35,7 @@ not depend on the other rows of the batch, and a kernel is deterministic.
 from __future__ import annotations
 
 import ctypes
-import dataclasses
 import hashlib
-import operator
 import os
 import platform
 import shutil
@@ -56,14 +54,12 @@ import numpy as np
 
 from toolkit.optim import FloatArray, Problem
 
-from ._casadi_cost import STRUCTURAL_FIELDS, Structure, graph_for, structure_of
 from ._codegen import KERNEL_NAME, UnsupportedOp, kernel_source
 
 __all__ = [
     "CompileUnavailable",
     "CompiledProblem",
     "Kernel",
-    "ParameterLayout",
     "Toolchain",
     "cache_dir",
     "clear_cache",
@@ -287,8 +283,8 @@ class Kernel:
 
     Attributes
     ----------
-    structure : Structure
-        The structure it was built for.
+    key : tuple
+        The structure key it was built for (``problem.structure_key``).
     dim : int
         Decision dimension ``d``.
     width : int
@@ -303,15 +299,13 @@ class Kernel:
         Statements per row and segment functions of the generated code.
     reported : bool
         Whether :func:`compiled_evaluator` has already reported ``compile_s``/``build_s``.
-    layout : ParameterLayout
-        The order in which the kernel reads the step's data.
     """
 
     def __init__(
-        self, structure: Structure, dim: int, width: int, path: Path, compile_s: float,
+        self, key: Hashable, dim: int, width: int, path: Path, compile_s: float,
         build_s: float, n_row: int, n_segments: int,
     ) -> None:  # fmt: skip
-        self.structure = structure
+        self.key = key
         self.dim = dim
         self.width = width
         self.path = path
@@ -321,11 +315,14 @@ class Kernel:
         self.n_segments = n_segments
         self.reported = False
         self._fn = load_kernel(path)
-        self.layout = ParameterLayout(structure)
+        _COUNTS["kernels_loaded"] += 1
+        if compile_s > 0.0:
+            _COUNTS["kernels_compiled"] += 1
 
-    def pack(self, problem: Problem) -> FloatArray:
-        """The kernel's parameter vector of ``problem`` (:class:`ParameterLayout`)."""
-        return self.layout.pack(problem)
+    @staticmethod
+    def pack(problem: Problem) -> FloatArray:
+        """The kernel's parameter vector of ``problem``: ``problem.parameters()``."""
+        return problem.parameters()  # type: ignore[attr-defined]
 
     def __call__(self, X: FloatArray, p: FloatArray) -> FloatArray:
         """``J`` at each row of ``X`` (B, d), parameters ``p`` (n_p,) float64 contiguous."""
@@ -372,91 +369,17 @@ def load_kernel(path: Path, symbol: str = KERNEL_NAME) -> Any:
     return fn
 
 
-class ParameterLayout:
-    """The kernel's order of the step's data: every array field C-order raveled, in field
-    order, then every scalar field.
-
-    This is a permutation of :func:`solvers._casadi_cost.pack_parameters` (arrays there are
-    column-major and interleaved with the scalars), chosen because it packs with one
-    ``numpy.concatenate`` of views (~4 us instead of ~10 us a step).
-
-    Attributes
-    ----------
-    graph_index : ndarray of int, shape (n_p,)
-        ``pack_parameters(problem)[i] == pack(problem)[graph_index[i]]``.
-    """
-
-    def __init__(self, s: Structure) -> None:
-        arrays = [f for f in s.fields if not f.scalar]
-        scalars = [f for f in s.fields if f.scalar]
-        graph_index = np.empty(s.n_p, dtype=np.intp)
-        k = 0
-        for f in arrays:
-            shape = f.shape if len(f.shape) == 2 else (f.shape[0], 1)
-            rows, cols = shape
-            # graph (column-major) index of element (i, j) -> position in the C-order ravel
-            i, j = np.divmod(np.arange(f.size), cols)
-            graph_index[f.start + i + j * rows] = k + np.arange(f.size)
-            k += f.size
-        for f in scalars:
-            graph_index[f.start] = k
-            k += 1
-        self.graph_index = graph_index
-        self.n_p = s.n_p
-        self._arrays = _getter([f.name for f in arrays])
-        self._scalars = _getter([f.name for f in scalars])
-
-    def pack(self, problem: Problem) -> FloatArray:
-        """The parameter vector of ``problem``, shape ``(n_p,)``."""
-        ctx = problem.context  # type: ignore[attr-defined]
-        parts = [np.ravel(a) for a in self._arrays(ctx)]
-        parts.append(np.array(self._scalars(ctx), dtype=np.float64))
-        return np.concatenate(parts, dtype=np.float64)
-
-
-def _getter(names: list[str]) -> Callable[[Any], tuple[Any, ...]]:
-    if not names:
-        return lambda ctx: ()
-    if len(names) == 1:
-        one = names[0]
-        return lambda ctx: (getattr(ctx, one),)
-    return operator.attrgetter(*names)
-
-
 _LOCK = threading.Lock()
 _KERNELS: OrderedDict[Hashable, Kernel] = OrderedDict()
 _FAILED: dict[Hashable, str] = {}
-_FAST: dict[Hashable, Structure] = {}
 _VECTOR_BROKEN: dict[tuple[str, int], str] = {}
+#: Kernels loaded (compiled, or from the disk cache) and compiled in this process.
+_COUNTS = {"kernels_compiled": 0, "kernels_loaded": 0}
 
 
-_FIELDS: dict[type, tuple[tuple[str, bool], ...]] = {}
-
-
-def _field_names(ctx: Any) -> tuple[tuple[str, bool], ...]:
-    """``(name, structural)`` of each field of the context's dataclass, cached per class."""
-    names = _FIELDS.get(type(ctx))
-    if names is None:
-        names = tuple((f.name, f.name in STRUCTURAL_FIELDS) for f in dataclasses.fields(ctx))
-        _FIELDS[type(ctx)] = names
-    return names
-
-
-def _fast_key(problem: Problem) -> Hashable:
-    """A cheap key that determines :func:`structure_of` (shapes, not values, of the data)."""
-    ctx = problem.context  # type: ignore[attr-defined]
-    parts: list[Any] = [type(ctx), problem.cost, problem.decision]  # type: ignore[attr-defined]
-    for name, structural in _field_names(ctx):
-        v = getattr(ctx, name)
-        if structural:
-            parts.append(v)
-        elif v is None:
-            parts.append(None)
-        elif type(v) is float or type(v) is int:
-            parts.append(())
-        else:
-            parts.append(np.shape(v))
-    return tuple(parts)
+def kernel_counts() -> dict[str, int]:
+    """``{"kernels_compiled": n, "kernels_loaded": n}`` in this process so far (monotone)."""
+    return dict(_COUNTS)
 
 
 def _stock_problem(problem: Problem) -> str | None:
@@ -482,17 +405,11 @@ def kernel_for(problem: Problem) -> Kernel:
     if why:
         raise CompileUnavailable(why)
     tc = toolchain()
-    fk = _fast_key(problem)
-    s = _FAST.get(fk)
-    if s is not None:
-        k = _KERNELS.get((s.key, tc))
-        if k is not None:
-            return k
+    key = (problem.structure_key, tc)  # type: ignore[attr-defined]
+    k = _KERNELS.get(key)
+    if k is not None:
+        return k
     with _LOCK:
-        if s is None:
-            s = structure_of(problem)
-            _FAST[fk] = s
-        key = (s.key, tc)
         k = _KERNELS.get(key)
         if k is not None:
             _KERNELS.move_to_end(key)
@@ -500,7 +417,7 @@ def kernel_for(problem: Problem) -> Kernel:
         if key in _FAILED:
             raise CompileUnavailable(_FAILED[key])
         try:
-            k = _build(problem, s, tc)
+            k = _build(problem, tc)
         except CompileUnavailable as exc:
             _FAILED[key] = str(exc)
             raise
@@ -510,20 +427,17 @@ def kernel_for(problem: Problem) -> Kernel:
         return k
 
 
-def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
+def _build(problem: Problem, tc: Toolchain) -> Kernel:
     t0 = time.perf_counter()
     try:
         import casadi as ca
     except ImportError as exc:  # pragma: no cover - casadi is a hard dependency
         raise CompileUnavailable(f"casadi is not importable: {exc}") from exc
-    graph, _ = graph_for(problem)
+    graph = problem.compile()  # type: ignore[attr-defined]
+    s = graph.key
     # Terms rebuild some subexpressions (e.g. the wrapped first heading change of the rollout
     # and of the heading term); CSE merges them: ~13 % fewer statements, the same values.
-    fn = ca.Function("J", [graph.x, graph.p], [ca.cse(graph.cost_expr())])
-    # The kernel reads the data in ParameterLayout order: p = q[graph_index].
-    layout = ParameterLayout(s)
-    q = ca.SX.sym("q", s.n_p)
-    fn = ca.Function("J", [graph.x, q], [fn(graph.x, q[layout.graph_index.tolist()])])
+    fn = ca.Function("J", [graph.x, graph.p], [ca.cse(graph.expr())])
     widths = [tc.width] if tc.width == 1 else [tc.width, 1]
     errors = []
     for width in widths:
@@ -581,7 +495,6 @@ class CompiledProblem:
         self.problem = problem
         self.kernel = kernel
         self.parameters = kernel.pack(problem)
-        self.parameters.setflags(write=False)
         self._p_address = self.parameters.ctypes.data
         self._buf = np.empty(0)
         self._buf_address = 0
@@ -657,7 +570,6 @@ def clear_cache() -> None:
     with _LOCK:
         _KERNELS.clear()
         _FAILED.clear()
-        _FAST.clear()
         _VECTOR_BROKEN.clear()
     global _TOOLCHAIN
     _TOOLCHAIN = None

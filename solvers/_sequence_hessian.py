@@ -135,15 +135,15 @@ class SequenceHessian:
         return h
 
 
-def sequence_hessian(graph: Any, cost: Any) -> SequenceHessian:
-    """Build the stage-structured exact Hessian of ``graph``'s cost variant ``cost``.
+def sequence_hessian(graph: Any, smooth: bool) -> SequenceHessian:
+    """Build the stage-structured exact Hessian of the compiled cost ``graph``.
 
     Parameters
     ----------
-    graph : solvers._casadi_cost.ParametricGraph
-        The structure's graph; its decision must be a ``"sequence"``.
-    cost : toolkit.cost.CostConfig
-        The cost variant (e.g. the smooth one).
+    graph : toolkit.cost.CompiledCost
+        The structure's compiled cost; its decision must be a ``"sequence"``.
+    smooth : bool
+        Of the cost's smooth variant.
 
     Raises
     ------
@@ -152,13 +152,10 @@ def sequence_hessian(graph: Any, cost: Any) -> SequenceHessian:
     """
     import casadi as ca
 
-    from toolkit.cost import resolve_terms, total_cost
     from toolkit.cost.parameterisation import Trajectory
 
-    if graph.decision.kind != "sequence":
-        raise ValueError(
-            f"sequence_hessian: needs a 'sequence' decision, got {graph.decision.kind!r}"
-        )
+    if graph.kind != "sequence":
+        raise ValueError(f"sequence_hessian: needs a 'sequence' decision, got {graph.kind!r}")
     ctx, bk = graph.ctx, graph.bk
     n = int(ctx.n)
     u = graph.x
@@ -201,7 +198,7 @@ def sequence_hessian(graph: Any, cost: Any) -> SequenceHessian:
         ys[0, :], ys[1, :], ys[2, :], ys[3, :],
         [u[NU * k] for k in range(n)], [u[NU * k + 1] for k in range(n)],
     )  # fmt: skip
-    phi = ca.SX(total_cost(bk, traj, ctx, cost, resolve_terms(cost, ctx)))
+    phi = graph.expr(smooth=smooth, traj=traj)
     y = ca.vertcat(ca.vec(ys), u)
     grad_y = ca.gradient(phi, y)
     hess_y = ca.hessian(phi, y)[0]

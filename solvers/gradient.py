@@ -4,12 +4,13 @@
 *exact* gradient of the cost (CasADi automatic differentiation of the same term code as
 ``Problem.evaluate``), optionally from several starts.
 
-* **Derivatives.** ``derivatives="parametric"`` uses the cost graph of the problem's structure
-  built once with every per-step number as a parameter (:mod:`solvers._casadi_cost`), so a
-  planner step costs no graph construction; ``"problem"`` calls the problem's own
-  ``value_and_grad(x)`` or, for problems with the ``"gradient"`` capability, ``evaluate`` and
-  the batch ``gradient(X)``; ``"auto"`` (default) picks ``"parametric"`` for an avoidance
-  problem and ``"problem"`` otherwise. They are the same derivative (tested).
+* **Derivatives.** The solver requires the ``"gradient"`` capability.
+  ``derivatives="parametric"`` uses the problem's compiled cost (capability ``"compiled"``:
+  :meth:`toolkit.cost.AvoidanceProblem.compile`, built once per structure with every per-step
+  number and weight as a parameter), so a planner step costs no graph construction;
+  ``"problem"`` calls the problem's own ``value_and_grad(x)`` or its ``evaluate`` and the batch
+  ``gradient(X)``; ``"auto"`` (default) picks ``"parametric"`` for a compiled problem and
+  ``"problem"`` otherwise. They are the same derivative (tested).
 * **Non-smooth terms.** Eq. (20) is built of ``|.|`` and hinges. With ``smooth=True``
   (default) the solver descends the cost's *smooth variant* (``CostConfig.smooth``: smooth
   abs, softplus hinge) and then evaluates the **true** cost at ``x0`` and at every local
@@ -49,6 +50,7 @@ from toolkit.optim import (
     FloatArray,
     OptimizeResult,
     Problem,
+    capabilities_of,
 )
 
 from ._interior import interior_bounds
@@ -174,14 +176,21 @@ def _derivatives(problem: Problem, o: GradientOptions) -> tuple[ValueGrad, bool,
     """
     from . import _casadi_cost as cc
 
+    compiled = "compiled" in capabilities_of(problem)
     want = o.derivatives
     if want == "auto":
-        want = "parametric" if cc.is_parametric(problem) else "problem"
+        want = "parametric" if compiled else "problem"
     if want == "parametric":
-        if not cc.is_parametric(problem):
-            return "derivatives='parametric' needs an avoidance problem (context/cost/decision)"
-        graph, p = cc.graph_for(problem)
-        fn = graph.value_grad(o.smooth and not bool(graph.cost_config.smooth))
+        if not compiled:
+            return (
+                "derivatives='parametric' needs a problem with the 'compiled' capability "
+                "(an avoidance problem)"
+            )
+        cost, p = cc.compiled_of(problem)
+        smooth = o.smooth and not cost.smooth
+        fn = cost.function(
+            ("gradient-vg", smooth), lambda: cc.FastFunction(cost.value_grad_function(smooth))
+        )
 
         def vg(x: FloatArray) -> tuple[float, FloatArray]:
             J, g = fn(x, p)

@@ -6,11 +6,12 @@ prediction step, rolled through the Eq. (1) vehicle (:func:`toolkit.vehicle.roll
 backend): a single-shooting MPC. Other parameterisations (potential-field gains, a held
 command) are solved the same way, as a small NLP.
 
-**Same cost, built once.** The objective is the cost's own term code evaluated on a context
-whose per-step numbers (AUV state, predicted zone centres and radii, masks, target, field of
-view, potential-field vectors) are CasADi *parameters* (:mod:`solvers._casadi_cost`). The NLP
+**Same cost, built once.** The objective is the problem's compiled cost
+(:meth:`toolkit.cost.AvoidanceProblem.compile`, capability ``"compiled"``): the cost's own
+terms on a context whose per-step numbers (AUV state, predicted zone centres and radii, masks,
+target, field of view, potential-field vectors) and weights are CasADi *parameters*. The NLP
 and its derivative functions are built once per problem structure (parameterisation, ``M``,
-``N``, configuration, options) and cached; each planner step only passes new parameter
+``N``, term choices, options) and cached on the compiled cost; each planner step only passes new parameter
 values and bounds. The planner supplies the warm start: for a sequence it is the previous
 solution shifted by one command (``ScdSapfConfig.warm_start``).
 
@@ -59,6 +60,7 @@ from typing import Any, Literal
 import numpy as np
 from scipy.linalg import lapack
 
+from toolkit.cost import CompiledCost
 from toolkit.ops import all_true
 from toolkit.optim import (
     STATUS_BUDGET,
@@ -154,7 +156,7 @@ class MPCOptions:
     "mpc",
     options=MPCOptions,
     stochastic=False,
-    requires=("avoidance",),
+    requires=("compiled",),
     summary="CasADi MPC over the same cost: own SQP / real-time iteration, IPOPT, sqpmethod",
 )
 def solve_mpc(
@@ -192,13 +194,13 @@ def solve_mpc(
     del rng
     t_start = time.perf_counter()
     try:
-        graph, p = cc.graph_for(problem)
-    except cc.NotParametric as exc:
+        graph, p = cc.compiled_of(problem)
+    except cc.NotCompiled as exc:
         return failed_result(x0, math.inf, f"mpc: {exc}", nit=0, nfev=0)
     except Exception as exc:  # a cost the graph cannot be built for is a failure, not a crash
-        msg = f"mpc: building the CasADi graph failed: {type(exc).__name__}: {exc}"
+        msg = f"mpc: building the compiled cost failed: {type(exc).__name__}: {exc}"
         return failed_result(x0, math.inf, msg, nit=0, nfev=0)
-    smooth = options.smooth and not bool(graph.cost_config.smooth)
+    smooth = options.smooth and not graph.smooth
     # Iterates stay a hair inside the bounds (solvers._interior: the speed clip's kink); x0
     # itself is still evaluated as given, so the result is never worse than the warm start.
     lo_in, hi_in = interior_bounds(lower, upper)
@@ -308,7 +310,7 @@ class _DirectHessian:
         return float(fv[0]), g, 0.5 * (h + h.T)
 
 
-def _sqp_functions(graph: cc.ParametricGraph, smooth: bool) -> _SqpFunctions:
+def _sqp_functions(graph: CompiledCost, smooth: bool) -> _SqpFunctions:
     """Value, value-gradient and exact-Hessian functions of the (smooth) cost, built once.
 
     The Hessian of a sequence decision is assembled from the rollout's stage structure
@@ -318,14 +320,13 @@ def _sqp_functions(graph: cc.ParametricGraph, smooth: bool) -> _SqpFunctions:
     import casadi as ca
 
     def build() -> _SqpFunctions:
-        cfg = graph.cost_config.smoothed(smooth) if smooth else graph.cost_config
-        J = graph.cost_expr(cfg)
+        J = graph.expr(smooth=smooth)
         grad = ca.densify(ca.gradient(J, graph.x))
         fg = ca.Function("mpc_fg", [graph.x, graph.p], [J, grad])
         f = ca.Function("mpc_f", [graph.x, graph.p], [J])
         hess: Any
-        if graph.decision.kind == "sequence":
-            hess, form = sequence_hessian(graph, cfg), "sequence"
+        if graph.kind == "sequence":
+            hess, form = sequence_hessian(graph, smooth), "sequence"
         else:
             H = ca.densify(ca.hessian(J, graph.x)[0])
             fgh = ca.Function("mpc_fgh", [graph.x, graph.p], [J, grad, H])
@@ -533,7 +534,7 @@ def _rti(
 
 
 def _nlp_solver(
-    graph: cc.ParametricGraph,
+    graph: CompiledCost,
     smooth: bool,
     o: MPCOptions,
     max_iter: int,
@@ -544,13 +545,12 @@ def _nlp_solver(
     key = ("mpc-nlp", o.method, o.risk, smooth, max_iter, o.tol, max_time_s)
 
     def build() -> tuple[Any, int]:
-        cfg = graph.cost_config.smoothed(smooth) if smooth else graph.cost_config
         drop = ("risk",) if o.risk == "constraint" else ()
-        J = graph.cost_expr(cfg, drop=drop)
+        J = graph.expr(smooth=smooth, drop=drop)
         nlp: dict[str, Any] = {"x": graph.x, "p": graph.p, "f": J}
         n_g = 0
         if o.risk == "constraint" and graph.ctx.m > 0:
-            margin = graph.margin_expr(cfg)
+            margin = graph.margin(smooth=smooth)
             if graph.ctx.mask is not None:
                 margin = margin * graph.ctx.mask
             nlp["g"] = ca.vec(margin)
@@ -624,12 +624,12 @@ def _run_nlp(
     return x, f, nit, status, rs, n_evals
 
 
-def _violation(graph: cc.ParametricGraph, x: FloatArray, p: FloatArray) -> float:
+def _violation(graph: CompiledCost, x: FloatArray, p: FloatArray) -> float:
     """Largest ``mask * (R_ij - l_ij)`` at ``x`` (m; <= 0 when every constraint holds)."""
     import casadi as ca
 
     def build() -> cc.FastFunction:
-        margin = graph.margin_expr()
+        margin = graph.margin()
         if graph.ctx.mask is not None:
             margin = margin * graph.ctx.mask
         return cc.FastFunction(ca.Function("mpc_margin", [graph.x, graph.p], [ca.vec(margin)]))

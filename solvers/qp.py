@@ -1,8 +1,9 @@
 """Sequential convex QP over the SAPF cost, registered as ``"qp"`` (OSQP, or cvxpy as a check).
 
-Each cost term of Eq. (20) is a convex outer function of a smooth inner map
-(:func:`solvers._casadi_cost.composite_pieces`): ``|R_ij - l_ij|`` or ``max(0, R_ij - l_ij)``
-for the risk, ``|wrap(psi_j - psi_{j-1})|`` and ``|V_j - V_{j-1}|`` for the changes, the
+Each cost term of Eq. (20) is a convex outer function of a smooth inner map, as the cost
+itself defines it (:meth:`toolkit.cost.CompiledCost.pieces`, from the same
+:class:`toolkit.cost.Term` definitions as every other backend, so the model cannot drift):
+``|R_ij - l_ij|`` or ``max(0, R_ij - l_ij)`` for the risk, ``|wrap(psi_j - psi_{j-1})|`` and ``|V_j - V_{j-1}|`` for the changes, the
 goal distance, and ``max(0, |wrap(psi_j - beta)| - alpha/2)`` for the field of view. Around a
 reference plan ``x_r`` (the warm start: the previous plan, shifted) every inner map is
 linearised, which gives the *prox-linear* convex model of the cost:
@@ -20,9 +21,11 @@ linearised, which gives the *prox-linear* convex model of the cost:
   QP strictly convex (a unique step) and the step near the reference, and a trust-region box
   ``|dx_i| <= trust * width_i`` bounds it.
 
-The QP is solved with OSQP directly: the sparse matrices are built once per problem structure
-(the Jacobian's sparsity is structural) and each call only ``update``\\ s ``q``, ``l``, ``u`` and the
-matrix values, warm-started from the previous solution. ``backend="cvxpy"`` states the same QP
+The QP is solved with OSQP directly, stated with a slack only for the entries whose outer
+function can change branch inside the trust/bound box (:func:`reduce_qp`: the others are
+linear there, so this is the same QP): a step with M = 50 obstacles and N = 20 steps has a few
+dozen risky obstacle-steps, not 1000 slacks. Each QP is set up afresh (its size changes), so a
+solve does not depend on earlier calls. ``backend="cvxpy"`` states the same QP
 with cvxpy parameters (DPP) and solves it with Clarabel: a readable check, tested to give the
 same step.
 
@@ -46,6 +49,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from toolkit.cost import CompiledCost, outer_value
 from toolkit.optim import (
     STATUS_BUDGET,
     STATUS_FAILED,
@@ -64,8 +68,6 @@ from .registry import register
 
 #: Step fractions tried on the true cost after each QP (with ``line_search``).
 ALPHAS = (1.0, 0.5, 0.25)
-#: Relative tolerance of the model-versus-cost check at the warm start.
-_MODEL_RTOL = 1e-9
 #: OSQP's "no time limit" (it requires a positive value), s.
 _NO_TIME_LIMIT = 1e10
 #: A QP step this small (fraction of the bound widths) counts as convergence.
@@ -99,8 +101,8 @@ class QPOptions:
     polish : bool
         OSQP solution polishing. Default False.
     warm_start : bool
-        Warm-start OSQP from its previous solution of the same structure (faster; the result
-        then depends on the call history within ``eps``). Default True.
+        Start OSQP from the zero step with its slacks at their values (a feasible point)
+        instead of from zero. Default True.
     max_qp_iter : int
         OSQP iteration limit per QP. Default 4000.
     """
@@ -134,51 +136,34 @@ class QPOptions:
 
 @dataclass
 class QPLayout:
-    """Index bookkeeping of the QP of one structure (see the module docstring).
+    """Index bookkeeping of the convex model of one structure (see the module docstring).
 
-    Decision ``z = (dx (d), t (n_t))``; rows of ``A``: ``d`` trust/bound rows on ``dx``, then
-    two rows per slack (``t - J dx >= e - h`` and, for abs-type pieces,
-    ``t + J dx >= -e - h``; for hinge-type pieces ``t >= 0``) and a third ``t >= 0`` row per
-    hinge-abs slack.
+    The inner maps of every piece are stacked into one vector ``E`` (``n_e`` entries) with
+    Jacobian ``J`` (``n_e x d``); each entry has the outer kind of its piece.
     """
 
     d: int
     n_e: int
-    n_t: int
     lin: Any  # cc.FastFunction (x, p) -> [E, Jnz, W, O]
     jac_rows: np.ndarray  # (nnz,) row in E of each Jacobian nonzero
     jac_cols: np.ndarray  # (nnz,) column (dx index)
-    slack_of: np.ndarray  # (n_e,) slack index of each inner entry, -1 if none
     linear_rows: np.ndarray  # inner entries entering linearly (goal)
     square_rows: np.ndarray  # inner entries entering quadratically
+    code: np.ndarray  # (n_e,) outer kind per entry: _LINEAR, _SQUARE, _HINGE, _ABS, _HINGE_ABS
     kinds: list[tuple[str, str, int, int]]  # (name, outer, start, stop) of each piece in E
-    # A in CSC, with the recipe of its values: value = coef * (Jnz[src] if src >= 0 else 1)
-    A_shape: tuple[int, int]
-    A_indices: np.ndarray
-    A_indptr: np.ndarray
-    A_src: np.ndarray
-    A_coef: np.ndarray
-    # l/u recipe per slack row: row index, inner entry, sign of e, uses the offset, is t >= 0
-    row_e: np.ndarray  # (n_rows_t,) inner entry (or -1 for a t >= 0 row)
-    row_sign: np.ndarray  # +1: l = e - h ; -1: l = -e - h
-    # P (upper triangle, CSC) pattern: diagonal plus the pattern of J_sq^T J_sq
-    P_rows: np.ndarray
-    P_cols: np.ndarray
-    P_indices: np.ndarray
-    P_indptr: np.ndarray
-    P_perm: np.ndarray  # CSC slot -> (P_rows, P_cols) entry
     solvers: dict[str, Any]
 
 
-_SLACK_OUTER = {"abs": ("abs", 2), "hinge": ("hinge", 2), "hinge-abs": ("hinge-abs", 3)}
+_LINEAR, _SQUARE, _HINGE, _ABS, _HINGE_ABS = range(5)
+_CODE = {"linear": _LINEAR, "square": _SQUARE, "hinge": _HINGE, "abs": _ABS,
+         "hinge-abs": _HINGE_ABS}  # fmt: skip
 
 
-def _layout(graph: cc.ParametricGraph, changes: str) -> QPLayout:
+def _layout(graph: CompiledCost, changes: str) -> QPLayout:
     import casadi as ca
-    import scipy.sparse as sp
 
     def build() -> QPLayout:
-        pieces = cc.composite_pieces(graph)
+        pieces = graph.pieces()
         kinds: list[tuple[str, str, int, int]] = []
         start = 0
         for pc in pieces:
@@ -197,84 +182,13 @@ def _layout(graph: cc.ParametricGraph, changes: str) -> QPLayout:
         lin = cc.FastFunction(
             ca.Function("qp_lin", [graph.x, graph.p], [E, Jx, ca.densify(W), ca.densify(Off)])
         )
-        d = graph.dim
-        slack_of = np.full(n_e, -1, dtype=np.int64)
-        linear_rows: list[int] = []
-        square_rows: list[int] = []
-        n_t = 0
-        # Row recipes: (inner entry or -1, sign of J in the row, sign of e in l)
-        rec_e: list[int] = []
-        rec_j: list[float] = []
-        rec_slack: list[int] = []
+        code = np.empty(n_e, dtype=np.int64)
         for _, outer, a, b in kinds:
-            for e in range(a, b):
-                if outer == "linear":
-                    linear_rows.append(e)
-                    continue
-                if outer == "square":
-                    square_rows.append(e)
-                    continue
-                s = n_t
-                n_t += 1
-                slack_of[e] = s
-                rec_e.append(e)
-                rec_j.append(-1.0)
-                rec_slack.append(s)
-                if outer in ("abs", "hinge-abs"):
-                    rec_e.append(e)
-                    rec_j.append(+1.0)
-                    rec_slack.append(s)
-                if outer in ("hinge", "hinge-abs"):
-                    rec_e.append(-1)
-                    rec_j.append(0.0)
-                    rec_slack.append(s)
-        n_rows = d + len(rec_e)
-        # Triplets of A: identity on dx, then per slack row the J row (if any) and the slack.
-        rows: list[np.ndarray] = [np.arange(d)]
-        cols: list[np.ndarray] = [np.arange(d)]
-        src: list[np.ndarray] = [np.full(d, -1)]
-        coef: list[np.ndarray] = [np.ones(d)]
-        by_row = [np.nonzero(jr == e)[0] for e in range(n_e)]
-        for r, (e, sj, s) in enumerate(zip(rec_e, rec_j, rec_slack, strict=True)):
-            row = d + r
-            if e >= 0:
-                nz = by_row[e]
-                rows.append(np.full(nz.size, row))
-                cols.append(jc[nz])
-                src.append(nz)
-                coef.append(np.full(nz.size, sj))
-            rows.append(np.array([row]))
-            cols.append(np.array([d + s]))
-            src.append(np.array([-1]))
-            coef.append(np.array([1.0]))
-        R, C = np.concatenate(rows), np.concatenate(cols)
-        S, K = np.concatenate(src), np.concatenate(coef)
-        tag = sp.csc_matrix(
-            (np.arange(1, R.size + 1, dtype=float), (R, C)), shape=(n_rows, d + n_t)
-        )
-        tag.sort_indices()
-        perm = tag.data.astype(np.int64) - 1
-        # P pattern: diagonal of z's dx block plus J_sq^T J_sq (upper triangle).
-        pat = np.eye(d, dtype=bool)
-        if square_rows:
-            Jp = np.zeros((n_e, d), dtype=bool)
-            Jp[jr, jc] = True
-            Js = Jp[np.asarray(square_rows)].astype(float)
-            pat |= (Js.T @ Js) > 0
-        pr, pc_ = np.nonzero(np.triu(pat))
-        ptag = sp.csc_matrix(
-            (np.arange(1, pr.size + 1, dtype=float), (pr, pc_)), shape=(d + n_t, d + n_t)
-        )
-        ptag.sort_indices()
+            code[a:b] = _CODE[outer]
         return QPLayout(
-            d=d, n_e=n_e, n_t=n_t, lin=lin, jac_rows=jr, jac_cols=jc, slack_of=slack_of,
-            linear_rows=np.asarray(linear_rows, dtype=np.int64),
-            square_rows=np.asarray(square_rows, dtype=np.int64), kinds=kinds,
-            A_shape=(n_rows, d + n_t), A_indices=tag.indices.copy(), A_indptr=tag.indptr.copy(),
-            A_src=S[perm], A_coef=K[perm],
-            row_e=np.asarray(rec_e, dtype=np.int64), row_sign=np.asarray(rec_j),
-            P_rows=pr, P_cols=pc_, P_indices=ptag.indices.copy(), P_indptr=ptag.indptr.copy(),
-            P_perm=ptag.data.astype(np.int64) - 1, solvers={},
+            d=graph.dim, n_e=n_e, lin=lin, jac_rows=jr, jac_cols=jc,
+            linear_rows=np.flatnonzero(code == _LINEAR),
+            square_rows=np.flatnonzero(code == _SQUARE), code=code, kinds=kinds, solvers={},
         )  # fmt: skip
 
     layout: QPLayout = graph.function(("qp-layout", changes), build)
@@ -283,15 +197,11 @@ def _layout(graph: cc.ParametricGraph, changes: str) -> QPLayout:
 
 @dataclass(frozen=True)
 class QPData:
-    """The QP ``min 1/2 z'Pz + q'z  s.t.  l <= Az <= u`` of one linearisation (CSC values)."""
+    """The convex model of one linearisation: ``z = E + J dx`` per entry, its weights and
+    offsets, the trust/bound box of ``dx`` and the proximal weights."""
 
-    P_data: FloatArray
-    q: FloatArray
-    A_data: FloatArray
-    lo: FloatArray
-    hi: FloatArray
-    E: FloatArray  # inner values at the reference
-    J: FloatArray  # dense Jacobian of the inner maps, (n_e, d)
+    E: FloatArray  # inner maps at the reference, (n_e,)
+    J: FloatArray  # their Jacobian, (n_e, d)
     W: FloatArray
     off: FloatArray
     dl: FloatArray  # trust/bound box of dx
@@ -307,29 +217,87 @@ def linearise(
     du: FloatArray,
     prox_diag: FloatArray,
 ) -> QPData:
-    """Fill the QP data of the model around ``x`` (module docstring)."""
+    """The convex model around ``x`` (module docstring)."""
     E, Jnz, W, off = lay.lin(x, p)
     J = np.zeros((lay.n_e, lay.d))
     J[lay.jac_rows, lay.jac_cols] = Jnz
-    A_data = lay.A_coef * np.where(lay.A_src >= 0, Jnz[np.maximum(lay.A_src, 0)], 1.0)
-    q = np.zeros(lay.d + lay.n_t)
-    if lay.linear_rows.size:
-        q[: lay.d] += W[lay.linear_rows] @ J[lay.linear_rows]
-    Pfull = np.diag(prox_diag)
+    return QPData(E, J, W, off, dl, du, prox_diag)
+
+
+@dataclass(frozen=True)
+class ReducedQP:
+    """``min 1/2 z'Pz + q'z  s.t.  l <= Az <= u`` over ``z = (dx, t)``, the model's QP with a
+    slack ``t`` only for the entries whose outer function can change branch in the box.
+
+    An entry ``z_e = E_e + J_e dx`` whose range over the trust/bound box lies on one side of
+    its kink is linear there: a hinge below zero drops out, a hinge above zero or an abs of
+    fixed sign enters ``q`` directly. This is the same QP as the full model (same minimiser),
+    with ``k`` slacks instead of ``n_e`` (M = 50 obstacles, N = 20 steps: a few dozen risky
+    obstacle-steps instead of 1000).
+    """
+
+    P: Any  # scipy.sparse CSC, upper triangle
+    q: FloatArray
+    A: Any  # scipy.sparse CSC
+    lo: FloatArray
+    hi: FloatArray
+    slack: np.ndarray  # (k,) indices of the entries with a slack
+    t0: FloatArray  # (k,) the slacks' values at dx = 0 (a feasible start)
+
+
+def reduce_qp(lay: QPLayout, data: QPData) -> ReducedQP:
+    """The QP of ``data`` with slacks only where a kink lies in the box (:class:`ReducedQP`)."""
+    import scipy.sparse as sp
+
+    d = lay.d
+    E, J, W, off, code = data.E, data.J, data.W, data.off, lay.code
+    # Range of the linear part J_e dx over the box dl <= dx <= du.
+    Jdl, Jdu = J * data.dl, J * data.du
+    z_hi = E + np.maximum(Jdl, Jdu).sum(axis=1)
+    z_lo = E + np.minimum(Jdl, Jdu).sum(axis=1)
+    hinge, ab = code == _HINGE, code == _ABS
+    up = (hinge & (z_lo >= 0.0)) | (ab & (z_lo >= 0.0))  # z itself
+    down = ab & (z_hi <= 0.0)  # -z
+    kink = (hinge & (z_lo < 0.0) & (z_hi > 0.0)) | (ab & ~up & ~down) | (code == _HINGE_ABS)
+    g = np.zeros(d)
+    sign = np.where(up, 1.0, 0.0) - np.where(down, 1.0, 0.0)
+    lin = code == _LINEAR
+    sign[lin] = 1.0
+    g += (W * sign) @ J
+    Pd = np.diag(data.prox_diag)
     if lay.square_rows.size:
         Js = J[lay.square_rows]
         ws = W[lay.square_rows]
-        Pfull = Pfull + 2.0 * (Js.T * ws) @ Js
-        q[: lay.d] += 2.0 * (ws * E[lay.square_rows]) @ Js
-    sl = lay.slack_of >= 0
-    q[lay.d + lay.slack_of[sl]] = W[sl]
-    P_vals = Pfull[lay.P_rows, lay.P_cols]
-    P_data = P_vals[lay.P_perm]
-    e_idx = np.maximum(lay.row_e, 0)
-    l_t = np.where(lay.row_e >= 0, -lay.row_sign * E[e_idx] - off[e_idx], 0.0)
-    lo = np.concatenate([dl, l_t])
-    hi = np.concatenate([du, np.full(l_t.size, np.inf)])
-    return QPData(P_data, q, A_data, lo, hi, E, J, W, off, dl, du, prox_diag)
+        Pd = Pd + 2.0 * (Js.T * ws) @ Js
+        g += 2.0 * (ws * E[lay.square_rows]) @ Js
+    sl = np.flatnonzero(kink)
+    k = sl.size
+    ks = code[sl]
+    Js = J[sl]
+    rows_a = np.ones(k, dtype=bool)  # t - J dx >= E - off  (every slack)
+    rows_b = (ks == _ABS) | (ks == _HINGE_ABS)  # t + J dx >= -E - off
+    rows_c = (ks == _HINGE) | (ks == _HINGE_ABS)  # t >= 0
+    eye_k = np.eye(k)
+    blocks = [np.hstack([np.eye(d), np.zeros((d, k))])]
+    lo = [data.dl]
+    blocks.append(np.hstack([-Js, eye_k])[rows_a])
+    lo.append((E[sl] - off[sl])[rows_a])
+    blocks.append(np.hstack([Js, eye_k])[rows_b])
+    lo.append((-E[sl] - off[sl])[rows_b])
+    blocks.append(np.hstack([np.zeros((k, d)), eye_k])[rows_c])
+    lo.append(np.zeros(int(rows_c.sum())))
+    A = sp.csc_matrix(np.vstack(blocks))
+    lo_all = np.concatenate(lo)
+    hi_all = np.full(lo_all.size, np.inf)
+    hi_all[:d] = data.du
+    n = d + k
+    P = np.zeros((n, n))
+    P[:d, :d] = Pd
+    q = np.concatenate([g, W[sl]])
+    e0, o0 = E[sl], off[sl]
+    t0 = np.where(ks == _HINGE, np.maximum(e0, 0.0), np.abs(e0))
+    t0 = np.where(ks == _HINGE_ABS, np.maximum(np.abs(e0) - o0, 0.0), t0)
+    return ReducedQP(sp.csc_matrix(np.triu(P)), q, A, lo_all, hi_all, sl, t0)
 
 
 def model_value(lay: QPLayout, data: QPData, dx: FloatArray) -> float:
@@ -341,7 +309,7 @@ def model_value(lay: QPLayout, data: QPData, dx: FloatArray) -> float:
         if outer == "square":
             v += float(w @ (zz * zz))
         else:
-            v += cc.recompose(outer, zz, w, oo)
+            v += outer_value(outer, zz, w, oo)
     return v
 
 
@@ -352,54 +320,37 @@ def exact_model_value(lay: QPLayout, x: FloatArray, p: FloatArray) -> float:
     v = 0.0
     for _, outer, a, b in lay.kinds:
         kind = "abs" if outer == "square" else outer
-        v += cc.recompose(kind, E[a:b], W[a:b], off[a:b])
+        v += outer_value(kind, E[a:b], W[a:b], off[a:b])
     return v
 
 
 # --- OSQP and cvxpy back ends ------------------------------------------------------------------
 
 
-def _osqp_solve(lay: QPLayout, data: QPData, o: QPOptions, time_limit: float | None) -> Any:
+def _osqp_solve(qp_: ReducedQP, d: int, o: QPOptions, time_limit: float | None) -> Any:
     import osqp
-    import scipy.sparse as sp
 
-    n = lay.d + lay.n_t
-    key = (o.eps, o.polish, o.max_qp_iter)
-    s = lay.solvers.get("osqp")
-    if s is None or lay.solvers.get("osqp_settings") != key:
-        # Built from the structural pattern: OSQP keeps explicit zeros, so a numerically zero
-        # entry of this step stays in the pattern that later updates fill.
-        P = sp.csc_matrix((data.P_data, lay.P_indices, lay.P_indptr), shape=(n, n))
-        A = sp.csc_matrix((data.A_data, lay.A_indices, lay.A_indptr), shape=lay.A_shape)
-        s = osqp.OSQP()
-        s.setup(
-            P=P, q=data.q, A=A, l=data.lo, u=data.hi, verbose=False, eps_abs=o.eps,
-            eps_rel=o.eps, polishing=o.polish, max_iter=o.max_qp_iter, adaptive_rho_interval=25,
-            warm_starting=True,
-        )  # fmt: skip
-        lay.solvers["osqp"] = s
-        lay.solvers["osqp_settings"] = key
-        lay.solvers.pop("osqp_time_limit", None)
-    s.update(q=data.q, l=data.lo, u=data.hi, Px=data.P_data, Ax=data.A_data)
+    s = osqp.OSQP()
     tl = _NO_TIME_LIMIT if time_limit is None else float(time_limit)
-    if lay.solvers.get("osqp_time_limit") != tl:
-        s.update_settings(time_limit=tl)
-        lay.solvers["osqp_time_limit"] = tl
-    if not o.warm_start:
-        s.warm_start(x=np.zeros(n), y=np.zeros(lay.A_shape[0]))
+    s.setup(
+        P=qp_.P, q=qp_.q, A=qp_.A, l=qp_.lo, u=qp_.hi, verbose=False, eps_abs=o.eps,
+        eps_rel=o.eps, polishing=o.polish, max_iter=o.max_qp_iter, adaptive_rho_interval=25,
+        warm_starting=o.warm_start, time_limit=tl,
+    )  # fmt: skip
+    if o.warm_start:  # from the zero step with its slacks: a feasible primal point
+        s.warm_start(x=np.concatenate([np.zeros(d), qp_.t0]))
     return s.solve(raise_error=False)
 
 
 def osqp_step(
     lay: QPLayout, data: QPData, o: QPOptions, time_limit: float | None = None
 ) -> tuple[FloatArray, str, bool, int]:
-    """Solve the QP with OSQP: ``(dx, status string, ok, OSQP iterations)``."""
+    """Solve the model's QP (:func:`reduce_qp`) with OSQP: ``(dx, status, ok, iterations)``."""
     import osqp
 
     try:
-        r = _osqp_solve(lay, data, o, time_limit)
+        r = _osqp_solve(reduce_qp(lay, data), lay.d, o, time_limit)
     except Exception as exc:  # osqp.OSQPException, ValueError on bad data: a failed step
-        lay.solvers.pop("osqp", None)
         return np.full(lay.d, np.nan), f"OSQP error: {type(exc).__name__}: {exc}", False, 0
     # An OSQP iterate at its iteration or time limit is still a feasible step of the box (the
     # slacks make every QP feasible); the true-cost line search decides whether it helps.
@@ -504,7 +455,7 @@ def cvxpy_step(
     "qp",
     options=QPOptions,
     stochastic=False,
-    requires=("avoidance",),
+    requires=("compiled", "composite"),
     summary="sequential convex QP (prox-linear model: half-planes, slacks) with OSQP or cvxpy",
 )
 def solve_qp(
@@ -541,11 +492,11 @@ def solve_qp(
     del rng
     t_end = None if budget.max_time_s is None else time.perf_counter() + budget.max_time_s
     try:
-        graph, p = cc.graph_for(problem)
+        graph, p = cc.compiled_of(problem)
         lay = _layout(graph, options.changes)
-    except cc.NotParametric as exc:
+    except cc.NotCompiled as exc:
         return failed_result(x0, math.inf, f"qp: {exc}", nit=0, nfev=0)
-    except ValueError as exc:  # a cost term without a convex model
+    except ValueError as exc:  # a term whose outer function has no convex base
         return failed_result(x0, math.inf, f"qp: {exc}", nit=0, nfev=0)
     n_alpha = len(ALPHAS) if options.line_search else 1
     cap = budget.max_evals
@@ -565,7 +516,6 @@ def solve_qp(
     prox_diag = options.prox / width**2
     trust = options.trust
     n_qp = options.iterations if budget.max_iters is None else budget.max_iters
-    check_model = not bool(graph.cost_config.smooth) and math.isfinite(f)
     nit = 0
     status, why = STATUS_OK, "converged"
     qp_status = ""
@@ -582,16 +532,6 @@ def solve_qp(
         if not (np.isfinite(data.E).all() and np.isfinite(data.J).all()):
             status, why = STATUS_FAILED, f"non-finite linearisation at QP {nit + 1}"
             break
-        if nit == 0 and check_model:
-            # The pieces re-state the cost's terms: at dx = 0 they must give the true cost.
-            m0 = exact_model_value(lay, x, p)
-            if abs(m0 - f) > _MODEL_RTOL * max(1.0, abs(f)):
-                status = STATUS_FAILED
-                why = (
-                    f"the convex model ({m0!r}) does not reproduce the cost ({f!r}) at x0: "
-                    "solvers._casadi_cost.composite_pieces is out of date with toolkit.cost"
-                )
-                break
         left = None if t_end is None else max(t_end - time.perf_counter(), 1e-6)
         if options.backend == "osqp":
             dx, qp_status, ok, qit = osqp_step(lay, data, options, left)

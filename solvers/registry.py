@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from toolkit.optim import Budget, FloatArray, OptimizeResult, Problem
+from toolkit.optim import CAPABILITIES, Budget, FloatArray, OptimizeResult, Problem, capabilities_of
 
 from ._objective import ObjectiveError, failed_result
 from ._options import parse_options
@@ -64,9 +64,10 @@ class SolverSpec:
         True when the result depends on the random generator (the contract suite then checks
         that different seeds give different results).
     requires : frozenset of str
-        Problem capabilities the solver needs beyond ``bounds``/``evaluate`` (for example
-        ``"gradient"``). Problems advertise theirs in a ``capabilities`` attribute; the contract
-        suite skips combinations that do not fit.
+        Problem capabilities the solver needs beyond ``bounds``/``evaluate``, names from
+        :data:`toolkit.optim.CAPABILITIES` (``"gradient"``, ``"compiled"``, ``"composite"``).
+        Problems advertise theirs in ``capabilities``; :func:`minimize` answers a problem that
+        lacks one with a ``STATUS_FAILED`` result naming it, before the solver runs.
     summary : str
         One line for listings.
     """
@@ -109,6 +110,13 @@ def register(
         raise ValueError(f"register: name must be a non-empty string, got {name!r}")
     if not dataclasses.is_dataclass(options):
         raise ValueError(f"register: options for {name!r} must be a dataclass, got {options!r}")
+
+    unknown = sorted(set(requires) - set(CAPABILITIES))
+    if unknown:
+        raise ValueError(
+            f"register: requires of {name!r} must be names from toolkit.optim.CAPABILITIES "
+            f"({', '.join(sorted(CAPABILITIES))}), got {unknown}"
+        )
 
     def deco(fn: SolveFn) -> SolveFn:
         if name in _REGISTRY:
@@ -267,6 +275,15 @@ def _run(
     gen = as_generator(rng)
     lo, hi, x0c = validate_problem(problem, x0)
     t0 = time.perf_counter()
+    missing = spec.requires - capabilities_of(problem)
+    if missing:
+        have = ", ".join(sorted(capabilities_of(problem))) or "none"
+        need = "; ".join(f"{c!r}: {CAPABILITIES[c]}" for c in sorted(missing))
+        res = failed_result(
+            x0c, np.inf, f"{spec.name}: the problem lacks {need} (it advertises {have})",
+            nit=0, nfev=0,
+        )  # fmt: skip
+        return dataclasses.replace(res, wall_time_s=time.perf_counter() - t0, method=spec.name)
     try:
         res = spec.solve(problem, x0c, lo, hi, budget, gen, opts)
     except ObjectiveError as exc:
@@ -313,3 +330,21 @@ def get_minimizer(
 ) -> BoundMinimizer:
     """Bind ``method`` and its (validated) ``options`` into a :class:`BoundMinimizer`."""
     return BoundMinimizer(method=method, options=make_options(method, options))
+
+
+def build_counts() -> dict[str, int]:
+    """What this process has built so far (monotone counters; a tuning trial that only changes
+    numbers, weights included, must leave them unchanged after its first step).
+
+    Returns
+    -------
+    dict
+        ``cost_graphs``: compiled costs built (:func:`toolkit.cost.build_count`);
+        ``kernels_compiled``: C kernels run through the compiler; ``kernels_loaded``: C kernels
+        loaded (compiled or from the disk cache).
+    """
+    from toolkit.cost import build_count
+
+    from ._compiled import kernel_counts
+
+    return {"cost_graphs": build_count(), **kernel_counts()}

@@ -37,14 +37,61 @@ class Problem(Protocol):
       shape ``(B,)``. It must be deterministic. A non-finite value marks an infeasible or
       failed point; solvers treat it as ``+inf`` and never raise because of it.
 
-    Richer problems (exact gradients, symbolic graphs) expose more methods; solvers that need
-    them check for them and report a clear failure when they are missing.
+    Richer problems advertise what else they offer in a ``capabilities`` frozenset (names and
+    promises in :data:`CAPABILITIES`; :class:`StructuredProblem` for a compiled cost); a solver
+    declares the capabilities it needs and :func:`solvers.minimize` reports a missing one as a
+    failure naming it.
     """
 
     @property
     def bounds(self) -> tuple[FloatArray, FloatArray]: ...
 
     def evaluate(self, X: FloatArray) -> FloatArray: ...
+
+
+#: Capabilities a problem can advertise in ``capabilities`` (beyond ``bounds``/``evaluate``) and a
+#: solver can require (``solvers.register(..., requires=...)``), with what each one promises.
+CAPABILITIES: dict[str, str] = {
+    "gradient": "exact derivatives: value_and_grad(x) -> (float, (d,)) or a batch gradient(X)",
+    "compiled": (
+        "structure_key, compile() -> a compiled cost f(x, p) (CasADi) and parameters() -> p: "
+        "every number of the step (weights included) is in p, the structure only in the key"
+    ),
+    "composite": (
+        "compile().pieces(): every term of the compiled cost as a convex outer function of a "
+        "smooth inner map (the data of a prox-linear / convex-QP model)"
+    ),
+}
+
+
+def capabilities_of(problem: object) -> frozenset[str]:
+    """The capabilities ``problem`` advertises (empty when it declares none)."""
+    caps: Any = getattr(problem, "capabilities", frozenset())
+    return frozenset(caps)
+
+
+@runtime_checkable
+class StructuredProblem(Problem, Protocol):
+    """A problem with a compiled cost (capabilities ``"compiled"``, usually ``"gradient"`` too).
+
+    * ``capabilities``: the names from :data:`CAPABILITIES` it supports.
+    * ``structure_key``: hashable; two problems with equal keys share one compiled cost
+      (shapes and term choices only, never data or weights).
+    * ``compile()``: the compiled cost of the structure (built once per key, then cached);
+      see :class:`toolkit.cost.CompiledCost`.
+    * ``parameters()``: this problem's parameter vector ``p`` for that compiled cost, shape
+      ``(n_p,)``, so that ``compile().value(x, p)`` equals ``evaluate(x[None])[0]``.
+    """
+
+    @property
+    def capabilities(self) -> frozenset[str]: ...
+
+    @property
+    def structure_key(self) -> Any: ...
+
+    def compile(self) -> Any: ...
+
+    def parameters(self) -> FloatArray: ...
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -61,31 +61,34 @@ class OptiPeer:
     def __init__(self, problem: Any) -> None:
         import casadi as ca
 
-        from solvers import _casadi_cost as cc
-        from toolkit.cost import PARAMETERISATIONS, resolve_terms, total_cost
+        from toolkit.cost import (
+            PARAMETERISATIONS,
+            CasadiSingle,
+            Settings,
+            resolve_terms,
+            total_cost,
+        )
 
-        s = cc.structure_of(problem)
-        self.structure = s
+        layout = problem.compile().layout
         opti = ca.Opti()
         d = problem.dim
         self.X = opti.variable(d)
-        self.P = opti.parameter(s.n_p)
+        self.P = opti.parameter(layout.n_p)
         self.LO = opti.parameter(d)
         self.HI = opti.parameter(d)
+        # The same parameter vector as the compiled cost, here as MX slices.
+        data, weights, eps, beta = layout.unpack(self.P)
         ctx0 = problem.context
-        vals: dict[str, Any] = {n: getattr(ctx0, n) for n in cc.STRUCTURAL_FIELDS}
-        for f in dataclasses.fields(ctx0):
-            vals.setdefault(f.name, None)
-        for df in s.fields:
-            sl = self.P[df.start : df.start + df.size]
-            vals[df.name] = (
-                sl if df.scalar or len(df.shape) == 1 else ca.reshape(sl, df.shape[0], df.shape[1])
-            )
+        vals = {
+            f.name: getattr(ctx0, f.name) if f.metadata.get("structure") else data.get(f.name)
+            for f in dataclasses.fields(ctx0)
+        }
         ctx = type(ctx0)(**vals)
-        bk = cc._parametric_backend()
-        cfg = problem.cost.smoothed(True)
+        bk = CasadiSingle()
+        settings = Settings.of(problem.cost.smoothed(True), eps=eps, beta=beta)
         traj = PARAMETERISATIONS[problem.decision.kind].predict(bk, self.X.T, ctx)
-        self.J = total_cost(bk, traj, ctx, cfg, resolve_terms(cfg, ctx))
+        terms = resolve_terms(problem.cost, ctx0)
+        self.J = total_cost(bk, traj, ctx, settings, terms, weights)
         opti.minimize(self.J)
         opti.subject_to(opti.bounded(self.LO, self.X, self.HI))
         opti.solver(
@@ -96,10 +99,8 @@ class OptiPeer:
         self.opti = opti
 
     def solve(self, problem: Any, x0: np.ndarray) -> np.ndarray:
-        from solvers import _casadi_cost as cc
-
         lo, hi = problem.bounds
-        self.opti.set_value(self.P, cc.pack_parameters(problem, self.structure))
+        self.opti.set_value(self.P, problem.parameters())
         self.opti.set_value(self.LO, lo)
         self.opti.set_value(self.HI, hi)
         self.opti.set_initial(self.X, x0)
@@ -158,11 +159,10 @@ def bench_mpc_fast_vs_opti(quick: bool) -> dict[str, Any]:
 
 
 def _qp_data(problem: Any, x0: np.ndarray) -> tuple[Any, Any, Any]:
-    from solvers import _casadi_cost as cc
     from solvers import qp
 
     o = qp.QPOptions()
-    graph, p = cc.graph_for(problem)
+    graph, p = problem.compile(), problem.parameters()
     lay = qp._layout(graph, o.changes)
     lo, hi = problem.bounds
     width = np.where(hi > lo, hi - lo, 1.0)

@@ -1,9 +1,9 @@
-"""The same cost on every backend: numpy batch vs CasADi graph, and exact vs numerical gradient.
+"""The same cost on every backend: numpy batch vs compiled cost, and exact vs numerical gradient.
 
 The terms are written once (``toolkit.cost.terms``); these tests prove that the numpy batch
-``evaluate`` and the CasADi ``symbolic`` graph give the same ``J`` (to 1e-9 relative at >= 100
-random points per configuration), and that ``value_and_grad`` (CasADi AD) matches central
-finite differences of ``evaluate``.
+``evaluate`` and the compiled CasADi cost ``compile()`` at ``parameters()`` give the same ``J``
+(to 1e-9 relative at >= 100 random points per configuration), and that ``value_and_grad``
+(CasADi AD) matches central finite differences of ``evaluate``.
 """
 
 import math
@@ -12,10 +12,23 @@ import numpy as np
 import pytest
 
 from toolkit.collision import RiskRadiusConfig, ScdConfig, detect
-from toolkit.cost import CostConfig, DecisionConfig, Weights, build_problem, cost_preset
+from toolkit.cost import (
+    CostConfig,
+    DecisionConfig,
+    Weights,
+    build_count,
+    build_problem,
+    cost_preset,
+)
 from toolkit.vehicle import VehicleParams, VehicleState
 
 N_POINTS = 120
+
+
+def _compiled(prob, X):
+    """The compiled cost of ``prob`` at each row of ``X`` (one CasADi map call)."""
+    fn = prob.compile().value_function()
+    return np.asarray(fn.map(X.shape[0])(X.T, prob.parameters())).reshape(-1)
 
 
 def _problem(cost, decision, *, seed=0, n=5, m=3, params=None):
@@ -67,8 +80,7 @@ def test_numpy_and_casadi_give_the_same_objective(config, decision):
     assert prob.context.flagged.any()
     X = _points(prob, np.random.default_rng(1))
     j_np = prob.evaluate(X)
-    fn = prob.symbolic().function
-    j_ca = np.asarray(fn.map(X.shape[0])(X.T)).reshape(-1)
+    j_ca = _compiled(prob, X)
     assert np.all(np.isfinite(j_np))
     np.testing.assert_allclose(j_ca, j_np, rtol=1e-9, atol=0)
 
@@ -89,13 +101,25 @@ def test_exact_gradient_matches_central_differences(config, decision):
         np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * max(1.0, abs(J)))
 
 
-def test_symbolic_graph_is_built_once_and_cached():
+def test_compiled_cost_is_shared_by_every_problem_of_a_structure():
+    """New weights and new data are new parameters, never a new graph."""
     prob = _problem(cost_preset("default"), DecisionConfig())
-    assert prob.symbolic() is prob.symbolic()
+    compiled = prob.compile()
+    assert prob.compile() is compiled
     prob.value_and_grad(prob.start())
-    vg = prob._value_grad
-    prob.value_and_grad(prob.start())
-    assert prob._value_grad is vg
+    built = build_count()
+    heavy = CostConfig(weights=Weights(risk=55.0, heading=0.2, speed=3.0, goal=0.1, fov=1.5))
+    other = _problem(heavy, DecisionConfig(), seed=9)
+    assert other.structure_key == prob.structure_key
+    assert other.compile() is compiled
+    X = _points(other, np.random.default_rng(5), k=20)
+    np.testing.assert_allclose(_compiled(other, X), other.evaluate(X), rtol=1e-9)
+    assert not np.allclose(other.evaluate(X), _problem(cost_preset("default"), DecisionConfig(),
+                                                       seed=9).evaluate(X))  # fmt: skip
+    other.value_and_grad(other.start())
+    assert build_count() == built
+    # A term choice is structure: another graph.
+    assert _problem(cost_preset("paper"), DecisionConfig()).structure_key != prob.structure_key
 
 
 def test_smooth_variant_shares_the_context_and_switches_the_penalties():
@@ -118,7 +142,7 @@ def test_value_and_grad_checks_the_shape():
 def test_problem_without_obstacles_has_no_risk_term():
     prob = _problem(cost_preset("default"), DecisionConfig(kind="direct"), m=0)
     X = _points(prob, np.random.default_rng(4), k=10)
-    j_ca = np.asarray(prob.symbolic().function.map(10)(X.T)).reshape(-1)
+    j_ca = _compiled(prob, X)
     np.testing.assert_allclose(j_ca, prob.evaluate(X), rtol=1e-12)
     assert "risk" not in prob.terms(X)
 
@@ -128,7 +152,7 @@ def test_same_cost_on_a_longer_horizon_and_with_substeps():
     for n in (1, 8):
         prob = _problem(cost_preset("default"), DecisionConfig(kind="sequence"), n=n, params=params)
         X = _points(prob, np.random.default_rng(n), k=100)
-        j_ca = np.asarray(prob.symbolic().function.map(100)(X.T)).reshape(-1)
+        j_ca = _compiled(prob, X)
         np.testing.assert_allclose(j_ca, prob.evaluate(X), rtol=1e-9)
 
 

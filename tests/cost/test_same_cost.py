@@ -1,10 +1,10 @@
 """The same cost through every backend the optimisers use, on problems of the paper scenarios.
 
 Backends: the numpy batch ``evaluate`` (SA, dual annealing, the final true-cost check of every
-solver), the problem's own CasADi ``symbolic`` graph, its AD path ``value_and_grad``, the
-parametric graph built once per structure (``solvers._casadi_cost``: the ``gradient`` solver
-and the MPC's NLPs, including the MPC's own value/gradient/Hessian function), and the QP's
-convex-outer/smooth-inner decomposition evaluated at the reference point. Problems are real
+solver), the compiled cost ``compile()`` at ``parameters()`` (built once per structure, weights
+and data as parameters), its AD path ``value_and_grad``, the ``gradient`` solver's and the
+MPC's functions of it (value/gradient, and the MPC's own Hessian function), the QP's
+convex-outer/smooth-inner pieces evaluated at the reference point, and the SA's C kernel. Problems are real
 planner steps of each paper scenario (constant-velocity obstacle predictions from the
 scenario files, ``solvers._cases``), at >= 100 random points each; agreement to 1e-9 relative.
 Derivatives: exact gradients against central finite differences of ``evaluate``.
@@ -12,15 +12,16 @@ Derivatives: exact gradients against central finite differences of ``evaluate``.
 
 from __future__ import annotations
 
+import zlib
 from functools import cache
 
 import numpy as np
 import pytest
 
 from solvers import _casadi_cost as cc
-from solvers import mpc, qp
+from solvers import _compiled, mpc, qp
 from solvers._cases import random_points, scenario_problem
-from toolkit.cost import CostConfig, Weights, cost_preset
+from toolkit.cost import AvoidanceProblem, CostConfig, Weights, build_count, cost_preset
 
 SCENARIOS = ["paper-s1", "paper-s2", "paper-s3", "paper-s4", "paper-s5", "paper-s5-noisy"]
 #: Planner times (s) with at least one flagged obstacle in each scenario (checked below),
@@ -74,43 +75,71 @@ def test_scenario_steps_have_flagged_obstacles(scenario: str) -> None:
         assert p.context.flagged.any()
 
 
+def _seed(*parts: str) -> int:
+    return zlib.crc32("/".join(parts).encode())
+
+
+def _kernel(prob: AvoidanceProblem):
+    """The SA's compiled C evaluate of ``prob``, or None without a working compiler."""
+    try:
+        return _compiled.compiled_problem(prob).evaluate
+    except _compiled.CompileUnavailable:
+        return None
+
+
 @pytest.mark.parametrize("cost", sorted(COSTS))
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_every_backend_gives_the_same_cost(scenario: str, kind: str, cost: str) -> None:
-    rng = np.random.default_rng(hash((scenario, kind, cost)) % 2**32)
+    rng = np.random.default_rng(_seed(scenario, kind, cost))
     for prob in problems(scenario, kind, cost):
         X = random_points(prob, N_POINTS, rng)
         ref = prob.evaluate(X)
         assert np.isfinite(ref).all()
-        sym = prob.symbolic().function
-        graph, p = cc.graph_for(prob)
-        value = graph.value(False)
-        fns = mpc._sqp_functions(graph, False)  # the MPC's own value-gradient and Hessian
-        lay = qp._layout(graph, "l1")
+        compiled, p = prob.compile(), prob.parameters()
+        value = cc.FastFunction(compiled.value_function())
+        grad = cc.FastFunction(compiled.value_grad_function())
+        fns = mpc._sqp_functions(compiled, False)  # the MPC's own value-gradient and Hessian
+        lay = qp._layout(compiled, "l1")
         for x, r in zip(X, ref, strict=True):
-            assert close(float(sym(x)), r)
             assert close(prob.value_and_grad(x)[0], r)
             assert close(value(x, p)[0][0], r)
+            assert close(grad(x, p)[0][0], r)
             assert close(fns.fg(x, p)[0][0], r)
             assert close(fns.hess(x, p)[0], r)
             assert close(qp.exact_model_value(lay, x, p), r)
+        if cost == "default":  # one kernel per structure: the C compiler is slow
+            kernel = _kernel(prob)
+            if kernel is not None:
+                assert close(kernel(X), ref)
 
 
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_one_graph_per_structure_serves_every_step(scenario: str, kind: str) -> None:
-    """The parametric graph built from one step evaluates the others: all data are parameters."""
-    cc.clear_cache()
-    first, *others = problems(scenario, kind, "default")
-    graph, _ = cc.graph_for(first)
+def test_one_compiled_cost_per_structure_serves_every_step_and_weight(
+    scenario: str, kind: str
+) -> None:
+    """The compiled cost built from one step evaluates the others, with other weights too:
+    all data and weights are parameters, no graph is built after the first."""
+    steps = [AvoidanceProblem(q.context, q.cost, q.decision)  # fresh: nothing compiled yet
+             for q in problems(scenario, kind, "default")]  # fmt: skip
+    first, *others = steps
+    compiled = first.compile()
+    f = cc.FastFunction(compiled.value_function())
+    built = build_count()
     rng = np.random.default_rng(1)
-    for prob in [*others, *problems(scenario, kind, "default")]:
-        g, p = cc.graph_for(prob)
-        assert g is graph
+    reweighted = [
+        AvoidanceProblem(q.context, q.cost.model_copy(update={"weights": w}), q.decision)
+        for q in steps
+        for w in (Weights(risk=3.0, heading=0.1, speed=2.0, goal=4.0, fov=0.5),
+                  Weights(risk=90.0, heading=7.0, speed=0.05, goal=0.05, fov=30.0))
+    ]  # fmt: skip
+    for prob in [*others, *reweighted]:
+        assert prob.compile() is compiled
         X = random_points(prob, 20, rng)
-        f = graph.value(False)
+        p = prob.parameters()
         assert close([f(x, p)[0][0] for x in X], prob.evaluate(X))
+    assert build_count() == built
 
 
 @pytest.mark.parametrize("cost", ["default", "paper"])
@@ -121,8 +150,8 @@ def test_exact_gradients_match_central_differences(scenario: str, kind: str, cos
     rng = np.random.default_rng(7)
     for prob in problems(scenario, kind, cost):
         smooth = prob.smooth_variant(True)
-        graph, p = cc.graph_for(prob)
-        vg = graph.value_grad(True)
+        vg = cc.FastFunction(prob.compile().value_grad_function(True))
+        p = prob.parameters()
         lo, hi = prob.bounds
         # Keep the FD stencil inside the bounds (the vehicle clips the speed at the bound).
         h = 1e-6

@@ -342,25 +342,26 @@ def test_numpy_backend_layout():
 
 @pytest.mark.parametrize("smooth", [False, True])
 @pytest.mark.parametrize("term", ["heading", "speed"])
-def test_vectorised_sequence_changes_equal_the_per_command_loop_bitwise(smooth, term):
-    """The numpy batch sums the N command changes in one pass; same bits as the loop the
-    CasADi backend (and a one-command decision) runs."""
+def test_vectorised_sequence_changes_equal_the_per_command_loop(smooth, term):
+    """The numpy batch takes the N command changes in one pass; the same value as the sum of
+    the per-command penalties (the CasADi backend's column of changes)."""
     from types import SimpleNamespace
 
+    from toolkit.cost import TERMS, Settings, penalty, term_value
     from toolkit.cost.backend import NumpyBatch
-    from toolkit.cost.terms import heading_term, speed_term
+    from toolkit.ops import wrap_angle
 
     rng = np.random.default_rng(7)
     cmds = list(rng.uniform(-4.0, 4.0, (12, 9)))  # 12 commands for 9 candidates, wrapping
     traj = SimpleNamespace(psi_c=cmds, v_c=cmds)
     ctx = SimpleNamespace(psi0=0.3, v0=1.1)
-    cfg = CostConfig(smooth=smooth)
-    fn = heading_term if term == "heading" else speed_term
-
-    class Looping(NumpyBatch):
-        name = "numpy-looping"  # not "numpy": takes the per-command loop
-
-    fast = fn(NumpyBatch(), traj, ctx, cfg)
-    loop = fn(Looping(), traj, ctx, cfg)
+    s = Settings.of(CostConfig(smooth=smooth))
+    fast = term_value(NumpyBatch(), TERMS[term], traj, ctx, s)
+    loop = np.zeros(9)
+    prev = ctx.psi0 if term == "heading" else ctx.v0
+    for c in cmds:
+        d = wrap_angle(NUMPY, c - prev) if term == "heading" else c - prev
+        loop = loop + penalty(NUMPY, s.change, d, eps=s.eps, beta=s.beta)
+        prev = c
     assert fast.shape == (9,)
-    assert np.array_equal(fast, loop)
+    np.testing.assert_allclose(fast, loop, rtol=1e-14, atol=0)

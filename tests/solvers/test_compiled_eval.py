@@ -200,11 +200,9 @@ def test_the_wrapper_is_a_problem_and_delegates(paper_problems: dict, toolchain_
     assert isinstance(cp, CompiledProblem) and cp.bounds is problem.bounds
     assert cp.context is problem.context and cp.dim == problem.dim
     np.testing.assert_array_equal(cp.start(), problem.start())
-    from solvers._casadi_cost import pack_parameters, structure_of
-
-    graph_p = pack_parameters(problem, structure_of(problem))
-    np.testing.assert_array_equal(cp.parameters[cp.kernel.layout.graph_index], graph_p)
-    assert sorted(cp.kernel.layout.graph_index) == list(range(graph_p.shape[0]))
+    # The kernel reads the compiled cost's own parameter vector (weights included).
+    assert cp.parameters is problem.parameters()
+    assert cp.kernel.key == problem.structure_key
 
 
 def test_segmented_kernel_is_bitwise_the_single_function(
@@ -212,20 +210,16 @@ def test_segmented_kernel_is_bitwise_the_single_function(
 ) -> None:
     import casadi as ca
 
-    from solvers._casadi_cost import graph_for
-
     problem = paper_problems["paper-s1"][0]
-    graph, p = graph_for(problem)
-    fn = ca.Function("J", [graph.x, graph.p], [graph.cost_expr()])
+    graph, p = problem.compile(), problem.parameters()
+    fn = ca.Function("J", [graph.x, graph.p], [graph.expr()])
     tc = toolchain_or_skip
     X = _points(problem, 23, seed=5)
     outs = []
     for segment in (10**6, 37):
         src = kernel_source(fn, width=tc.width, segment=segment)
         path, _ = _compiled._compile(src.code, tc, tc.width)
-        k = _compiled.Kernel(
-            _compiled.structure_of(problem), problem.dim, tc.width, path, 0.0, 0.0, 0, 0
-        )
+        k = _compiled.Kernel(problem.structure_key, problem.dim, tc.width, path, 0.0, 0.0, 0, 0)
         outs.append(k(X, p))
         assert src.n_segments == (1 if segment > src.n_row else -(-src.n_row // 37))
     assert outs[0].tobytes() == outs[1].tobytes()

@@ -120,15 +120,24 @@ def test_bad_options_name_the_option() -> None:
         solvers.get_minimizer("gradient", {"derivatives": "finite-differences"})
 
 
-def test_parametric_derivatives_need_an_avoidance_problem() -> None:
+def test_parametric_derivatives_need_a_compiled_problem() -> None:
     class Plain:
         bounds = (np.zeros(2), np.ones(2))
 
         def evaluate(self, X):
             return (X**2).sum(axis=1)
 
-    res = solvers.minimize(Plain(), np.full(2, 0.5), method="gradient",
+    class WithGradient(Plain):
+        capabilities = frozenset({"gradient"})
+
+        def gradient(self, X):
+            return 2.0 * X
+
+    res = solvers.minimize(WithGradient(), np.full(2, 0.5), method="gradient",
                            options={"derivatives": "parametric"})  # fmt: skip
-    assert res.status == STATUS_FAILED and "avoidance problem" in res.message
+    assert res.status == STATUS_FAILED and "'compiled' capability" in res.message
+    assert solvers.minimize(WithGradient(), np.full(2, 0.5), method="gradient").success
+    # Without the capability the registry refuses before the solver runs, naming it.
     res = solvers.minimize(Plain(), np.full(2, 0.5), method="gradient")
-    assert res.status == STATUS_FAILED and "value_and_grad" in res.message
+    assert res.status == STATUS_FAILED and "'gradient'" in res.message
+    assert "value_and_grad" in res.message

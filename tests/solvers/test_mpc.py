@@ -1,7 +1,7 @@
 """The ``mpc`` solver: every method and risk mode on scenario problems, budgets, failures.
 
-The generic contract suite skips ``mpc`` (it needs the ``"avoidance"`` capability: a
-``toolkit.cost`` problem); the same properties are checked here on avoidance problems.
+The contract suite (``test_solvers_contract.py``) runs ``mpc`` on avoidance problems like every
+other solver; here the MPC's own methods, risk modes, budgets and failures.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers import _casadi_cost as cc
 from solvers._cases import CountingProblem, scenario_problem, with_nan_data
 from toolkit.cost import AvoidanceProblem
 from toolkit.optim import STATUS_BUDGET, STATUS_FAILED, STATUS_OK, Budget
@@ -82,10 +81,10 @@ def test_constraint_mode_keeps_every_zone_when_it_succeeds(name: str) -> None:
         prob, prob.start(), method="mpc", options={"method": "ipopt", "risk": "constraint"}
     )
     assert res.success, res.message
-    graph, p = cc.graph_for(prob)
+    graph, p = prob.compile(), prob.parameters()
     import casadi as ca
 
-    margin = ca.Function("m", [graph.x, graph.p], [ca.vec(graph.margin_expr())])
+    margin = ca.Function("m", [graph.x, graph.p], [ca.vec(graph.margin())])
     assert float(np.max(np.asarray(margin(res.x, p)))) <= 1e-6
     assert res.extra["max_violation"] <= 1e-6
 
@@ -148,10 +147,12 @@ def test_one_build_per_structure() -> None:
     b = scenario_problem("paper-s1", t=13.0, n_steps=5, kind="sequence")
     m = solvers.get_minimizer("mpc", {"method": "ipopt"})
     m(a, a.start())
-    graph, _ = cc.graph_for(a)
+    graph = a.compile()
     n_built = len(graph._fns)
+    built = solvers.build_counts()
     m(b, b.start())
-    assert cc.graph_for(b)[0] is graph and len(graph._fns) == n_built
+    assert b.compile() is graph and len(graph._fns) == n_built
+    assert solvers.build_counts() == built
 
 
 def test_not_an_avoidance_problem_is_a_reported_failure() -> None:
@@ -162,7 +163,7 @@ def test_not_an_avoidance_problem_is_a_reported_failure() -> None:
             return (X**2).sum(axis=1)
 
     res = solvers.minimize(Plain(), np.full(2, 0.5), method="mpc")
-    assert res.status == STATUS_FAILED and "context/cost/decision" in res.message
+    assert res.status == STATUS_FAILED and "'compiled'" in res.message
 
 
 def test_episode_records_injected_failures_and_completes() -> None:

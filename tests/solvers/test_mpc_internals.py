@@ -105,8 +105,8 @@ def test_convexify_equals_floored_eigenvalue_reflection(seed: int):
         assert B is H  # positive definite: used as is
 
 
-def _direct_hessian(graph, cfg):
-    J = graph.cost_expr(cfg)
+def _direct_hessian(graph, smooth):
+    J = graph.expr(smooth=smooth)
     fn = ca.Function(
         "d", [graph.x, graph.p], [J, ca.densify(ca.gradient(J, graph.x)),
                                    ca.densify(ca.hessian(J, graph.x)[0])],
@@ -129,10 +129,9 @@ def test_sequence_hessian_equals_casadi_hessian_of_the_whole_cost(scenario, t, n
     cost = "paper" if scenario.endswith("-paper-cost") else None
     scenario = scenario.removesuffix("-paper-cost")
     prob = scenario_problem(scenario, t=t, n_steps=n, kind="sequence", cost=cost)
-    graph, p = cc.graph_for(prob)
-    cfg = graph.cost_config.smoothed(True) if smooth else graph.cost_config
-    seq = sequence_hessian(graph, cfg)
-    ref = _direct_hessian(graph, cfg)
+    graph, p = prob.compile(), prob.parameters()
+    seq = sequence_hessian(graph, smooth)
+    ref = _direct_hessian(graph, smooth)
     assert seq._folded == (cost is None)  # the paper clearance couples positions and psi_1
     rng = np.random.default_rng(n)
     lo, hi = prob.bounds
@@ -153,9 +152,8 @@ def test_sequence_hessian_equals_casadi_hessian_of_the_whole_cost(scenario, t, n
 
 def test_sequence_hessian_matches_differences_of_the_gradient():
     prob = scenario_problem("paper-s4", t=4.0, n_steps=5, kind="sequence")
-    graph, p = cc.graph_for(prob)
-    cfg = graph.cost_config.smoothed(True)
-    seq = sequence_hessian(graph, cfg)
+    graph, p = prob.compile(), prob.parameters()
+    seq = sequence_hessian(graph, True)
     x = prob.start() + 0.05
     _, _, h = seq(x, p)
     eps = 1e-6
@@ -169,16 +167,15 @@ def test_sequence_hessian_matches_differences_of_the_gradient():
 
 def test_sequence_hessian_refuses_other_decisions():
     prob = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="potential-field")
-    graph, _ = cc.graph_for(prob)
     with pytest.raises(ValueError, match="sequence"):
-        sequence_hessian(graph, graph.cost_config)
+        sequence_hessian(prob.compile(), False)
 
 
 def test_sqp_uses_the_sequence_hessian_for_sequences_only():
     seq = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="sequence")
     pf = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="potential-field")
-    assert M._sqp_functions(cc.graph_for(seq)[0], True).hessian_form == "sequence"
-    assert M._sqp_functions(cc.graph_for(pf)[0], True).hessian_form == "direct"
+    assert M._sqp_functions(seq.compile(), True).hessian_form == "sequence"
+    assert M._sqp_functions(pf.compile(), True).hessian_form == "direct"
 
 
 @pytest.mark.parametrize("hessian", ["exact", "bfgs"])
@@ -252,19 +249,18 @@ def test_pdas_refuses_a_matrix_that_cannot_be_positive_definite():
     assert not ok and it == 0 and np.array_equal(d, np.zeros(2))
 
 
-def test_structure_layout_cache_reads_list_and_scalar_fields_like_arrays():
+def test_structure_key_and_parameters_read_list_and_scalar_fields_like_arrays():
     import dataclasses
+
+    from toolkit.cost import AvoidanceProblem
 
     prob = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="sequence")
     ctx = prob.context
     listed = dataclasses.replace(ctx, centre_x=ctx.centre_x.tolist(), x0=np.float64(ctx.x0))
-
-    class Listed:
-        context, cost, decision = listed, prob.cost, prob.decision
-
-    a, b = cc.structure_of(prob), cc.structure_of(Listed())
-    assert a.key == b.key and a.n_p == b.n_p
-    np.testing.assert_array_equal(cc.pack_parameters(prob, a), cc.pack_parameters(Listed(), b))
+    other = AvoidanceProblem(listed, prob.cost, prob.decision)
+    assert other.structure_key == prob.structure_key
+    assert other.compile() is prob.compile()
+    np.testing.assert_array_equal(other.parameters(), prob.parameters())
     # A different shape is a different structure, not a stale cached layout.
     fewer = scenario_problem("paper-s1", t=12.0, n_steps=4, kind="sequence")
-    assert cc.structure_of(fewer).key != a.key
+    assert fewer.structure_key != prob.structure_key

@@ -1,7 +1,7 @@
 """The ``qp`` solver: the convex model, OSQP against the same QP in cvxpy, and the solver loop.
 
-The generic contract suite skips ``qp`` (it needs a ``toolkit.cost`` problem); the same
-properties are checked here on avoidance problems of the paper scenarios.
+The contract suite (``test_solvers_contract.py``) runs ``qp`` on avoidance problems like every
+other solver; here the QP's own model, back ends and loop.
 """
 
 from __future__ import annotations
@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers import _casadi_cost as cc
 from solvers import qp
 from solvers._cases import CountingProblem, random_points, scenario_problem, with_nan_data
 from toolkit.cost import CostConfig, cost_preset
@@ -25,7 +24,7 @@ CASES = [("paper-s1", 12.0), ("paper-s4", 5.0), ("paper-s3", 8.0)]
 
 
 def linearisation(prob, x, *, changes="l1", trust=0.25, prox=10.0):
-    graph, p = cc.graph_for(prob)
+    graph, p = prob.compile(), prob.parameters()
     lay = qp._layout(graph, changes)
     lo, hi = prob.bounds
     width = np.where(hi > lo, hi - lo, 1.0)
@@ -62,7 +61,7 @@ def test_osqp_and_cvxpy_solve_the_same_qp(sid: str, t: float, cost: str, changes
 @pytest.mark.parametrize("kind", ["sequence", "potential-field", "direct"])
 def test_model_at_the_reference_is_the_true_cost(kind: str, cost: str) -> None:
     prob = scenario_problem("paper-s1", t=12.0, n_steps=5, kind=kind, cost=COSTS[cost])
-    graph, p = cc.graph_for(prob)
+    graph, p = prob.compile(), prob.parameters()
     lay = qp._layout(graph, "l1")
     X = random_points(prob, 50, np.random.default_rng(1))
     f = prob.evaluate(X)
@@ -131,23 +130,6 @@ def test_nan_in_the_data_is_a_reported_failure(field: str) -> None:
     lo, hi = prob.bounds
     res = solvers.minimize(prob, 0.5 * (lo + hi), method="qp")
     assert res.status == STATUS_FAILED and not res.success and res.message
-
-
-def test_a_model_out_of_date_with_the_cost_is_a_reported_failure(monkeypatch) -> None:
-    """If the QP's re-stated pieces drift from the cost, it says so instead of optimising."""
-    real = cc.composite_pieces
-
-    def drop_fov(graph):
-        return [pc for pc in real(graph) if pc.name != "fov"]
-
-    monkeypatch.setattr(cc, "composite_pieces", drop_fov)
-    cc.clear_cache()
-    prob = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="direct")
-    x0 = prob.start()
-    x0[0] += 2.0  # a heading outside the field-of-view window: the fov term is active
-    res = solvers.minimize(prob, x0, method="qp")
-    cc.clear_cache()
-    assert res.status == STATUS_FAILED and "out of date" in res.message
 
 
 def test_bad_options_name_the_option() -> None:

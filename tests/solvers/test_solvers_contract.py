@@ -1,8 +1,10 @@
 """The solver contract, checked for every registered solver (``solvers.available()``).
 
 A new solver is covered as soon as ``solvers/__init__.py`` imports its module. Solvers that need
-more than ``bounds``/``evaluate`` declare it (``register(..., requires={"gradient"})``) and are
-skipped on problems whose ``capabilities`` lack it.
+more than ``bounds``/``evaluate`` declare it (``register(..., requires={"gradient"})``, names
+from ``toolkit.optim.CAPABILITIES``); on the generic test problems below, a method is skipped
+where the problem lacks a capability it needs. The avoidance problems at the end advertise every
+capability a registered solver requires: there, every solver runs, with no skip.
 
 The contract (docs/solvers.md): all result fields filled and typed; ``x`` inside the bounds and,
 on success, ``fun == evaluate(x)``; every evaluated row inside the bounds; ``nfev <= max_evals``
@@ -274,3 +276,81 @@ def test_bound_minimizer_matches_minimize(method: str) -> None:
     a = m(KNOWN["himmelblau"], STARTS["himmelblau"], budget=SMALL, rng=5)
     b = solve(method, KNOWN["himmelblau"], STARTS["himmelblau"], rng=5)
     assert a.x.tobytes() == b.x.tobytes() and a.fun == b.fun and a.nfev == b.nfev
+
+
+# --- the contract on avoidance problems: every registered solver, no capability skip ---------
+
+AVOIDANCE = [("paper-s1", 12.0, "potential-field"), ("paper-s4", 5.0, "direct"),
+             ("paper-s2", 11.0, "sequence")]  # fmt: skip
+AVOIDANCE_BUDGET = Budget(max_evals=300)
+
+
+def _avoidance(case: tuple[str, float, str]):
+    from solvers._cases import scenario_problem
+
+    sid, t, kind = case
+    return scenario_problem(sid, t=t, n_steps=5, kind=kind)
+
+
+@pytest.fixture(params=AVOIDANCE, ids=lambda c: f"{c[0]}-{c[2]}")
+def avoidance(request: pytest.FixtureRequest):
+    return _avoidance(request.param)
+
+
+def test_every_solver_can_run_every_avoidance_problem() -> None:
+    from toolkit.cost import AvoidanceProblem
+
+    for m in METHODS:
+        assert solvers.get_spec(m).requires <= AvoidanceProblem.capabilities, m
+
+
+def test_avoidance_result_is_typed_true_cost_in_bounds_and_counted(method: str, avoidance) -> None:
+    from solvers._cases import CountingProblem
+
+    problem = CountingProblem(avoidance)
+    x0 = avoidance.start()
+    res = solvers.minimize(problem, x0, method=method, budget=AVOIDANCE_BUDGET, rng=3)
+    assert isinstance(res, OptimizeResult) and res.method == method
+    assert res.x.dtype == np.float64 and res.x.shape == x0.shape
+    assert res.success and res.status in (STATUS_OK, STATUS_BUDGET), res.message
+    assert in_bounds(avoidance, res.x)
+    assert problem.bad == []
+    # Rows of evaluate, plus (gradient) evaluations of the compiled cost: never more than asked.
+    assert problem.rows <= res.nfev <= AVOIDANCE_BUDGET.max_evals
+    assert res.fun == pytest.approx(float(avoidance.evaluate(res.x[None, :])[0]), rel=1e-12)
+    assert res.fun <= float(avoidance.evaluate(x0[None, :])[0])
+
+
+def test_avoidance_solves_are_deterministic_per_seed(method: str, avoidance) -> None:
+    x0 = avoidance.start()
+    a, b = (
+        solvers.minimize(avoidance, x0, method=method, budget=AVOIDANCE_BUDGET, rng=7)
+        for _ in range(2)
+    )
+    assert a.x.tobytes() == b.x.tobytes() and (a.fun, a.nfev, a.nit) == (b.fun, b.nfev, b.nit)
+
+
+def test_avoidance_nan_data_is_a_reported_failure(method: str) -> None:
+    from solvers._cases import with_nan_data
+
+    problem = with_nan_data(_avoidance(AVOIDANCE[0]), "radius")
+    res = solvers.minimize(problem, problem.start(), method=method, budget=AVOIDANCE_BUDGET)
+    assert res.status == STATUS_FAILED and not res.success and res.message
+    assert in_bounds(problem, res.x)
+
+
+def test_avoidance_x0_outside_the_bounds_is_clipped(method: str, avoidance) -> None:
+    lo, hi = avoidance.bounds
+    res = solvers.minimize(avoidance, hi + 1.0, method=method, budget=AVOIDANCE_BUDGET, rng=0)
+    assert res.success and in_bounds(avoidance, res.x)
+
+
+def test_a_missing_capability_is_a_reported_failure_naming_it(method: str) -> None:
+    spec = solvers.get_spec(method)
+    if not spec.requires:
+        assert solvers.minimize(ShiftedSphere(), STARTS["sphere"], method=method).success
+        return
+    res = solvers.minimize(Raising(), np.array([0.5, 0.5]), method=method)
+    assert res.status == STATUS_FAILED and not res.success
+    for cap in spec.requires:
+        assert repr(cap) in res.message

@@ -10,6 +10,7 @@ decision                  ``X`` (B, d)                 ``x`` SX row (1, d)
 per candidate             (B,)                         SX (1, 1)
 per step                  (N, B)                       SX row (1, N)
 per obstacle and step     (M, N, B)                    SX (M, N)
+changes of K commands     (K, B) (K > 1) or (B,)       SX column (K, 1)
 constants per (i, j)      ``obstacle_const``: (M,N,1)  ndarray (M, N) (CasADi takes it)
 ========================  ===========================  ====================================
 
@@ -91,6 +92,18 @@ class NumpyBatch:
         return np.stack(parts, axis=0)
 
     @staticmethod
+    def changes(cmds: list[Any], first: Any) -> Any:
+        """``c_k - c_{k-1}`` of per-candidate commands (B,) from ``first``: (B,) for one
+        command, per step (K, B) for K > 1 (all at once)."""
+        if len(cmds) == 1:
+            return cmds[0] - first
+        c = np.stack(cmds)
+        prev = np.empty_like(c)
+        prev[0] = first
+        prev[1:] = c[:-1]
+        return c - prev
+
+    @staticmethod
     def per_obstacle_step(a: Any, m: int) -> Any:
         """Per step (N, B) -> broadcastable per obstacle and step (1, N, B)."""
         del m
@@ -125,10 +138,27 @@ class CasadiSingle:
         self.xp = casadi_ops()
 
     @staticmethod
-    def matmul(a: Any, b: np.ndarray) -> Any:
+    def matmul(a: Any, b: Any) -> Any:
+        """``a @ b``; ``b`` a numpy array or a CasADi matrix (a parameter of the compiled cost)."""
         import casadi as ca
 
-        return ca.mtimes(a, ca.DM(b))
+        if isinstance(b, ca.SX | ca.MX | ca.DM):
+            return ca.mtimes(a, b)
+        return ca.mtimes(a, ca.DM(np.asarray(b, dtype=float)))
+
+    @staticmethod
+    def changes(cmds: list[Any], first: Any) -> Any:
+        """``c_k - c_{k-1}`` from ``first``: SX (1, 1) for one command, column (K, 1) for K."""
+        import casadi as ca
+
+        if len(cmds) == 1:
+            return cmds[0] - first
+        out = []
+        prev = first
+        for c in cmds:
+            out.append(c - prev)
+            prev = c
+        return ca.vertcat(*out)
 
     @staticmethod
     def rollout(

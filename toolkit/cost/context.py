@@ -9,7 +9,7 @@ work.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,7 +17,12 @@ from toolkit.collision.scd import ScdResult
 from toolkit.cost.config import CostConfig, DecisionConfig
 from toolkit.vehicle import VehicleParams, VehicleState, fov_heading_window
 
-__all__ = ["CostContext", "attraction_vector", "build_context"]
+__all__ = ["STRUCTURE", "CostContext", "attraction_vector", "build_context"]
+
+#: Field metadata of the context fields that fix the compiled cost's structure (sizes and the
+#: prediction model, which the rollout builds into the graph); every other field is data, a
+#: parameter of the compiled cost (:mod:`toolkit.cost.compiled`).
+STRUCTURE = {"structure": True}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -58,13 +63,16 @@ class CostContext:
         (``DecisionConfig.repulsion``); zero for unflagged obstacles.
     flagged : ndarray of bool, shape (M,)
         Obstacles flagged by SCD.
+
+    ``m``, ``n``, ``dt``, ``params`` and ``substeps`` are structure (:data:`STRUCTURE`);
+    the other fields are the step's data.
     """
 
-    m: int
-    n: int
-    dt: float
-    params: VehicleParams
-    substeps: int
+    m: int = field(metadata=STRUCTURE)
+    n: int = field(metadata=STRUCTURE)
+    dt: float = field(metadata=STRUCTURE)
+    params: VehicleParams = field(metadata=STRUCTURE)
+    substeps: int = field(metadata=STRUCTURE)
     x0: float
     y0: float
     psi0: float

@@ -1,28 +1,30 @@
 """The avoidance problem of one planner step: Eq. (22), ``min J`` over a bounded decision.
 
-:class:`AvoidanceProblem` satisfies :class:`toolkit.optim.Problem` (``bounds``, batched
-``evaluate``) and adds the symbolic form (:meth:`AvoidanceProblem.symbolic`, a CasADi SX graph
-of the *same* term code) and exact derivatives (:meth:`AvoidanceProblem.value_and_grad`, CasADi
-AD of that graph, built lazily once per problem).
+:class:`AvoidanceProblem` satisfies :class:`toolkit.optim.StructuredProblem`: ``bounds`` and
+a batched numpy ``evaluate`` (for population solvers), and its compiled form
+(:meth:`AvoidanceProblem.compile`, a CasADi function ``J(x, p)`` of the *same* terms, built once
+per :attr:`~AvoidanceProblem.structure_key` with this step's numbers in
+:meth:`~AvoidanceProblem.parameters`), from which exact derivatives
+(:meth:`AvoidanceProblem.value_and_grad`), the MPC's NLPs and the QP's convex model are derived.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from toolkit.collision.scd import ScdResult
-from toolkit.cost.backend import CasadiSingle, NumpyBatch
+from toolkit.cost.backend import NumpyBatch
+from toolkit.cost.compiled import CompiledCost, compiled_cost, structure_key
 from toolkit.cost.config import CostConfig, DecisionConfig
 from toolkit.cost.context import CostContext, build_context
 from toolkit.cost.parameterisation import PARAMETERISATIONS, Trajectory
-from toolkit.cost.terms import resolve_terms, total_cost
+from toolkit.cost.terms import Settings, resolve_terms, term_value, total_cost
 from toolkit.optim import FloatArray
 from toolkit.vehicle import VehicleParams, VehicleState
 
-__all__ = ["AvoidanceProblem", "SymbolicCost", "build_problem"]
+__all__ = ["AvoidanceProblem", "build_problem"]
 
 _NUMPY = NumpyBatch()
 
@@ -54,25 +56,6 @@ class _CommandsOnly(NumpyBatch):
 _COMMANDS = _CommandsOnly()
 
 
-@dataclass(frozen=True)
-class SymbolicCost:
-    """The objective as a CasADi graph.
-
-    Attributes
-    ----------
-    x : casadi.SX, shape (d, 1)
-        Decision symbol.
-    J : casadi.SX, shape (1, 1)
-        Objective expression of ``x``.
-    function : casadi.Function
-        ``J = function(x)``.
-    """
-
-    x: Any
-    J: Any
-    function: Any
-
-
 class AvoidanceProblem:
     """Bounded minimisation of the SAPF objective (Eq. 20-22) for one planner step.
 
@@ -84,7 +67,14 @@ class AvoidanceProblem:
         Objective configuration.
     decision : DecisionConfig
         Parameterisation and bounds.
+
+    Attributes
+    ----------
+    capabilities : frozenset of str
+        ``{"gradient", "compiled", "composite"}`` (:data:`toolkit.optim.CAPABILITIES`).
     """
+
+    capabilities: frozenset[str] = frozenset({"gradient", "compiled", "composite"})
 
     def __init__(self, context: CostContext, cost: CostConfig, decision: DecisionConfig) -> None:
         try:
@@ -98,13 +88,16 @@ class AvoidanceProblem:
         self.cost = cost
         self.decision = decision
         self._terms = resolve_terms(cost, context)
+        self._settings = Settings.of(cost)
+        self._weights = {t.name: float(getattr(cost.weights, t.name)) for t in self._terms}
         lo, hi = self._param.bounds(context, decision)
         lo.setflags(write=False)
         hi.setflags(write=False)
         self._bounds = (lo, hi)
         self._dim = int(lo.shape[0])
-        self._symbolic: SymbolicCost | None = None
-        self._value_grad: Any = None
+        self._key: tuple | None = None
+        self._compiled: CompiledCost | None = None
+        self._p: FloatArray | None = None
 
     # --- Problem protocol -------------------------------------------------------------------
     @property
@@ -129,7 +122,7 @@ class AvoidanceProblem:
                 f"AvoidanceProblem.evaluate: X must have shape (B, {self._dim}), got {X.shape}"
             )
         traj = self._param.predict(_NUMPY, X, self.context)
-        J = total_cost(_NUMPY, traj, self.context, self.cost, self._terms)
+        J = total_cost(_NUMPY, traj, self.context, self._settings, self._terms, self._weights)
         if np.ndim(J) == 0:
             return np.full(X.shape[0], float(J))
         return np.asarray(J, dtype=float)
@@ -140,9 +133,9 @@ class AvoidanceProblem:
         X = np.atleast_2d(np.asarray(X, dtype=float))
         traj = self._param.predict(_NUMPY, X, self.context)
         out = {}
-        for name, _, term in self._terms:
-            val = term(_NUMPY, traj, self.context, self.cost)
-            out[name] = np.broadcast_to(np.asarray(val, dtype=float), (X.shape[0],)).copy()
+        for term in self._terms:
+            val = term_value(_NUMPY, term, traj, self.context, self._settings)
+            out[term.name] = np.broadcast_to(np.asarray(val, dtype=float), (X.shape[0],)).copy()
         return out
 
     def trajectory(self, x: FloatArray) -> Trajectory:
@@ -160,35 +153,40 @@ class AvoidanceProblem:
         """A feasible start point without avoidance (zero gains / current heading and speed)."""
         return self._param.start(self.context, self.decision)
 
-    def symbolic(self) -> SymbolicCost:
-        """The objective as a CasADi SX graph of the decision (built once, then cached)."""
-        if self._symbolic is None:
-            import casadi as ca
+    # --- the compiled form (toolkit.optim.StructuredProblem) ---------------------------------
+    @property
+    def structure_key(self) -> tuple:
+        """What fixes the compiled cost: parameterisation, context sizes and prediction model,
+        term choices and active terms; never data or weights (:mod:`toolkit.cost.compiled`)."""
+        if self._key is None:
+            self._key = structure_key(self.decision.kind, self.context, self.cost, self._terms)
+        return self._key
 
-            x = ca.SX.sym("x", self._dim)
-            bk = CasadiSingle()
-            traj = self._param.predict(bk, x.T, self.context)
-            J = total_cost(bk, traj, self.context, self.cost, self._terms)
-            J = ca.SX(J) if not isinstance(J, ca.SX) else J
-            fn = ca.Function("J", [x], [J], ["x"], ["J"])
-            self._symbolic = SymbolicCost(x=x, J=J, function=fn)
-        return self._symbolic
+    def compile(self) -> CompiledCost:
+        """The compiled cost ``J(x, p)`` of this problem's structure (built once per key in the
+        process, then shared by every problem of that structure)."""
+        if self._compiled is None:
+            self._compiled = compiled_cost(
+                self.structure_key, self.decision.kind, self.context, self.cost, self._terms
+            )
+        return self._compiled
+
+    def parameters(self) -> FloatArray:
+        """This step's parameter vector ``p`` of :meth:`compile` (read-only), shape ``(n_p,)``."""
+        if self._p is None:
+            p = self.compile().layout.pack(self.context, self.cost)
+            p.setflags(write=False)
+            self._p = p
+        return self._p
 
     def value_and_grad(self, x: FloatArray) -> tuple[float, FloatArray]:
-        """Objective and its exact gradient at ``x`` (d,) by CasADi AD of :meth:`symbolic`."""
+        """Objective and its exact gradient at ``x`` (d,), by CasADi AD of :meth:`compile`."""
         xv = np.asarray(x, dtype=float).reshape(-1)
         if xv.shape != (self._dim,):
             raise ValueError(
                 f"AvoidanceProblem.value_and_grad: x must have shape ({self._dim},), got {xv.shape}"
             )
-        if self._value_grad is None:
-            import casadi as ca
-
-            sym = self.symbolic()
-            self._value_grad = ca.Function(
-                "J_grad", [sym.x], [sym.J, ca.gradient(sym.J, sym.x)], ["x"], ["J", "g"]
-            )
-        J, g = self._value_grad(xv)
+        J, g = self.compile().value_grad_function(False)(xv, self.parameters())
         return float(J), np.asarray(g, dtype=float).reshape(-1)
 
     def smooth_variant(self, smooth: bool = True) -> AvoidanceProblem:

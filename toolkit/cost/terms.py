@@ -1,9 +1,21 @@
 """The terms of the SAPF objective, Eq. (20)-(21), each written once for every backend.
 
-Each term maps a :class:`~toolkit.cost.parameterisation.Trajectory` (in a backend layout, see
-:mod:`toolkit.cost.backend`) and the per-step :class:`~toolkit.cost.context.CostContext` to one
-value per candidate. The same Python code builds a numpy batch ``(B,)`` and a CasADi scalar;
-only the backend's ``xp`` ops and layout helpers differ. ``J = sum_k w_k term_k``.
+Each term is a :class:`Term`: an **inner** map from a
+:class:`~toolkit.cost.parameterisation.Trajectory` (in a backend layout, see
+:mod:`toolkit.cost.backend`) and the per-step :class:`~toolkit.cost.context.CostContext` to a
+block of entries, and an **outer** penalty applied to every entry:
+
+.. math::
+
+    \\mathrm{term}(x) = \\sum_e m_e \\, \\mathrm{outer}(z_e(x) ; o_e), \\qquad
+    J(x) = \\sum_k w_k \\, \\mathrm{term}_k(x)
+
+(``m_e`` the entry weights, e.g. the risk mask; ``o_e`` an offset of the outer function). The
+numpy batch (``evaluate``), the compiled CasADi cost (:mod:`toolkit.cost.compiled`: gradients,
+Hessians, MPC, the C kernel) and the QP's convex model (each outer replaced by its convex,
+non-smooth base, each inner linearised) are all derived from this one definition, so they
+cannot drift. Adding a term is one entry in :data:`TERMS` (and its weight in
+:class:`~toolkit.cost.config.Weights`).
 
 Terms (weights in :class:`~toolkit.cost.config.Weights`):
 
@@ -26,6 +38,7 @@ Terms (weights in :class:`~toolkit.cost.config.Weights`):
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -33,14 +46,25 @@ import numpy as np
 from toolkit.cost.config import CostConfig
 from toolkit.cost.context import CostContext
 from toolkit.cost.parameterisation import Trajectory
-from toolkit.ops import NUMPY, wrap_angle
+from toolkit.ops import wrap_angle
 
-__all__ = ["TERMS", "penalty", "resolve_terms", "risk_margin", "total_cost"]
+__all__ = [
+    "OUTER_KINDS",
+    "TERMS",
+    "Settings",
+    "Term",
+    "convex_outer",
+    "outer",
+    "outer_value",
+    "penalty",
+    "resolve_terms",
+    "risk_margin",
+    "term_value",
+    "total_cost",
+]
 
-Term = Callable[[Any, Trajectory, CostContext, CostConfig], Any]
 
-
-def penalty(xp: Any, kind: str, x: Any, *, eps: float, beta: float) -> Any:
+def penalty(xp: Any, kind: str, x: Any, *, eps: Any, beta: Any) -> Any:
     """Scalar penalty ``phi(x)`` by name, elementwise.
 
     ``"abs"``: ``|x|``; ``"smooth-abs"``: ``sqrt(x^2 + eps^2) - eps`` (zero at 0, within
@@ -59,13 +83,148 @@ def penalty(xp: Any, kind: str, x: Any, *, eps: float, beta: float) -> Any:
     raise ValueError(f"penalty: kind must be abs, smooth-abs, hinge or smooth-hinge, got {kind!r}")
 
 
-def risk_margin(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> Any:
-    """``R_ij - l_ij`` per obstacle and step (Eq. 20-21), the argument of the risk penalty.
+#: Outer functions of the terms: ``z -> outer(z; o)``, and the convex non-smooth base of each
+#: (the QP's model keeps the base and linearises the inner map).
+OUTER_KINDS: dict[str, str] = {
+    "abs": "abs",
+    "smooth-abs": "abs",
+    "hinge": "hinge",
+    "smooth-hinge": "hinge",
+    "linear": "linear",
+    "hinge-abs": "hinge-abs",
+    "smooth-hinge-abs": "hinge-abs",
+}
+
+
+def convex_outer(kind: str) -> str:
+    """The convex base of an outer kind: ``abs``, ``hinge``, ``linear`` or ``hinge-abs``."""
+    try:
+        return OUTER_KINDS[kind]
+    except KeyError:
+        raise ValueError(
+            f"outer: kind must be one of {sorted(OUTER_KINDS)}, got {kind!r}"
+        ) from None
+
+
+def outer(xp: Any, kind: str, z: Any, offset: Any, *, eps: Any, beta: Any) -> Any:
+    """Outer function ``outer(z; offset)`` elementwise (:data:`OUTER_KINDS`).
+
+    The penalties of :func:`penalty` ignore ``offset``; ``"linear"`` is ``z``;
+    ``"hinge-abs"`` is ``max(|z| - offset, 0)`` and ``"smooth-hinge-abs"`` its smooth form
+    ``smooth-hinge(smooth-abs(z) - offset)``.
+    """
+    if kind in ("abs", "smooth-abs", "hinge", "smooth-hinge"):
+        return penalty(xp, kind, z, eps=eps, beta=beta)
+    if kind == "linear":
+        return z
+    if kind in ("hinge-abs", "smooth-hinge-abs"):
+        a, h = ("smooth-abs", "smooth-hinge") if kind == "smooth-hinge-abs" else ("abs", "hinge")
+        return penalty(xp, h, penalty(xp, a, z, eps=eps, beta=beta) - offset, eps=eps, beta=beta)
+    raise ValueError(f"outer: kind must be one of {sorted(OUTER_KINDS)}, got {kind!r}")
+
+
+def outer_value(kind: str, z: np.ndarray, weight: np.ndarray, offset: np.ndarray) -> float:
+    """``sum weight * outer(z; offset)`` of a convex base kind, numerically (the QP's model)."""
+    if kind == "square":
+        return float(np.dot(weight, z * z))
+    if kind not in ("abs", "hinge", "linear", "hinge-abs"):
+        raise ValueError(f"outer_value: kind must be abs, hinge, linear or hinge-abs, got {kind!r}")
+    from toolkit.ops import NUMPY
+
+    return float(np.dot(weight, outer(NUMPY, kind, z, offset, eps=0.0, beta=1.0)))
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What a term may read besides the trajectory and the context.
+
+    The term *choices* (which penalty, which clearance, smooth or not) are structure; ``eps``
+    and ``beta`` are numbers (floats for numpy, parameters of the compiled cost).
+
+    Attributes
+    ----------
+    phi : str
+        Effective risk penalty (``CostConfig.effective_phi``).
+    change : str
+        Effective change penalty (``CostConfig.effective_change``).
+    clearance : str
+        ``CostConfig.clearance``.
+    smooth : bool
+        ``CostConfig.smooth``.
+    eps, beta : float or symbol
+        ``CostConfig.smooth_eps`` and ``CostConfig.softplus_beta``.
+    """
+
+    phi: str
+    change: str
+    clearance: str
+    smooth: bool
+    eps: Any
+    beta: Any
+
+    @staticmethod
+    def choices(cfg: CostConfig) -> tuple[str, str, str, bool]:
+        """The structural part of ``cfg``: ``(phi, change, clearance, smooth)``, effective."""
+        return (cfg.effective_phi, cfg.effective_change, cfg.clearance, cfg.smooth)
+
+    @classmethod
+    def of(cls, cfg: CostConfig, eps: Any = None, beta: Any = None) -> Settings:
+        """The settings of ``cfg`` (numbers from ``cfg`` unless given)."""
+        return cls(
+            *cls.choices(cfg),
+            eps=cfg.smooth_eps if eps is None else eps,
+            beta=cfg.softplus_beta if beta is None else beta,
+        )
+
+
+Inner = Callable[[Any, Trajectory, CostContext, Settings], Any]
+
+
+def _none(ctx: CostContext) -> None:
+    del ctx
+
+
+def _always(ctx: CostContext) -> bool:
+    del ctx
+    return True
+
+
+@dataclass(frozen=True)
+class Term:
+    """One term of Eq. (20): ``sum_e m_e outer(inner_e; offset_e)``.
+
+    Attributes
+    ----------
+    name : str
+        Name, also the name of its weight in :class:`~toolkit.cost.config.Weights`.
+    inner : callable
+        ``(bk, traj, ctx, settings) -> entries`` in the backend's layout (per candidate, per
+        step or per obstacle-step); smooth almost everywhere.
+    outer : callable
+        ``settings -> kind`` (:data:`OUTER_KINDS`).
+    offset : callable
+        ``ctx -> offset`` of the outer function (``None``: none).
+    entry_weight : callable
+        ``ctx -> m`` per obstacle-step constant (``None``: every entry weighs 1).
+    active : callable
+        ``ctx -> bool``: whether the term exists for this context (the risk needs M > 0).
+    """
+
+    name: str
+    inner: Inner
+    outer: Callable[[Settings], str]
+    offset: Callable[[CostContext], Any] = _none
+    entry_weight: Callable[[CostContext], Any] = _none
+    active: Callable[[CostContext], bool] = _always
+
+
+def risk_margin(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) -> Any:
+    """``R_ij - l_ij`` per obstacle and step (Eq. 20-21), the inner map of the risk term.
 
     ``d2 = |C_ij - P_j|`` is the distance from the centre to the AUV's predicted position at
     step j. For the "paper" clearance ``l = d + d1 + d2`` with ``d = |h(psi_c) x (C_ij - P_0)|``
     (distance from the centre to the AUV trajectory line: through the current position along
-    the first commanded heading; smooth abs when ``cfg.smooth``) and ``d1 = |C_ij - P_0|``
+    the first commanded heading; smooth abs when ``smooth``) and ``d1 = |C_ij - P_0|``
     (precomputed); otherwise ``l = d2``. Shape: the backend's per-obstacle-step layout.
     """
     xp = bk.xp
@@ -73,126 +232,101 @@ def risk_margin(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) ->
     dx = const(ctx.centre_x) - bk.per_obstacle_step(traj.px, ctx.m)
     dy = const(ctx.centre_y) - bk.per_obstacle_step(traj.py, ctx.m)
     clear = xp.sqrt(dx * dx + dy * dy)
-    if cfg.clearance == "paper":
+    if s.clearance == "paper":
         psi1 = traj.psi_c[0]
         hx = bk.per_obstacle_candidate(xp.cos(psi1))
         hy = bk.per_obstacle_candidate(xp.sin(psi1))
         cross = hx * const(ctx.rel_y) - hy * const(ctx.rel_x)
-        kind = "smooth-abs" if cfg.smooth else "abs"
-        d = penalty(xp, kind, cross, eps=cfg.smooth_eps, beta=cfg.softplus_beta)
+        kind = "smooth-abs" if s.smooth else "abs"
+        d = penalty(xp, kind, cross, eps=s.eps, beta=s.beta)
         clear = clear + d + const(ctx.d1)
     return const(ctx.radius) - clear
 
 
-def risk_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> Any:
-    """``sum_ij mask_ij phi(R_ij - l_ij)``, Eq. (20) first sum (see :func:`risk_margin`)."""
-    val = penalty(
-        bk.xp,
-        cfg.effective_phi,
-        risk_margin(bk, traj, ctx, cfg),
-        eps=cfg.smooth_eps,
-        beta=cfg.softplus_beta,
-    )
-    if ctx.mask is not None:
-        val = val * bk.obstacle_const(ctx.mask)
-    return bk.total(val)
+def _heading_changes(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) -> Any:
+    """``wrap(psi_c - psi_{c-1})`` per command, from the current heading."""
+    return wrap_angle(bk.xp, bk.changes(traj.psi_c, ctx.psi0))
 
 
-def heading_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> Any:
-    """``sum_c change(wrap(psi_c - psi_{c-1}))`` from the current heading (Eq. 20)."""
-    xp = bk.xp
-    kind = cfg.effective_change
-    if bk.name == "numpy" and len(traj.psi_c) > 1:  # a sequence: all changes at once
-        return _changes_numpy(traj.psi_c, ctx.psi0, kind, cfg.smooth_eps, wrap=True)
-    acc: Any = 0.0
-    prev: Any = ctx.psi0
-    for c in traj.psi_c:
-        acc = acc + penalty(xp, kind, wrap_angle(xp, c - prev), eps=cfg.smooth_eps, beta=1.0)
-        prev = c
-    return acc
+def _speed_changes(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) -> Any:
+    """``V_c - V_{c-1}`` per command, from the current speed."""
+    return bk.changes(traj.v_c, ctx.v0)
 
 
-def _changes_numpy(cmds: list[Any], first: Any, kind: str, eps: float, *, wrap: bool) -> Any:
-    """``sum_c change(c - c_prev)`` over stacked commands ``(N, B)``: the loop of
-    :func:`heading_term` / :func:`speed_term` vectorised (same operations, summed in the same
-    order: ``np.add.reduce`` over the leading axis adds row by row)."""
-    c = np.stack(cmds)
-    prev = np.empty_like(c)
-    prev[0] = first
-    prev[1:] = c[:-1]
-    d = c - prev
-    if wrap:
-        d = wrap_angle(NUMPY, d)
-    return np.add.reduce(penalty(NUMPY, kind, d, eps=eps, beta=1.0), axis=0)
-
-
-def speed_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> Any:
-    """``sum_c change(V_c - V_{c-1})`` from the current speed (Eq. 20)."""
-    xp = bk.xp
-    kind = cfg.effective_change
-    if bk.name == "numpy" and len(traj.v_c) > 1:
-        return _changes_numpy(traj.v_c, ctx.v0, kind, cfg.smooth_eps, wrap=False)
-    acc: Any = 0.0
-    prev: Any = ctx.v0
-    for c in traj.v_c:
-        acc = acc + penalty(xp, kind, c - prev, eps=cfg.smooth_eps, beta=1.0)
-        prev = c
-    return acc
-
-
-def goal_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> Any:
-    """Distance (m) from the predicted AUV position at step N to the predicted target."""
-    xp = bk.xp
+def _goal_distance(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) -> Any:
+    """Distance (m) from the predicted AUV position at step N to the predicted target
+    (``sqrt(|.|^2 + eps^2)`` when smooth)."""
     dx = bk.last(traj.px) - ctx.target_xn
     dy = bk.last(traj.py) - ctx.target_yn
-    eps2 = cfg.smooth_eps**2 if cfg.smooth else 0.0
-    return xp.sqrt(dx * dx + dy * dy + eps2)
+    eps2 = s.eps * s.eps if s.smooth else 0.0
+    return bk.xp.sqrt(dx * dx + dy * dy + eps2)
 
 
-def fov_term(bk: Any, traj: Trajectory, ctx: CostContext, cfg: CostConfig) -> Any:
-    """``hinge(|wrap(psi_c1 - beta)| - alpha/2)``: the next commanded heading outside Eq. (3).
-
-    Only the first command is penalised: the window is the one of the next step (bearing to the
-    target predicted one step ahead, from the current position).
-    """
-    xp = bk.xp
-    eps, beta = cfg.smooth_eps, cfg.softplus_beta
-    abs_kind, hinge_kind = ("smooth-abs", "smooth-hinge") if cfg.smooth else ("abs", "hinge")
-    off = penalty(xp, abs_kind, wrap_angle(xp, traj.psi_c[0] - ctx.fov_centre), eps=eps, beta=beta)
-    return penalty(xp, hinge_kind, off - ctx.fov_half, eps=eps, beta=beta)
+def _fov_offset(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) -> Any:
+    """``wrap(psi_c1 - beta)``: the next commanded heading relative to the Eq. (3) window's
+    centre (only the first command: the window is the next step's)."""
+    return wrap_angle(bk.xp, traj.psi_c[0] - ctx.fov_centre)
 
 
 TERMS: dict[str, Term] = {
-    "risk": risk_term,
-    "heading": heading_term,
-    "speed": speed_term,
-    "goal": goal_term,
-    "fov": fov_term,
+    t.name: t
+    for t in (
+        Term(
+            "risk",
+            risk_margin,
+            lambda s: s.phi,
+            entry_weight=lambda ctx: ctx.mask,
+            active=lambda ctx: ctx.m > 0,
+        ),
+        Term("heading", _heading_changes, lambda s: s.change),
+        Term("speed", _speed_changes, lambda s: s.change),
+        Term("goal", _goal_distance, lambda s: "linear"),
+        Term(
+            "fov",
+            _fov_offset,
+            lambda s: "smooth-hinge-abs" if s.smooth else "hinge-abs",
+            offset=lambda ctx: ctx.fov_half,
+        ),
+    )
 }
 
 
-def resolve_terms(cfg: CostConfig, ctx: CostContext) -> list[tuple[str, float, Term]]:
-    """The active ``(name, weight, term)`` triples: positive weights only; no risk term if M = 0."""
+def resolve_terms(cfg: CostConfig, ctx: CostContext) -> list[Term]:
+    """The active terms, in :data:`TERMS` order: positive weight and ``Term.active``."""
     out = []
     for name, term in TERMS.items():
-        w = float(getattr(cfg.weights, name))
-        if w > 0.0 and not (name == "risk" and ctx.m == 0):
-            out.append((name, w, term))
+        if float(getattr(cfg.weights, name, 0.0)) > 0.0 and term.active(ctx):
+            out.append(term)
     return out
+
+
+def term_value(bk: Any, term: Term, traj: Trajectory, ctx: CostContext, s: Settings) -> Any:
+    """Unweighted value of one term, ``sum_e m_e outer(inner_e; offset_e)`` (backend layout:
+    per candidate)."""
+    val = outer(
+        bk.xp, term.outer(s), term.inner(bk, traj, ctx, s), term.offset(ctx), eps=s.eps,
+        beta=s.beta,
+    )  # fmt: skip
+    m = term.entry_weight(ctx)
+    if m is not None:
+        val = val * bk.obstacle_const(m)
+    return bk.total(val)
 
 
 def total_cost(
     bk: Any,
     traj: Trajectory,
     ctx: CostContext,
-    cfg: CostConfig,
-    terms: list[tuple[str, float, Term]] | None = None,
+    s: Settings,
+    terms: list[Term],
+    weights: dict[str, Any],
 ) -> Any:
     """``J = sum_k w_k term_k`` for a trajectory, in the backend's layout (Eq. 20).
 
-    Returns ``0.0`` (a Python float) when no term is active.
+    ``weights`` maps each term's name to its weight (floats, or parameters of the compiled
+    cost). Returns ``0.0`` (a Python float) when no term is active.
     """
     acc: Any = 0.0
-    for _, w, term in resolve_terms(cfg, ctx) if terms is None else terms:
-        acc = acc + w * term(bk, traj, ctx, cfg)
+    for term in terms:
+        acc = acc + weights[term.name] * term_value(bk, term, traj, ctx, s)
     return acc
