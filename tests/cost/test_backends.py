@@ -169,3 +169,28 @@ def test_risk_radius_variant_reaches_the_cost():
         scd, auv, VehicleParams(), 0.5, tp[0], tp, CostConfig(radius="risk"), DecisionConfig()
     )
     np.testing.assert_allclose(prob.context.radius, 3.5)  # 1 + 2 + tr(0.25 I)
+
+
+def test_new_weights_reuse_every_compiled_form_of_the_structure():
+    """A tuning trial that changes weights builds nothing: no graph, no solver function, no
+    C kernel (``solvers.build_counts``)."""
+    import solvers
+    from solvers import _compiled
+
+    prob = _problem(cost_preset("default"), DecisionConfig(), seed=11)
+    for method in ("sa", "gradient", "mpc", "qp"):
+        solvers.minimize(prob, prob.start(), method=method, budget=None, rng=0)
+    before = solvers.build_counts()
+    for w in (Weights(risk=3.0, fov=1.0), Weights(risk=80.0, heading=4.0, goal=2.0)):
+        trial = _problem(CostConfig(weights=w), DecisionConfig(), seed=11)
+        assert trial.compile() is prob.compile()
+        for method in ("sa", "gradient", "mpc", "qp"):
+            res = solvers.minimize(trial, trial.start(), method=method, rng=0)
+            assert res.success, res.message
+            assert res.fun == pytest.approx(float(trial.evaluate(res.x[None])[0]), rel=1e-12)
+    assert solvers.build_counts() == before
+    try:
+        kernel = _compiled.kernel_for(prob)
+    except _compiled.CompileUnavailable:
+        return
+    assert _compiled.kernel_for(trial) is kernel

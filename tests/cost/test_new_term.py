@@ -38,9 +38,7 @@ def cruise(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def _problems() -> tuple[AvoidanceProblem, AvoidanceProblem]:
     base = scenario_problem("paper-s4", t=5.0, n_steps=5, kind="direct")
-    with_term = AvoidanceProblem(
-        base.context, CostConfig(weights=CruiseWeights()), base.decision
-    )
+    with_term = AvoidanceProblem(base.context, CostConfig(weights=CruiseWeights()), base.decision)
     return base, with_term
 
 

@@ -340,7 +340,7 @@ def test_avoidance_nan_data_is_a_reported_failure(method: str) -> None:
 
 
 def test_avoidance_x0_outside_the_bounds_is_clipped(method: str, avoidance) -> None:
-    lo, hi = avoidance.bounds
+    _, hi = avoidance.bounds
     res = solvers.minimize(avoidance, hi + 1.0, method=method, budget=AVOIDANCE_BUDGET, rng=0)
     assert res.success and in_bounds(avoidance, res.x)
 
