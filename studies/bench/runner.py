@@ -20,10 +20,12 @@ from typing import Any
 MODULES = (
     "studies.bench.tracking",
     "studies.bench.planner",
+    "studies.bench.planners",
     "studies.bench.cost",
     "studies.bench.solvers",
     "studies.bench.optimisers",
     "studies.bench.studies",
+    "studies.bench.plant",
 )
 
 REQUIRED = ("ours_ms", "peer", "peer_ms", "speedup", "target")

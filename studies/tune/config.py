@@ -47,12 +47,13 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from studies.sweep.config import stable_hash
 from toolkit.errors import ConfigError, from_pydantic
+from toolkit.limits import MAX_SEED, MAX_TRIALS
 
 SECTIONS = ("planner", "solver", "tracker", "sim")
 
@@ -114,7 +115,7 @@ class SuiteSpec(_Model):
     """A custom suite: every scenario with every seed."""
 
     scenarios: list[str] = Field(min_length=1)
-    seeds: list[int] = [0]
+    seeds: list[Annotated[int, Field(ge=0, le=MAX_SEED)]] = [0]
 
 
 class Base(_Model):
@@ -130,8 +131,8 @@ class TuneFile(_Model):
     solver: str | None = None
     suite: str | SuiteSpec = "paper"
     objective: Literal["weighted", "multi"] = "weighted"
-    trials: int = Field(default=50, ge=1)
-    seed: int = Field(default=0, ge=0)
+    trials: int = Field(default=50, ge=1, le=MAX_TRIALS)
+    seed: int = Field(default=0, ge=0, le=MAX_SEED)
     storage: str | None = None
     weights: Weights = Weights()
     base: Base = Base()
@@ -157,6 +158,29 @@ DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
         Param(name="planner.k_att", low=0.2, high=5.0, log=True),
         Param(name="planner.k_rep", low=0.5, high=50.0, log=True),
         Param(name="planner.rho_0", low=1.0, high=8.0),
+    ),
+    # The baselines of docs/planners.md: horizon, widening and the terms each one weighs.
+    "vo": (
+        Param(name="planner.horizon_s", low=2.0, high=20.0, log=True),
+        Param(name="planner.safety.margin", low=0.0, high=2.0),
+        Param(name="planner.safety.sqrt_scale", low=0.0, high=4.0),
+    ),
+    "dwa": (
+        Param(name="planner.n_steps", type="int", low=4, high=20),
+        Param(name="planner.weights.heading", low=0.1, high=5.0, log=True),
+        Param(name="planner.weights.clearance", low=0.05, high=5.0, log=True),
+        Param(name="planner.weights.velocity", low=0.05, high=5.0, log=True),
+        Param(name="planner.clearance_cap", low=1.0, high=8.0),
+        Param(name="planner.safety.margin", low=0.0, high=2.0),
+    ),
+    "sbmpc": (
+        Param(name="planner.n_steps", type="int", low=8, high=40),
+        Param(name="planner.k_coll", low=0.05, high=5.0, log=True),
+        Param(name="planner.close_distance", low=1.0, high=15.0),
+        Param(name="planner.k_p", low=0.5, high=10.0, log=True),
+        Param(name="planner.k_chi_starboard", low=0.2, high=5.0, log=True),
+        Param(name="planner.k_chi_port", low=0.2, high=10.0, log=True),
+        Param(name="planner.safety.margin", low=0.0, high=2.0),
     ),
 }
 
