@@ -30,6 +30,7 @@ nav:
   - SCD-SAPF: scd-sapf.md
   - Solvers: solvers.md
   - Optimisers compared: optimisers.md
+  - Planners compared: planners.md
   - Studies: studies.md
   - Tuning: tuning.md
   - Reproduction:
@@ -38,4 +39,6 @@ nav:
       - Section 4.2: reproduction/section-4-2.md
       - Section 4.3: reproduction/section-4-3.md
       - Parameter sets: reproduction/parameters.md
+      - Claims and verdicts: reproduction/claims.md
+      - Readings of the paper: reproduction/readings.md
   - Performance: performance.md

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from studies.argtypes import nonneg_int, positive_int
+from studies.argtypes import family_count, horizon_steps, nonneg_int
 
 EXIT_BAD_INPUT = 2
 
@@ -32,10 +32,12 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     from toolkit.scenarios import ids, make
 
     if args.family:
+        from studies.atomic import check_output_dir
         from studies.sweep.cli import family_command
 
         if not args.out:
             raise ValueError("--family needs --out DIR")
+        check_output_dir(args.out, "--out")
         return family_command(args.family, seed=args.seed, count=args.count, out=args.out)
     for sid in ids():
         desc = make(sid).description
@@ -50,25 +52,40 @@ TRACK_MODELS = ("raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss")
 def cmd_track(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
+    from studies.reproduce.readings import primary_reading
     from studies.runconfig import parse_sets
     from studies.section42.study import CONTINUITY, SECTION42_TRACKER
     from studies.track import track_motion
     from toolkit.errors import ConfigError, from_pydantic
+    from toolkit.limits import MAX_NOISE_STD
     from toolkit.motion import Piecewise
     from toolkit.scenarios import make
     from toolkit.tracking import TrackerConfig
 
-    # The Section 4.2 page's reading: Tables 6-7 as continuous motion (the printed rows
-    # teleport the target) and the study's one tracker parameter set; flags and --set win.
-    spec = make(args.motion)
+    # The Section 4.2 page's reading: the primary reading set's Tables 6-7 data and tracker
+    # (agauss b, variance floor) over the study's one tracker set, Tables 6-7 as continuous
+    # motion (the printed rows teleport the target); flags and --set win.
+    reading = primary_reading()
+    data = reading.scenario_overrides(args.motion)
+    spec = make(args.motion, data or None)
     if isinstance(spec.target, Piecewise):
-        spec = make(args.motion, {"target.continuity": args.continuity or CONTINUITY})
+        spec = make(args.motion, {**data, "target.continuity": args.continuity or CONTINUITY})
     elif args.continuity:
-        spec = make(args.motion, {"target.continuity": args.continuity})
+        spec = make(args.motion, {**data, "target.continuity": args.continuity})
     noise = spec.sensor.target_std if args.noise_std is None else args.noise_std
-    if not (noise >= 0 and noise < float("inf")):
-        raise ConfigError("--noise-std", "noise_std", args.noise_std, "must be finite and >= 0")
-    overrides = {k: v for k, v in SECTION42_TRACKER.items() if k != "model"}
+    if not (noise >= 0 and noise <= MAX_NOISE_STD):
+        raise ConfigError(
+            "--noise-std", "noise_std", args.noise_std, f"must be in 0..{MAX_NOISE_STD:g} m"
+        )
+    if args.horizon > spec.n_steps:
+        raise ConfigError(
+            "--horizon",
+            "horizon",
+            args.horizon,
+            f"must be at most the {spec.n_steps} steps of {spec.id} (t_max / dt)",
+        )
+    base = reading.section42_tracker(SECTION42_TRACKER)
+    overrides = {k: v for k, v in base.items() if k != "model"}
     for key, value in parse_sets(args.set):
         set_key = key.removeprefix("tracker.")
         if set_key == "model":
@@ -105,14 +122,36 @@ def cmd_track(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from studies.atomic import check_output_dir
     from studies.reproduce import main_reproduce
-    from studies.reproduce.main import check_writable, default_out
+    from studies.reproduce.main import default_out
+    from studies.reproduce.readings import load_reading
 
+    # Checked before minutes of work: docs/reproduction in a checkout, ./reproduction elsewhere.
     out = Path(args.out) if args.out else default_out()
-    check_writable(out)  # before minutes of work, not after
-    print(f"writing to {out}", flush=True)
-    for p in main_reproduce(out=out, quick=args.quick):
-        print(f"wrote {p}")
+    check_output_dir(out, "--out")
+    reading = load_reading(args.reading) if args.reading else None
+    if args.search:
+        from studies.reproduce.search import main_search
+        from toolkit.errors import ConfigError
+
+        if reading is not None:
+            raise ConfigError(
+                "--reading", "reading", args.reading, "not with --search (it varies every axis)"
+            )
+
+        result = main_search(
+            out=out, quick=args.quick, executor=args.executor, workers=args.workers
+        )
+        if args.json:
+            print(json.dumps(result, allow_nan=False))
+        return 0
+    print(f"writing to {out}", file=sys.stderr if args.json else sys.stdout, flush=True)
+    rep = main_reproduce(out=out, quick=args.quick, reading=reading, reading_arg=args.reading)
+    for p in rep.written:
+        print(f"wrote {p}", file=sys.stderr if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps(rep.claims, allow_nan=False))
     return 0
 
 
@@ -162,17 +201,29 @@ def run_one(
     solver: str | None,
     config: str | None,
     sets: Sequence[str],
-    seed: int,
+    seed: int | None,
+    reading: str | None = None,
 ) -> tuple[Any, dict[str, Any], str]:
-    """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML)."""
+    """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML).
+
+    ``seed`` None takes the config file's ``seed`` (or 0)."""
     from studies.factory import make_planner
     from studies.runconfig import resolve, resolved_config_toml
     from toolkit.simulation import run_episode
 
-    res = resolve(scenario, planner=planner, solver=solver, config_file=config, sets=sets)
+    rs = None
+    if reading is not None and reading != "none":
+        from studies.reproduce.readings import load_reading, primary_reading
+
+        rs = primary_reading() if reading == "primary" else load_reading(reading)
+    res = resolve(
+        scenario, planner=planner, solver=solver, config_file=config, sets=sets, reading=rs
+    )
     pl, cfg, solver_name = make_planner(
         res.planner, res.planner_params, solver=res.solver, solver_options=res.solver_options
     )
+    if seed is None:
+        seed = res.seed if res.seed is not None else 0
     ep = run_episode(res.scenario, pl, tracker_config=res.tracker, seed=seed, sim=res.sim)
     metrics = ep.metrics.with_solver(solver_name).to_dict()
     toml = resolved_config_toml(res, cfg, solver_name, seed, {"auvoa_version": _version()})
@@ -189,8 +240,12 @@ def _version() -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from studies.episode_io import write_episode
+    from studies.episode_io import RUN_FILES, write_episode
 
+    if args.out:
+        from studies.atomic import check_replaceable_dir
+
+        check_replaceable_dir(args.out, RUN_FILES, "--out")
     ep, metrics, toml = run_one(
         args.scenario,
         planner=args.planner,
@@ -198,6 +253,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         config=args.config,
         sets=args.set,
         seed=args.seed,
+        reading=args.reading,
     )
     if args.out:
         write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
@@ -228,15 +284,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--family", help="a scenario family (e.g. crossing-port) to write as files")
     s.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
-    s.add_argument("--count", type=nonneg_int, default=10, help="number of cases (default 10)")
+    s.add_argument("--count", type=family_count, default=10, help="number of cases (default 10)")
     s.add_argument("--out", help="directory for the family's scenario files")
     s.set_defaults(func=cmd_scenarios)
 
     r = sub.add_parser("run", help="simulate one episode and report its metrics")
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
-    r.add_argument("--planner", help="planner name (scd-sapf, tapf); default scd-sapf")
+    r.add_argument(
+        "--planner", help="planner name (scd-sapf, tapf, vo, dwa, sbmpc); default scd-sapf"
+    )
+    r.add_argument(
+        "--reading",
+        default="primary",
+        metavar="FILE",
+        help="apply a reading set below --config/--set: a TOML file, 'primary' (the "
+        "reproduction's, default) or 'none'",
+    )
     r.add_argument("--solver", help="solver for optimising planners (default sa)")
-    r.add_argument("--seed", type=nonneg_int, default=0, help="episode seed (default 0)")
+    r.add_argument(
+        "--seed", type=nonneg_int, default=None, help="episode seed (default: the config's, or 0)"
+    )
     r.add_argument(
         "--set",
         action="append",
@@ -272,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="measurement noise std per axis, m (default: the scenario's)",
     )
     t.add_argument(
-        "--horizon", type=positive_int, default=1, help="prediction horizon in steps (default 1)"
+        "--horizon", type=horizon_steps, default=1, help="prediction horizon in steps (default 1)"
     )
     t.add_argument(
         "--set",
@@ -301,6 +368,24 @@ def build_parser() -> argparse.ArgumentParser:
         "repository, else ./reproduction)",
     )
     rp.add_argument("--quick", action="store_true", help="fewer noisy seeds (CI)")
+    rp.add_argument(
+        "--reading",
+        default=None,
+        metavar="FILE",
+        help="reading set (TOML; default the primary set, studies/configs/readings/primary.toml)",
+    )
+    rp.add_argument(
+        "--json", action="store_true", help="print the claims (claims.json) as one JSON object"
+    )
+    rp.add_argument(
+        "--search",
+        action="store_true",
+        help="evaluate every claim over the combinations of reading alternatives",
+    )
+    rp.add_argument(
+        "--executor", default="process", help="--search: serial or process (default process)"
+    )
+    rp.add_argument("--workers", type=int, default=None, help="--search: worker processes")
     rp.set_defaults(func=cmd_reproduce)
 
     b = sub.add_parser("bench", help="benchmarks: ours beside the peer library, same run")
@@ -326,8 +411,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from toolkit.errors import ReportedError
+
     try:
         return int(args.func(args) or 0)
+    except ReportedError as exc:  # already said on stderr (by a worker)
+        return exc.status
     except ValueError as exc:  # ConfigError and the library's argument checks
         from pydantic import ValidationError
 
@@ -347,6 +436,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    except OSError as exc:  # a full disk, a vanished directory: name the path and the reason
+        sys.stderr.write(f"auvoa {args.command}: error: {os_error_line(exc)}\n")
+        return EXIT_BAD_INPUT
+
+
+def os_error_line(exc: OSError) -> str:
+    """``PATH: reason`` of an ``OSError`` on one line."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    where = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
+    return f"{' -> '.join(where)}: {reason}" if where else reason.splitlines()[0]
 
 
 if __name__ == "__main__":

@@ -4,10 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
-from studies.reproduce.main import check_writable, default_out
-from toolkit.errors import ConfigError
+from studies.reproduce.main import default_out
 
 
 def test_default_out_inside_a_checkout_is_its_docs(tmp_path: Path):
@@ -21,16 +18,6 @@ def test_default_out_inside_a_checkout_is_its_docs(tmp_path: Path):
 def test_default_out_elsewhere_is_local_reproduction(tmp_path: Path):
     (tmp_path / "docs").mkdir()  # a docs/ tree of someone else's project is not ours
     assert default_out(tmp_path) == tmp_path.resolve() / "reproduction"
-
-
-def test_check_writable_creates_and_refuses(tmp_path: Path):
-    out = tmp_path / "a" / "b"
-    check_writable(out)
-    assert (out / "img").is_dir() and list((out / "img").iterdir()) == []
-    f = tmp_path / "file"
-    f.write_text("x")
-    with pytest.raises(ConfigError, match="--out"):
-        check_writable(f)
 
 
 def test_cli_refuses_an_unwritable_out_at_once(tmp_path: Path):
