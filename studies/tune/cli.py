@@ -31,7 +31,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
             "solver": args.solver,
         },
     )
-    res = run_tune(cfg, workers=args.workers, resume=args.resume)
+    liveness = {"heartbeat_s": args.heartbeat, "stale_after": args.grace}
+    res = run_tune(
+        cfg,
+        workers=args.workers,
+        resume=args.resume,
+        **{k: v for k, v in liveness.items() if v is not None},
+    )
     best = best_trial(res.study, cfg)
     doc: dict[str, Any] = {
         "study": cfg.study,
@@ -84,6 +90,19 @@ def register_tune(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes")
     p.add_argument("--objective", choices=("weighted", "multi"), help="default weighted")
     p.add_argument("--resume", action="store_true", help="continue an existing study")
+    p.add_argument(
+        "--heartbeat",
+        type=positive_int,
+        metavar="S",
+        help="seconds between a running trial's heartbeats (default 10)",
+    )
+    p.add_argument(
+        "--grace",
+        type=positive_int,
+        metavar="S",
+        help="seconds without a heartbeat after which a trial's worker counts as dead and "
+        "the trial is failed and retried (default 120)",
+    )
     p.add_argument("--export", metavar="FILE", help="write the best settings as a run config")
     p.add_argument(
         "--seed", type=nonneg_int, help="sampler seed (each worker derives its own from it)"

@@ -1,22 +1,24 @@
 """Optuna tuning runs that survive ``kill -9``: workers, stale-trial recovery, exact counts.
 
-Protocol (``docs/tuning.md``):
+On an RDB storage (``postgresql://``, ``sqlite:///``) a dead worker's trial is failed and
+retried by Optuna's own heartbeat (:mod:`studies.tune.rdb`). Optuna has no heartbeat for the
+journal file, the default storage; there this module's protocol does the same, with public
+Optuna API (``docs/tuning.md``):
 
 * Every worker asks for a trial with the whole space as ``fixed_distributions``, so a trial's
   parameters are in the storage from the moment it is RUNNING. It records its worker
   (host, PID, process start time) in the trial and refreshes a ``heartbeat`` user attribute
-  every :data:`HEARTBEAT_S` seconds while the episodes run.
+  (``BaseStorage.set_trial_user_attr``) every :data:`HEARTBEAT_S` seconds while the episodes
+  run.
 * A RUNNING trial is *stale* when its worker process is gone (same host: checked in
   ``/proc``, which also catches PID reuse and zombies) or, for workers on other hosts, when its
-  heartbeat is older than ``stale_after`` seconds. Optuna's own heartbeat
-  (``RDBStorage(heartbeat_interval=...)``) exists only for RDB storages and only inside
-  ``Study.optimize``; this protocol works with the journal file too.
+  heartbeat is older than ``stale_after`` seconds.
 * A stale trial is marked FAIL (user attribute ``failed_reason = "worker died"``) and its
   parameters are re-enqueued with ``Study.enqueue_trial`` (user attribute ``retry_of``), so
   the point is evaluated exactly once more.
 * Workers count COMPLETE trials, not attempts: a worker asks for a new trial only while
   ``complete + running < trials``; a trial asked in a race beyond that count is given back
-  (its enqueued parameters re-enqueued, the empty trial marked FAIL as ``surplus``).
+  (a retry's parameters re-enqueued, the trial marked FAIL as ``surplus``).
   The run ends with exactly ``trials`` COMPLETE trials.
 """
 
@@ -37,10 +39,11 @@ from typing import Any
 from studies.tune.config import TuneConfig, parse_storage
 from toolkit.errors import ConfigError
 
-#: Seconds between heartbeats of a running trial.
-HEARTBEAT_S = 10.0
-#: A RUNNING trial of another host is stale after this many seconds without a heartbeat.
-STALE_AFTER_S = 120.0
+#: Seconds between heartbeats of a running trial (Optuna's ``heartbeat_interval`` on RDB).
+HEARTBEAT_S = 10
+#: A RUNNING trial of another host (any trial, on RDB: Optuna's ``grace_period``) is stale
+#: after this many seconds without a heartbeat.
+STALE_AFTER_S = 120
 #: A RUNNING trial that never recorded its worker is orphaned after this many seconds: a live
 #: worker records itself milliseconds after ``ask``, so only a kill in between leaves one.
 ORPHAN_AFTER_S = 10.0
@@ -53,11 +56,18 @@ IDENTITY_ATTR = "auvoa.identity"
 
 
 # --------------------------------------------------------------------------- storage
-def open_storage(url: str) -> Any:
-    """An Optuna storage for ``url`` (see :func:`studies.tune.config.parse_storage`)."""
-    import optuna
-    from optuna.storages import JournalStorage, RDBStorage
+def open_storage(
+    url: str, *, heartbeat_s: float = HEARTBEAT_S, stale_after: float = STALE_AFTER_S
+) -> Any:
+    """An Optuna storage for ``url`` (see :func:`studies.tune.config.parse_storage`); an RDB
+    storage beats trial heartbeats every ``heartbeat_s`` and fails trials silent for
+    ``stale_after`` seconds (whole seconds, rounded up)."""
+    import math
+
+    from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
+
+    from studies.tune.rdb import rdb_storage
 
     kind, target = parse_storage(url)
     if kind == "journal":
@@ -68,11 +78,9 @@ def open_storage(url: str) -> Any:
         # JOURNAL_LOCK_GRACE_S (Optuna's default is 30 s; an append holds it for milliseconds).
         lock = JournalFileOpenLock(str(path), grace_period=JOURNAL_LOCK_GRACE_S)
         return JournalStorage(JournalFileBackend(str(path), lock_obj=lock))
-    if target.startswith("sqlite:"):
-        # Concurrent SQLite writers wait (up to 60 s) for the file lock instead of failing.
-        return RDBStorage(target, engine_kwargs={"connect_args": {"timeout": 60}})
-    del optuna
-    return RDBStorage(target)
+    return rdb_storage(
+        target, heartbeat_s=max(1, math.ceil(heartbeat_s)), grace_s=max(1, math.ceil(stale_after))
+    )
 
 
 def _sampler(cfg: TuneConfig, worker: int, n_existing: int = 0) -> Any:
@@ -91,12 +99,22 @@ def _directions(cfg: TuneConfig) -> list[Any]:
     return ["minimize"] * (3 if cfg.objective == "multi" else 1)
 
 
-def open_study(cfg: TuneConfig, *, resume: bool, worker: int = 0, create: bool = True) -> Any:
-    """Create the study, or load it (``resume``); a mismatched configuration is an error."""
+def open_study(
+    cfg: TuneConfig,
+    *,
+    resume: bool,
+    worker: int = 0,
+    create: bool = True,
+    storage: Any = None,
+) -> Any:
+    """Create the study, or load it (``resume``); a mismatched configuration is an error.
+
+    ``storage``: an open storage of ``cfg.storage`` (default: :func:`open_storage`)."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = open_storage(cfg.storage)
+    if storage is None:
+        storage = open_storage(cfg.storage)
     names = {
         s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)
     }
@@ -178,13 +196,19 @@ def _worker_alive(
     return time.time() - heartbeat < stale_after
 
 
-def recover_stale(study: Any, *, stale_after: float = STALE_AFTER_S) -> list[int]:
-    """Mark stale RUNNING trials FAIL and re-enqueue their parameters; their numbers."""
+def _trial_id(storage: Any, study: Any, number: int) -> int:
+    sid = storage.get_study_id_from_name(study.study_name)
+    return int(storage.get_trial_id_from_study_id_trial_number(sid, number))
+
+
+def recover_stale(study: Any, storage: Any, *, stale_after: float = STALE_AFTER_S) -> list[int]:
+    """Mark stale RUNNING trials FAIL and re-enqueue their parameters; their numbers.
+
+    ``storage``: the study's storage (a journal storage: see the module docstring)."""
     from optuna.exceptions import UpdateFinishedTrialError
     from optuna.trial import TrialState
 
     recovered = []
-    storage = study._storage
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         started = t.datetime_start.timestamp() if t.datetime_start else time.time()
         if _worker_alive(
@@ -192,9 +216,11 @@ def recover_stale(study: Any, *, stale_after: float = STALE_AFTER_S) -> list[int
         ):
             continue
         try:
-            storage.set_trial_user_attr(t._trial_id, "failed_reason", "worker died")
-            storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
-        except (UpdateFinishedTrialError, RuntimeError):
+            storage.set_trial_user_attr(
+                _trial_id(storage, study, t.number), "failed_reason", "worker died"
+            )
+            study.tell(t.number, state=TrialState.FAIL)
+        except (UpdateFinishedTrialError, RuntimeError, ValueError):
             continue  # another worker recovered it first, or it just finished
         if t.params:
             study.enqueue_trial(dict(t.params), user_attrs={"retry_of": t.number})
@@ -204,13 +230,13 @@ def recover_stale(study: Any, *, stale_after: float = STALE_AFTER_S) -> list[int
 
 # --------------------------------------------------------------------------- worker
 @contextlib.contextmanager
-def _heartbeat(study: Any, trial_id: int, every: float) -> Iterator[None]:
+def _heartbeat(storage: Any, trial_id: int, every: float) -> Iterator[None]:
     stop = threading.Event()
 
     def beat() -> None:
         while not stop.wait(every):
             with contextlib.suppress(Exception):  # a finished trial refuses updates
-                study._storage.set_trial_user_attr(trial_id, "heartbeat", time.time())
+                storage.set_trial_user_attr(trial_id, "heartbeat", time.time())
 
     th = threading.Thread(target=beat, name="auvoa-tune-heartbeat", daemon=True)
     th.start()
@@ -274,13 +300,33 @@ def work(
 
     from studies.tune.objective import evaluate, values
 
-    study = open_study(cfg, resume=resume, worker=worker)
-    dists = _distributions(cfg)
+    storage = open_storage(cfg.storage, heartbeat_s=heartbeat_s, stale_after=stale_after)
+    study = open_study(cfg, resume=resume, worker=worker, storage=storage)
     me = worker_identity()
     stats = WorkerStats()
     limit = max_failures if max_failures is not None else max(10, cfg.trials)
+    if parse_storage(cfg.storage)[0] == "rdb":
+        from studies.tune.rdb import work_rdb
+
+        def run(params: Mapping[str, Any]) -> dict[str, Any]:
+            result = evaluate(cfg, params)
+            attrs = {k: result[k] for k in ("failure", "time", "yaw", "weighted", "episodes")}
+            return {**attrs, "eval_s": result["eval_s"], "value": values(cfg, result)}
+
+        return work_rdb(
+            cfg,
+            study,
+            identity={"host": me["host"], "pid": me["pid"]},
+            grace_s=stale_after,
+            stats=stats,
+            limit=limit,
+            poll_s=POLL_S,
+            counts=_counts,
+            evaluate=run,
+        )
+    dists = _distributions(cfg)
     while True:
-        stats.recovered += len(recover_stale(study, stale_after=stale_after))
+        stats.recovered += len(recover_stale(study, storage, stale_after=stale_after))
         complete, running = _counts(study)
         if complete >= cfg.trials:
             return stats
@@ -291,9 +337,8 @@ def work(
         complete, running = _counts(study)
         ahead = sum(t.number < trial.number for t in running)
         if complete + ahead >= cfg.trials:
-            fixed = study._storage.get_trial_system_attrs(trial._trial_id).get("fixed_params")
-            if fixed:
-                study.enqueue_trial(dict(fixed), user_attrs=dict(trial.user_attrs))
+            if "retry_of" in trial.user_attrs:  # a dead worker's point: give it back
+                study.enqueue_trial(dict(trial.params), user_attrs=dict(trial.user_attrs))
             trial.set_user_attr("surplus", True)
             study.tell(trial, state=TrialState.FAIL)
             stats.surplus += 1
@@ -301,7 +346,7 @@ def work(
         trial.set_user_attr("worker", me)
         trial.set_user_attr("heartbeat", time.time())
         try:
-            with _heartbeat(study, trial._trial_id, heartbeat_s):
+            with _heartbeat(storage, _trial_id(storage, study, trial.number), heartbeat_s):
                 result = evaluate(cfg, trial.params)
         except Exception as exc:  # a bad point fails its trial, not the run
             trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
@@ -318,9 +363,9 @@ def work(
         stats.complete += 1
 
 
-def _worker_main(cfg: TuneConfig, worker: int, stale_after: float) -> None:
+def _worker_main(cfg: TuneConfig, worker: int, stale_after: float, heartbeat_s: float) -> None:
     try:
-        work(cfg, worker=worker, resume=True, stale_after=stale_after)
+        work(cfg, worker=worker, resume=True, stale_after=stale_after, heartbeat_s=heartbeat_s)
     except Exception as exc:
         sys.stderr.write(f"auvoa tune: worker {worker}: {exc}\n")
         raise SystemExit(1) from None
@@ -352,23 +397,40 @@ def summary_counts(study: Any) -> dict[str, int]:
 
 
 def run_tune(
-    cfg: TuneConfig, *, workers: int = 1, resume: bool = False, stale_after: float = STALE_AFTER_S
+    cfg: TuneConfig,
+    *,
+    workers: int = 1,
+    resume: bool = False,
+    stale_after: float = STALE_AFTER_S,
+    heartbeat_s: float = HEARTBEAT_S,
 ) -> TuneResult:
     """Create (or, with ``resume``, continue) the study and run ``workers`` worker processes
-    until it has ``cfg.trials`` COMPLETE trials."""
+    until it has ``cfg.trials`` COMPLETE trials.
+
+    ``heartbeat_s``, ``stale_after``: seconds between a running trial's heartbeats, and of
+    silence after which its worker counts as dead (module docstring)."""
     import multiprocessing
 
     if workers < 1:
         raise ConfigError("--workers", "workers", workers, "must be >= 1")
-    study = open_study(cfg, resume=resume)  # creates it, or checks the configuration
-    if resume:
-        recover_stale(study, stale_after=stale_after)
+    for flag, v in (("--heartbeat", heartbeat_s), ("--grace", stale_after)):
+        if not v > 0:
+            raise ConfigError(flag, flag[2:], v, "must be > 0 seconds")
+    storage = open_storage(cfg.storage, heartbeat_s=heartbeat_s, stale_after=stale_after)
+    # Creates the study, or checks the configuration.
+    study = open_study(cfg, resume=resume, storage=storage)
+    if resume and parse_storage(cfg.storage)[0] == "journal":
+        recover_stale(study, storage, stale_after=stale_after)
     if workers == 1:
-        work(cfg, worker=0, resume=True, stale_after=stale_after)
+        work(cfg, worker=0, resume=True, stale_after=stale_after, heartbeat_s=heartbeat_s)
     else:
         ctx = multiprocessing.get_context("spawn")
         procs = [
-            ctx.Process(target=_worker_main, args=(cfg, k, stale_after), name=f"auvoa-tune-{k}")
+            ctx.Process(
+                target=_worker_main,
+                args=(cfg, k, stale_after, heartbeat_s),
+                name=f"auvoa-tune-{k}",
+            )
             for k in range(workers)
         ]
         for p in procs:

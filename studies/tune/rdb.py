@@ -1,0 +1,219 @@
+"""Tuning workers on an RDB storage (PostgreSQL, SQLite): Optuna's own heartbeat, public API.
+
+This is the path for workers on several machines sharing one ``postgresql://`` study
+(``docs/cluster.md``). Everything that detects and redoes a dead worker's trial is Optuna's:
+
+* The storage is ``RDBStorage(url, heartbeat_interval=H, grace_period=G,
+  heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRY))``
+  (``RetryFailedTrialCallback`` and ``failed_trial_callback`` are the deprecated names of the
+  same callback since Optuna 4.9).
+* Each trial runs inside ``Study.optimize(n_trials=1)``, which beats the trial's heartbeat
+  from a thread every ``H`` seconds while the objective runs, and calls
+  ``optuna.storages.fail_stale_trials`` before asking: a RUNNING trial whose heartbeat is
+  older than ``G`` seconds is marked FAIL and the callback adds a WAITING copy of it (same
+  parameters; ``RetryHeartbeatStaleTrialCallback.retried_trial_number`` names the original),
+  which the next ``ask`` of any worker takes. A worker with nothing to start calls
+  ``fail_stale_trials`` itself while it waits.
+
+Two things Optuna has no API for, done here with public API:
+
+* **Exact COMPLETE counts with several workers.** ``MaxTrialsCallback`` stops a worker after
+  its trial; three workers each finishing a trial at once overshoot. A worker starts a trial
+  only while ``complete + running < trials``; a trial asked in a race beyond that count is
+  pruned before it samples (user attribute ``surplus``); if it was a retry, its WAITING copy is
+  added back with ``Study.add_trial``, as the callback made it.
+* **A worker killed between ``ask`` and its first heartbeat** leaves a RUNNING trial that
+  Optuna's heartbeat never fails (no heartbeat row). The objective's first act is to record its
+  worker (``worker`` user attribute with the trial number); a RUNNING trial without it after
+  ``G`` seconds is failed with ``Study.tell`` (it has sampled nothing, so nothing is redone).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+from studies.tune.config import TuneConfig
+
+#: Times a point whose worker died is retried (Optuna's callback; then a new point is sampled).
+MAX_RETRY = 3
+#: Attempts to open a storage while other workers create the schema of an empty database.
+SCHEMA_ATTEMPTS = 5
+
+
+def rdb_storage(url: str, *, heartbeat_s: int, grace_s: int) -> Any:
+    """``RDBStorage`` with Optuna's heartbeat and retry of stale trials."""
+    import optuna
+    from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+
+    engine: dict[str, Any] = {}
+    if url.startswith("sqlite:"):
+        # Concurrent SQLite writers wait (up to 60 s) for the file lock instead of failing.
+        engine = {"connect_args": {"timeout": 60}}
+    from sqlalchemy.exc import IntegrityError, ProgrammingError
+
+    for attempt in range(SCHEMA_ATTEMPTS):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return RDBStorage(
+                    url,
+                    engine_kwargs=engine,
+                    heartbeat_interval=heartbeat_s,
+                    grace_period=grace_s,
+                    heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(
+                        max_retry=MAX_RETRY
+                    ),
+                )
+        except (IntegrityError, ProgrammingError):
+            # Machines started together on an empty database race to create Optuna's tables
+            # (``duplicate key ... "studydirection"``); the loser finds them made on a retry.
+            if attempt == SCHEMA_ATTEMPTS - 1:
+                raise
+            time.sleep(0.2 * (attempt + 1))
+    raise AssertionError("unreachable")
+
+
+def _fail_stale(study: Any) -> None:
+    import optuna
+    from optuna.storages import fail_stale_trials
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        fail_stale_trials(study)
+
+
+def _retried(trial: Any) -> int | None:
+    import optuna
+    from optuna.storages import RetryHeartbeatStaleTrialCallback
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return RetryHeartbeatStaleTrialCallback.retried_trial_number(trial)
+
+
+def fail_orphans(study: Any, grace_s: float) -> int:
+    """Fail RUNNING trials whose worker died before recording itself (see module docstring)."""
+    from datetime import datetime
+
+    from optuna.exceptions import UpdateFinishedTrialError
+    from optuna.trial import TrialState
+
+    n = 0
+    now = datetime.now()
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        if (t.user_attrs.get("worker") or {}).get("trial") == t.number:
+            continue
+        if t.datetime_start is None or (now - t.datetime_start).total_seconds() < grace_s:
+            continue
+        try:
+            study.tell(t.number, state=TrialState.FAIL)
+        except (UpdateFinishedTrialError, ValueError, RuntimeError):
+            continue  # another worker failed it first, or it was just recorded
+        n += 1
+    return n
+
+
+def suggest_all(trial: Any, dists: dict[str, Any]) -> dict[str, Any]:
+    """Sample every parameter of the space with the ``Trial.suggest_*`` calls."""
+    from optuna.distributions import CategoricalDistribution, IntDistribution
+
+    out: dict[str, Any] = {}
+    for name, d in dists.items():
+        if isinstance(d, CategoricalDistribution):
+            out[name] = trial.suggest_categorical(name, list(d.choices))
+        elif isinstance(d, IntDistribution):
+            out[name] = trial.suggest_int(name, d.low, d.high, step=d.step, log=d.log)
+        else:
+            out[name] = trial.suggest_float(name, d.low, d.high, step=d.step, log=d.log)
+    return out
+
+
+def _give_back(study: Any, number: int) -> None:
+    """A surplus trial that was a retry: add its WAITING copy back (as the callback made it)."""
+    import optuna
+    from optuna.trial import TrialState
+
+    frozen = study.get_trials(deepcopy=True)[number]
+    if _retried(frozen) is None:
+        return
+    user = {k: v for k, v in frozen.user_attrs.items() if k != "worker"}
+    study.add_trial(
+        optuna.trial.create_trial(
+            state=TrialState.WAITING,
+            params=frozen.params,
+            distributions=frozen.distributions,
+            user_attrs=user,
+            system_attrs=frozen.system_attrs,
+        )
+    )
+
+
+def work_rdb(
+    cfg: TuneConfig,
+    study: Any,
+    *,
+    identity: dict[str, Any],
+    grace_s: float,
+    stats: Any,
+    limit: int,
+    poll_s: float,
+    counts: Callable[[Any], tuple[int, list[Any]]],
+    evaluate: Callable[[Any], dict[str, Any]],
+) -> Any:
+    """Run trials until the study has ``cfg.trials`` COMPLETE trials (see module docstring).
+
+    ``evaluate(params)`` runs the objective suite; its result's ``value`` is told to Optuna and
+    the other fields become user attributes.
+    """
+    import optuna
+
+    from studies.tune.run import _distributions
+
+    dists = _distributions(cfg)
+    last_error: list[BaseException] = []
+
+    def objective(trial: Any) -> Any:
+        trial.set_user_attr("worker", {**identity, "trial": trial.number})
+        complete, running = counts(study)
+        ahead = sum(t.number < trial.number for t in running)
+        if complete + ahead >= cfg.trials:
+            _give_back(study, trial.number)
+            trial.set_user_attr("surplus", True)
+            stats.surplus += 1
+            raise optuna.TrialPruned("surplus: the remaining trials run elsewhere")
+        params = suggest_all(trial, dists)
+        try:
+            result = evaluate(params)
+        except Exception as exc:  # a bad point fails its trial, not the run
+            trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
+            last_error[:] = [exc]
+            raise
+        for k, v in result.items():
+            if k != "value":
+                trial.set_user_attr(k, v)
+        return result["value"]
+
+    while True:
+        _fail_stale(study)
+        stats.recovered += fail_orphans(study, grace_s)
+        complete, running = counts(study)
+        if complete >= cfg.trials:
+            return stats
+        if complete + len(running) >= cfg.trials:
+            time.sleep(poll_s)  # the last trials run elsewhere; wait (they may still die)
+            continue
+        last_error.clear()
+        before = stats.surplus
+        study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False)
+        if last_error:
+            stats.failed += 1
+            if stats.failed >= limit:
+                exc = last_error[0]
+                raise RuntimeError(
+                    f"tune worker: {stats.failed} failed trials (last: {exc})"
+                ) from exc
+        elif stats.surplus == before:
+            stats.complete += 1
