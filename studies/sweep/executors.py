@@ -12,7 +12,10 @@ columns do). Results are yielded as they finish; the caller journals them in the
   ``spawn``, which is what runs on macOS and Windows.
 * ``dask``: :mod:`dask.distributed`, a ``LocalCluster`` of ``workers`` single-threaded worker
   processes by default, or an existing scheduler at ``scheduler`` (``tcp://host:8786``).
-  Imported only when used.
+  Every worker imports the episode code once, when it joins
+  (:class:`studies.sweep.dask_worker.PreloadEpisodeCode`). A task whose workers died is
+  rescheduled by dask; one that killed too many (``KilledWorker``) is recorded as an error and
+  retried by the next run. Imported only when used.
 """
 
 from __future__ import annotations
@@ -128,11 +131,25 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
                 "--scheduler", "scheduler", scheduler, f"cannot connect: {exc}"
             ) from None
     try:
-        futures = [
-            client.submit(run_task_safe, t, key=f"auvoa-{t.task_key}", pure=False) for t in tasks
-        ]
+        from studies.sweep.dask_worker import PreloadEpisodeCode
+
+        client.register_plugin(PreloadEpisodeCode())
+        futures = {
+            client.submit(run_task_safe, t, key=f"auvoa-{t.task_key}", pure=False): t.task_key
+            for t in tasks
+        }
         for fut in as_completed(futures):
-            yield fut.result()
+            if fut.status == "error":
+                # Not the episode (run_task_safe catches its errors) but the cluster: the task's
+                # workers died (``KilledWorker``). Recorded as an error; a rerun retries it.
+                exc = fut.exception()
+                yield (
+                    futures[fut],
+                    None,
+                    f"{type(exc).__name__}: {(str(exc).splitlines() or [''])[0]}",
+                )
+            else:
+                yield fut.result()
             fut.release()
     finally:
         client.close()

@@ -1,0 +1,46 @@
+"""The worker side of the dask executor: the episode code is imported once per worker process.
+
+:class:`PreloadEpisodeCode` is a ``distributed`` worker plugin that the executor registers on
+every worker of the cluster (``Client.register_plugin``); it imports
+:data:`studies.sweep.executors.PRELOAD` when the worker joins, so tasks find numpy, CasADi and
+the simulator already imported and the first episode on a worker is not slower than the rest.
+``dask worker --preload studies.sweep.dask_worker`` does the same at worker start-up.
+Imported only by the dask executor (``distributed`` is imported here).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Any
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+#: How many times this worker process imported the episode code (1 after the first set-up).
+IMPORTS = 0
+
+
+def preload() -> None:
+    """Import the episode code (a no-op once it is imported)."""
+    global IMPORTS
+    from studies.sweep.executors import PRELOAD
+
+    if all(m in sys.modules for m in PRELOAD):
+        return
+    for m in PRELOAD:
+        importlib.import_module(m)
+    IMPORTS += 1
+
+
+class PreloadEpisodeCode(WorkerPlugin):
+    """Imports the episode code on each worker when it joins the cluster."""
+
+    name = "auvoa-preload-episode-code"
+
+    def setup(self, worker: Any) -> None:
+        preload()
+
+
+def dask_setup(worker: Any) -> None:
+    """The hook ``dask worker --preload studies.sweep.dask_worker`` calls."""
+    preload()
