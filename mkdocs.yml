@@ -32,6 +32,7 @@ nav:
   - Optimisers compared: optimisers.md
   - Studies: studies.md
   - Tuning: tuning.md
+  - Running on a cluster: cluster.md
   - Reproduction:
       - reproduction/index.md
       - Section 4.1: reproduction/section-4-1.md

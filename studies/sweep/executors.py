@@ -105,6 +105,25 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+def _check_code(client: Any, scheduler: str | None) -> None:
+    """Every worker runs the code this machine runs (the version the results record)."""
+    from studies.sweep.provenance import code_version
+
+    here = code_version()
+    for addr, there in client.run(code_version).items():
+        known = here["git_describe"] and there["git_describe"]
+        if there["auvoa"] != here["auvoa"] or (
+            known and there["git_describe"] != here["git_describe"]
+        ):
+            raise ConfigError(
+                "--scheduler",
+                "scheduler",
+                scheduler,
+                f"worker {addr} runs auvoa {there['auvoa']} ({there['git_describe']}), this "
+                f"machine {here['auvoa']} ({here['git_describe']}): install one version everywhere",
+            )
+
+
 def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterator[Result]:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
@@ -134,6 +153,7 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
         from studies.sweep.dask_worker import PreloadEpisodeCode
 
         client.register_plugin(PreloadEpisodeCode())
+        _check_code(client, scheduler)
         futures = {
             client.submit(run_task_safe, t, key=f"auvoa-{t.task_key}", pure=False): t.task_key
             for t in tasks

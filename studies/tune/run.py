@@ -174,8 +174,17 @@ def _proc_stat(pid: int) -> tuple[str, int] | None:
 
 
 def worker_identity() -> dict[str, Any]:
+    """Host, PID, process start time and the code version (recorded with each trial)."""
+    from studies.sweep.provenance import code_version
+
     st = _proc_stat(os.getpid())
-    return {"host": socket.gethostname(), "pid": os.getpid(), "start": st[1] if st else None}
+    code = code_version()
+    return {
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "start": st[1] if st else None,
+        "code": code["git_describe"] or code["auvoa"],
+    }
 
 
 def _worker_alive(
@@ -316,7 +325,7 @@ def work(
         return work_rdb(
             cfg,
             study,
-            identity={"host": me["host"], "pid": me["pid"]},
+            identity={k: me[k] for k in ("host", "pid", "code")},
             grace_s=stale_after,
             stats=stats,
             limit=limit,

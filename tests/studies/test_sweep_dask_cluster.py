@@ -172,3 +172,22 @@ def test_sweep_on_a_command_line_dask_cluster_survives_a_killed_worker(cluster, 
     with Client(address, timeout=30) as client:
         imports = client.run(lambda: sys.modules["studies.sweep.dask_worker"].IMPORTS)
     assert list(imports.values()) == [1]
+
+
+def test_workers_running_other_code_are_refused():
+    from studies.sweep.executors import _check_code
+    from studies.sweep.provenance import code_version
+    from toolkit.errors import ConfigError
+
+    class Client:
+        def __init__(self, there):
+            self.there = there
+
+        def run(self, fn):
+            assert fn is code_version
+            return {"tcp://10.0.0.7:4000": self.there}
+
+    here = code_version()
+    _check_code(Client(dict(here)), "tcp://h:8786")  # the same code: accepted
+    with pytest.raises(ConfigError, match=r"worker tcp://10\.0\.0\.7:4000 runs auvoa 0\.0\.1"):
+        _check_code(Client({**here, "auvoa": "0.0.1"}), "tcp://h:8786")
