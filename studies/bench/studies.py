@@ -2,9 +2,12 @@
 
 * ``sweep-process-vs-serial``: one TAPF sweep (200 episodes; quick: 20) through the process
   executor and through the serial one, each into a fresh result store (journal ``fsync`` per
-  episode and the final Parquet consolidation included; spawning the worker processes
-  included). ``ours_ms`` is the process executor's wall time per episode, the peer is the
-  serial executor; ``speedup = serial / process``, target 1.7 on two cores.
+  episode and the final Parquet consolidation included; starting the worker processes
+  included), alternating serial, process, process, serial. ``ours_ms`` is the process
+  executor's wall time per episode, the peer is the serial executor; ``speedup = serial /
+  process``, target 1.7 on two cores. ``cpu_*_ms`` are CPU milliseconds per episode (worker
+  processes included) and ``cpu_overhead`` their ratio: the executor's extra work, which load
+  from other programs does not change.
 * ``tune-trial-overhead``: a TAPF tuning run on the ``paper`` suite (8 episodes per trial)
   with the default journal-file storage. ``ours_ms`` is the time per trial spent outside the
   objective (sampling, storage, heartbeat thread, bookkeeping), the peer is the objective
@@ -35,40 +38,90 @@ def _sweep_study(out: Path, seeds: int) -> Any:
     return resolve_study(raw, source="bench", out=str(out))
 
 
-def bench_sweep(quick: bool) -> dict[str, Any]:
-    """Process vs serial executor on the same TAPF sweep."""
-    from studies.sweep.executors import default_workers
+def cpu_seconds() -> float | None:
+    """CPU seconds (user + system) used so far by this process and its descendants: itself,
+    its reaped children, and its living children with the children they reaped (a forkserver
+    outlives its pool; its workers' time is in its ``cutime``). None without ``/proc``."""
+    import os
+    import resource
+
+    proc = Path("/proc")
+    if not (proc / "self" / "stat").exists():
+        return None
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        r = resource.getrusage(who)
+        total += r.ru_utime + r.ru_stime
+    tick = os.sysconf("SC_CLK_TCK")
+    me = os.getpid()
+    for stat in proc.glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:
+            continue  # ended meanwhile
+        fields = text[text.rindex(")") + 2 :].split()
+        if int(fields[1]) == me:  # ppid
+            total += sum(int(f) for f in fields[11:15]) / tick  # utime stime cutime cstime
+    return total
+
+
+def _timed_run(study: Any, executor: str, workers: int | None) -> tuple[float, float | None, Any]:
+    """Wall and CPU seconds of one ``run_study`` (the CPU of worker processes included)."""
     from studies.sweep.run import run_study
+
+    c0, t0 = cpu_seconds(), time.perf_counter()
+    res = run_study(study, executor=executor, workers=workers, quiet=True)
+    wall = time.perf_counter() - t0
+    time.sleep(0.2)  # let a forkserver reap its workers, so that their CPU time is counted
+    c1 = cpu_seconds()
+    return wall, (c1 - c0 if c0 is not None and c1 is not None else None), res
+
+
+def bench_sweep(quick: bool) -> dict[str, Any]:
+    """Process vs serial executor on the same TAPF sweep.
+
+    Runs alternate serial, process, process, serial (quick: serial, process), each into a fresh
+    store, so that a load that drifts during the benchmark weighs on both alike; ``speedup`` is
+    total serial wall time over total process wall time. The CPU seconds of both (worker
+    processes included) are reported too: on a machine shared with other work the wall-clock
+    ratio says how much of the machine we got, ``cpu_overhead`` (process CPU / serial CPU, 1 =
+    no extra work) what the executor costs.
+    """
+    from studies.sweep.executors import default_workers
     from studies.sweep.tasks import expand_tasks, run_task
 
     seeds = 5 if quick else 50
+    workers = default_workers()
+    order = ("serial", "process") if quick else ("serial", "process", "process", "serial")
+    wall = {"serial": 0.0, "process": 0.0}
+    cpu: dict[str, float | None] = {"serial": 0.0, "process": 0.0}
     with tempfile.TemporaryDirectory(prefix="auvoa-bench-") as tmp:
         d = Path(tmp)
-        serial_study = _sweep_study(d / "serial.parquet", seeds)
-        n = len(expand_tasks(serial_study))
-        run_task(expand_tasks(serial_study)[0])  # warm the serial process (imports, caches)
-        t0 = time.perf_counter()
-        res_s = run_study(serial_study, executor="serial", quiet=True)
-        t_serial = time.perf_counter() - t0
-        workers = default_workers()
-        t0 = time.perf_counter()
-        res_p = run_study(
-            _sweep_study(d / "process.parquet", seeds),
-            executor="process",
-            workers=workers,
-            quiet=True,
-        )
-        t_process = time.perf_counter() - t0
-    assert res_s.complete and res_p.complete and res_s.ran == res_p.ran == n
-    return {
-        "ours_ms": 1e3 * t_process / n,
+        first = _sweep_study(d / "warm.parquet", seeds)
+        n = len(expand_tasks(first))
+        run_task(expand_tasks(first)[0])  # warm the serial process (imports, caches)
+        for i, ex in enumerate(order):
+            study = _sweep_study(d / f"{i}-{ex}.parquet", seeds)
+            w, c, res = _timed_run(study, ex, workers if ex == "process" else None)
+            assert res.complete and res.ran == n
+            wall[ex] += w
+            cpu[ex] = None if c is None or cpu[ex] is None else cpu[ex] + c
+    runs = len(order) // 2
+    out: dict[str, Any] = {
+        "ours_ms": 1e3 * wall["process"] / (n * runs),
         "peer": "serial executor",
-        "peer_ms": 1e3 * t_serial / n,
-        "speedup": t_serial / t_process,
+        "peer_ms": 1e3 * wall["serial"] / (n * runs),
+        "speedup": wall["serial"] / wall["process"],
         "target": SWEEP_TARGET,
         "episodes": n,
         "workers": workers,
+        "runs_each": runs,
     }
+    if cpu["serial"] is not None and cpu["process"] is not None:
+        out["cpu_serial_ms"] = 1e3 * cpu["serial"] / (n * runs)
+        out["cpu_process_ms"] = 1e3 * cpu["process"] / (n * runs)
+        out["cpu_overhead"] = cpu["process"] / cpu["serial"]
+    return out
 
 
 def bench_tune_overhead(quick: bool) -> dict[str, Any]:

@@ -9,7 +9,8 @@ columns do). Results are yielded as they finish; the caller journals them in the
   ``forkserver`` (a fresh single-threaded server process that imports the episode code once,
   then forks each worker) where the platform has one, else from ``spawn``. Neither start method
   forks this process, so both are safe with threads; tasks and results are pickled as for
-  ``spawn``, which is what runs on macOS and Windows.
+  ``spawn``, which is what runs on macOS and Windows. While the pool starts, the calling
+  process runs tasks itself (it has the episode code imported already).
 * ``dask``: :mod:`dask.distributed`, a ``LocalCluster`` of ``workers`` single-threaded worker
   processes by default, or an existing scheduler at ``scheduler`` (``tcp://host:8786``).
   Every worker imports the episode code once, when it joins
@@ -80,6 +81,14 @@ def _context(multiprocessing: Any) -> Any:
 
 
 def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
+    """The process executor: a window of tasks submitted to the pool; the calling process runs
+    tasks itself until the pool's first result arrives.
+
+    Starting the pool (the forkserver imports the episode code, then forks the workers) takes
+    about as long as several episodes, and this process, whose imports are done, would sit idle
+    meanwhile: it runs episodes instead, in grid order from the same queue. Once a worker has
+    answered, this process only collects and journals results.
+    """
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -94,6 +103,11 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
             pending.add(pool.submit(run_task_safe, t))
             if len(pending) >= window:
                 break
+        while pending and not any(f.done() for f in pending):
+            mine = next(todo, None)
+            if mine is None:
+                break
+            yield run_task_safe(mine)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
