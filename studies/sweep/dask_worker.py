@@ -16,13 +16,15 @@ from typing import Any
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-#: How many times this worker process imported the episode code (1 after the first set-up).
+#: How many times this worker process imported the episode code (1 after the first set-up),
+#: and which hook did it (``"plugin"`` or ``"preload"``).
 IMPORTS = 0
+IMPORTED_BY: str | None = None
 
 
-def preload() -> None:
+def preload(by: str) -> None:
     """Import the episode code (a no-op once it is imported)."""
-    global IMPORTS
+    global IMPORTS, IMPORTED_BY
     from studies.sweep.executors import PRELOAD
 
     if all(m in sys.modules for m in PRELOAD):
@@ -30,6 +32,7 @@ def preload() -> None:
     for m in PRELOAD:
         importlib.import_module(m)
     IMPORTS += 1
+    IMPORTED_BY = by
 
 
 class PreloadEpisodeCode(WorkerPlugin):
@@ -38,9 +41,9 @@ class PreloadEpisodeCode(WorkerPlugin):
     name = "auvoa-preload-episode-code"
 
     def setup(self, worker: Any) -> None:
-        preload()
+        preload("plugin")
 
 
 def dask_setup(worker: Any) -> None:
     """The hook ``dask worker --preload studies.sweep.dask_worker`` calls."""
-    preload()
+    preload("preload")

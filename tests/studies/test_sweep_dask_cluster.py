@@ -86,6 +86,9 @@ def cluster(tmp_path: Path) -> Iterator[tuple[str, list[subprocess.Popen]]]:
             "--no-dashboard",
             "--name",
             f"w{k}",
+            # The survivor imports the episode code at start-up; the sweep's plugin then
+            # finds it imported (both paths, one import).
+            *(["--preload", "studies.sweep.dask_worker"] if k == 1 else []),
             log=tmp_path / f"worker{k}.log",
         )
         for k in range(2)
@@ -170,8 +173,13 @@ def test_sweep_on_a_command_line_dask_cluster_survives_a_killed_worker(cluster, 
     assert rows == _rows(tmp_path / "s.parquet")
     # The surviving worker imported the episode code once, however many tasks it ran.
     with Client(address, timeout=30) as client:
-        imports = client.run(lambda: sys.modules["studies.sweep.dask_worker"].IMPORTS)
-    assert list(imports.values()) == [1]
+        seen = client.run(
+            lambda: (
+                sys.modules["studies.sweep.dask_worker"].IMPORTS,
+                sys.modules["studies.sweep.dask_worker"].IMPORTED_BY,
+            )
+        )
+    assert list(seen.values()) == [(1, "preload")]
 
 
 def test_workers_running_other_code_are_refused():

@@ -158,3 +158,50 @@ def test_liveness_flags_must_be_positive(flag):
     )
     assert proc.returncode == 2
     assert flag in proc.stderr
+
+
+# The two pieces of the RDB path that are ours (Optuna has no API for them), on SQLite.
+def _sqlite_study(tmp_path: Path, name: str):
+    from studies.tune.rdb import rdb_storage
+
+    storage = rdb_storage(f"sqlite:///{tmp_path / 'o.db'}", heartbeat_s=1, grace_s=1)
+    return optuna.create_study(storage=storage, study_name=name)
+
+
+def test_a_trial_killed_before_its_first_heartbeat_is_failed_after_the_grace(tmp_path: Path):
+    from studies.tune.rdb import fail_orphans
+
+    study = _sqlite_study(tmp_path, "orphan")
+    orphan = study.ask()  # its worker died at once: no heartbeat, no worker record
+    live = study.ask()
+    live.set_user_attr("worker", {"pid": os.getpid(), "trial": live.number})
+    assert fail_orphans(study, 600.0) == 0  # younger than the grace period
+    time.sleep(0.6)
+    assert fail_orphans(study, 0.5) == 1
+    states = {t.number: t.state for t in study.get_trials(deepcopy=False)}
+    assert states == {orphan.number: TrialState.FAIL, live.number: TrialState.RUNNING}
+
+
+def test_a_surplus_retry_is_given_back_with_its_history(tmp_path: Path):
+    from studies.tune.rdb import _give_back
+
+    study = _sqlite_study(tmp_path, "surplus")
+    dead = study.ask()
+    x = dead.suggest_float("x", 0.0, 1.0)
+    study.tell(dead, state=TrialState.FAIL)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        RetryHeartbeatStaleTrialCallback()(study, study.get_trials()[dead.number])
+        retry = study.ask()  # takes the WAITING copy
+        assert (
+            RetryHeartbeatStaleTrialCallback.retried_trial_number(study.get_trials()[retry.number])
+            == dead.number
+        )
+        _give_back(study, retry.number)  # it was asked beyond the count
+        study.tell(retry, state=TrialState.PRUNED)
+        again = study.ask()
+        assert again.suggest_float("x", 0.0, 1.0) == x
+        assert (
+            RetryHeartbeatStaleTrialCallback.retried_trial_number(study.get_trials()[again.number])
+            == dead.number
+        )
