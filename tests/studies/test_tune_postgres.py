@@ -21,7 +21,11 @@ ROOT = Path(__file__).resolve().parents[2]
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 
-def _tune(url: str, study: str, seed: int, trials: int, *extra: str) -> subprocess.Popen:
+def _tune(
+    url: str, study: str, seed: int, trials: int, *extra: str, join: bool = True
+) -> subprocess.Popen:
+    """``auvoa tune`` on one machine: the first creates the study, the others join it
+    (``--resume``)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.Popen(
         [
@@ -37,7 +41,7 @@ def _tune(url: str, study: str, seed: int, trials: int, *extra: str) -> subproce
             study,
             "--trials",
             str(trials),
-            "--resume",  # every machine runs the same command; the first one creates the study
+            *(["--resume"] if join else []),
             "--seed",
             str(seed),
             "--heartbeat",
@@ -65,6 +69,17 @@ def _load(url: str, study: str):
     return optuna.load_study(study_name=study, storage=url)
 
 
+def _machines(url: str, study: str, trials: int, *extra: str) -> list[subprocess.Popen]:
+    """Three machines: the first creates the study, the two others join once it exists."""
+    first = _tune(url, study, 1, trials, *extra, join=False)
+    deadline = time.monotonic() + 120
+    while study not in {s.study_name for s in optuna.get_all_study_summaries(url)}:
+        assert first.poll() is None, first.communicate()
+        assert time.monotonic() < deadline, "the first machine never created the study"
+        time.sleep(0.1)
+    return [first, *(_tune(url, study, seed, trials, *extra) for seed in (2, 3))]
+
+
 def _complete(study) -> list:
     return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
 
@@ -76,7 +91,7 @@ def _distinct_params(trials: list) -> bool:
 
 def test_three_processes_share_one_postgresql_study(postgres):
     url = postgres.new_database("three")
-    procs = [_tune(url, "s", seed, 8, "--suite", "smoke") for seed in (1, 2, 3)]
+    procs = _machines(url, "s", 8, "--suite", "smoke")
     docs = [_finish(p) for p in procs]
     assert all(d["complete"] == 8 for d in docs)
     study = _load(url, "s")
@@ -99,8 +114,8 @@ def test_kill_9_of_one_process_is_failed_by_optunas_heartbeat_and_retried(postgr
     cfg = tmp_path / "tune.toml"
     cfg.write_text(SLOW_SUITE)
     trials = 6
-    procs = [_tune(url, "k", seed, trials, "--config", str(cfg)) for seed in (1, 2, 3)]
-    victim = procs[0]
+    procs = _machines(url, "k", trials, "--config", str(cfg))
+    victim = procs[1]
     killed = None
     try:
         deadline = time.monotonic() + 120
@@ -119,7 +134,7 @@ def test_kill_9_of_one_process_is_failed_by_optunas_heartbeat_and_retried(postgr
                     killed = t
                     break
         victim.wait(timeout=30)
-        docs = [_finish(p) for p in procs[1:]]
+        docs = [_finish(p) for p in procs if p is not victim]
     finally:
         for p in procs:
             if p.poll() is None:
