@@ -25,7 +25,9 @@ Two things Optuna has no API for, done here with public API:
 * **A worker killed between ``ask`` and its first heartbeat** leaves a RUNNING trial that
   Optuna's heartbeat never fails (no heartbeat row). The objective's first act is to record its
   worker (``worker`` user attribute with the trial number); a RUNNING trial without it after
-  ``G`` seconds is failed with ``Study.tell`` (it has sampled nothing, so nothing is redone).
+  ``max(G, ORPHAN_MIN_S)`` seconds is failed with ``Study.tell`` (it has sampled nothing, so
+  nothing is redone). The floor keeps a live worker whose ``ask`` is slow (a loaded machine,
+  a sampler that takes seconds) from losing its trial.
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ from studies.tune.config import TuneConfig
 
 #: Times a point whose worker died is retried (Optuna's callback; then a new point is sampled).
 MAX_RETRY = 3
+#: Seconds before a RUNNING trial that never recorded its worker counts as orphaned, at least.
+ORPHAN_MIN_S = 60.0
 #: Attempts to open a storage while other workers create the schema of an empty database.
 SCHEMA_ATTEMPTS = 5
 
@@ -198,7 +202,7 @@ def work_rdb(
 
     while True:
         _fail_stale(study)
-        stats.recovered += fail_orphans(study, grace_s)
+        stats.recovered += fail_orphans(study, max(grace_s, ORPHAN_MIN_S))
         complete, running = counts(study)
         if complete >= cfg.trials:
             return stats

@@ -47,7 +47,7 @@ def _tune(
             "--heartbeat",
             "1",
             "--grace",
-            "3",
+            "5",  # well above the heartbeat: a loaded machine delays beats
             "--json",
             *extra,
         ],
