@@ -33,6 +33,7 @@ nav:
   - Planners compared: planners.md
   - Studies: studies.md
   - Tuning: tuning.md
+  - Running on a cluster: cluster.md
   - Reproduction:
       - reproduction/index.md
       - Section 4.1: reproduction/section-4-1.md
