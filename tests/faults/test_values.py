@@ -109,10 +109,12 @@ def test_run_compare_and_tune_refuse_the_same_input(cli, tmp_path: Path, what, w
 
 
 def test_solver_options_rejected_by_run_as_by_the_others(cli, tmp_path: Path):
-    cli("run", "paper-s4", "--set", "solver.x=3", cwd=tmp_path).one_error("solver.x", "--set")
-    cli("run", "paper-s4", "--planner", "scd-sapf", "--set", "solver.x=3", cwd=tmp_path).one_error(
-        "--set", "'x'"
+    # A planner without a solver (TAPF) refuses solver options by name; SCD-SAPF (the default)
+    # refuses an option its solver does not have.
+    cli("run", "paper-s4", "--planner", "tapf", "--set", "solver.x=3", cwd=tmp_path).one_error(
+        "solver.x", "--set"
     )
+    cli("run", "paper-s4", "--set", "solver.x=3", cwd=tmp_path).one_error("--set", "'x'")
 
 
 def test_argparse_bounds_match_the_toolkit_limits():
