@@ -9,10 +9,14 @@ columns do). Results are yielded as they finish; the caller journals them in the
   ``forkserver`` (a fresh single-threaded server process that imports the episode code once,
   then forks each worker) where the platform has one, else from ``spawn``. Neither start method
   forks this process, so both are safe with threads; tasks and results are pickled as for
-  ``spawn``, which is what runs on macOS and Windows.
+  ``spawn``, which is what runs on macOS and Windows. While the pool starts, the calling
+  process runs tasks itself (it has the episode code imported already).
 * ``dask``: :mod:`dask.distributed`, a ``LocalCluster`` of ``workers`` single-threaded worker
   processes by default, or an existing scheduler at ``scheduler`` (``tcp://host:8786``).
-  Imported only when used.
+  Every worker imports the episode code once, when it joins
+  (:class:`studies.sweep.dask_worker.PreloadEpisodeCode`). A task whose workers died is
+  rescheduled by dask; one that killed too many (``KilledWorker``) is recorded as an error and
+  retried by the next run. Imported only when used.
 
 Thread rule: one episode at a time per process. The compiled-cost caches (their preallocated
 argument buffers) and the OSQP solver objects are process-global and not re-entrant, so two
@@ -130,6 +134,14 @@ def _sigint_deferred() -> Iterator[None]:
 
 
 def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
+    """The process executor: a window of tasks submitted to the pool; the calling process runs
+    tasks itself until the pool's first result arrives.
+
+    Starting the pool (the forkserver imports the episode code, then forks the workers) takes
+    about as long as several episodes, and this process, whose imports are done, would sit idle
+    meanwhile: it runs episodes instead, in grid order from the same queue. Once a worker has
+    answered, this process only collects and journals results.
+    """
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -156,6 +168,11 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
                 pending.add(pool.submit(run_task_safe, t))
             if len(pending) >= window:
                 break
+        while pending and not any(f.done() for f in pending):
+            mine = next(todo, None)
+            if mine is None:
+                break
+            yield run_task_safe(mine)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
@@ -172,6 +189,25 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _check_code(client: Any, scheduler: str | None) -> None:
+    """Every worker runs the code this machine runs (the version the results record)."""
+    from studies.sweep.provenance import code_version
+
+    here = code_version()
+    for addr, there in client.run(code_version).items():
+        known = here["git_describe"] and there["git_describe"]
+        if there["auvoa"] != here["auvoa"] or (
+            known and there["git_describe"] != here["git_describe"]
+        ):
+            raise ConfigError(
+                "--scheduler",
+                "scheduler",
+                scheduler,
+                f"worker {addr} runs auvoa {there['auvoa']} ({there['git_describe']}), this "
+                f"machine {here['auvoa']} ({here['git_describe']}): install one version everywhere",
+            )
 
 
 def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterator[Result]:
@@ -200,11 +236,26 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
                 "--scheduler", "scheduler", scheduler, f"cannot connect: {exc}"
             ) from None
     try:
-        futures = [
-            client.submit(run_pinned, t, key=f"auvoa-{t.task_key}", pure=False) for t in tasks
-        ]
+        from studies.sweep.dask_worker import PreloadEpisodeCode
+
+        client.register_plugin(PreloadEpisodeCode())
+        _check_code(client, scheduler)
+        futures = {
+            client.submit(run_pinned, t, key=f"auvoa-{t.task_key}", pure=False): t.task_key
+            for t in tasks
+        }
         for fut in as_completed(futures):
-            yield fut.result()
+            if fut.status == "error":
+                # Not the episode (run_task_safe catches its errors) but the cluster: the task's
+                # workers died (``KilledWorker``). Recorded as an error; a rerun retries it.
+                exc = fut.exception()
+                yield (
+                    futures[fut],
+                    None,
+                    f"{type(exc).__name__}: {(str(exc).splitlines() or [''])[0]}",
+                )
+            else:
+                yield fut.result()
             fut.release()
     finally:
         client.close()

@@ -1,0 +1,222 @@
+"""Tuning on a real PostgreSQL server: three ``auvoa tune`` processes (three machines) on one
+study, and one of them killed with -9 mid-trial (Optuna's heartbeat fails and retries it)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.storages import RetryHeartbeatStaleTrialCallback
+from optuna.trial import TrialState
+
+ROOT = Path(__file__).resolve().parents[2]
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+
+def _tune(
+    url: str, study: str, seed: int, trials: int, *extra: str, join: bool = True
+) -> subprocess.Popen:
+    """``auvoa tune`` on one machine: the first creates the study, the others join it
+    (``--resume``)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "studies.cli",
+            "tune",
+            "--planner",
+            "tapf",
+            "--storage",
+            url,
+            "--study",
+            study,
+            "--trials",
+            str(trials),
+            *(["--resume"] if join else []),
+            "--seed",
+            str(seed),
+            "--heartbeat",
+            "1",
+            "--grace",
+            "5",  # well above the heartbeat: a loaded machine delays beats
+            "--json",
+            *extra,
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _finish(proc: subprocess.Popen, timeout: float = 240) -> dict:
+    out, err = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, err
+    return json.loads(out)
+
+
+def _load(url: str, study: str):
+    return optuna.load_study(study_name=study, storage=url)
+
+
+def _machines(url: str, study: str, trials: int, *extra: str) -> list[subprocess.Popen]:
+    """Three machines: the first creates the study, the two others join once it exists."""
+    first = _tune(url, study, 1, trials, *extra, join=False)
+    deadline = time.monotonic() + 120
+    while study not in {s.study_name for s in optuna.get_all_study_summaries(url)}:
+        assert first.poll() is None, first.communicate()
+        assert time.monotonic() < deadline, "the first machine never created the study"
+        time.sleep(0.1)
+    return [first, *(_tune(url, study, seed, trials, *extra) for seed in (2, 3))]
+
+
+def _complete(study) -> list:
+    return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+
+
+def _distinct_params(trials: list) -> bool:
+    keys = [tuple(sorted(t.params.items())) for t in trials]
+    return len(set(keys)) == len(keys)
+
+
+def test_three_processes_share_one_postgresql_study(postgres):
+    url = postgres.new_database("three")
+    procs = _machines(url, "s", 8, "--suite", "smoke")
+    docs = [_finish(p) for p in procs]
+    assert all(d["complete"] == 8 for d in docs)
+    study = _load(url, "s")
+    done = _complete(study)
+    assert len(done) == 8
+    assert _distinct_params(done)
+    assert not study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
+    # They shared the work (each trial records the worker that ran it).
+    assert len({t.user_attrs["worker"]["pid"] for t in done}) >= 2
+
+
+SLOW_SUITE = """
+planner = "tapf"
+suite = { scenarios = ["paper-s4"], seeds = [0, 1, 2, 3] }
+"""
+
+
+def test_kill_9_of_one_process_is_failed_by_optunas_heartbeat_and_retried(postgres, tmp_path):
+    url = postgres.new_database("kill")
+    cfg = tmp_path / "tune.toml"
+    cfg.write_text(SLOW_SUITE)
+    trials = 6
+    procs = _machines(url, "k", trials, "--config", str(cfg))
+    victim = procs[1]
+    killed = None
+    try:
+        deadline = time.monotonic() + 120
+        while killed is None:
+            assert victim.poll() is None, "the victim ended before it could be killed"
+            assert time.monotonic() < deadline, "the victim never ran a trial"
+            time.sleep(0.1)
+            try:
+                study = _load(url, "k")
+            except KeyError:
+                continue  # not created yet
+            for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+                w = t.user_attrs.get("worker") or {}
+                if w.get("pid") == victim.pid and w.get("trial") == t.number and t.params:
+                    os.kill(victim.pid, signal.SIGKILL)  # mid-trial: its episodes are running
+                    killed = t
+                    break
+        victim.wait(timeout=30)
+        docs = [_finish(p) for p in procs if p is not victim]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert victim.returncode == -signal.SIGKILL
+    assert all(d["complete"] == trials for d in docs)
+    study = _load(url, "k")
+    by_number = {t.number: t for t in study.get_trials(deepcopy=False)}
+    assert by_number[killed.number].state == TrialState.FAIL
+    done = _complete(study)
+    assert len(done) == trials
+    assert _distinct_params(done)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        retries = [
+            t
+            for t in study.get_trials(deepcopy=False)
+            if RetryHeartbeatStaleTrialCallback.retried_trial_number(t) == killed.number
+        ]
+    assert len(retries) == 1
+    assert retries[0].state == TrialState.COMPLETE
+    assert retries[0].params == killed.params
+    assert retries[0].user_attrs["worker"]["pid"] != victim.pid
+
+
+@pytest.mark.parametrize("flag", ["--heartbeat", "--grace"])
+def test_liveness_flags_must_be_positive(flag):
+    proc = subprocess.run(
+        [sys.executable, "-m", "studies.cli", "tune", flag, "0"],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert flag in proc.stderr
+
+
+# The two pieces of the RDB path that are ours (Optuna has no API for them), on SQLite.
+def _sqlite_study(tmp_path: Path, name: str):
+    from studies.tune.rdb import rdb_storage
+
+    storage = rdb_storage(f"sqlite:///{tmp_path / 'o.db'}", heartbeat_s=1, grace_s=1)
+    return optuna.create_study(storage=storage, study_name=name)
+
+
+def test_a_trial_killed_before_its_first_heartbeat_is_failed_after_the_grace(tmp_path: Path):
+    from studies.tune.rdb import fail_orphans
+
+    study = _sqlite_study(tmp_path, "orphan")
+    orphan = study.ask()  # its worker died at once: no heartbeat, no worker record
+    live = study.ask()
+    live.set_user_attr("worker", {"pid": os.getpid(), "trial": live.number})
+    assert fail_orphans(study, 600.0) == 0  # younger than the grace period
+    time.sleep(0.6)
+    assert fail_orphans(study, 0.5) == 1
+    states = {t.number: t.state for t in study.get_trials(deepcopy=False)}
+    assert states == {orphan.number: TrialState.FAIL, live.number: TrialState.RUNNING}
+
+
+def test_a_surplus_retry_is_given_back_with_its_history(tmp_path: Path):
+    from studies.tune.rdb import _give_back
+
+    study = _sqlite_study(tmp_path, "surplus")
+    dead = study.ask()
+    x = dead.suggest_float("x", 0.0, 1.0)
+    study.tell(dead, state=TrialState.FAIL)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        RetryHeartbeatStaleTrialCallback()(study, study.get_trials()[dead.number])
+        retry = study.ask()  # takes the WAITING copy
+        assert (
+            RetryHeartbeatStaleTrialCallback.retried_trial_number(study.get_trials()[retry.number])
+            == dead.number
+        )
+        _give_back(study, retry.number)  # it was asked beyond the count
+        study.tell(retry, state=TrialState.PRUNED)
+        again = study.ask()
+        assert again.suggest_float("x", 0.0, 1.0) == x
+        assert (
+            RetryHeartbeatStaleTrialCallback.retried_trial_number(study.get_trials()[again.number])
+            == dead.number
+        )
