@@ -37,14 +37,59 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
         if not args.out:
             raise ValueError("--family needs --out DIR")
         return family_command(args.family, seed=args.seed, count=args.count, out=args.out)
-    for sid in ids():
-        desc = make(sid).description
-        print(f"{sid:24s} {desc}")
+    rows = [(sid, make(sid).description) for sid in ids()]
+    print(format_scenarios(rows, long=args.long), end="")
     return 0
+
+
+def format_scenarios(
+    rows: Sequence[tuple[str, str]], *, long: bool, width: int | None = None
+) -> str:
+    """Scenario ids in an aligned column beside their descriptions: each cut to one line of
+    the terminal (``width``; default the terminal's, at least 60), or wrapped in full (``long``)."""
+    import shutil
+    import textwrap
+
+    width = width or max(60, shutil.get_terminal_size((100, 24)).columns)
+    col = max((len(sid) for sid, _ in rows), default=0) + 2
+    room = max(width - col, 20)
+    out = []
+    for sid, desc in rows:
+        desc = " ".join(desc.split())
+        if long:
+            lines = textwrap.wrap(desc, room) or [""]
+        else:
+            lines = [desc if len(desc) <= room else desc[: room - 3].rstrip(" .,;:") + "..."]
+        out.append(f"{sid:<{col}}{lines[0]}")
+        out.extend(" " * col + line for line in lines[1:])
+    return "\n".join(out) + "\n"
 
 
 # --------------------------------------------------------------------------- track
 TRACK_MODELS = ("raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss")
+#: Choices listed in ``--help`` without importing the registries (``auvoa --help`` stays fast);
+#: tests/studies/test_cli_newuser.py checks them against the registries.
+PLANNER_NAMES = ("scd-sapf", "tapf")
+SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
+BENCH_NAMES = (
+    "fuzzy",
+    "kalman",
+    "imm",
+    "singer",
+    "predict_n",
+    "planner_step",
+    "episode",
+    "scaling",
+    "cost.evaluate",
+    "cost.evaluate.paper",
+    "cost.build",
+    "sa_synthetic",
+    "mpc-fast-vs-opti",
+    "qp-osqp-vs-cvxpy",
+    "gradient-step",
+    "sweep-process-vs-serial",
+    "tune-trial-overhead",
+)
 
 
 def cmd_track(args: argparse.Namespace) -> int:
@@ -106,7 +151,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- bench
 def cmd_bench(args: argparse.Namespace) -> int:
     from studies.bench.runner import format_table, machine, run
+    from studies.extras import missing_modules
 
+    if not args.only and (missing := missing_modules("bench")):
+        # Fail before minutes of benchmarks, not at the first peer import.
+        raise ModuleNotFoundError(f"No module named {missing[0]!r}", name=missing[0])
     only = [o for item in args.only for o in item.split(",") if o] or None
     results = run(quick=args.quick, only=only)
     if args.json:
@@ -206,12 +255,18 @@ def build_parser() -> argparse.ArgumentParser:
         description="Dynamic obstacle avoidance for AUVs: the SCD-SAPF method, its baselines, "
         "optimisers and studies.",
     )
-    p.add_argument("--version", action="version", version="auvoa (see pip show auvoa)")
+    p.add_argument("--version", action="version", version=f"auvoa {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser(
         "scenarios",
         help="list the registered scenario ids, or write a family's cases as files",
+        description="List the registered scenario ids (paper scenarios, Section 4.2 motions and "
+        "randomised families) with their descriptions, or write cases of a family as TOML "
+        "files that `auvoa run FILE` and `auvoa compare --scenarios` accept.",
+    )
+    s.add_argument(
+        "--long", action="store_true", help="wrap each description in full instead of cutting it"
     )
     s.add_argument("--family", help="a scenario family (e.g. crossing-port) to write as files")
     s.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
@@ -219,10 +274,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="directory for the family's scenario files")
     s.set_defaults(func=cmd_scenarios)
 
-    r = sub.add_parser("run", help="simulate one episode and report its metrics")
+    r = sub.add_parser(
+        "run",
+        help="simulate one episode and report its metrics",
+        description="Simulate one episode of a scenario and print its metrics (--json: one "
+        "JSON object); --out DIR also writes the trajectory, the resolved config and a figure.",
+    )
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
-    r.add_argument("--planner", help="planner name (tapf, scd-sapf); default tapf")
-    r.add_argument("--solver", help="solver for optimising planners (default sa)")
+    r.add_argument("--planner", choices=PLANNER_NAMES, help="planner (default tapf)")
+    r.add_argument(
+        "--solver",
+        choices=SOLVER_NAMES,
+        help="optimiser of an optimising planner (default sa, the paper's simulated annealing)",
+    )
     r.add_argument("--seed", type=nonneg_int, default=0, help="episode seed (default 0)")
     r.add_argument(
         "--set",
@@ -243,9 +307,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.set_defaults(func=cmd_run)
 
-    t = sub.add_parser("track", help="track a moving target; prediction errors (Section 4.2)")
+    t = sub.add_parser(
+        "track",
+        help="track a moving target; prediction errors (Section 4.2)",
+        description="Track one moving point with a chosen filter and report its prediction "
+        "errors (RMSE, mean error) and consistency (NEES, NIS), as in the paper's Section 4.2.",
+    )
     t.add_argument("motion", help="motion id (motion-1 .. motion-4) or a scenario file")
-    t.add_argument("--model", choices=TRACK_MODELS, default="igauss", help="default igauss")
+    t.add_argument(
+        "--model",
+        choices=TRACK_MODELS,
+        default="igauss",
+        help="tracker: %(choices)s (default igauss)",
+    )
     t.add_argument("--seed", type=nonneg_int, default=0)
     t.add_argument(
         "--noise-std",
@@ -273,13 +347,23 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=cmd_track)
 
     rp = sub.add_parser(
-        "reproduce", help="regenerate the paper's Sections 4.1-4.3 into docs/reproduction"
+        "reproduce",
+        help="regenerate the paper's Sections 4.1-4.3 into docs/reproduction",
+        description="Run the paper's experiments (Sections 4.1 local minima, 4.2 tracking, "
+        "4.3 dynamic obstacles) and write their pages, tables and figures under --out, with "
+        "a verdict per claim. Takes several minutes; --quick uses fewer noisy seeds.",
     )
     rp.add_argument("--out", default="docs/reproduction", help="default docs/reproduction")
     rp.add_argument("--quick", action="store_true", help="fewer noisy seeds (CI)")
     rp.set_defaults(func=cmd_reproduce)
 
-    b = sub.add_parser("bench", help="benchmarks: ours beside the peer library, same run")
+    b = sub.add_parser(
+        "bench",
+        help="benchmarks: ours beside the peer library, same run",
+        description="Time each implementation beside its peer library (filterpy, "
+        "scikit-fuzzy, Stone Soup, CasADi, CVXPY, ...) in the same run and report the ratio. "
+        "The peers come with the bench extra: pip install 'auvoa[bench]'.",
+    )
     b.add_argument("--quick", action="store_true", help="fewer repeats")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument(
@@ -287,7 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="NAME",
-        help="run only these benchmarks (name or prefix; repeatable, comma-separated)",
+        help="run only these benchmarks (name or prefix; repeatable, comma-separated): "
+        + ", ".join(BENCH_NAMES),
     )
     b.set_defaults(func=cmd_bench)
 
@@ -313,6 +398,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             exc = from_pydantic(exc, args.command)
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"auvoa {args.command}: error: {msg}\n")
+        return EXIT_BAD_INPUT
+    except ModuleNotFoundError as exc:
+        from studies.extras import missing_extra_message
+
+        msg = missing_extra_message(args.command, exc.name)
+        if msg is None:
+            raise
+        sys.stderr.write(msg + "\n")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("auvoa: interrupted\n")

@@ -63,10 +63,10 @@ def metrics_json(metrics: dict[str, Any]) -> str:
 
 def write_episode(ep: Episode, out: Path, *, metrics: dict[str, Any], config_toml: str) -> None:
     """Write the four output files into ``out`` (each atomically)."""
-    from studies.plots import episode_figure
+    from studies.plots import episode_png
 
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "metrics.json", metrics_json(metrics))
     write_text_atomic(out / "trajectory.csv", trajectory_csv(ep))
     write_text_atomic(out / "config.toml", config_toml)
-    write_bytes_atomic(out / "path.png", episode_figure(ep))
+    write_bytes_atomic(out / "path.png", episode_png(ep))

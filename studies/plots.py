@@ -9,11 +9,14 @@ planner recorded them: repulsion gains over time (Fig. 13d) and risk radii over 
 from __future__ import annotations
 
 import io
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from toolkit.simulation import Episode
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: Planner-info keys that get a time-series panel: key -> axis label.
 PANELS = {
@@ -55,12 +58,20 @@ def _series(ep: Episode, key: str) -> np.ndarray | None:
     return out
 
 
-def episode_figure(ep: Episode, *, dpi: int = 110) -> bytes:
-    """Render the episode figure to PNG bytes."""
-    import matplotlib
+def episode_figure(ep: Episode) -> Figure:
+    """The episode figure: the path panel, plus gain and risk-radius panels when recorded.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Returns a :class:`matplotlib.figure.Figure` that is not registered with ``pyplot`` (so
+    it is never shown by ``plt.show()`` by accident nor kept alive by it): save it with
+    ``fig.savefig("path.png")``, or let Jupyter display it. :func:`episode_png` renders it
+    to PNG bytes.
+
+    Parameters
+    ----------
+    ep : toolkit.simulation.Episode
+        A simulated episode (``run_episode``).
+    """
+    from matplotlib.figure import Figure
     from matplotlib.patches import Circle
 
     r = {k: np.asarray(v) for k, v in ep.rows.items()}
@@ -72,7 +83,7 @@ def episode_figure(ep: Episode, *, dpi: int = 110) -> bytes:
             (k, lbl, np.where(risk[:, : s.shape[1]] > 0, s, np.nan) if k == "gains" else s)
             for k, lbl, s in panels
         ]
-    fig = plt.figure(figsize=(6.4 + 3.6 * bool(panels), 6.0))
+    fig = Figure(figsize=(6.4 + 3.6 * bool(panels), 6.0))
     if panels:
         gs = fig.add_gridspec(len(panels), 2, width_ratios=[1.5, 1])
         ax = fig.add_subplot(gs[:, 0])
@@ -136,7 +147,11 @@ def episode_figure(ep: Episode, *, dpi: int = 110) -> bytes:
         if p == len(panels) - 1:
             axp.set_xlabel("t (s)")
     fig.tight_layout()
+    return fig
+
+
+def episode_png(ep: Episode, *, dpi: int = 110) -> bytes:
+    """:func:`episode_figure` rendered to PNG bytes (what ``auvoa run --out`` writes)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    plt.close(fig)
+    episode_figure(ep).savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()

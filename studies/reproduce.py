@@ -77,9 +77,9 @@ def _rate(run: Run) -> float:
 
 
 def _figure(run: Run, out_dir: Path, name: str) -> str:
-    from studies.plots import episode_figure
+    from studies.plots import episode_png
 
-    write_bytes_atomic(out_dir / "img" / f"{name}.png", episode_figure(run.episode, dpi=90))
+    write_bytes_atomic(out_dir / "img" / f"{name}.png", episode_png(run.episode, dpi=90))
     return f"![{run.label} on {run.scenario}](img/{name}.png)"
 
 

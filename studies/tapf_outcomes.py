@@ -160,10 +160,10 @@ def main(argv: list[str] | None = None) -> int:
     text = render(rows, seeds=seeds, tracker=tracker, command=cmd) + tracker_table(seeds=seeds)
     write_text_atomic(Path(args.out), text)
     from studies.atomic import write_bytes_atomic
-    from studies.plots import episode_figure
+    from studies.plots import episode_png
 
     ep, _ = simulate("paper-s4", planner="tapf", tracker=tracker, seed=0)
-    write_bytes_atomic(Path(args.figure), episode_figure(ep, dpi=80))
+    write_bytes_atomic(Path(args.figure), episode_png(ep, dpi=80))
     print(text)
     return 0
 

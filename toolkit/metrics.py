@@ -92,6 +92,7 @@ def compute_metrics(
     steps: int,
     solver_failures: int = 0,
     max_consecutive_solver_failures: int = 0,
+    solver: str | None = None,
 ) -> EpisodeMetrics:
     """Metrics of one episode from its sub-sampled series (shapes: ``(n,)``, ``(n, 2)``,
     ``(n,)``, ``(n, M)``) and per-step rates (``(steps,)``)."""
@@ -109,7 +110,7 @@ def compute_metrics(
     return EpisodeMetrics(
         scenario=scenario.id,
         planner=planner,
-        solver=None,
+        solver=solver,
         seed=seed,
         success=bool(captured and not collided),
         captured=captured,

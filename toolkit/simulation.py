@@ -93,7 +93,8 @@ def run_episode(
     scenario : ScenarioSpec
         The validated scenario.
     planner : Planner
-        Any object with ``reset(rng=...)`` and ``plan(obs) -> Command``.
+        Any object with ``reset(rng=...)`` and ``plan(obs) -> Command``; if it has a
+        ``solver`` attribute (a name), the metrics record it.
     tracker_config : toolkit.tracking.TrackerConfig, optional
         How target and obstacles are tracked (the planner sees only tracked estimates);
         default ``TrackerConfig()``.
@@ -276,6 +277,8 @@ def run_episode(
         steps=steps,
         solver_failures=solver_failures,
         max_consecutive_solver_failures=max_consecutive_failures,
+        # Optional on the Planner protocol: an optimising planner names its solver.
+        solver=getattr(planner, "solver", None),
     )
     return Episode(
         scenario=scenario,

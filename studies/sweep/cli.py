@@ -30,9 +30,20 @@ def build_study(args: argparse.Namespace) -> Any:
         "baseline": args.baseline,
     }
     if args.config:
-        return load_study(args.config, out=args.out, **overrides)
+        return load_study(bundled_config(args.config), out=args.out, **overrides)
     raw = {"name": "compare", **{k: v for k, v in overrides.items() if v is not None}}
     return resolve_study(raw, source="compare", out=args.out)
+
+
+#: Study configs shipped with the package (``studies/configs/NAME.toml``).
+BUNDLED_STUDIES = ("smoke", "ablations")
+
+
+def bundled_config(name: str) -> str | Path:
+    """``--config NAME`` for a bundled study (when no file of that name exists), else as is."""
+    if name in BUNDLED_STUDIES and not Path(name).exists():
+        return Path(__file__).resolve().parents[1] / "configs" / f"{name}.toml"
+    return name
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -92,7 +103,10 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
         description="Run or resume a study; finished episodes are never rerun or lost. "
         "Either --config STUDY.toml (flags override its keys) or --planners and --scenarios.",
     )
-    p.add_argument("--config", help="study config TOML (see docs/studies.md)")
+    p.add_argument(
+        "--config",
+        help="study config TOML, or a bundled study: " + ", ".join(BUNDLED_STUDIES),
+    )
     p.add_argument("--planners", help="comma-separated planners, e.g. tapf,scd-sapf")
     p.add_argument("--solvers", help="comma-separated solvers for optimising planners, e.g. sa")
     p.add_argument(
@@ -131,7 +145,9 @@ def cmd_scenarios_family(args: argparse.Namespace) -> int:
 
 def add_family_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``--family --seed --count --out`` flags for ``auvoa scenarios``."""
-    parser.add_argument("--family", help="write cases of a scenario family (see docs/studies.md)")
+    parser.add_argument(
+        "--family", help="write cases of a scenario family (family:NAME ids in `auvoa scenarios`)"
+    )
     parser.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
     parser.add_argument("--count", type=positive_int, default=10, help="cases (default 10)")
     parser.add_argument("--out", default="scenarios", help="output directory (default scenarios)")

@@ -118,6 +118,9 @@ class ScdSapfPlanner:
 
     Attributes
     ----------
+    solver : str or None
+        The minimiser's method name (``minimizer.method``, as ``solvers.get_minimizer`` binds
+        it), which the runner records in the episode's metrics; None for a bare callable.
     last_scd : ScdResult or None
         The SCD geometry of the last step (for plots and diagnostics).
     last_problem : AvoidanceProblem or None
@@ -132,6 +135,8 @@ class ScdSapfPlanner:
         self.config = config or ScdSapfConfig()
         self.minimizer = minimizer
         self.name = name
+        method = getattr(minimizer, "method", None)
+        self.solver: str | None = method if isinstance(method, str) else None
         self._budget = self.config.budget
         self._rng: np.random.Generator | None = None
         self._x_prev: np.ndarray | None = None

@@ -352,7 +352,12 @@ def _draw_maneuvering(rng: np.random.Generator) -> dict[str, Any]:
         }
         # Obstacle.radius and Circular.radius share a name; the file form needs `motion`.
         obstacle = {"motion": obstacle, "radius": radius}
-    return _case(auv, target, path, [obstacle], f"Family maneuvering: a {kind} obstacle.")
+    what = {
+        "turn": "an obstacle that turns onto a crossing leg",
+        "accelerating": "an accelerating obstacle",
+        "circular": "an obstacle on a circle",
+    }[kind]
+    return _case(auv, target, path, [obstacle], f"Family maneuvering: {what}.")
 
 
 def _draw_noisy(rng: np.random.Generator) -> dict[str, Any]:
