@@ -1,10 +1,19 @@
-"""Study summaries: per-variant rates and means with 95 % intervals, paired differences, plots.
+"""Study summaries: per-scenario and pooled rates and means with 95 % intervals, paired
+differences, plots.
 
-Per variant (planner, solver): the success rate with its Wilson interval; tracking time (over
-captured episodes), maximum yaw rate and minimum clearance (over episodes with obstacles) as
-means with Student-t 95 % intervals. Against a baseline variant, paired by (scenario, seed):
-the mean difference ``variant - baseline`` of each metric with its 95 % interval, over the
-pairs where both values exist (success as 0/1).
+Samples are *distinct episodes*. Episodes of one variant and one scenario whose outcomes are
+identical under different seeds (a noiseless scenario and a planner that draws nothing give
+bit-identical episodes) are one deterministic episode: it is reported as such ("deterministic:
+N seeds identical") and counts once in every rate and interval, never as N independent
+samples. Outcomes are compared on :data:`OUTCOME_COLUMNS` (every metric but the wall times).
+
+Per scenario and variant, and pooled over scenarios per variant (planner, solver): the success
+rate with its Wilson interval; tracking time (over captured episodes), maximum yaw rate and
+minimum clearance (over episodes with obstacles) as means with Student-t 95 % intervals.
+Against a baseline variant, paired by (scenario, seed): the mean difference
+``variant - baseline`` of each metric with its 95 % interval, over the pairs where both values
+exist (success as 0/1); pairs whose two episodes both repeat an earlier pair of the same
+scenario count once.
 """
 
 from __future__ import annotations
@@ -23,6 +32,23 @@ MEAN_METRICS = (
     ("min_clearance_m", "min clearance", "m"),
 )
 
+#: The columns that make an episode's outcome (all metrics but the wall-clock step times).
+OUTCOME_COLUMNS = (
+    "success",
+    "captured",
+    "collision",
+    "deadlock",
+    "tracking_time_s",
+    "min_clearance_m",
+    "max_accel_mps2",
+    "max_yaw_rate_radps",
+    "path_length_m",
+    "steps",
+    "final_time_s",
+    "solver_failures",
+    "solver_max_consecutive_failures",
+)
+
 
 def _finite(x: float) -> float | None:
     return x if isinstance(x, float | int) and math.isfinite(x) else None
@@ -34,11 +60,54 @@ def _ci(values: Sequence[Any]) -> dict[str, Any]:
     return {"mean": _finite(m), "lo": _finite(lo), "hi": _finite(hi), "n": len(vals)}
 
 
-def _groups(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Mapping[str, Any]]]:
-    out: dict[str, list[Mapping[str, Any]]] = {}
+def _norm(v: Any) -> Any:
+    # pandas may hand back NaN for a missing value and numpy scalars for numbers.
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return None
+    return v.item() if hasattr(v, "item") else v
+
+
+def outcome(row: Mapping[str, Any]) -> tuple[Any, ...]:
+    """The outcome signature of a result row (equal signatures: identical episodes)."""
+    return tuple(_norm(row.get(c)) for c in OUTCOME_COLUMNS)
+
+
+def distinct(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The rows that are independent samples: the first of each set of rows with the same
+    variant, scenario and outcome (deterministic duplicates under other seeds dropped)."""
+    seen: set[tuple[Any, ...]] = set()
+    out = []
     for r in rows:
-        out.setdefault(r["variant"], []).append(r)
+        key = (r["variant"], r["scenario"], *outcome(r))
+        if key not in seen:
+            seen.add(key)
+            out.append(r)
     return out
+
+
+def _groups(rows: Sequence[Mapping[str, Any]], *keys: str) -> dict[Any, list[Mapping[str, Any]]]:
+    out: dict[Any, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        k = r[keys[0]] if len(keys) == 1 else tuple(r[c] for c in keys)
+        out.setdefault(k, []).append(r)
+    return out
+
+
+def _stats(g: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Counts, rate and means of a group of rows, over its distinct episodes."""
+    d = distinct(g)
+    k = sum(bool(r["success"]) for r in d)
+    p, lo, hi = wilson(k, len(d))
+    entry: dict[str, Any] = {
+        "n": len(g),
+        "distinct": len(d),
+        "success": {"rate": _finite(p), "lo": _finite(lo), "hi": _finite(hi), "k": k},
+        "collisions": sum(bool(r["collision"]) for r in d),
+        "deadlocks": sum(bool(r["deadlock"]) for r in d),
+    }
+    for col, _, _ in MEAN_METRICS:
+        entry[col] = _ci([r[col] for r in d])
+    return entry
 
 
 def summarize(
@@ -47,41 +116,61 @@ def summarize(
     variant_order: Sequence[str] = (),
     baseline: str | None = None,
 ) -> dict[str, Any]:
-    """The summary as plain JSON-ready data: ``{"variants": [...], "paired": [...]}``."""
-    groups = _groups(rows)
+    """The summary as plain JSON-ready data.
+
+    ``{"baseline", "variants": [...], "scenarios": [...], "paired": [...]}``: ``variants``
+    pools each variant over the scenarios, ``scenarios`` has one entry per (scenario, variant)
+    with ``deterministic`` set when several seeds gave one identical episode. In every entry
+    ``n`` counts rows and ``distinct`` the independent samples that the rates and intervals
+    are computed over (``collisions`` and ``deadlocks`` count distinct episodes too).
+    """
+    groups = _groups(rows, "variant")
     order = [v for v in variant_order if v in groups] + [
         v for v in groups if v not in variant_order
     ]
     variants = []
     for name in order:
         g = groups[name]
-        n = len(g)
-        k = sum(bool(r["success"]) for r in g)
-        p, lo, hi = wilson(k, n)
-        entry: dict[str, Any] = {
-            "variant": name,
-            "planner": g[0]["planner"],
-            "solver": g[0]["solver"],
-            "n": n,
-            "success": {"rate": _finite(p), "lo": _finite(lo), "hi": _finite(hi), "k": k},
-            "collisions": sum(bool(r["collision"]) for r in g),
-            "deadlocks": sum(bool(r["deadlock"]) for r in g),
-        }
-        for col, _, _ in MEAN_METRICS:
-            entry[col] = _ci([r[col] for r in g])
-        variants.append(entry)
+        variants.append(
+            {"variant": name, "planner": g[0]["planner"], "solver": g[0]["solver"], **_stats(g)}
+        )
+    scenarios = []
+    by_cell = _groups(rows, "scenario", "variant")
+    for scen in dict.fromkeys(r["scenario"] for r in rows):
+        for name in order:
+            g = by_cell.get((scen, name))
+            if not g:
+                continue
+            st = _stats(g)
+            det = st["n"] > 1 and st["distinct"] == 1
+            if det:
+                # One episode, seen n times: its outcome is a fact, not an estimate.
+                st["success"].update(lo=None, hi=None)
+            scenarios.append({"scenario": scen, "variant": name, "deterministic": det, **st})
     paired = []
     if baseline is not None and baseline in groups:
         base = {(r["scenario"], r["seed"]): r for r in groups[baseline]}
         for name in order:
             if name == baseline:
                 continue
-            pairs = [
+            all_pairs = [
                 (r, base[(r["scenario"], r["seed"])])
                 for r in groups[name]
                 if (r["scenario"], r["seed"]) in base
             ]
-            d: dict[str, Any] = {"variant": name, "baseline": baseline, "pairs": len(pairs)}
+            seen: set[tuple[Any, ...]] = set()
+            pairs = []
+            for a, b in all_pairs:
+                key = (a["scenario"], outcome(a), outcome(b))
+                if key not in seen:
+                    seen.add(key)
+                    pairs.append((a, b))
+            d: dict[str, Any] = {
+                "variant": name,
+                "baseline": baseline,
+                "pairs": len(pairs),
+                "paired_rows": len(all_pairs),
+            }
             d["success"] = _ci(
                 [float(bool(a["success"])) - float(bool(b["success"])) for a, b in pairs]
             )
@@ -90,7 +179,7 @@ def summarize(
                     [a[col] - b[col] for a, b in pairs if a[col] is not None and b[col] is not None]
                 )
             paired.append(d)
-    return {"baseline": baseline, "variants": variants, "paired": paired}
+    return {"baseline": baseline, "variants": variants, "scenarios": scenarios, "paired": paired}
 
 
 def _fmt(c: Mapping[str, Any], digits: int = 2) -> str:
@@ -99,32 +188,65 @@ def _fmt(c: Mapping[str, Any], digits: int = 2) -> str:
     return fmt_ci(c["mean"], c["lo"], c["hi"], digits)
 
 
+def _rate(s: Mapping[str, Any]) -> str:
+    if s["rate"] is None:
+        return "–"
+    if s["lo"] is None:
+        return f"{s['rate']:.2f}"
+    return fmt_ci(s["rate"], s["lo"], s["hi"])
+
+
+def _samples(v: Mapping[str, Any]) -> str:
+    """``n`` rows as samples: ``5``, or ``1 of 5 (deterministic)``, or ``3 of 5``."""
+    if v["distinct"] == v["n"]:
+        return str(v["n"])
+    if v["distinct"] == 1:
+        return f"1 of {v['n']} (deterministic)"
+    return f"{v['distinct']} of {v['n']}"
+
+
 def format_summary(summary: Mapping[str, Any]) -> str:
-    """The summary as Markdown tables (what ``auvoa compare`` prints)."""
-    header = ["variant", "planner", "solver", "n", "success [95% Wilson]", "collisions"]
-    header += [f"{label} ({unit})" for _, label, unit in MEAN_METRICS]
+    """The summary as Markdown tables (what ``auvoa compare`` prints): per scenario, pooled,
+    and the paired differences."""
+    metric_head = [f"{label} ({unit})" for _, label, unit in MEAN_METRICS]
+    text = ""
+    cells = summary.get("scenarios") or []
+    multi = len({c["scenario"] for c in cells}) > 1
+    if cells:
+        text += "Per scenario (samples: distinct episodes of the seeds run):\n\n"
+        header = ["scenario", "variant", "samples", "success [95% Wilson]", "collisions"]
+        body = [
+            [c["scenario"], c["variant"], _samples(c), _rate(c["success"]), c["collisions"]]
+            + [_fmt(c[col]) for col, _, _ in MEAN_METRICS]
+            for c in cells
+        ]
+        text += markdown_table(header + metric_head, body)
+        det = [c for c in cells if c["deterministic"]]
+        if det:
+            text += (
+                f"\n{len(det)} of {len(cells)} cells are deterministic: every seed gave the same "
+                "episode, which counts once (no interval).\n"
+            )
+        text += "\n"
+    if multi or not cells:
+        text += "All scenarios pooled, per variant:\n\n"
+    header = ["variant", "planner", "solver", "samples", "success [95% Wilson]", "collisions"]
     body = []
     for v in summary["variants"]:
-        s = v["success"]
         body.append(
-            [
-                v["variant"],
-                v["planner"],
-                v["solver"] or "–",
-                v["n"],
-                fmt_ci(s["rate"], s["lo"], s["hi"]) if s["rate"] is not None else "–",
-                v["collisions"],
-            ]
+            [v["variant"], v["planner"], v["solver"] or "–", _samples(v), _rate(v["success"])]
+            + [v["collisions"]]
             + [_fmt(v[col]) for col, _, _ in MEAN_METRICS]
         )
-    text = markdown_table(header, body)
+    if multi or not cells:
+        text += markdown_table(header + metric_head, body)
     if summary["paired"]:
         text += f"\nPaired differences (variant - {summary['baseline']}, by scenario and seed):\n\n"
         ph = ["variant", "pairs", "success"] + [
             f"Δ {label} ({unit})" for _, label, unit in MEAN_METRICS
         ]
         pb = [
-            [d["variant"], d["pairs"], _fmt(d["success"])]
+            [d["variant"], _pairs(d), _fmt(d["success"])]
             + [_fmt(d[col]) + f" (n={d[col]['n']})" for col, _, _ in MEAN_METRICS]
             for d in summary["paired"]
         ]
@@ -132,11 +254,17 @@ def format_summary(summary: Mapping[str, Any]) -> str:
     return text
 
 
+def _pairs(d: Mapping[str, Any]) -> str:
+    rows = d.get("paired_rows", d["pairs"])
+    return str(d["pairs"]) if rows == d["pairs"] else f"{d['pairs']} of {rows}"
+
+
 def plot_summary(
     summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], path: str | Path
 ) -> Path:
     """A per-metric comparison figure: success rate (Wilson bars) and each mean metric
-    (per-episode points, mean and 95 % interval), one column per variant. Returns the path."""
+    (a point per distinct episode, mean and 95 % interval), one column per variant, pooled
+    over the scenarios. Returns the path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -147,7 +275,7 @@ def plot_summary(
 
     names = [v["variant"] for v in summary["variants"]]
     x = np.arange(len(names))
-    groups = _groups(rows)
+    groups = _groups(distinct(rows), "variant")  # one point per distinct episode
     fig, axes = plt.subplots(1, 1 + len(MEAN_METRICS), figsize=(4 + 3.2 * len(MEAN_METRICS), 3.6))
     ax = axes[0]
     rates = [v["success"]["rate"] or 0.0 for v in summary["variants"]]
