@@ -199,8 +199,12 @@ def run_one(
     config: str | None,
     sets: Sequence[str],
     seed: int,
+    wrap: Any = None,
 ) -> tuple[Any, dict[str, Any], str]:
-    """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML)."""
+    """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML).
+
+    ``wrap``: called on the built planner; the episode runs the planner it returns (the
+    animation's prediction recorder)."""
     from studies.factory import make_planner
     from studies.runconfig import resolve, resolved_config_toml
     from toolkit.simulation import run_episode
@@ -209,6 +213,8 @@ def run_one(
     pl, cfg, solver_name = make_planner(
         res.planner, res.planner_params, solver=res.solver, solver_options=res.solver_options
     )
+    if wrap is not None:
+        pl = wrap(pl)
     ep = run_episode(res.scenario, pl, tracker_config=res.tracker, seed=seed, sim=res.sim)
     metrics = ep.metrics.with_solver(solver_name).to_dict()
     toml = resolved_config_toml(res, cfg, solver_name, seed, {"auvoa_version": _version()})
@@ -227,6 +233,17 @@ def _version() -> str:
 def cmd_run(args: argparse.Namespace) -> int:
     from studies.episode_io import write_episode
 
+    recorders: list[Any] = []
+    wrap = None
+    if args.animate:
+        from studies.animate import PredictionRecorder, check_animation_path
+
+        check_animation_path(args.animate)  # before the episode, not after it
+
+        def wrap(planner: Any) -> Any:
+            recorders.append(PredictionRecorder(planner))
+            return recorders[-1]
+
     ep, metrics, toml = run_one(
         args.scenario,
         planner=args.planner,
@@ -234,9 +251,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         config=args.config,
         sets=args.set,
         seed=args.seed,
+        wrap=wrap,
     )
     if args.out:
         write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
+    if args.animate:
+        from studies.animate import write_animation
+
+        write_animation(ep, recorders[0], args.animate)
     if args.json:
         print(json.dumps(metrics, allow_nan=False))
     else:
@@ -245,6 +267,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(
                 f"  wrote              {args.out}/metrics.json, trajectory.csv, config.toml, path.png"
             )
+        if args.animate:
+            print(f"  wrote              {args.animate}")
     return 0
 
 
@@ -304,6 +328,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--json", action="store_true", help="print exactly one JSON object (the metrics)"
+    )
+    r.add_argument(
+        "--animate",
+        metavar="FILE",
+        help="also write an animation of the episode: FILE.gif, or FILE.mp4 (needs ffmpeg)",
     )
     r.set_defaults(func=cmd_run)
 
