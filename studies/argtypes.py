@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+#: Choices listed in ``--help`` without importing the registries (``auvoa --help`` stays fast);
+#: tests/studies/test_cli_newuser.py checks them against ``studies.factory`` and ``solvers``.
+PLANNER_NAMES = ("scd-sapf", "tapf")
+SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
+
 
 def nonneg_int(text: str) -> int:
     """An integer >= 0 (seeds, counts)."""

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from studies.argtypes import nonneg_int, positive_int
+from studies.argtypes import PLANNER_NAMES, SOLVER_NAMES, nonneg_int, positive_int
 
 EXIT_BAD_INPUT = 2
 
@@ -67,10 +67,7 @@ def format_scenarios(
 
 # --------------------------------------------------------------------------- track
 TRACK_MODELS = ("raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss")
-#: Choices listed in ``--help`` without importing the registries (``auvoa --help`` stays fast);
-#: tests/studies/test_cli_newuser.py checks them against the registries.
-PLANNER_NAMES = ("scd-sapf", "tapf")
-SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
+#: The benchmarks of ``auvoa bench`` (checked against the runner's by the tests).
 BENCH_NAMES = (
     "fuzzy",
     "kalman",

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from studies.argtypes import nonneg_int, positive_int
+from studies.argtypes import PLANNER_NAMES, SOLVER_NAMES, nonneg_int, positive_int
 
 #: The executors of :mod:`studies.sweep.executors` (not imported here: it pulls in numpy).
 EXECUTOR_NAMES = ("serial", "process", "dask")
@@ -107,8 +107,14 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
         "--config",
         help="study config TOML, or a bundled study: " + ", ".join(BUNDLED_STUDIES),
     )
-    p.add_argument("--planners", help="comma-separated planners, e.g. tapf,scd-sapf")
-    p.add_argument("--solvers", help="comma-separated solvers for optimising planners, e.g. sa")
+    p.add_argument(
+        "--planners",
+        help="comma-separated planners (" + ", ".join(PLANNER_NAMES) + ") or run-config files",
+    )
+    p.add_argument(
+        "--solvers",
+        help="comma-separated solvers for optimising planners: " + ", ".join(SOLVER_NAMES),
+    )
     p.add_argument(
         "--scenarios",
         help="comma-separated scenario ids, files or family cases "

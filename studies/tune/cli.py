@@ -10,7 +10,7 @@ import argparse
 import json
 from typing import Any
 
-from studies.argtypes import nonneg_int, positive_int
+from studies.argtypes import PLANNER_NAMES, SOLVER_NAMES, nonneg_int, positive_int
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -31,7 +31,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
             "solver": args.solver,
         },
     )
-    res = run_tune(cfg, workers=args.workers, resume=args.resume)
+    res = run_tune(
+        cfg, workers=args.workers, resume=args.resume, progress=not (args.quiet or args.json)
+    )
     best = best_trial(res.study, cfg)
     doc: dict[str, Any] = {
         "study": cfg.study,
@@ -71,7 +73,8 @@ def register_tune(subparsers: Any) -> argparse.ArgumentParser:
         "tune",
         help="tune solver, tracker and planner parameters with Optuna",
         description="Tune on an objective suite; a killed run continues with --resume and "
-        "ends with exactly --trials COMPLETE trials (see docs/tuning.md).",
+        "ends with exactly --trials COMPLETE trials (see the Tuning page of the docs). A line per finished trial, with the best value so "
+        "far, goes to stderr (--quiet: none).",
     )
     p.add_argument("--config", help="tuning config TOML (space, weights, base settings)")
     p.add_argument("--study", help="study name (default PLANNER-SUITE-OBJECTIVE)")
@@ -88,9 +91,14 @@ def register_tune(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=nonneg_int, help="sampler seed (each worker derives its own from it)"
     )
-    p.add_argument("--planner", help="planner to tune (default scd-sapf)")
-    p.add_argument("--solver", help="solver of an optimising planner (default sa)")
+    p.add_argument("--planner", choices=PLANNER_NAMES, help="planner to tune (default scd-sapf)")
+    p.add_argument(
+        "--solver", choices=SOLVER_NAMES, help="solver of an optimising planner (default sa)"
+    )
     p.add_argument("--plot", metavar="FILE", help="history (weighted) or Pareto front (multi)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument(
+        "--quiet", action="store_true", help="no line per trial on stderr (--json implies it)"
+    )
     p.set_defaults(func=cmd_tune)
     return p

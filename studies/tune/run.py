@@ -29,7 +29,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -268,8 +268,13 @@ def work(
     stale_after: float = STALE_AFTER_S,
     heartbeat_s: float = HEARTBEAT_S,
     max_failures: int | None = None,
+    callbacks: Sequence[Callable[[Any, Any], None]] = (),
 ) -> WorkerStats:
-    """One worker: run trials until the study has ``cfg.trials`` COMPLETE trials."""
+    """One worker: run trials until the study has ``cfg.trials`` COMPLETE trials.
+
+    ``callbacks``: Optuna-style ``callback(study, frozen_trial)``, called after each of this
+    worker's trials is told COMPLETE or FAIL (e.g. :class:`studies.tune.progress.TrialProgress`).
+    """
     from optuna.trial import TrialState
 
     from studies.tune.objective import evaluate, values
@@ -305,7 +310,9 @@ def work(
                 result = evaluate(cfg, trial.params)
         except Exception as exc:  # a bad point fails its trial, not the run
             trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
-            study.tell(trial, state=TrialState.FAIL)
+            frozen = study.tell(trial, state=TrialState.FAIL)
+            for cb in callbacks:
+                cb(study, frozen)
             stats.failed += 1
             if stats.failed >= limit:
                 raise RuntimeError(
@@ -314,13 +321,17 @@ def work(
             continue
         for k in ("failure", "time", "yaw", "weighted", "episodes", "eval_s"):
             trial.set_user_attr(k, result[k])
-        study.tell(trial, values(cfg, result))
+        frozen = study.tell(trial, values(cfg, result))
+        for cb in callbacks:
+            cb(study, frozen)
         stats.complete += 1
 
 
-def _worker_main(cfg: TuneConfig, worker: int, stale_after: float) -> None:
+def _worker_main(
+    cfg: TuneConfig, worker: int, stale_after: float, callbacks: Sequence[Any] = ()
+) -> None:
     try:
-        work(cfg, worker=worker, resume=True, stale_after=stale_after)
+        work(cfg, worker=worker, resume=True, stale_after=stale_after, callbacks=callbacks)
     except Exception as exc:
         sys.stderr.write(f"auvoa tune: worker {worker}: {exc}\n")
         raise SystemExit(1) from None
@@ -352,11 +363,18 @@ def summary_counts(study: Any) -> dict[str, int]:
 
 
 def run_tune(
-    cfg: TuneConfig, *, workers: int = 1, resume: bool = False, stale_after: float = STALE_AFTER_S
+    cfg: TuneConfig,
+    *,
+    workers: int = 1,
+    resume: bool = False,
+    stale_after: float = STALE_AFTER_S,
+    progress: bool = False,
 ) -> TuneResult:
     """Create (or, with ``resume``, continue) the study and run ``workers`` worker processes
-    until it has ``cfg.trials`` COMPLETE trials."""
+    until it has ``cfg.trials`` COMPLETE trials; ``progress``: a line per trial on stderr."""
     import multiprocessing
+
+    from studies.tune.progress import TrialProgress
 
     if workers < 1:
         raise ConfigError("--workers", "workers", workers, "must be >= 1")
@@ -364,11 +382,16 @@ def run_tune(
     if resume:
         recover_stale(study, stale_after=stale_after)
     if workers == 1:
-        work(cfg, worker=0, resume=True, stale_after=stale_after)
+        cbs = [TrialProgress(cfg.trials)] if progress else []
+        work(cfg, worker=0, resume=True, stale_after=stale_after, callbacks=cbs)
     else:
         ctx = multiprocessing.get_context("spawn")
         procs = [
-            ctx.Process(target=_worker_main, args=(cfg, k, stale_after), name=f"auvoa-tune-{k}")
+            ctx.Process(
+                target=_worker_main,
+                args=(cfg, k, stale_after, [TrialProgress(cfg.trials, k)] if progress else []),
+                name=f"auvoa-tune-{k}",
+            )
             for k in range(workers)
         ]
         for p in procs:

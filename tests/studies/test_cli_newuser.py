@@ -67,6 +67,13 @@ def test_listed_choices_are_the_registries():
     for name in cli.BENCH_NAMES:
         assert name in bench_help.replace("- ", "-"), name
     assert all(m in subs["track"].format_help() for m in cli.TRACK_MODELS)
+    from studies.tune.suites import suite_names
+
+    tune_help = subs["tune"].format_help()
+    for name in (*suite_names(), *cli.PLANNER_NAMES, *cli.SOLVER_NAMES):
+        assert name in tune_help, name
+    compare_help = subs["compare"].format_help()
+    assert all(name in compare_help for name in (*cli.PLANNER_NAMES, *cli.SOLVER_NAMES))
 
 
 def test_optional_modules_are_the_pyproject_extras():
