@@ -5,6 +5,8 @@ exclude_docs: |
   generated/
 theme:
   name: material
+  # System fonts: the pages load nothing from the network (no Google Fonts).
+  font: false
   features:
     - content.code.copy
 markdown_extensions:
@@ -17,8 +19,33 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.snippets:
       check_paths: true
+# Maths offline: a pinned KaTeX from the npm registry, fetched and checked at build time by
+# tools/mkdocs_katex.py (nothing from a CDN, nothing large committed).
+hooks:
+  - tools/mkdocs_katex.py
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            heading_level: 3
+            members_order: source
+            show_signature_annotations: true
+            separate_signature: true
 extra_javascript:
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+  - assets/katex/katex.min.js
+  - assets/katex/contrib/auto-render.min.js
+  - javascripts/katex-init.js
+extra_css:
+  - assets/katex/katex.min.css
+  - stylesheets/extra.css
 nav:
   - Home: index.md
   - Quickstart: quickstart.md
@@ -39,3 +66,4 @@ nav:
       - Section 4.3: reproduction/section-4-3.md
       - Parameter sets: reproduction/parameters.md
   - Performance: performance.md
+  - API reference: api.md

@@ -1,5 +1,8 @@
-"""The documentation builds with `mkdocs build --strict` (every page, link and include)."""
+"""The documentation builds with `mkdocs build --strict` (every page, link and include), and the
+built pages render offline: maths by the local KaTeX, tables that fit the column (checked in
+headless Chromium when one is installed: `apt-get install -y chromium`)."""
 
+import importlib.util
 import shutil
 import subprocess
 import sys
@@ -8,20 +11,67 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+HAVE_MKDOCS = not (shutil.which("mkdocs") is None and sys.prefix == sys.base_prefix)
 
 
-@pytest.mark.skipif(
-    shutil.which("mkdocs") is None and sys.prefix == sys.base_prefix, reason="mkdocs not installed"
-)
-def test_mkdocs_build_strict(tmp_path: Path):
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path]:
+    """One strict build for the tests of this module: (the mkdocs run, the site directory)."""
+    site = tmp_path_factory.mktemp("docs") / "site"
     r = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=600,
     )
+    return r, site
+
+
+def _docs_check():
+    """tools/docs_check.py, the documented browser check (a script, not a package module)."""
+    spec = importlib.util.spec_from_file_location("docs_check", ROOT / "tools" / "docs_check.py")
+    assert spec and spec.loader
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.skipif(not HAVE_MKDOCS, reason="mkdocs not installed")
+def test_mkdocs_build_strict(built):
+    r, site = built
     assert r.returncode == 0, r.stdout + r.stderr
+    # The maths come from the local KaTeX copy, nothing from a CDN.
+    assert (site / "assets" / "katex" / "katex.min.js").is_file()
+    assert any((site / "assets" / "katex" / "fonts").glob("*.woff2"))
+    for page in site.rglob("*.html"):
+        text = page.read_text()
+        assert "unpkg.com" not in text and "cdn.jsdelivr" not in text, page
+        assert "fonts.googleapis.com" not in text, page
+    # The API reference is generated from the docstrings.
+    api = (site / "api" / "index.html").read_text()
+    for name in ("run_episode", "episode_figure", "ScdSapfPlanner", "summarize"):
+        assert f'id="{name}"' in api or f'.{name}"' in api, name
+    assert "Simulate one episode." in api  # a docstring's text, rendered
+
+
+@pytest.mark.skipif(not HAVE_MKDOCS, reason="mkdocs not installed")
+def test_pages_render_offline_in_a_browser(built, tmp_path: Path):
+    docs_check = _docs_check()
+    browser = docs_check.find_browser()
+    if browser is None:
+        pytest.skip("no Chromium installed (apt-get install -y chromium)")
+    r, site = built
+    assert r.returncode == 0, r.stdout + r.stderr
+    bad = []
+    for page in docs_check.PAGES:
+        m = docs_check.probe(site, page, browser)
+        assert m["maths"] == 0 or m["katex"] >= m["maths"], (page, m)
+        assert m["tables"], page
+        bad += docs_check.problems(page, m)
+    assert not bad, bad
+    png = docs_check.screenshot(site, "performance", tmp_path / "p.png", browser)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_every_generated_page_names_its_command():
