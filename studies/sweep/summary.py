@@ -209,17 +209,17 @@ def format_summary(summary: Mapping[str, Any]) -> str:
     """The summary as Markdown tables (what ``auvoa compare`` prints): per scenario, pooled,
     and the paired differences."""
     metric_head = [f"{label} ({unit})" for _, label, unit in MEAN_METRICS]
-    text = ""
+    blocks = []
     cells = summary.get("scenarios") or []
     multi = len({c["scenario"] for c in cells}) > 1
     if cells:
-        text += "Per scenario (samples: distinct episodes of the seeds run):\n\n"
         header = ["scenario", "variant", "samples", "success [95% Wilson]", "collisions"]
         body = [
             [c["scenario"], c["variant"], _samples(c), _rate(c["success"]), c["collisions"]]
             + [_fmt(c[col]) for col, _, _ in MEAN_METRICS]
             for c in cells
         ]
+        text = "Per scenario (samples: distinct episodes of the seeds run):\n\n"
         text += markdown_table(header + metric_head, body)
         det = [c for c in cells if c["deterministic"]]
         if det:
@@ -227,21 +227,18 @@ def format_summary(summary: Mapping[str, Any]) -> str:
                 f"\n{len(det)} of {len(cells)} cells are deterministic: every seed gave the same "
                 "episode, which counts once (no interval).\n"
             )
-        text += "\n"
+        blocks.append(text)
     if multi or not cells:
-        text += "All scenarios pooled, per variant:\n\n"
-    header = ["variant", "planner", "solver", "samples", "success [95% Wilson]", "collisions"]
-    body = []
-    for v in summary["variants"]:
-        body.append(
+        header = ["variant", "planner", "solver", "samples", "success [95% Wilson]", "collisions"]
+        body = [
             [v["variant"], v["planner"], v["solver"] or "–", _samples(v), _rate(v["success"])]
             + [v["collisions"]]
             + [_fmt(v[col]) for col, _, _ in MEAN_METRICS]
-        )
-    if multi or not cells:
-        text += markdown_table(header + metric_head, body)
+            for v in summary["variants"]
+        ]
+        title = "All scenarios pooled, per variant:\n\n" if cells else ""
+        blocks.append(title + markdown_table(header + metric_head, body))
     if summary["paired"]:
-        text += f"\nPaired differences (variant - {summary['baseline']}, by scenario and seed):\n\n"
         ph = ["variant", "pairs", "success"] + [
             f"Δ {label} ({unit})" for _, label, unit in MEAN_METRICS
         ]
@@ -250,8 +247,11 @@ def format_summary(summary: Mapping[str, Any]) -> str:
             + [_fmt(d[col]) + f" (n={d[col]['n']})" for col, _, _ in MEAN_METRICS]
             for d in summary["paired"]
         ]
-        text += markdown_table(ph, pb)
-    return text
+        blocks.append(
+            f"Paired differences (variant - {summary['baseline']}, by scenario and seed):\n\n"
+            + markdown_table(ph, pb)
+        )
+    return "\n".join(blocks)
 
 
 def _pairs(d: Mapping[str, Any]) -> str:
