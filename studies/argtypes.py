@@ -6,7 +6,7 @@ import argparse
 
 #: Choices listed in ``--help`` without importing the registries (``auvoa --help`` stays fast);
 #: tests/studies/test_cli_newuser.py checks them against ``studies.factory`` and ``solvers``.
-PLANNER_NAMES = ("scd-sapf", "tapf")
+PLANNER_NAMES = ("scd-sapf", "tapf", "vo", "dwa", "sbmpc")
 SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
 
 

@@ -8,8 +8,9 @@ N seeds identical") and counts once in every rate and interval, never as N indep
 samples. Outcomes are compared on :data:`OUTCOME_COLUMNS` (every metric but the wall times).
 
 Per scenario and variant, and pooled over scenarios per variant (planner, solver): the success
-rate with its Wilson interval; tracking time (over captured episodes), maximum yaw rate and
-minimum clearance (over episodes with obstacles) as means with Student-t 95 % intervals.
+rate with its Wilson interval; tracking time (over captured episodes), maximum yaw rate,
+maximum acceleration and minimum clearance (over episodes with obstacles) as means with
+Student-t 95 % intervals.
 Against a baseline variant, paired by (scenario, seed): the mean difference
 ``variant - baseline`` of each metric with its 95 % interval, over the pairs where both values
 exist (success as 0/1); pairs whose two episodes both repeat an earlier pair of the same
@@ -29,6 +30,7 @@ from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
 MEAN_METRICS = (
     ("tracking_time_s", "tracking time", "s"),
     ("max_yaw_rate_radps", "max yaw rate", "rad/s"),
+    ("max_accel_mps2", "max acceleration", "m/s^2"),
     ("min_clearance_m", "min clearance", "m"),
 )
 
@@ -106,7 +108,7 @@ def _stats(g: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "deadlocks": sum(bool(r["deadlock"]) for r in d),
     }
     for col, _, _ in MEAN_METRICS:
-        entry[col] = _ci([r[col] for r in d])
+        entry[col] = _ci([r.get(col) for r in d])
     return entry
 
 
@@ -176,7 +178,11 @@ def summarize(
             )
             for col, _, _ in MEAN_METRICS:
                 d[col] = _ci(
-                    [a[col] - b[col] for a, b in pairs if a[col] is not None and b[col] is not None]
+                    [
+                        a[col] - b[col]
+                        for a, b in pairs
+                        if a.get(col) is not None and b.get(col) is not None
+                    ]
                 )
             paired.append(d)
     return {"baseline": baseline, "variants": variants, "scenarios": scenarios, "paired": paired}
@@ -294,7 +300,7 @@ def plot_summary(
     for ax, (col, label, unit) in zip(axes[1:], MEAN_METRICS, strict=True):
         rng = np.random.default_rng(0)  # fixed jitter: the figure is reproducible
         for i, name in enumerate(names):
-            vals = np.array([r[col] for r in groups[name] if r[col] is not None], dtype=float)
+            vals = np.array([r[col] for r in groups[name] if r.get(col) is not None], dtype=float)
             if vals.size:
                 ax.plot(
                     i + rng.uniform(-0.15, 0.15, vals.size), vals, ".", alpha=0.35, color="grey"
