@@ -19,6 +19,19 @@ from studies.argtypes import PLANNER_NAMES, SOLVER_NAMES, nonneg_int, positive_i
 EXIT_BAD_INPUT = 2
 
 
+class _BenchHelp(argparse.HelpFormatter):
+    """``auvoa bench --help`` lists the benchmarks, read from the registry only when the help
+    is printed (it imports the benchmark modules; ``auvoa --help`` stays fast)."""
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        text = super()._expand_help(action)
+        if action.dest == "only":
+            from studies.bench.runner import collect
+
+            text += ": " + ", ".join(collect())
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse that reports usage errors as one line and exit status 2."""
 
@@ -67,26 +80,6 @@ def format_scenarios(
 
 # --------------------------------------------------------------------------- track
 TRACK_MODELS = ("raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss")
-#: The benchmarks of ``auvoa bench`` (checked against the runner's by the tests).
-BENCH_NAMES = (
-    "fuzzy",
-    "kalman",
-    "imm",
-    "singer",
-    "predict_n",
-    "planner_step",
-    "episode",
-    "scaling",
-    "cost.evaluate",
-    "cost.evaluate.paper",
-    "cost.build",
-    "sa_synthetic",
-    "mpc-fast-vs-opti",
-    "qp-osqp-vs-cvxpy",
-    "gradient-step",
-    "sweep-process-vs-serial",
-    "tune-trial-overhead",
-)
 
 
 def cmd_track(args: argparse.Namespace) -> int:
@@ -389,6 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Time each implementation beside its peer library (filterpy, "
         "scikit-fuzzy, Stone Soup, CasADi, CVXPY, ...) in the same run and report the ratio. "
         "The peers come with the bench extra: pip install 'auvoa[bench]'.",
+        formatter_class=_BenchHelp,
     )
     b.add_argument("--quick", action="store_true", help="fewer repeats")
     b.add_argument("--json", action="store_true", help="print one JSON object")
@@ -397,8 +391,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="NAME",
-        help="run only these benchmarks (name or prefix; repeatable, comma-separated): "
-        + ", ".join(BENCH_NAMES),
+        help="run only these benchmarks (name or prefix; repeatable, comma-separated)",
     )
     b.set_defaults(func=cmd_bench)
 

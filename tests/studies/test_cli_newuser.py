@@ -56,7 +56,6 @@ def test_listed_choices_are_the_registries():
 
     assert sorted(cli.PLANNER_NAMES) == planner_names()
     assert sorted(cli.SOLVER_NAMES) == sorted(solvers.available())
-    assert list(cli.BENCH_NAMES) == list(collect())
     models = typing.get_args(TrackerConfig.model_fields["model"].annotation)
     assert sorted(cli.TRACK_MODELS) == sorted(models)
     subs = _subparsers(cli.build_parser())
@@ -64,7 +63,7 @@ def test_listed_choices_are_the_registries():
     for name in (*cli.PLANNER_NAMES, *cli.SOLVER_NAMES):
         assert name in run_help
     bench_help = " ".join(subs["bench"].format_help().split())
-    for name in cli.BENCH_NAMES:
+    for name in collect():
         assert name in bench_help.replace("- ", "-"), name
     assert all(m in subs["track"].format_help() for m in cli.TRACK_MODELS)
     from studies.tune.suites import suite_names
