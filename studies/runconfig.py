@@ -147,8 +147,13 @@ def resolve(
     config_file: str | None = None,
     sets: Sequence[str] = (),
     default_planner: str = "tapf",
+    reading: Any = None,
 ) -> Resolved:
-    """Resolve everything a run needs; every error is a one-line :class:`ConfigError`."""
+    """Resolve everything a run needs; every error is a one-line :class:`ConfigError`.
+
+    ``reading`` (a :class:`studies.reproduce.readings.ReadingSet`) applies its scenario
+    overrides and planner parameters below the config file, flags and ``--set``.
+    """
     from toolkit.tracking import TrackerConfig
 
     cfg: dict[str, Any] = {}
@@ -186,6 +191,12 @@ def resolve(
     options_from = src if so else "--set"
 
     raw, scen_source = load_raw(scenario)
+    from_reading = False
+    if reading is not None:
+        pl = {**reading.planner_params(pwhere[0]), **pl}
+        for k, v in reading.scenario_overrides(scenario).items():
+            set_dotted(raw, k, v, "--reading")
+            from_reading = True
     raw = deep_merge(raw, {k: v for k, v in sc.items() if "." not in k})
     for k, v in sc.items():
         if "." in k:
@@ -202,7 +213,11 @@ def resolve(
             set_dotted(raw, key, value, "--set")
             scenario_sets.add(key)
     check_planner_solver(pwhere, swhere, so, options_from)
-    spec_source = scen_source if not sets and not sc else f"{scen_source} (with overrides)"
+    spec_source = (
+        scen_source
+        if not sets and not sc and not from_reading
+        else f"{scen_source} (with overrides)"
+    )
     try:
         spec = validate(raw, source=spec_source)
     except ConfigError as exc:
