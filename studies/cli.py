@@ -85,13 +85,28 @@ TRACK_MODELS = ("raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss")
 
 
 def cmd_track(args: argparse.Namespace) -> int:
-    from studies.runconfig import parse_sets
-    from studies.track import track_motion
-    from toolkit.errors import ConfigError
-    from toolkit.limits import MAX_NOISE_STD
-    from toolkit.scenarios import make
+    from pydantic import ValidationError
 
-    spec = make(args.motion, {"target.continuity": args.continuity} if args.continuity else None)
+    from studies.reproduce.readings import primary_reading
+    from studies.runconfig import parse_sets
+    from studies.section42.study import CONTINUITY, SECTION42_TRACKER
+    from studies.track import track_motion
+    from toolkit.errors import ConfigError, from_pydantic
+    from toolkit.limits import MAX_NOISE_STD
+    from toolkit.motion import Piecewise
+    from toolkit.scenarios import make
+    from toolkit.tracking import TrackerConfig
+
+    # The Section 4.2 page's reading: the primary reading set's Tables 6-7 data and tracker
+    # (agauss b, variance floor) over the study's one tracker set, Tables 6-7 as continuous
+    # motion (the printed rows teleport the target); flags and --set win.
+    reading = primary_reading()
+    data = reading.scenario_overrides(args.motion)
+    spec = make(args.motion, data or None)
+    if isinstance(spec.target, Piecewise):
+        spec = make(args.motion, {**data, "target.continuity": args.continuity or CONTINUITY})
+    elif args.continuity:
+        spec = make(args.motion, {**data, "target.continuity": args.continuity})
     noise = spec.sensor.target_std if args.noise_std is None else args.noise_std
     if not (noise >= 0 and noise <= MAX_NOISE_STD):
         raise ConfigError(
@@ -104,14 +119,13 @@ def cmd_track(args: argparse.Namespace) -> int:
             args.horizon,
             f"must be at most the {spec.n_steps} steps of {spec.id} (t_max / dt)",
         )
-    from pydantic import ValidationError
-
-    from toolkit.errors import from_pydantic
-    from toolkit.tracking import TrackerConfig
-
-    overrides = {}
+    base = reading.section42_tracker(SECTION42_TRACKER)
+    overrides = {k: v for k, v in base.items() if k != "model"}
     for key, value in parse_sets(args.set):
-        overrides[key.removeprefix("tracker.")] = value
+        set_key = key.removeprefix("tracker.")
+        if set_key == "model":
+            raise ConfigError("--set", key, value, "use --model to choose the tracker")
+        overrides[set_key] = value
     try:
         TrackerConfig.model_validate({**overrides, "model": args.model})
     except ValidationError as exc:
@@ -145,9 +159,12 @@ def cmd_track(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from studies.atomic import check_output_dir
     from studies.reproduce import main_reproduce
+    from studies.reproduce.main import default_out
     from studies.reproduce.readings import load_reading
 
-    check_output_dir(args.out, "--out")
+    # Checked before minutes of work: docs/reproduction in a checkout, ./reproduction elsewhere.
+    out = Path(args.out) if args.out else default_out()
+    check_output_dir(out, "--out")
     reading = load_reading(args.reading) if args.reading else None
     if args.search:
         from studies.reproduce.search import main_search
@@ -159,14 +176,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             )
 
         result = main_search(
-            out=Path(args.out), quick=args.quick, executor=args.executor, workers=args.workers
+            out=out, quick=args.quick, executor=args.executor, workers=args.workers
         )
         if args.json:
             print(json.dumps(result, allow_nan=False))
         return 0
-    rep = main_reproduce(
-        out=Path(args.out), quick=args.quick, reading=reading, reading_arg=args.reading
-    )
+    print(f"writing to {out}", file=sys.stderr if args.json else sys.stdout, flush=True)
+    rep = main_reproduce(out=out, quick=args.quick, reading=reading, reading_arg=args.reading)
     for p in rep.written:
         print(f"wrote {p}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
@@ -237,7 +253,7 @@ def run_one(
     from toolkit.simulation import run_episode
 
     rs = None
-    if reading is not None:
+    if reading is not None and reading != "none":
         from studies.reproduce.readings import load_reading, primary_reading
 
         rs = primary_reading() if reading == "primary" else load_reading(reading)
@@ -346,12 +362,13 @@ def build_parser() -> argparse.ArgumentParser:
         "JSON object); --out DIR also writes the trajectory, the resolved config and a figure.",
     )
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
-    r.add_argument("--planner", choices=PLANNER_NAMES, help="planner (default tapf)")
+    r.add_argument("--planner", choices=PLANNER_NAMES, help="planner (default scd-sapf)")
     r.add_argument(
         "--reading",
-        default=None,
+        default="primary",
         metavar="FILE",
-        help="apply a reading set (TOML, or 'primary': the reproduction's) below --config/--set",
+        help="apply a reading set below --config/--set: a TOML file, 'primary' (the "
+        "reproduction's, default) or 'none'",
     )
     r.add_argument(
         "--solver",
@@ -366,7 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a parameter: planner.k_rep=10, solver.L=50, tracker.model=cv, "
+        help="override a parameter: planner.n_steps=8, solver.L=50, tracker.model=cv, "
         "sim.substeps=20, or a scenario field (sensor.noise_std=0.3, obstacles.0.radius=2)",
     )
     r.add_argument(
@@ -395,8 +412,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--model",
         choices=TRACK_MODELS,
-        default="igauss",
-        help="tracker: %(choices)s (default igauss)",
+        default="imm-igauss",
+        help="tracker: %(choices)s (default imm-igauss, the paper's, as the reproduction uses it)",
     )
     t.add_argument("--seed", type=nonneg_int, default=0)
     t.add_argument(
@@ -413,25 +430,30 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="tracker setting, e.g. tracker.igauss_alpha=0.2",
+        help="tracker setting over the Section 4.2 study's set, e.g. tracker.igauss_alpha=0.2",
     )
     t.add_argument(
         "--continuity",
         choices=("restart", "continuous"),
-        help="piecewise motions: restart each segment from the table's state "
-        "(the files' reading) or continue the previous segment's end state",
+        help="piecewise motions: continue the previous segment's end state (default, the "
+        "Section 4.2 page's reading) or restart each segment from the table's state (the "
+        "rows as printed, which teleport the target)",
     )
     t.add_argument("--json", action="store_true", help="print exactly one JSON object")
     t.set_defaults(func=cmd_track)
 
     rp = sub.add_parser(
         "reproduce",
-        help="regenerate the paper's Sections 4.1-4.3 into docs/reproduction",
+        help="regenerate the paper's Sections 4.1-4.3 (pages, figures) with verdicts",
         description="Run the paper's experiments (Sections 4.1 local minima, 4.2 tracking, "
         "4.3 dynamic obstacles) and write their pages, tables and figures under --out, with "
         "a verdict per claim. Takes several minutes; --quick uses fewer noisy seeds.",
     )
-    rp.add_argument("--out", default="docs/reproduction", help="default docs/reproduction")
+    rp.add_argument(
+        "--out",
+        help="output directory (default: docs/reproduction inside a checkout of this "
+        "repository, else ./reproduction)",
+    )
     rp.add_argument("--quick", action="store_true", help="fewer noisy seeds (CI)")
     rp.add_argument(
         "--reading",
