@@ -15,6 +15,9 @@ MAX_STEPS = 200_000
 MAX_SUBSTEPS = 1_000
 #: Planner prediction horizon ``N`` and ``auvoa track --horizon``, in steps.
 MAX_HORIZON = 1_000
+#: Optimiser budget of one planning step (cost evaluations or iterations), and its wall time, s.
+MAX_EVALS = 1_000_000
+MAX_STEP_TIME_S = 600.0
 #: Sensor noise standard deviation, m: ten kilometres swamps every scenario; its square
 #: must stay finite through the Kalman filters.
 MAX_NOISE_STD = 1e4

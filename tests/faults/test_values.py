@@ -6,6 +6,7 @@ is refused by all three.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -37,6 +38,7 @@ def files(tmp_path: Path) -> Path:
     (tmp_path / "bigseeds.toml").write_text(
         f'planners = ["tapf"]\nscenarios = ["paper-s4"]\nseeds = [1, {BIG_SEED}]\n'
     )
+    os.mkfifo(tmp_path / "fifo.toml")
     (tmp_path / "huge.toml").write_bytes(b"# " + b"x" * toolkit.limits.MAX_CONFIG_BYTES + b"\n")
     return tmp_path
 
@@ -53,6 +55,7 @@ CASES = [
     ((*RUN, "--config", "badseed.toml"), ("badseed.toml", "'seed'")),
     ((*RUN, "--config", "/dev/zero"), ("/dev/zero", "byte limit")),
     ((*RUN, "--config", "huge.toml"), ("huge.toml", "byte limit")),
+    ((*RUN, "--config", "fifo.toml"), ("fifo.toml", "pipe")),
     (("track", "motion-1", "--horizon", "100000"), ("--horizon",)),
     (("track", "motion-1", "--horizon", "1000"), ("--horizon", "600 steps")),
     (("track", "motion-1", "--noise-std", "1e200"), ("--noise-std",)),

@@ -28,7 +28,7 @@ from toolkit.collision.scd import ScdConfig, ScdResult, detect
 from toolkit.cost.config import CostConfig, DecisionConfig
 from toolkit.cost.context import attraction_vector
 from toolkit.cost.problem import AvoidanceProblem, build_problem
-from toolkit.limits import MAX_HORIZON, MAX_SUBSTEPS
+from toolkit.limits import MAX_EVALS, MAX_HORIZON, MAX_STEP_TIME_S, MAX_SUBSTEPS
 from toolkit.optim import Budget, Minimizer, OptimizeResult
 from toolkit.planners.base import Command, Observation
 from toolkit.vehicle import clamp_to_fov, fov_heading_window
@@ -88,9 +88,9 @@ class ScdSapfConfig(BaseModel):
     decision: DecisionConfig = Field(default_factory=DecisionConfig)
     nominal: Literal["attraction", "hold"] = "attraction"
     cruise_speed: float | None = Field(default=None, ge=0.0)
-    max_evals: int | None = Field(default=1760, ge=1)
-    max_iters: int | None = Field(default=None, ge=1)
-    max_time_s: float | None = Field(default=None, gt=0.0)
+    max_evals: int | None = Field(default=1760, ge=1, le=MAX_EVALS)
+    max_iters: int | None = Field(default=None, ge=1, le=MAX_EVALS)
+    max_time_s: float | None = Field(default=None, gt=0.0, le=MAX_STEP_TIME_S)
     warm_start: bool = True
     fallback: Literal["attraction-slow", "hold"] = "attraction-slow"
     fallback_speed_factor: float = Field(default=0.5, ge=0.0, le=1.0)

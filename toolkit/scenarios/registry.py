@@ -46,6 +46,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     try:
         if p.is_dir():
             raise ConfigError(str(p), "<file>", str(p), "is a directory, not a TOML file")
+        if p.is_fifo() or p.is_socket():  # opening a FIFO would wait for a writer
+            raise ConfigError(str(p), "<file>", str(p), "is a pipe or socket, not a TOML file")
         with p.open("rb") as fh:
             # Read at most one byte past the limit: /dev/zero or a huge file stops here.
             data = fh.read(MAX_CONFIG_BYTES + 1)
