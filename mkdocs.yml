@@ -33,10 +33,13 @@ nav:
   - Planners compared: planners.md
   - Studies: studies.md
   - Tuning: tuning.md
+  - Running on a cluster: cluster.md
   - Reproduction:
       - reproduction/index.md
       - Section 4.1: reproduction/section-4-1.md
       - Section 4.2: reproduction/section-4-2.md
       - Section 4.3: reproduction/section-4-3.md
       - Parameter sets: reproduction/parameters.md
+      - Claims and verdicts: reproduction/claims.md
+      - Readings of the paper: reproduction/readings.md
   - Performance: performance.md
