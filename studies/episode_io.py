@@ -72,13 +72,13 @@ def write_episode(ep: Episode, out: Path, *, metrics: dict[str, Any], config_tom
     puts the set in place: ``out`` holds this run's four files or the previous run's four,
     never some of each (a full disk or a kill mid-write leaves the previous run).
     """
-    from studies.plots import episode_figure
+    from studies.plots import episode_png
 
     files = {
         "metrics.json": metrics_json(metrics).encode("utf-8"),
         "trajectory.csv": trajectory_csv(ep).encode("utf-8"),
         "config.toml": config_toml.encode("utf-8"),
-        "path.png": episode_figure(ep),
+        "path.png": episode_png(ep),
     }
     assert tuple(files) == RUN_FILES
     write_dir_atomic(out, files)

@@ -30,6 +30,11 @@ from toolkit.simulation import SimConfig
 
 SECTIONS = ("scenario", "planner", "solver", "tracker", "sim")
 
+#: What ``auvoa run`` uses unless told otherwise: the primary reproduction's planner and
+#: tracker (the paper's state-tracking system, Section 3.2.1: IMM over three I-Gauss filters).
+DEFAULT_PLANNER = "scd-sapf"
+DEFAULT_TRACKER: dict[str, Any] = {"model": "imm-igauss"}
+
 
 def parse_value(text: str) -> Any:
     """A ``--set`` value: TOML syntax (``3``, ``0.5``, ``true``, ``[1, 2]``, ``"x"``) or a bare string."""
@@ -146,11 +151,13 @@ def resolve(
     solver: str | None = None,
     config_file: str | None = None,
     sets: Sequence[str] = (),
-    default_planner: str = "tapf",
+    default_planner: str = DEFAULT_PLANNER,
     reading: Any = None,
 ) -> Resolved:
     """Resolve everything a run needs; every error is a one-line :class:`ConfigError`.
 
+    Without a planner (flag or ``[planner] name``) the run uses ``default_planner``; the tracker
+    starts from :data:`DEFAULT_TRACKER`, which ``[tracker]`` and ``--set tracker.*`` override.
     ``reading`` (a :class:`studies.reproduce.readings.ReadingSet`) applies its scenario
     overrides and planner parameters below the config file, flags and ``--set``.
     """
@@ -173,7 +180,7 @@ def resolve(
     sc = _section(cfg, "scenario", src)
     pl = _section(cfg, "planner", src)
     so = _section(cfg, "solver", src)
-    tr = _section(cfg, "tracker", src)
+    tr = {**DEFAULT_TRACKER, **_section(cfg, "tracker", src)}
     sm = _section(cfg, "sim", src)
 
     file_planner = pl.pop("name", None)
