@@ -112,7 +112,8 @@ def test_run_compare_and_tune_refuse_the_same_input(cli, tmp_path: Path, what, w
 
 
 def test_solver_options_rejected_by_run_as_by_the_others(cli, tmp_path: Path):
-    cli("run", "paper-s4", "--set", "solver.x=3", cwd=tmp_path).one_error("solver.x", "--set")
+    argv = ("run", "paper-s4", "--planner", "tapf", "--set", "solver.x=3")
+    cli(*argv, cwd=tmp_path).one_error("solver.x", "--set")
     cli("run", "paper-s4", "--planner", "scd-sapf", "--set", "solver.x=3", cwd=tmp_path).one_error(
         "--set", "'x'"
     )
