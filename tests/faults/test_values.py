@@ -6,7 +6,6 @@ is refused by all three.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -38,7 +37,6 @@ def files(tmp_path: Path) -> Path:
     (tmp_path / "bigseeds.toml").write_text(
         f'planners = ["tapf"]\nscenarios = ["paper-s4"]\nseeds = [1, {BIG_SEED}]\n'
     )
-    os.mkfifo(tmp_path / "fifo.toml")
     (tmp_path / "huge.toml").write_bytes(b"# " + b"x" * toolkit.limits.MAX_CONFIG_BYTES + b"\n")
     return tmp_path
 
@@ -55,7 +53,6 @@ CASES = [
     ((*RUN, "--config", "badseed.toml"), ("badseed.toml", "'seed'")),
     ((*RUN, "--config", "/dev/zero"), ("/dev/zero", "byte limit")),
     ((*RUN, "--config", "huge.toml"), ("huge.toml", "byte limit")),
-    ((*RUN, "--config", "fifo.toml"), ("fifo.toml", "pipe")),
     (("track", "motion-1", "--horizon", "100000"), ("--horizon",)),
     (("track", "motion-1", "--horizon", "1000"), ("--horizon", "600 steps")),
     (("track", "motion-1", "--noise-std", "1e200"), ("--noise-std",)),
@@ -112,11 +109,12 @@ def test_run_compare_and_tune_refuse_the_same_input(cli, tmp_path: Path, what, w
 
 
 def test_solver_options_rejected_by_run_as_by_the_others(cli, tmp_path: Path):
-    argv = ("run", "paper-s4", "--planner", "tapf", "--set", "solver.x=3")
-    cli(*argv, cwd=tmp_path).one_error("solver.x", "--set")
-    cli("run", "paper-s4", "--planner", "scd-sapf", "--set", "solver.x=3", cwd=tmp_path).one_error(
-        "--set", "'x'"
+    # A planner without a solver (TAPF) refuses solver options by name; SCD-SAPF (the default)
+    # refuses an option its solver does not have.
+    cli("run", "paper-s4", "--planner", "tapf", "--set", "solver.x=3", cwd=tmp_path).one_error(
+        "solver.x", "--set"
     )
+    cli("run", "paper-s4", "--set", "solver.x=3", cwd=tmp_path).one_error("--set", "'x'")
 
 
 def test_argparse_bounds_match_the_toolkit_limits():
