@@ -5,6 +5,8 @@ as the straightforward ``heading_error``-based expression, for every broadcastin
 saturated, unsaturated and mixed heading errors.
 """
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -37,7 +39,7 @@ def _reference(x, y, psi, v, psi_c, v_c, *, dt, n_steps, params, substeps):
 @pytest.mark.parametrize("shape", [(), (7,), (3, 4)])
 @pytest.mark.parametrize("substeps", [1, 3])
 def test_fast_numpy_rollout_matches_reference(regime, shape, substeps):
-    rng = np.random.default_rng(abs(hash((regime, shape, substeps))) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(repr((regime, shape, substeps)).encode()))
     params = VehicleParams(tau_psi=0.8, tau_v=1.3, max_yaw_rate=0.6, max_speed=2.5)
     span = {"unsaturated": 0.4, "saturated": 3.0, "mixed": 1.5}[regime]
     lo = {"unsaturated": 0.0, "saturated": 0.6, "mixed": 0.0}[regime]
@@ -95,7 +97,7 @@ def _chained(x, y, psi, v, psi_c, v_c, *, dt, params, substeps):
 @pytest.mark.parametrize("substeps", [1, 2])
 @pytest.mark.parametrize("b", [1, 6])
 def test_sequence_rollout_equals_chained_one_step_rollouts(regime, substeps, b):
-    rng = np.random.default_rng(abs(hash((regime, substeps, b, "seq"))) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(repr((regime, substeps, b, "seq")).encode()))
     params = VehicleParams(tau_psi=0.8, tau_v=1.3, max_yaw_rate=0.6, max_speed=2.5)
     n = 12
     span = {"unsaturated": 0.3, "saturated": 3.0, "mixed": 1.2}[regime]

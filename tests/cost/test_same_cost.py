@@ -12,6 +12,7 @@ Derivatives: exact gradients against central finite differences of ``evaluate``.
 
 from __future__ import annotations
 
+import zlib
 from functools import cache
 
 import numpy as np
@@ -78,7 +79,7 @@ def test_scenario_steps_have_flagged_obstacles(scenario: str) -> None:
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_every_backend_gives_the_same_cost(scenario: str, kind: str, cost: str) -> None:
-    rng = np.random.default_rng(hash((scenario, kind, cost)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(repr((scenario, kind, cost)).encode()))
     for prob in problems(scenario, kind, cost):
         X = random_points(prob, N_POINTS, rng)
         ref = prob.evaluate(X)
