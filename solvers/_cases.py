@@ -161,8 +161,8 @@ def receding_horizon(
 class CountingProblem:
     """An avoidance problem seen through a counter, for budget and contract tests.
 
-    Forwards ``bounds``, ``context``, ``cost``, ``decision``, ``dim``, ``start`` and ``terms``
-    of the wrapped problem; counts the rows passed to ``evaluate`` (``rows``) and the
+    Forwards ``bounds``, ``context``, ``cost``, ``decision``, ``dim``, ``escape``, ``start`` and
+    ``terms`` of the wrapped problem; counts the rows passed to ``evaluate`` (``rows``) and the
     ``value_and_grad`` calls (``grad_calls``), also through ``smooth_variant`` (whose problem
     shares the counters), and records in ``bad`` every batch with a row outside the bounds or
     a wrong shape or dtype.
@@ -187,7 +187,7 @@ class CountingProblem:
         return list(self._counts["bad"])
 
     def __getattr__(self, name: str) -> Any:
-        if name in ("context", "cost", "decision", "dim", "start", "terms"):
+        if name in ("context", "cost", "decision", "dim", "escape", "start", "terms"):
             return getattr(self.inner, name)
         raise AttributeError(name)
 

@@ -54,6 +54,7 @@ from toolkit.optim import (
 from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
 from ._options import check_bool, check_choice, check_int, check_real
+from ._start import local_start
 from ._threads import blas_threads
 from .registry import register
 
@@ -251,6 +252,11 @@ def solve_gradient(
     vg, differs, source = got
     # Iterates stay a hair inside the bounds (solvers._interior: the speed clip's kink).
     lower, upper = interior_bounds(lower, upper)
+    cap = budget.max_evals
+    # The first start: x0 or its Eq. (19) escape (solvers._start), if one gradient evaluation
+    # and the two rows of the final true-cost call still fit.
+    begin = local_start(problem, x0, max_rows=None if cap is None else cap - 3)
+    x0 = begin.x
     d = x0.shape[0]
     starts = [np.minimum(np.maximum(x0, lower), upper)]
     if options.n_starts:
@@ -259,13 +265,16 @@ def solve_gradient(
     # Reserve the rows of the final true-cost call (x0 and one per start), drop starts that
     # do not fit the evaluation budget.
     n_run = len(starts)
-    cap = budget.max_evals
     if cap is not None:
+        cap -= begin.rows
         while n_run > 0 and cap - ((n_run + 1) if differs else 0) < n_run:
             n_run -= 1
     t_end = None if budget.max_time_s is None else time.perf_counter() + budget.max_time_s
     obj = _Counted(vg, lower, upper, t_end)
-    extra: dict[str, Any] = {"derivatives": source, "starts_run": n_run, "n_nonfinite": 0}
+    obj.nfev = begin.rows  # every count below includes the rows that chose the start
+    extra: dict[str, Any] = {
+        "derivatives": source, "starts_run": n_run, "n_nonfinite": 0, "start": begin.name,
+    }  # fmt: skip
     if n_run == 0:  # not even one gradient evaluation fits: report x0 (one row if allowed)
         return _only_x0(problem, x0, cap, extra)
 

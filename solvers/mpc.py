@@ -76,6 +76,7 @@ from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
 from ._options import check_bool, check_choice, check_int, check_real
 from ._sequence_hessian import sequence_hessian
+from ._start import local_start
 from ._threads import blas_threads
 from .registry import register
 
@@ -199,13 +200,17 @@ def solve_mpc(
         msg = f"mpc: building the CasADi graph failed: {type(exc).__name__}: {exc}"
         return failed_result(x0, math.inf, msg, nit=0, nfev=0)
     smooth = options.smooth and not bool(graph.cost_config.smooth)
+    cap = budget.max_evals
+    # The start: x0 or its Eq. (19) escape (solvers._start), if two final rows still fit.
+    chosen = local_start(problem, x0, max_rows=None if cap is None else cap - 2)
+    x0, n0 = chosen.x, chosen.rows
     # Iterates stay a hair inside the bounds (solvers._interior: the speed clip's kink); x0
     # itself is still evaluated as given, so the result is never worse than the warm start.
     lo_in, hi_in = interior_bounds(lower, upper)
     x_start = np.minimum(np.maximum(x0, lo_in), hi_in)
     max_iter = options.max_iter if budget.max_iters is None else budget.max_iters
     t_end = None if budget.max_time_s is None else t_start + budget.max_time_s
-    extra: dict[str, Any] = {"method": options.method, "risk": options.risk}
+    extra: dict[str, Any] = {"method": options.method, "risk": options.risk, "start": chosen.name}
     t_build = time.perf_counter()
     with blas_threads(options.blas_threads):
         if options.method in ("sqp", "rti"):
@@ -238,36 +243,37 @@ def solve_mpc(
                 extra["max_violation"] = viol
     extra.update(nlp_status=msg, nlp_evals=n_evals, fun_smooth=fs)
     if x is None:  # NaN or a solver error: nothing usable
-        return failed_result(x0, math.inf, f"mpc ({options.method}): {msg}", nit=nit, nfev=0,
+        return failed_result(x0, math.inf, f"mpc ({options.method}): {msg}", nit=nit, nfev=n0,
                              extra=extra)  # fmt: skip
     x = np.minimum(np.maximum(x, lower), upper)
     # The true (non-smooth) cost, at x0 too in penalty mode: return the better point.
-    cap = budget.max_evals
     rows = (
-        np.vstack([x, x0]) if options.risk == "penalty" and (cap is None or cap >= 2) else x[None]
+        np.vstack([x, x0])
+        if options.risk == "penalty" and (cap is None or cap - n0 >= 2)
+        else x[None]
     )
     try:
         f = as_plus_inf(evaluate_rows(problem.evaluate, rows, rows.shape[0]))
     except ObjectiveError as exc:
-        return failed_result(x, math.inf, str(exc), nit=nit, nfev=rows.shape[0], extra=extra)
+        return failed_result(x, math.inf, str(exc), nit=nit, nfev=n0 + rows.shape[0], extra=extra)
     k = int(np.argmin(f))
     extra["x0_better"] = k == 1
     x_best, f_best = rows[k].copy(), float(f[k])
     if not math.isfinite(f_best):
         return failed_result(
             x0, math.inf, f"mpc ({options.method}): the true cost is not finite ({msg})",
-            nit=nit, nfev=rows.shape[0], extra=extra,
+            nit=nit, nfev=n0 + rows.shape[0], extra=extra,
         )  # fmt: skip
     if status == STATUS_FAILED:
         return failed_result(
-            x_best, f_best, f"mpc ({options.method}): {msg}", nit=nit, nfev=rows.shape[0],
+            x_best, f_best, f"mpc ({options.method}): {msg}", nit=nit, nfev=n0 + rows.shape[0],
             extra=extra,
         )  # fmt: skip
     if max_viol is not None and max_viol > 1e-6:
         return failed_result(
             x_best, f_best,
             f"mpc ({options.method}): risk constraints violated by {max_viol:.3g} m ({msg})",
-            nit=nit, nfev=rows.shape[0], extra=extra,
+            nit=nit, nfev=n0 + rows.shape[0], extra=extra,
         )  # fmt: skip
     return OptimizeResult(
         x=x_best,
@@ -276,7 +282,7 @@ def solve_mpc(
         status=status,
         message=f"mpc ({options.method}): {msg}",
         nit=nit,
-        nfev=rows.shape[0],
+        nfev=n0 + rows.shape[0],
         extra=extra,
     )
 

@@ -60,6 +60,7 @@ from . import _casadi_cost as cc
 from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
 from ._options import check_bool, check_choice, check_int, check_real
+from ._start import local_start
 from .registry import register
 
 #: Step fractions tried on the true cost after each QP (with ``line_search``).
@@ -552,11 +553,18 @@ def solve_qp(
     extra: dict[str, Any] = {"backend": options.backend, "qp_iters": []}
     if cap is not None and cap < 1:
         return failed_result(x0, math.inf, "qp: max_evals < 1", nit=0, nfev=0, extra=extra)
-    try:
-        f = float(as_plus_inf(evaluate_rows(problem.evaluate, x0[None, :], 1))[0])
-    except ObjectiveError as exc:
-        return failed_result(x0, math.inf, str(exc), nit=0, nfev=1, extra=extra)
-    nfev = 1
+    # The reference plan: x0 or its Eq. (19) escape (solvers._start), with its true cost.
+    chosen = local_start(problem, x0, max_rows=None if cap is None else cap - 2)
+    x0, nfev = chosen.x, chosen.rows
+    extra["start"] = chosen.name
+    if chosen.f is not None:
+        f = chosen.f
+    else:
+        try:
+            f = float(as_plus_inf(evaluate_rows(problem.evaluate, x0[None, :], 1))[0])
+        except ObjectiveError as exc:
+            return failed_result(x0, math.inf, str(exc), nit=0, nfev=nfev + 1, extra=extra)
+        nfev += 1
     # Steps stay a hair inside the bounds (solvers._interior: the speed clip's kink); the
     # warm start is kept as given (it is the point to beat).
     x = x0.copy()

@@ -15,6 +15,7 @@ import pytest
 import solvers
 from solvers import _casadi_cost as cc
 from solvers._cases import CountingProblem, scenario_problem, with_nan_data
+from solvers._start import local_start
 from toolkit.cost import AvoidanceProblem
 from toolkit.optim import STATUS_BUDGET, STATUS_FAILED, STATUS_OK, Budget
 
@@ -50,7 +51,9 @@ def test_result_is_usable_true_cost_and_no_worse_than_x0(method: str, name: str)
     assert np.all((res.x >= lo) & (res.x <= hi))
     assert res.fun == pytest.approx(j(prob, res.x), rel=1e-13)
     assert res.fun <= j(prob, x0)
-    assert res.nfev == 2 and isinstance(res.extra["nlp_evals"], int)
+    # two final rows (x and its start), after the rows that chose the start (solvers._start)
+    assert res.nfev == 2 + local_start(prob, x0).rows
+    assert isinstance(res.extra["nlp_evals"], int)
     if method != "sqpmethod":  # sqpmethod is allowed to stop early (module docstring)
         assert res.success
 

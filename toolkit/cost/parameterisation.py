@@ -17,6 +17,7 @@ Registered parameterisations (``DecisionConfig.kind``):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,7 +26,14 @@ import numpy as np
 from toolkit.cost.config import DecisionConfig
 from toolkit.cost.context import CostContext
 
-__all__ = ["PARAMETERISATIONS", "Parameterisation", "Trajectory"]
+__all__ = [
+    "ESCAPE_MAX_TURN",
+    "PARAMETERISATIONS",
+    "Parameterisation",
+    "Trajectory",
+    "escape_gains",
+    "escape_heading",
+]
 
 
 @dataclass(frozen=True)
@@ -69,6 +77,11 @@ class Parameterisation:
         """Trajectory of decision ``X`` (backend layout)."""
         raise NotImplementedError
 
+    def escape(self, ctx: CostContext, decision: DecisionConfig, x: np.ndarray) -> np.ndarray:
+        """``x`` with its heading turned to the Eq. (19) side of the flagged obstacles
+        (:func:`escape_heading`), speeds kept; not clipped into the bounds."""
+        raise NotImplementedError
+
 
 def _held(bk: Any, ctx: CostContext, psi_c: Any, v_c: Any) -> Trajectory:
     px, py, ps, vv = bk.rollout(
@@ -87,6 +100,56 @@ def _speed_bounds(ctx: CostContext, decision: DecisionConfig) -> tuple[float, fl
 
 def _clip_speed(v: float, lo: float, hi: float) -> float:
     return float(min(max(v, lo), hi))
+
+
+#: Largest turn of the escape heading from the attraction, rad (a zone the AUV is already
+#: inside asks for a right angle; a little less keeps the potential-field gain finite).
+ESCAPE_MAX_TURN = math.radians(85.0)
+
+
+def escape_gains(ctx: CostContext) -> np.ndarray:
+    """Potential-field gains ``k_i`` that turn the heading to clear each flagged zone.
+
+    For each flagged obstacle ``i``, ``theta_i = max_j asin(min(1, R_ij / d1_ij))`` is the turn
+    from the current position that passes tangent to the widest-looking of its detection zones
+    (at most :data:`ESCAPE_MAX_TURN`), and ``k_i = |F_att| tan(theta_i) / |F_rep_i^perp|`` turns
+    ``F_att + k_i F_rep_i`` by about ``theta_i`` (exactly when ``F_rep_i`` is perpendicular to
+    ``F_att``, as it is for the default nominal prediction) toward ``F_rep_i``: the side of
+    Eq. (19), starboard when the obstacle is on the trajectory line (``ScdConfig.tie_break``).
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        Gains (0 for obstacles not flagged, without repulsion, or when ``F_att = 0``); not
+        clipped to ``k_max``.
+    """
+    fa = ctx.f_att.reshape(-1)
+    na = math.hypot(fa[0], fa[1])
+    k = np.zeros(ctx.m)
+    if na == 0.0 or ctx.m == 0:
+        return k
+    rep = ctx.f_rep
+    perp = rep - np.outer(rep @ fa / (na * na), fa)
+    n_perp = np.hypot(perp[:, 0], perp[:, 1])
+    ratio = np.minimum(ctx.radius / np.maximum(ctx.d1, 1e-12), 1.0)
+    turn = np.minimum(np.arcsin(ratio).max(axis=1, initial=0.0), ESCAPE_MAX_TURN)
+    ok = ctx.flagged & (n_perp > 0.0)
+    k[ok] = na * np.tan(turn[ok]) / n_perp[ok]
+    return k
+
+
+def escape_heading(ctx: CostContext) -> float:
+    """The heading ``atan2(F_att + sum_i k_i F_rep_i)`` with the gains of :func:`escape_gains`,
+    rad (the current heading when that force is zero)."""
+    f = ctx.f_att.reshape(-1) + escape_gains(ctx) @ ctx.f_rep
+    if f[0] == 0.0 and f[1] == 0.0:
+        return ctx.psi0
+    return math.atan2(f[1], f[0])
+
+
+def _near(psi: float, psi0: float) -> float:
+    """``psi`` expressed within pi of ``psi0`` (the direct/sequence headings' window)."""
+    return psi0 + math.atan2(math.sin(psi - psi0), math.cos(psi - psi0))
 
 
 class PotentialField(Parameterisation):
@@ -113,6 +176,11 @@ class PotentialField(Parameterisation):
         psi_c = bk.xp.atan2(f[:, 1], f[:, 0])
         return _held(bk, ctx, psi_c, X[:, m])
 
+    def escape(self, ctx: CostContext, decision: DecisionConfig, x: np.ndarray) -> np.ndarray:
+        out = np.array(x, dtype=float)
+        out[: ctx.m] = escape_gains(ctx)
+        return out
+
 
 class Direct(Parameterisation):
     """``x = (psi_c, V_c)`` held over the horizon."""
@@ -133,6 +201,11 @@ class Direct(Parameterisation):
 
     def predict(self, bk: Any, X: Any, ctx: CostContext) -> Trajectory:
         return _held(bk, ctx, X[:, 0], X[:, 1])
+
+    def escape(self, ctx: CostContext, decision: DecisionConfig, x: np.ndarray) -> np.ndarray:
+        out = np.array(x, dtype=float)
+        out[0] = _near(escape_heading(ctx), ctx.psi0)
+        return out
 
 
 class Sequence(Parameterisation):
@@ -184,6 +257,11 @@ class Sequence(Parameterisation):
             cmd_v.append(vc)
         px, py, ps, vv = (bk.hstack(c) for c in cols)
         return Trajectory(px, py, ps, vv, cmd_psi, cmd_v)
+
+    def escape(self, ctx: CostContext, decision: DecisionConfig, x: np.ndarray) -> np.ndarray:
+        out = np.array(x, dtype=float)
+        out[0::2] = _near(escape_heading(ctx), ctx.psi0)
+        return out
 
 
 PARAMETERISATIONS: dict[str, Parameterisation] = {

@@ -160,6 +160,24 @@ class AvoidanceProblem:
         """A feasible start point without avoidance (zero gains / current heading and speed)."""
         return self._param.start(self.context, self.decision)
 
+    def escape(self, x: FloatArray) -> FloatArray:
+        """``x`` (d,) with its heading turned to clear the flagged detection zones on their
+        Eq. (19) side, speeds kept, clipped into the bounds.
+
+        The symmetry break of the local solvers (:mod:`solvers._start`): where the AUV, an
+        obstacle and the target are collinear (paper scenario 2) the cost is symmetric about
+        the line, so the no-avoidance point is stationary; this point lies on the side
+        Eq. (19)'s tie-break picks (starboard). See
+        :func:`toolkit.cost.parameterisation.escape_gains`.
+        """
+        xv = np.asarray(x, dtype=float).reshape(-1)
+        if xv.shape != (self._dim,):
+            raise ValueError(
+                f"AvoidanceProblem.escape: x must have shape ({self._dim},), got {xv.shape}"
+            )
+        lo, hi = self._bounds
+        return np.clip(self._param.escape(self.context, self.decision, xv), lo, hi)
+
     def symbolic(self) -> SymbolicCost:
         """The objective as a CasADi SX graph of the decision (built once, then cached)."""
         if self._symbolic is None:

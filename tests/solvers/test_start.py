@@ -1,0 +1,151 @@
+"""The local solvers' start (solvers._start) and the Eq. (19) escape it draws on.
+
+In paper scenario 2 the AUV, the obstacle and the target are collinear: the cost is symmetric
+about the line and the no-avoidance start is a local minimum. The escape turns the heading to
+the side Eq. (19) picks (starboard on the line), so every solver passes the obstacle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import solvers
+from solvers._cases import scenario_problem
+from solvers._start import CANDIDATES, local_start
+from studies.episodes import simulate
+from toolkit.cost.parameterisation import ESCAPE_MAX_TURN, escape_gains
+from toolkit.optim import Budget
+
+KINDS = ["potential-field", "direct", "sequence"]
+
+
+def collinear(kind: str = "potential-field", **decision):
+    """Paper scenario 2 at t = 10 s: the obstacle dead ahead, flagged."""
+    p = scenario_problem("paper-s2", t=10.0, kind=kind, decision=decision or None)
+    assert p.context.flagged.all()
+    return p
+
+
+def j(problem, x) -> float:
+    return float(problem.evaluate(np.asarray(x, dtype=float)[None])[0])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_escape_on_the_line_turns_to_starboard(kind: str) -> None:
+    p = collinear(kind)
+    psi0 = p.context.psi0  # heading pi/2, straight at the obstacle and the target
+    assert p.command(p.start())[0] == pytest.approx(psi0, abs=1e-12)
+    psi_e, v_e = p.command(p.escape(p.start()))
+    assert psi_e < psi0 - 0.1  # starboard of a heading along +y is toward +x: smaller psi
+    assert v_e == p.command(p.start())[1]  # the speed is kept
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_escape_turns_away_from_an_off_line_obstacle(side: float) -> None:
+    from toolkit.vehicle import VehicleState
+
+    auv = VehicleState(x=side * 0.6, y=10.0, psi=math.pi / 2, v=1.0)
+    p = scenario_problem("paper-s2", t=10.0, auv=auv)
+    if not p.context.flagged.any():
+        pytest.skip("not flagged at this offset")
+    psi_e = p.command(p.escape(p.start()))[0]
+    # the obstacle (x = 0) is to port when the AUV is at x > 0: turn to starboard, and back
+    assert (psi_e - math.pi / 2) * side < 0.0
+
+
+def test_escape_gain_passes_the_zone_tangentially() -> None:
+    p = collinear()
+    ctx = p.context
+    k = escape_gains(ctx)
+    f = ctx.f_att[0] + k @ ctx.f_rep
+    a = ctx.f_att[0]
+    turn = math.atan2(abs(a[0] * f[1] - a[1] * f[0]), float(a @ f))
+    want = min(float(np.arcsin(np.minimum(ctx.radius / ctx.d1, 1.0)).max()), ESCAPE_MAX_TURN)
+    assert turn == pytest.approx(want, rel=1e-9)
+
+
+def test_escape_is_clipped_into_the_bounds_and_checks_its_argument() -> None:
+    p = collinear(k_max=1e-6)
+    lo, hi = p.bounds
+    e = p.escape(p.start())
+    assert np.all((e >= lo) & (e <= hi)) and e[0] == hi[0]
+    with pytest.raises(ValueError, match="escape: x must have shape"):
+        p.escape(np.zeros(5))
+
+
+def test_no_flagged_obstacle_leaves_the_start_alone() -> None:
+    p = scenario_problem("paper-s2", t=0.0)
+    if p.context.flagged.any():
+        pytest.skip("flagged at t = 0")
+    assert np.array_equal(p.escape(p.start()), p.start())
+    assert local_start(p, p.start()).rows == 0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_local_start_is_the_best_candidate_and_counts_its_rows(kind: str) -> None:
+    p = collinear(kind)
+    x0 = p.start()
+    s = local_start(p, x0)
+    cands = [x0, p.escape(x0), p.start(), p.escape(p.start())]
+    assert s.rows == len({c.tobytes() for c in cands})
+    assert s.f == j(p, s.x) == min(j(p, c) for c in cands)
+    assert np.array_equal(s.x, cands[s.index]) and s.name == CANDIDATES[s.index]
+    assert s.f <= j(p, x0)
+
+
+def test_local_start_keeps_a_better_warm_start_and_respects_max_rows() -> None:
+    p = collinear()
+    best = solvers.minimize(p, p.start(), method="sa", rng=0).x
+    s = local_start(p, best)
+    assert s.index == 0 and np.array_equal(s.x, best)
+    for cap in (0, 1):  # two distinct candidates do not fit: x0, unevaluated
+        t = local_start(p, p.start(), max_rows=cap)
+        assert (t.rows, t.f, t.index) == (0, None, 0) and np.array_equal(t.x, p.start())
+    assert local_start(p, p.start(), max_rows=2).rows == 2
+
+
+def test_local_start_leaves_other_problems_alone() -> None:
+    from problems import ShiftedSphere
+
+    x0 = np.zeros(4)
+    s = local_start(ShiftedSphere(), x0)
+    assert s.x is x0 and s.rows == 0 and s.f is None
+
+
+@pytest.mark.parametrize("method", ["gradient", "mpc", "qp"])
+def test_local_solvers_leave_the_symmetric_point(method: str) -> None:
+    p = collinear()
+    x0 = p.start()
+    res = solvers.minimize(p, x0, method=method)
+    assert res.success and res.fun < j(p, x0)
+    assert p.command(res.x)[0] < p.context.psi0  # starboard
+    assert res.extra["start"] in CANDIDATES
+
+
+@pytest.mark.parametrize("method", ["gradient", "mpc", "qp"])
+@pytest.mark.parametrize("max_evals", [1, 2, 3, 4, 6, 9])
+def test_start_rows_stay_inside_the_evaluation_budget(method: str, max_evals: int) -> None:
+    from solvers._cases import CountingProblem
+
+    p = CountingProblem(collinear())
+    res = solvers.minimize(p, p.start(), method=method, budget=Budget(max_evals=max_evals))
+    assert res.nfev <= max_evals and not p.bad
+    if method == "gradient":  # nfev also counts its gradient evaluations (not evaluate rows)
+        assert p.rows <= res.nfev
+    else:
+        assert p.rows == res.nfev
+
+
+@pytest.mark.parametrize(
+    "solver",
+    ["sa", pytest.param("dual-annealing", marks=pytest.mark.slow), "gradient", "mpc", "qp"],
+)
+def test_every_solver_passes_paper_scenario_2_to_starboard(solver: str) -> None:
+    ep, metrics = simulate("paper-s2", planner="scd-sapf", solver=solver)
+    assert metrics["success"] and not metrics["collision"], metrics
+    x, y = np.array(ep.rows["auv_x"]), np.array(ep.rows["auv_y"])
+    passing = (y > 12.0) & (y < 20.0)  # where the AUV meets the obstacle (it starts at y = 20)
+    assert passing.any() and np.all(x[passing] > 0.0)
