@@ -426,7 +426,7 @@ def test_a_failing_compiler_is_tried_once_and_reported(
     assert len(log.read_text().split()) == (1 if width == 1 else 2)  # vector, then scalar C
 
 
-def test_an_unusable_cache_directory_falls_back_to_a_temporary_one(
+def test_an_uncreatable_cache_directory_falls_back_to_a_private_temporary_one(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     blocker = tmp_path / "file"
@@ -434,6 +434,8 @@ def test_an_unusable_cache_directory_falls_back_to_a_temporary_one(
     monkeypatch.setenv("AUVOA_CACHE_DIR", str(blocker / "cache"))
     path = _compiled.cache_dir()
     assert path.is_dir() and blocker not in path.parents
+    assert (path.stat().st_mode & 0o777) == 0o700 and path.name != "auvoa-kernels"
+    assert _compiled.cache_dir() == path  # one per process, not one per kernel
 
 
 def test_other_problems_keep_their_own_evaluate(paper_problems: dict) -> None:
@@ -498,7 +500,8 @@ def test_processes_compiling_at_once_share_the_disk_cache(
     first = _children(3, 2, tmp_path)  # two processes, empty cache, the same kernel
     assert len({o["path"] for o in first}) == 1 and len({o["J"] for o in first}) == 1
     files = sorted(p.name for p in tmp_path.iterdir())
-    assert files == [Path(first[0]["path"]).name], files  # one kernel, no temporary left
+    so = Path(first[0]["path"]).name
+    assert files == [so, so + ".mac", "signing.key"], files  # one kernel, no temporary left
     (later,) = _children(3, 1, tmp_path)
     assert later["compile_s"] == 0.0 and later["J"] == first[0]["J"]  # loaded, not compiled
 
