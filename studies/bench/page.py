@@ -94,6 +94,10 @@ def render(data: dict[str, Any], *, command: str) -> tuple[str, bytes | None]:
                 "speedup",
                 "target",
                 "table_ms",
+                "table_p95_ms",
+                "table_nit",
+                "table_nfev",
+                "errors",
                 "M",
                 "N",
                 "slopes",
@@ -126,7 +130,26 @@ def render(data: dict[str, Any], *, command: str) -> tuple[str, bytes | None]:
                 + [_f(row.get(f"M{mm}-N{nn}"), ".3f") for mm in ms for nn in ns]
                 + [_f(sl["slope_M"], ".2f"), _f(sl["slope_N"], ".2f")]
             )
-        text.append("\n### Scaling of the planner step (ms)\n\n" + markdown_table(head, srows))
+        text.append(
+            "\n### Scaling of the planner step (ms)\n\n"
+            + (f"{sc['situations']}.\n\n" if sc.get("situations") else "")
+            + markdown_table(head, srows)
+        )
+        if sc.get("table_nit"):
+            irows = [
+                [solver]
+                + [
+                    f"{_f(row.get(f'M{mm}-N{nn}'), '.0f')} / "
+                    f"{_f(sc['table_nfev'][solver].get(f'M{mm}-N{nn}'), '.0f')}"
+                    for mm in ms
+                    for nn in ns
+                ]
+                for solver, row in sc["table_nit"].items()
+            ]
+            text.append(
+                "\n### Solver work per planner step (median iterations / evaluations)\n\n"
+                + markdown_table(head[:-2], irows)
+            )
         text.append("\n![Planner step vs M and N](img/scaling.png)\n")
         fig = scaling_figure(sc)
     return "\n".join(text), fig

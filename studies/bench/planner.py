@@ -5,6 +5,11 @@ the number of obstacles M and the horizon N.
 Each situation is synthetic but realistic: the AUV cruises north at 1 m/s and M obstacles
 (safety radius 1 m) converge on a point 3 m ahead of it from 3.5-6.5 m away, tracked by the
 default I-Gauss tracker for six steps, so that SCD flags a risk and the solver runs.
+
+The scaling benchmark times **fresh** situations: every repetition is a new observation (new
+obstacle distances, bearings and speeds) planned by a planner reset just before it, so no
+solver starts from the optimum of the repetition before (a warm-started local solver would
+otherwise do no work); the solver's iterations and evaluations are reported beside the times.
 """
 
 from __future__ import annotations
@@ -22,23 +27,30 @@ SCALING_M = (1, 2, 5, 10, 20, 50)
 SCALING_N = (5, 10, 20)
 
 
-def situation(m: int, n: int, *, solver: str = "sa", solver_options: dict | None = None) -> tuple:
-    """A planner (already stepped once) and the observation of a risky planner step."""
-    import solvers
+def observation(m: int, n: int, seed: int | None = None) -> Any:
+    """The observation of a risky planner step with ``m`` obstacles (horizon ``n`` only seeds it).
+
+    ``seed`` draws the obstacles' distances (3.5-6.5 m) and, when given, jitters their bearings
+    (+-10 deg) and speeds (0.45-0.75 m/s): each seed is a new situation of the same structure.
+    ``None`` is the benchmark's reference situation (seed ``1000 m + n``, no jitter).
+    """
     from toolkit.planners.base import Observation
-    from toolkit.planners.scd_sapf import ScdSapfConfig, ScdSapfPlanner
     from toolkit.tracking import TrackerConfig, make_tracker
     from toolkit.vehicle import VehicleParams, VehicleState
 
-    rng = np.random.default_rng(1000 * m + n)
+    rng = np.random.default_rng(1000 * m + n if seed is None else [m, n, seed])
     dt = 0.5
     params = VehicleParams(cruise_speed=1.0, max_speed=2.0, max_yaw_rate=math.radians(120))
     auv = VehicleState(x=0.0, y=0.0, psi=math.pi / 2, v=1.0)
     ang = np.radians(np.linspace(30, 150, m) if m > 1 else np.array([60.0]))
     dist = 3.5 + 3.0 * rng.random(m)
+    speed = np.full(m, 0.6)
+    if seed is not None:
+        ang = ang + np.radians(rng.uniform(-10.0, 10.0, m))
+        speed = rng.uniform(0.45, 0.75, m)
     p = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
     aim = np.array([0.0, 3.0]) - p
-    v = 0.6 * aim / np.linalg.norm(aim, axis=1, keepdims=True)
+    v = speed[:, None] * aim / np.linalg.norm(aim, axis=1, keepdims=True)
     tracker = TrackerConfig()
     obs_bank = make_tracker(tracker, n_objects=m, dt=dt, noise_std=0.0)
     tgt_bank = make_tracker(tracker, n_objects=1, dt=dt, noise_std=0.0)
@@ -46,15 +58,29 @@ def situation(m: int, n: int, *, solver: str = "sa", solver_options: dict | None
         back = (5 - k) * dt
         obs_bank.step(p - v * back)
         tgt_bank.step(np.array([[0.0, 30.0 - 0.5 * back]]))
-    obs = Observation(
+    return Observation(
         t=3.0, dt=dt, auv=auv, vehicle=params, target=tgt_bank, obstacles=obs_bank,
         obstacle_radii=np.ones(m),
     )  # fmt: skip
+
+
+def planner_for(n: int, solver: str = "sa", solver_options: dict | None = None) -> Any:
+    """An SCD-SAPF planner with horizon ``n`` over ``solver``, reset with seed 0."""
+    import solvers
+    from toolkit.planners.scd_sapf import ScdSapfConfig, ScdSapfPlanner
+
     planner = ScdSapfPlanner(
         ScdSapfConfig(n_steps=n, max_evals=SA_BUDGET),
         solvers.get_minimizer(solver, solver_options or {}),
     )
     planner.reset(rng=np.random.default_rng(0))
+    return planner
+
+
+def situation(m: int, n: int, *, solver: str = "sa", solver_options: dict | None = None) -> tuple:
+    """A planner (already stepped once) and the observation of a risky planner step."""
+    obs = observation(m, n)
+    planner = planner_for(n, solver, solver_options)
     planner.plan(obs)
     return planner, obs
 
@@ -188,32 +214,78 @@ def _scaling_solvers() -> tuple[str, ...]:
     return tuple(s for s in solvers.available() if s != "dual-annealing")
 
 
+def _fresh_steps(
+    m: int, n: int, solver: str, reps: int
+) -> tuple[list[float], list[int], list[int]]:
+    """Time ``reps`` planner steps on fresh risky situations of one structure.
+
+    Each repetition is a new observation (:func:`observation` with its own seed) planned by a
+    planner reset just before (no warm start: the solver starts from the problem's own start
+    and does the work of a first encounter). One untimed step on another situation first
+    builds the structure's caches (graphs, the SA's kernel). Returns the step times (ms), the
+    solver iterations and the evaluations of each repetition.
+    """
+    import time
+
+    planner = planner_for(n, solver)
+    planner.plan(observation(m, n, seed=10_000))  # builds the structure's caches, untimed
+    times: list[float] = []
+    nits: list[int] = []
+    nfevs: list[int] = []
+    seed = 0
+    while len(times) < reps:
+        if seed > 10 * reps:
+            raise RuntimeError(f"bench: too few risky situations for M={m}, N={n}")
+        obs = observation(m, n, seed=seed)
+        seed += 1
+        planner.reset(rng=np.random.default_rng(seed))
+        t0 = time.perf_counter()
+        cmd = planner.plan(obs)
+        dt = time.perf_counter() - t0
+        if planner.last_problem is None:  # no risk flagged: not a situation that solves
+            continue
+        times.append(1e3 * dt)
+        nits.append(int(cmd.info["nit"]))
+        nfevs.append(int(cmd.info["nfev"]))
+    return times, nits, nfevs
+
+
 def scaling(quick: bool) -> dict[str, Any]:
-    """Planner step time over M x N for each solver, and log-log slopes."""
+    """Planner step time over M x N for each solver on fresh risky situations, with the
+    solver's iterations and evaluations, and log-log slopes of the time."""
     ms_grid = SCALING_M if not quick else (1, 5, 20, 50)
     ns_grid = SCALING_N if not quick else (5, 20)
+    reps = 3 if quick else 5
     table: dict[str, dict[str, float]] = {}
+    table_p95: dict[str, dict[str, float]] = {}
+    table_nit: dict[str, dict[str, float]] = {}
+    table_nfev: dict[str, dict[str, float]] = {}
+    errors: dict[str, str] = {}
     builds: dict[str, dict[str, Any]] = {}
     for solver in _scaling_solvers():
         row: dict[str, float] = {}
+        row95: dict[str, float] = {}
+        nit_row: dict[str, float] = {}
+        nfev_row: dict[str, float] = {}
         for m in ms_grid:
             for n in ns_grid:
+                key = f"M{m}-N{n}"
                 try:
-                    planner, obs = situation(m, n, solver=solver)
-                    if planner.last_problem is None:  # a step without a solve is not timed
-                        raise RuntimeError("the situation flagged no risk")
+                    times, nits, nfevs = _fresh_steps(m, n, solver, reps)
                 except Exception as exc:  # a solver that cannot handle a size is reported
-                    row[f"M{m}-N{n}"] = math.nan
-                    row[f"M{m}-N{n}-error"] = str(exc)[:80]  # type: ignore[assignment]
+                    row[key] = row95[key] = nit_row[key] = nfev_row[key] = math.nan
+                    errors[f"{solver} {key}"] = str(exc)[:80]
                     continue
-                row[f"M{m}-N{n}"] = median_ms(
-                    lambda planner=planner, obs=obs: planner.plan(obs),
-                    repeats=5 if quick else 25,
-                    warmup=2,
-                )
+                row[key] = float(np.median(times))
+                row95[key] = float(np.percentile(times, 95))
+                nit_row[key] = float(np.median(nits))
+                nfev_row[key] = float(np.median(nfevs))
                 if solver == "sa":
-                    builds[f"M{m}-N{n}"] = _kernel_build(planner.last_problem)
+                    builds[key] = _kernel_build(_risky(m, n))
         table[solver] = row
+        table_p95[solver] = row95
+        table_nit[solver] = nit_row
+        table_nfev[solver] = nfev_row
     slopes = {}
     for solver, row in table.items():
         n0 = ns_grid[0]
@@ -227,19 +299,34 @@ def scaling(quick: bool) -> dict[str, Any]:
             "slope_N": float(np.polyfit(np.log(xn), np.log(yn), 1)[0]) if len(xn) > 1 else None,
         }
     sa50 = table.get("sa", {}).get(f"M50-N{ns_grid[0]}")
+    qp50 = table.get("qp", {}).get(f"M50-N{ns_grid[-1]}")
     return {
         "ours_ms": sa50,
         "peer": None,
         "peer_ms": None,
         "speedup": None,
         "target": None,
-        "requirement": "sa: M = 50, N = 5 under 10 ms; slopes in M and N <= 1",
+        "requirement": "sa: M = 50, N = 5 under 10 ms; qp: M = 50, N = 20 under 20 ms; "
+        "slopes in M and N <= 1",
+        "situations": f"{reps} fresh risky situations per cell (new observations, planner "
+        "reset: no warm start); median step time",
+        "qp_M50_N20_ms": qp50,
         "M": list(ms_grid),
         "N": list(ns_grid),
         "table_ms": table,
+        "table_p95_ms": table_p95,
+        "table_nit": table_nit,
+        "table_nfev": table_nfev,
+        "errors": errors,
         "slopes": slopes,
         "sa_kernels": builds,
     }
+
+
+def _risky(m: int, n: int) -> Any:
+    """The avoidance problem of the reference situation of ``(m, n)``."""
+    planner, _ = situation(m, n)
+    return planner.last_problem
 
 
 def _kernel_build(problem: Any) -> dict[str, Any]:

@@ -133,7 +133,10 @@ def test_evaluation_budget_counts_evaluate_rows(max_evals: int) -> None:
     res = solvers.minimize(counted, counted.start(), method="mpc",
                            budget=Budget(max_evals=max_evals))  # fmt: skip
     assert counted.bad == []
-    assert counted.rows == res.nfev == min(max_evals, 2)
+    # the start's candidates (solvers._start) only when two final rows still fit after them
+    plain = case("s1-sequence")
+    start_rows = local_start(plain, plain.start(), max_rows=max_evals - 2).rows
+    assert counted.rows == res.nfev == start_rows + min(max_evals, 2)
 
 
 @pytest.mark.parametrize("field", ["radius", "x0", "target_xn"])
