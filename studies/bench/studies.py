@@ -5,17 +5,24 @@
   episode and the final Parquet consolidation included; spawning the worker processes
   included). ``ours_ms`` is the process executor's wall time per episode, the peer is the
   serial executor; ``speedup = serial / process``, target 1.7 on two cores.
-* ``tune-trial-overhead``: a TAPF tuning run on the ``paper`` suite (8 episodes per trial)
-  with the default journal-file storage. ``ours_ms`` is the time per trial spent outside the
-  objective (sampling, storage, heartbeat thread, bookkeeping), the peer is the objective
-  itself (the suite's episodes); ``overhead_fraction = overhead / trial time``, target < 5 %
-  (``speedup`` target 19 = 0.95 / 0.05).
+* ``tune-trial-overhead``: an SCD-SAPF + SA tuning run over the planner's default search space
+  (SA temperatures and levels, fuzzy scales and the cost *weights*) on two paper scenarios
+  (``paper-s4``, ``paper-s5``: two episodes per trial) with the default journal-file storage,
+  in one process. ``ours_ms`` is the time per trial spent outside the objective (sampling,
+  storage, heartbeat thread, bookkeeping), the peer is the objective itself (the episodes);
+  ``overhead_fraction = overhead / trial time``, target < 5 % (``speedup`` target
+  19 = 0.95 / 0.05). Beside it, the **builds per trial**: cost graphs built and C kernels
+  loaded during each trial (``solvers.build_counts()``; where that counter is absent, the
+  kernel libraries loaded, ``solvers._compiled``), so a trial that recompiles because its
+  weights changed shows up as builds after the first trial.
 """
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -71,27 +78,71 @@ def bench_sweep(quick: bool) -> dict[str, Any]:
     }
 
 
+TUNE_SCENARIOS = ("paper-s4", "paper-s5")
+
+
+def build_count() -> tuple[int, str]:
+    """A monotone count of the compiled-cost builds of this process, and what it counts."""
+    import solvers
+
+    counts = getattr(solvers, "build_counts", None)
+    if counts is not None:
+        c = counts()
+        return int(c.get("cost_graphs", 0)) + int(c.get("kernels_loaded", 0)), (
+            "cost graphs built + C kernels loaded (solvers.build_counts)"
+        )
+    from solvers import _compiled
+
+    return len(_compiled._LIBS), "C kernel libraries loaded (solvers._compiled)"
+
+
+@contextlib.contextmanager
+def _builds_per_trial(out: list[int]) -> Iterator[None]:
+    """Append the builds of every objective evaluation (one per trial) to ``out``."""
+    from studies.tune import objective
+
+    real = objective.evaluate
+
+    def counted(cfg: Any, params: Any) -> Any:
+        before = build_count()[0]
+        try:
+            return real(cfg, params)
+        finally:
+            out.append(build_count()[0] - before)
+
+    objective.evaluate = counted  # work() looks it up at call time
+    try:
+        yield
+    finally:
+        objective.evaluate = real
+
+
 def bench_tune_overhead(quick: bool) -> dict[str, Any]:
-    """Optuna's per-trial overhead as a fraction of the trial time (journal-file storage)."""
+    """Optuna's per-trial overhead on an SCD-SAPF objective that tunes the cost weights, and
+    the compiled-cost builds of each trial."""
     from optuna.trial import TrialState
 
     from studies.tune.config import load_tune
     from studies.tune.run import run_tune
 
-    trials = 5 if quick else 20
+    trials = 3 if quick else 10
+    builds: list[int] = []
     with tempfile.TemporaryDirectory(prefix="auvoa-bench-") as tmp:
         cfg = load_tune(
             None,
             overrides={
-                "planner": "tapf",
-                "suite": "paper",
+                "planner": "scd-sapf",
+                "solver": "sa",
+                "suite": {"scenarios": list(TUNE_SCENARIOS), "seeds": [0]},
                 "trials": trials,
                 "study": "bench",
                 "storage": str(Path(tmp) / "bench.optuna.log"),
             },
         )
+        tuned = [p.name for p in cfg.space]
         t0 = time.perf_counter()
-        res = run_tune(cfg, workers=1)
+        with _builds_per_trial(builds):
+            res = run_tune(cfg, workers=1)
         wall = time.perf_counter() - t0
         done = res.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         objective = sum(float(t.user_attrs["eval_s"]) for t in done)
@@ -99,7 +150,7 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
     overhead = (wall - objective) / len(done)
     return {
         "ours_ms": 1e3 * overhead,
-        "peer": "objective (8 TAPF episodes)",
+        "peer": f"objective (SCD-SAPF + SA, {len(TUNE_SCENARIOS)} episodes)",
         "peer_ms": 1e3 * objective / len(done),
         "speedup": (objective / len(done)) / overhead if overhead > 0 else None,
         "target": round((1 - OVERHEAD_TARGET) / OVERHEAD_TARGET, 6),
@@ -107,6 +158,10 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
         "overhead_target": OVERHEAD_TARGET,
         "trials": len(done),
         "trial_ms": 1e3 * per_trial,
+        "tunes_weights": any(n.startswith("planner.cost.weights.") for n in tuned),
+        "builds_per_trial": builds,
+        "builds_after_first_trial": sum(builds[1:]),
+        "builds_counted": build_count()[1],
     }
 
 
