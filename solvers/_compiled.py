@@ -82,6 +82,7 @@ __all__ = [
     "clear_cache",
     "compiled_evaluator",
     "compiled_problem",
+    "cost_function",
     "kernel_for",
     "load_kernel",
     "toolchain",
@@ -759,12 +760,14 @@ def kernel_for(problem: Problem) -> Kernel:
         return k
 
 
-def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
-    t0 = time.perf_counter()
-    try:
-        import casadi as ca
-    except ImportError as exc:  # pragma: no cover - casadi is a hard dependency
-        raise CompileUnavailable(f"casadi is not importable: {exc}") from exc
+def cost_function(problem: Problem, s: Structure | None = None) -> tuple[Any, int]:
+    """The CasADi function ``J(x, q)`` the kernel of ``problem``'s structure translates, and
+    the decision dimension: ``x`` (d,), ``q`` the step's data in :class:`ParameterLayout`
+    order (:meth:`Kernel.pack`). For comparisons with CasADi's own evaluation and code
+    generation of the same cost (``studies.bench.cost``)."""
+    import casadi as ca
+
+    s = structure_of(problem) if s is None else s
     graph, _ = graph_for(problem)
     # Terms rebuild some subexpressions (e.g. the wrapped first heading change of the rollout
     # and of the heading term); CSE merges them: ~13 % fewer statements, the same values.
@@ -772,7 +775,16 @@ def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
     # The kernel reads the data in ParameterLayout order: p = q[graph_index].
     layout = ParameterLayout(s)
     q = ca.SX.sym("q", s.n_p)
-    fn = ca.Function("J", [graph.x, q], [fn(graph.x, q[layout.graph_index.tolist()])])
+    return ca.Function("J", [graph.x, q], [fn(graph.x, q[layout.graph_index.tolist()])]), graph.dim
+
+
+def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
+    t0 = time.perf_counter()
+    try:
+        import casadi  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - casadi is a hard dependency
+        raise CompileUnavailable(f"casadi is not importable: {exc}") from exc
+    fn, dim = cost_function(problem, s)
     cache_dir()  # a refused cache directory is the reason, not a broken vector ISA
     widths = [tc.width] if tc.width == 1 else [tc.width, 1]
     errors = []
@@ -788,7 +800,7 @@ def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
             path, compile_s = _compile(src.code, tc, width)
             try:
                 return Kernel(
-                    s, graph.dim, width, path, compile_s, time.perf_counter() - t0,
+                    s, dim, width, path, compile_s, time.perf_counter() - t0,
                     src.n_row, src.n_segments,
                 )  # fmt: skip
             except (OSError, CompileUnavailable):
@@ -797,7 +809,7 @@ def _build(problem: Problem, s: Structure, tc: Toolchain) -> Kernel:
                 path.unlink(missing_ok=True)  # a damaged cached file: build it again, once
                 path, compile_s = _compile(src.code, tc, width)
                 return Kernel(
-                    s, graph.dim, width, path, compile_s, time.perf_counter() - t0,
+                    s, dim, width, path, compile_s, time.perf_counter() - t0,
                     src.n_row, src.n_segments,
                 )  # fmt: skip
         except CompileUnavailable as exc:

@@ -7,6 +7,15 @@
 * ``cost.build``: SCD (:func:`toolkit.collision.detect`) plus ``build_problem`` for the same
   step. Target 0.150 ms.
 
+* ``cost.kernel-vs-casadi-codegen``: one SA level, ``evaluate`` of ``(135, 4)`` for the same
+  step (default cost), by the hand-written SIMD C kernel of ``solvers._compiled`` against
+  CasADi's **own** C code generation of the very same function ``J(x, q)``
+  (``solvers._compiled.cost_function``): ``Function.map(135)`` generated with
+  ``CodeGenerator``, compiled by the same compiler with the same flags, loaded with
+  ``casadi.external`` and called through CasADi's buffer interface (no ``DM`` conversion).
+  Also reported: the same mapped function in CasADi's SX virtual machine, and numpy. The
+  values agree to rounding (``max_rel_diff``). Skipped (``None``) without a C compiler.
+
 Each reports the median (``ours_ms``) and the fastest sample (``ours_best_ms``): the machine is
 shared and noisy, and the fastest sample is the least-disturbed estimate of the code's cost.
 
@@ -120,7 +129,67 @@ def bench_build(quick: bool) -> dict[str, Any]:
     return _result(*_times(lambda: _build(s, "default"), quick), BUILD_TARGET_MS)
 
 
+SA_LEVEL = 135
+
+
+def bench_kernel_vs_codegen(quick: bool) -> dict[str, Any]:
+    """The SIMD C kernel against CasADi's generated C of the same ``J(x, q)``, one SA level."""
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    import casadi as ca
+
+    from solvers import _casadi_cost as cc
+    from solvers._compiled import CompileUnavailable, compiled_problem, cost_function, toolchain
+
+    prob = _build(_step(SCENARIO_PARAMS), "default")
+    lo, hi = prob.bounds
+    X = lo + (hi - lo) * np.random.default_rng(0).random((SA_LEVEL, prob.dim))
+    numpy_ms = median_ms(lambda: prob.evaluate(X), repeats=20 if quick else 200, warmup=20)
+    try:
+        tc = toolchain()
+        cp = compiled_problem(prob)
+    except CompileUnavailable as exc:
+        return {"ours_ms": None, "peer": None, "peer_ms": None, "speedup": None,
+                "target": None, "numpy_ms": numpy_ms, "skipped": str(exc)}  # fmt: skip
+    fn, _ = cost_function(prob)
+    fmap = fn.map(SA_LEVEL, "serial")  # x (d, B) column per row; q repeated per column
+    q = np.ascontiguousarray(np.tile(cp.parameters[:, None], (1, SA_LEVEL)).ravel(order="F"))
+    with tempfile.TemporaryDirectory(prefix="auvoa-bench-cg-") as tmp:
+        cg = ca.CodeGenerator("casadi_cost.c", {"with_header": False})
+        cg.add(fmap)
+        cg.generate(tmp + "/")
+        so = Path(tmp) / "casadi_cost.so"
+        cmd = [tc.cc, *tc.flags(), "-o", str(so), str(Path(tmp) / "casadi_cost.c"), "-lm"]
+        subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+        ext = cc.FastFunction(ca.external(fmap.name(), str(so)))
+        xs = np.ascontiguousarray(X).ravel()  # (B, d) C order = (d, B) column-major
+        peer_ms = median_ms(lambda: ext(xs, q), repeats=20 if quick else 200, warmup=20)
+        theirs = np.asarray(ext(xs, q)[0]).ravel()
+    vm = cc.FastFunction(fmap)
+    vm_ms = median_ms(lambda: vm(xs, q), repeats=10 if quick else 50, warmup=5)
+    ours_ms = median_ms(lambda: cp.evaluate(X), repeats=20 if quick else 200, warmup=20)
+    ours = cp.evaluate(X)
+    ref = prob.evaluate(X)
+    return {
+        "ours_ms": ours_ms,
+        "peer": "CasADi CodeGenerator C of Function.map(135), same compiler and flags",
+        "peer_ms": peer_ms,
+        "speedup": peer_ms / ours_ms,
+        "target": None,
+        "casadi_vm_ms": vm_ms,
+        "numpy_ms": numpy_ms,
+        "simd_width": cp.kernel.width,
+        "flags": " ".join(tc.flags()),
+        "max_rel_diff_kernel": float(np.max(np.abs(ours - ref) / np.maximum(np.abs(ref), 1.0))),
+        "max_rel_diff_codegen": float(np.max(np.abs(theirs - ref) / np.maximum(np.abs(ref), 1.0))),
+        "batch": [SA_LEVEL, prob.dim],
+    }
+
+
 BENCHMARKS = {
+    "cost.kernel-vs-casadi-codegen": bench_kernel_vs_codegen,
     "cost.evaluate": bench_evaluate,
     "cost.evaluate.paper": bench_evaluate_paper,
     "cost.build": bench_build,
