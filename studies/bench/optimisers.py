@@ -7,7 +7,9 @@
   (:func:`solvers._cases.receding_horizon`). The Opti problem is built once with parameters
   from the same term code on MX symbols, IPOPT with the options ``mpc`` uses (``tol = 1e-8``,
   ``bound_relax_factor = 0``, 50 iterations). Target speedup 5; requirements: relative
-  difference of the true cost reached <= 1e-3, median <= 2 ms.
+  difference of the true cost reached <= 1e-3, median <= 2 ms, p95 <= 3x the median. The
+  first step is cold (``problem.start()``, no previous plan): it dominates the p95; the
+  others are warm-started from the shifted previous plan.
 * ``qp-osqp-vs-cvxpy``: one QP of the ``qp`` solver (the convex model at the warm start of
   the same problems) through OSQP directly (``update`` + ``solve``) against the same QP stated
   in cvxpy (parameters assigned, DPP, solved with OSQP at the same tolerance). No target;
@@ -38,6 +40,7 @@ N_MPC = 20
 TARGET_SPEEDUP = 5.0
 REQ_REL_COST = 1e-3
 REQ_MPC_MS = 2.0
+REQ_P95_RATIO = 3.0
 REQ_OSQP_MS = 0.3
 REQ_GRADIENT_MS = 2.0
 
@@ -140,7 +143,7 @@ def bench_mpc_fast_vs_opti(quick: bool) -> dict[str, Any]:
         "speedup": peer_ms / ours_ms,
         "target": TARGET_SPEEDUP,
         "requirement": f"speedup >= {TARGET_SPEEDUP}; rel. cost diff <= {REQ_REL_COST}; "
-        f"median <= {REQ_MPC_MS} ms",
+        f"median <= {REQ_MPC_MS} ms; p95 <= {REQ_P95_RATIO:g} x median",
         "target_speedup": TARGET_SPEEDUP,
         "meets_target": peer_ms / ours_ms >= TARGET_SPEEDUP,
         "rel_cost_diff_median": statistics.median(rel),
@@ -148,6 +151,8 @@ def bench_mpc_fast_vs_opti(quick: bool) -> dict[str, Any]:
         "meets_rel_cost": max(rel) <= REQ_REL_COST,
         "meets_abs_ms": ours_ms <= REQ_MPC_MS,
         "ours_p95_ms": float(np.percentile(ours_t, 95)),
+        "ours_p95_over_median": float(np.percentile(ours_t, 95)) / ours_ms,
+        "meets_p95": float(np.percentile(ours_t, 95)) <= REQ_P95_RATIO * ours_ms,
         "ours_ipopt_ms": statistics.median(ipopt_t),
         "ours_sqp_iterations": nits,
         "problems": len(probs),
