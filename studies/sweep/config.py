@@ -26,6 +26,10 @@ A study config is a TOML file validated into :class:`StudyConfig` (unknown keys 
     scenario_overrides = { "sensor.noise_std" = 0.3 }
     sim = { substeps = 10 }
 
+    [[conditions]]                         # optional: every variant runs under each condition
+    name = "eq2-current"                   # variant "no-imm" becomes "no-imm@eq2-current"
+    scenario_overrides = { "vehicle.plant" = "eq2", "current.speed" = 0.5 }
+
 Every variant is resolved at load time: planner parameters, solver options, tracker and
 simulator settings are validated and filled with their defaults, so a variant's
 :attr:`Variant.config_hash` names exactly what ran. Errors are one-line
@@ -34,6 +38,7 @@ simulator settings are validated and filled with their defaults, so a variant's
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import re
@@ -45,6 +50,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from toolkit.errors import MISSING, ConfigError, from_pydantic
+from toolkit.limits import MAX_FAMILY_COUNT, MAX_SEED, MAX_SEED_COUNT
 
 #: Default result file name when neither the config nor ``--out`` gives one.
 DEFAULT_OUT = "{name}.parquet"
@@ -59,8 +65,8 @@ class FamilyRef(_Model):
     """``count`` cases (``index = 0 .. count - 1``) of a scenario family under ``seed``."""
 
     family: str
-    count: int = Field(ge=1)
-    seed: int = Field(default=0, ge=0)
+    count: int = Field(ge=1, le=MAX_FAMILY_COUNT)
+    seed: int = Field(default=0, ge=0, le=MAX_SEED)
 
 
 class VariantSpec(_Model):
@@ -82,6 +88,14 @@ class VariantSpec(_Model):
     sim: dict[str, Any] = {}
 
 
+class ConditionSpec(_Model):
+    """A named set of scenario overrides applied to every variant (a robustness axis)."""
+
+    name: str
+    description: str = ""
+    scenario_overrides: dict[str, Any] = {}
+
+
 class StudyConfig(_Model):
     """The raw study config (before variants are resolved)."""
 
@@ -90,9 +104,10 @@ class StudyConfig(_Model):
     planners: list[str] = []
     solvers: list[str] = []
     variants: list[VariantSpec] = []
+    conditions: list[ConditionSpec] = []
     scenarios: list[str | FamilyRef] = []
     seeds: int | list[int] = 1
-    seed_entropy: int | None = Field(default=None, ge=0)
+    seed_entropy: int | None = Field(default=None, ge=0, le=MAX_SEED)
     baseline: str | None = None
     out: str | None = None
     tracker: dict[str, Any] = {}
@@ -443,6 +458,17 @@ def _check_solvers(cfg: StudyConfig, source: str) -> None:
                 s,
                 f"unknown solver (known: {', '.join(solvers.available())})",
             )
+    from studies.factory import PLANNERS
+
+    named = [p for p in cfg.planners if p in PLANNERS]
+    if named and not any(PLANNERS[p].needs_solver for p in named):
+        # The same rule as `run --solver` with a planner that takes none.
+        raise ConfigError(
+            source,
+            "solvers",
+            cfg.solvers,
+            f"no planner in planners ({', '.join(named)}) takes a solver",
+        )
 
 
 def _seeds(cfg: StudyConfig, source: str) -> tuple[int, ...]:
@@ -452,6 +478,8 @@ def _seeds(cfg: StudyConfig, source: str) -> tuple[int, ...]:
         n = cfg.seeds
         if n < 1:
             raise ConfigError(source, "seeds", n, "empty grid: need at least one seed")
+        if n > MAX_SEED_COUNT:
+            raise ConfigError(source, "seeds", n, f"at most {MAX_SEED_COUNT} seeds")
         if cfg.seed_entropy is None:
             return tuple(range(n))
         state = np.random.SeedSequence(cfg.seed_entropy).generate_state(n, dtype=np.uint32)
@@ -462,8 +490,9 @@ def _seeds(cfg: StudyConfig, source: str) -> tuple[int, ...]:
     if not cfg.seeds:
         raise ConfigError(source, "seeds", [], "empty grid: no seeds")
     for i, s in enumerate(cfg.seeds):
-        if s < 0:
-            raise ConfigError(source, f"seeds.{i}", s, "seeds must be >= 0")
+        if not 0 <= s <= MAX_SEED:
+            # Seeds are stored as signed 64-bit integers (the Parquet column is int64).
+            raise ConfigError(source, f"seeds.{i}", s, f"seeds must be in 0..{MAX_SEED}")
     if len(set(cfg.seeds)) != len(cfg.seeds):
         raise ConfigError(source, "seeds", cfg.seeds, "seeds must be distinct")
     if cfg.seed_entropy is not None:
@@ -492,7 +521,10 @@ def _check_scenarios(scenarios: Sequence[str], variants: Sequence[Variant], sour
             for key, value in v.scenario_overrides.items():
                 set_dotted(raw, key, value, source)
             try:
-                validate(raw, source=src)
+                spec = validate(raw, source=src)
+                why = spec.episode_error()
+                if why:
+                    raise ConfigError(src, "capture_radius", spec.capture_radius, why)
             except ConfigError as exc:
                 raise ConfigError(
                     source, f"{field}.{exc.field}", exc.value, f"{exc.reason} (scenario {name})"
@@ -523,6 +555,7 @@ def resolve_study(
                 source, f"{field}.planner", MISSING, "a variant needs planner or config"
             )
         variants.append(_resolve_variant(spec, cfg, source, field))
+    variants = _apply_conditions(variants, cfg, source)
     names = [v.name for v in variants]
     for i, v in enumerate(variants):
         if names.index(v.name) != i:
@@ -560,6 +593,32 @@ def resolve_study(
         out=out_path,
         source=source,
     )
+
+
+def _apply_conditions(variants: Sequence[Variant], cfg: StudyConfig, source: str) -> list[Variant]:
+    """Every variant under every condition, named ``VARIANT@CONDITION`` (none: unchanged)."""
+    if not cfg.conditions:
+        return list(variants)
+    names = [c.name for c in cfg.conditions]
+    for i, c in enumerate(cfg.conditions):
+        if not _NAME_RE.match(c.name):
+            raise ConfigError(
+                source,
+                f"conditions.{i}.name",
+                c.name,
+                "condition names are letters, digits and _.+-",
+            )
+        if names.index(c.name) != i:
+            raise ConfigError(source, f"conditions.{i}.name", c.name, "condition name used twice")
+    return [
+        dataclasses.replace(
+            v,
+            name=f"{v.name}@{c.name}",
+            scenario_overrides={**v.scenario_overrides, **c.scenario_overrides},
+        )
+        for v in variants
+        for c in cfg.conditions
+    ]
 
 
 def match_baseline(name: str, variants: Sequence[Variant], source: str) -> Variant:
