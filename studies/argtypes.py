@@ -31,6 +31,12 @@ def bounded_int(low: int, high: int) -> Callable[[str], int]:
     return parse
 
 
+#: Choices listed in ``--help`` without importing the registries (``auvoa --help`` stays fast);
+#: tests/studies/test_cli_newuser.py checks them against ``studies.factory`` and ``solvers``.
+PLANNER_NAMES = ("scd-sapf", "tapf", "vo", "dwa", "sbmpc")
+SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
+
+
 def nonneg_int(text: str) -> int:
     """An integer in ``0 .. 2**63 - 1`` (seeds, counts)."""
     try:

@@ -14,9 +14,22 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from studies.argtypes import family_count, horizon_steps, nonneg_int
+from studies.argtypes import PLANNER_NAMES, SOLVER_NAMES, family_count, horizon_steps, nonneg_int
 
 EXIT_BAD_INPUT = 2
+
+
+class _BenchHelp(argparse.HelpFormatter):
+    """``auvoa bench --help`` lists the benchmarks, read from the registry only when the help
+    is printed (it imports the benchmark modules; ``auvoa --help`` stays fast)."""
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        text = super()._expand_help(action)
+        if action.dest == "only":
+            from studies.bench.runner import collect
+
+            text += ": " + ", ".join(collect())
+        return text
 
 
 class _Parser(argparse.ArgumentParser):
@@ -39,10 +52,32 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
             raise ValueError("--family needs --out DIR")
         check_output_dir(args.out, "--out")
         return family_command(args.family, seed=args.seed, count=args.count, out=args.out)
-    for sid in ids():
-        desc = make(sid).description
-        print(f"{sid:24s} {desc}")
+    rows = [(sid, make(sid).description) for sid in ids()]
+    print(format_scenarios(rows, long=args.long), end="")
     return 0
+
+
+def format_scenarios(
+    rows: Sequence[tuple[str, str]], *, long: bool, width: int | None = None
+) -> str:
+    """Scenario ids in an aligned column beside their descriptions: each cut to one line of
+    the terminal (``width``; default the terminal's, at least 60), or wrapped in full (``long``)."""
+    import shutil
+    import textwrap
+
+    width = width or max(60, shutil.get_terminal_size((100, 24)).columns)
+    col = max((len(sid) for sid, _ in rows), default=0) + 2
+    room = max(width - col, 20)
+    out = []
+    for sid, desc in rows:
+        desc = " ".join(desc.split())
+        if long:
+            lines = textwrap.wrap(desc, room) or [""]
+        else:
+            lines = [desc if len(desc) <= room else desc[: room - 3].rstrip(" .,;:") + "..."]
+        out.append(f"{sid:<{col}}{lines[0]}")
+        out.extend(" " * col + line for line in lines[1:])
+    return "\n".join(out) + "\n"
 
 
 # --------------------------------------------------------------------------- track
@@ -158,7 +193,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- bench
 def cmd_bench(args: argparse.Namespace) -> int:
     from studies.bench.runner import format_table, machine, run
+    from studies.extras import missing_modules
 
+    if not args.only and (missing := missing_modules("bench")):
+        # Fail before minutes of benchmarks, not at the first peer import.
+        raise ModuleNotFoundError(f"No module named {missing[0]!r}", name=missing[0])
     only = [o for item in args.only for o in item.split(",") if o] or None
     results = run(quick=args.quick, only=only)
     if args.json:
@@ -202,11 +241,13 @@ def run_one(
     config: str | None,
     sets: Sequence[str],
     seed: int | None,
+    wrap: Any = None,
     reading: str | None = None,
 ) -> tuple[Any, dict[str, Any], str]:
     """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML).
 
-    ``seed`` None takes the config file's ``seed`` (or 0)."""
+    ``seed`` None takes the config file's ``seed`` (or 0). ``wrap``: called on the built
+    planner; the episode runs the planner it returns (the animation's prediction recorder)."""
     from studies.factory import make_planner
     from studies.runconfig import resolve, resolved_config_toml
     from toolkit.simulation import run_episode
@@ -224,6 +265,8 @@ def run_one(
     )
     if seed is None:
         seed = res.seed if res.seed is not None else 0
+    if wrap is not None:
+        pl = wrap(pl)
     ep = run_episode(res.scenario, pl, tracker_config=res.tracker, seed=seed, sim=res.sim)
     metrics = ep.metrics.with_solver(solver_name).to_dict()
     toml = resolved_config_toml(res, cfg, solver_name, seed, {"auvoa_version": _version()})
@@ -246,6 +289,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         from studies.atomic import check_replaceable_dir
 
         check_replaceable_dir(args.out, RUN_FILES, "--out")
+    recorders: list[Any] = []
+    wrap = None
+    if args.animate:
+        from studies.animate import PredictionRecorder, check_animation_path
+
+        check_animation_path(args.animate)  # before the episode, not after it
+
+        def wrap(planner: Any) -> Any:
+            recorders.append(PredictionRecorder(planner))
+            return recorders[-1]
+
     ep, metrics, toml = run_one(
         args.scenario,
         planner=args.planner,
@@ -253,10 +307,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         config=args.config,
         sets=args.set,
         seed=args.seed,
+        wrap=wrap,
         reading=args.reading,
     )
     if args.out:
         write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
+    if args.animate:
+        from studies.animate import write_animation
+
+        write_animation(ep, recorders[0], args.animate)
     if args.json:
         print(json.dumps(metrics, allow_nan=False))
     else:
@@ -265,6 +324,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(
                 f"  wrote              {args.out}/metrics.json, trajectory.csv, config.toml, path.png"
             )
+        if args.animate:
+            print(f"  wrote              {args.animate}")
     return 0
 
 
@@ -275,12 +336,18 @@ def build_parser() -> argparse.ArgumentParser:
         description="Dynamic obstacle avoidance for AUVs: the SCD-SAPF method, its baselines, "
         "optimisers and studies.",
     )
-    p.add_argument("--version", action="version", version="auvoa (see pip show auvoa)")
+    p.add_argument("--version", action="version", version=f"auvoa {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser(
         "scenarios",
         help="list the registered scenario ids, or write a family's cases as files",
+        description="List the registered scenario ids (paper scenarios, Section 4.2 motions and "
+        "randomised families) with their descriptions, or write cases of a family as TOML "
+        "files that `auvoa run FILE` and `auvoa compare --scenarios` accept.",
+    )
+    s.add_argument(
+        "--long", action="store_true", help="wrap each description in full instead of cutting it"
     )
     s.add_argument("--family", help="a scenario family (e.g. crossing-port) to write as files")
     s.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
@@ -288,11 +355,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="directory for the family's scenario files")
     s.set_defaults(func=cmd_scenarios)
 
-    r = sub.add_parser("run", help="simulate one episode and report its metrics")
-    r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
-    r.add_argument(
-        "--planner", help="planner name (scd-sapf, tapf, vo, dwa, sbmpc); default scd-sapf"
+    r = sub.add_parser(
+        "run",
+        help="simulate one episode and report its metrics",
+        description="Simulate one episode of a scenario and print its metrics (--json: one "
+        "JSON object); --out DIR also writes the trajectory, the resolved config and a figure.",
     )
+    r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
+    r.add_argument("--planner", choices=PLANNER_NAMES, help="planner (default scd-sapf)")
     r.add_argument(
         "--reading",
         default="primary",
@@ -300,7 +370,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="apply a reading set below --config/--set: a TOML file, 'primary' (the "
         "reproduction's, default) or 'none'",
     )
-    r.add_argument("--solver", help="solver for optimising planners (default sa)")
+    r.add_argument(
+        "--solver",
+        choices=SOLVER_NAMES,
+        help="optimiser of an optimising planner (default sa, the paper's simulated annealing)",
+    )
     r.add_argument(
         "--seed", type=nonneg_int, default=None, help="episode seed (default: the config's, or 0)"
     )
@@ -321,15 +395,25 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--json", action="store_true", help="print exactly one JSON object (the metrics)"
     )
+    r.add_argument(
+        "--animate",
+        metavar="FILE",
+        help="also write an animation of the episode: FILE.gif, or FILE.mp4 (needs ffmpeg)",
+    )
     r.set_defaults(func=cmd_run)
 
-    t = sub.add_parser("track", help="track a moving target; prediction errors (Section 4.2)")
+    t = sub.add_parser(
+        "track",
+        help="track a moving target; prediction errors (Section 4.2)",
+        description="Track one moving point with a chosen filter and report its prediction "
+        "errors (RMSE, mean error) and consistency (NEES, NIS), as in the paper's Section 4.2.",
+    )
     t.add_argument("motion", help="motion id (motion-1 .. motion-4) or a scenario file")
     t.add_argument(
         "--model",
         choices=TRACK_MODELS,
         default="imm-igauss",
-        help="default imm-igauss (the paper's tracker, as the reproduction uses it)",
+        help="tracker: %(choices)s (default imm-igauss, the paper's, as the reproduction uses it)",
     )
     t.add_argument("--seed", type=nonneg_int, default=0)
     t.add_argument(
@@ -361,6 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser(
         "reproduce",
         help="regenerate the paper's Sections 4.1-4.3 (pages, figures) with verdicts",
+        description="Run the paper's experiments (Sections 4.1 local minima, 4.2 tracking, "
+        "4.3 dynamic obstacles) and write their pages, tables and figures under --out, with "
+        "a verdict per claim. Takes several minutes; --quick uses fewer noisy seeds.",
     )
     rp.add_argument(
         "--out",
@@ -388,7 +475,14 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--workers", type=int, default=None, help="--search: worker processes")
     rp.set_defaults(func=cmd_reproduce)
 
-    b = sub.add_parser("bench", help="benchmarks: ours beside the peer library, same run")
+    b = sub.add_parser(
+        "bench",
+        help="benchmarks: ours beside the peer library, same run",
+        description="Time each implementation beside its peer library (filterpy, "
+        "scikit-fuzzy, Stone Soup, CasADi, CVXPY, ...) in the same run and report the ratio. "
+        "The peers come with the bench extra: pip install 'auvoa[bench]'.",
+        formatter_class=_BenchHelp,
+    )
     b.add_argument("--quick", action="store_true", help="fewer repeats")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument(
@@ -426,6 +520,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             exc = from_pydantic(exc, args.command)
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         sys.stderr.write(f"auvoa {args.command}: error: {msg}\n")
+        return EXIT_BAD_INPUT
+    except ModuleNotFoundError as exc:
+        from studies.extras import missing_extra_message
+
+        msg = missing_extra_message(args.command, exc.name)
+        if msg is None:
+            raise
+        sys.stderr.write(msg + "\n")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("auvoa: interrupted\n")
