@@ -14,6 +14,7 @@ import pytest
 
 import solvers
 from solvers._cases import CountingProblem, scenario_problem, with_nan_data
+from solvers._start import local_start
 from toolkit.cost import AvoidanceProblem
 from toolkit.optim import STATUS_BUDGET, STATUS_FAILED, STATUS_OK, Budget
 
@@ -49,7 +50,9 @@ def test_result_is_usable_true_cost_and_no_worse_than_x0(method: str, name: str)
     assert np.all((res.x >= lo) & (res.x <= hi))
     assert res.fun == pytest.approx(j(prob, res.x), rel=1e-13)
     assert res.fun <= j(prob, x0)
-    assert res.nfev == 2 and isinstance(res.extra["nlp_evals"], int)
+    # two final rows (x and its start), after the rows that chose the start (solvers._start)
+    assert res.nfev == 2 + local_start(prob, x0).rows
+    assert isinstance(res.extra["nlp_evals"], int)
     if method != "sqpmethod":  # sqpmethod is allowed to stop early (module docstring)
         assert res.success
 
@@ -129,7 +132,10 @@ def test_evaluation_budget_counts_evaluate_rows(max_evals: int) -> None:
     res = solvers.minimize(counted, counted.start(), method="mpc",
                            budget=Budget(max_evals=max_evals))  # fmt: skip
     assert counted.bad == []
-    assert counted.rows == res.nfev == min(max_evals, 2)
+    # the start's candidates (solvers._start) only when two final rows still fit after them
+    plain = case("s1-sequence")
+    start_rows = local_start(plain, plain.start(), max_rows=max_evals - 2).rows
+    assert counted.rows == res.nfev == start_rows + min(max_evals, 2)
 
 
 @pytest.mark.parametrize("field", ["radius", "x0", "target_xn"])
