@@ -12,7 +12,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from studies.argtypes import family_count, nonneg_int, seed_count, worker_count
+from studies.argtypes import (
+    PLANNER_NAMES,
+    SOLVER_NAMES,
+    family_count,
+    nonneg_int,
+    seed_count,
+    worker_count,
+)
 
 #: The executors of :mod:`studies.sweep.executors` (not imported here: it pulls in numpy).
 EXECUTOR_NAMES = ("serial", "process", "dask")
@@ -33,9 +40,20 @@ def build_study(args: argparse.Namespace) -> Any:
     flags = {k: f"--{k}" for k, v in overrides.items() if v is not None}
     with blame_flags(flags):
         if args.config:
-            return load_study(args.config, out=args.out, **overrides)
+            return load_study(bundled_config(args.config), out=args.out, **overrides)
         raw = {"name": "compare", **{k: v for k, v in overrides.items() if v is not None}}
         return resolve_study(raw, source="compare", out=args.out)
+
+
+#: Study configs shipped with the package (``studies/configs/NAME.toml``).
+BUNDLED_STUDIES = ("smoke", "ablations")
+
+
+def bundled_config(name: str) -> str | Path:
+    """``--config NAME`` for a bundled study (when no file of that name exists), else as is."""
+    if name in BUNDLED_STUDIES and not Path(name).exists():
+        return Path(__file__).resolve().parents[1] / "configs" / f"{name}.toml"
+    return name
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -98,9 +116,18 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
         description="Run or resume a study; finished episodes are never rerun or lost. "
         "Either --config STUDY.toml (flags override its keys) or --planners and --scenarios.",
     )
-    p.add_argument("--config", help="study config TOML (see docs/studies.md)")
-    p.add_argument("--planners", help="comma-separated planners, e.g. tapf,scd-sapf")
-    p.add_argument("--solvers", help="comma-separated solvers for optimising planners, e.g. sa")
+    p.add_argument(
+        "--config",
+        help="study config TOML, or a bundled study: " + ", ".join(BUNDLED_STUDIES),
+    )
+    p.add_argument(
+        "--planners",
+        help="comma-separated planners (" + ", ".join(PLANNER_NAMES) + ") or run-config files",
+    )
+    p.add_argument(
+        "--solvers",
+        help="comma-separated solvers for optimising planners: " + ", ".join(SOLVER_NAMES),
+    )
     p.add_argument(
         "--scenarios",
         help="comma-separated scenario ids, files or family cases "
@@ -137,7 +164,9 @@ def cmd_scenarios_family(args: argparse.Namespace) -> int:
 
 def add_family_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``--family --seed --count --out`` flags for ``auvoa scenarios``."""
-    parser.add_argument("--family", help="write cases of a scenario family (see docs/studies.md)")
+    parser.add_argument(
+        "--family", help="write cases of a scenario family (family:NAME ids in `auvoa scenarios`)"
+    )
     parser.add_argument("--seed", type=nonneg_int, default=0, help="family seed (default 0)")
     parser.add_argument("--count", type=family_count, default=10, help="cases (default 10)")
     parser.add_argument("--out", default="scenarios", help="output directory (default scenarios)")

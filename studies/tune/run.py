@@ -31,7 +31,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -328,8 +328,13 @@ def work(
     stale_after: float = STALE_AFTER_S,
     heartbeat_s: float = HEARTBEAT_S,
     max_failures: int | None = None,
+    callbacks: Sequence[Callable[[Any, Any], None]] = (),
 ) -> WorkerStats:
-    """One worker: run trials until the study has ``cfg.trials`` COMPLETE trials."""
+    """One worker: run trials until the study has ``cfg.trials`` COMPLETE trials.
+
+    ``callbacks``: Optuna-style ``callback(study, frozen_trial)``, called after each of this
+    worker's trials is told COMPLETE or FAIL (e.g. :class:`studies.tune.progress.TrialProgress`).
+    """
     from optuna.trial import TrialState
 
     from studies.tune.objective import evaluate, values
@@ -386,7 +391,9 @@ def work(
                     result = evaluate(cfg, trial.params)
             except Exception as exc:  # a bad point fails its trial, not the run
                 trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
-                study.tell(trial, state=TrialState.FAIL)
+                frozen = study.tell(trial, state=TrialState.FAIL)
+                for cb in callbacks:
+                    cb(study, frozen)
                 stats.failed += 1
                 if stats.failed >= limit:
                     raise RuntimeError(
@@ -395,20 +402,34 @@ def work(
                 continue
             for k in ("failure", "time", "yaw", "weighted", "episodes", "eval_s"):
                 trial.set_user_attr(k, result[k])
-            study.tell(trial, values(cfg, result))
+            frozen = study.tell(trial, values(cfg, result))
         finally:
             _EVALUATING.discard((study.study_name, trial.number))
+        for cb in callbacks:
+            cb(study, frozen)
         stats.complete += 1
 
 
 def _worker_main(
-    cfg: TuneConfig, worker: int, stale_after: float, heartbeat_s: float, root_pid: int
+    cfg: TuneConfig,
+    worker: int,
+    stale_after: float,
+    heartbeat_s: float,
+    root_pid: int,
+    callbacks: Sequence[Any] = (),
 ) -> None:
     from studies.lifeline import worker_init
 
     worker_init(root_pid)  # dies with the parent, leaves Ctrl-C to it
     try:
-        work(cfg, worker=worker, resume=True, stale_after=stale_after, heartbeat_s=heartbeat_s)
+        work(
+            cfg,
+            worker=worker,
+            resume=True,
+            stale_after=stale_after,
+            heartbeat_s=heartbeat_s,
+            callbacks=callbacks,
+        )
     except (OSError, ValueError) as exc:  # a full disk, a bad setting: the user's to fix
         text = f"{exc.filename}: {exc.strerror}" if isinstance(exc, OSError) else str(exc)
         sys.stderr.write(f"auvoa tune: worker {worker}: {text.splitlines()[0]}\n")
@@ -450,13 +471,17 @@ def run_tune(
     resume: bool = False,
     stale_after: float = STALE_AFTER_S,
     heartbeat_s: float = HEARTBEAT_S,
+    progress: bool = False,
 ) -> TuneResult:
     """Create (or, with ``resume``, continue) the study and run ``workers`` worker processes
     until it has ``cfg.trials`` COMPLETE trials.
 
     ``heartbeat_s``, ``stale_after``: seconds between a running trial's heartbeats, and of
-    silence after which its worker counts as dead (module docstring)."""
+    silence after which its worker counts as dead (module docstring). ``progress``: a line
+    per finished trial on stderr (:class:`studies.tune.progress.TrialProgress`)."""
     import multiprocessing
+
+    from studies.tune.progress import TrialProgress
 
     if workers < 1:
         raise ConfigError("--workers", "workers", workers, "must be >= 1")
@@ -481,7 +506,15 @@ def run_tune(
     if resume and journal:
         recover_stale(study, storage, stale_after=stale_after)
     if workers == 1:
-        work(cfg, worker=0, resume=True, stale_after=stale_after, heartbeat_s=heartbeat_s)
+        cbs = [TrialProgress(cfg.trials)] if progress else []
+        work(
+            cfg,
+            worker=0,
+            resume=True,
+            stale_after=stale_after,
+            heartbeat_s=heartbeat_s,
+            callbacks=cbs,
+        )
     else:
         import signal
 
@@ -491,7 +524,14 @@ def run_tune(
         procs = [
             ctx.Process(
                 target=_worker_main,
-                args=(cfg, k, stale_after, heartbeat_s, os.getpid()),
+                args=(
+                    cfg,
+                    k,
+                    stale_after,
+                    heartbeat_s,
+                    os.getpid(),
+                    [TrialProgress(cfg.trials, k)] if progress else [],
+                ),
                 name=f"auvoa-tune-{k}",
             )
             for k in range(workers)

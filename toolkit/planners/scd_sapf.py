@@ -29,7 +29,7 @@ from toolkit.collision.scd import ScdConfig, ScdResult, detect
 from toolkit.cost.config import CostConfig, DecisionConfig
 from toolkit.cost.context import attraction_vector
 from toolkit.cost.problem import AvoidanceProblem, build_problem
-from toolkit.limits import MAX_HORIZON, MAX_SUBSTEPS
+from toolkit.limits import MAX_EVALS, MAX_HORIZON, MAX_STEP_TIME_S, MAX_SUBSTEPS
 from toolkit.optim import Budget, Minimizer, OptimizeResult
 from toolkit.planners.base import Command, Observation
 from toolkit.vehicle import VehicleParams, clamp_to_fov, fov_heading_window
@@ -98,9 +98,9 @@ class ScdSapfConfig(BaseModel):
     nominal: Literal["attraction", "hold"] = "attraction"
     cruise_speed: float | None = Field(default=None, ge=0.0)
     avoid_speed_factor: float | None = Field(default=None, ge=1.0)
-    max_evals: int | None = Field(default=1760, ge=1)
-    max_iters: int | None = Field(default=None, ge=1)
-    max_time_s: float | None = Field(default=None, gt=0.0)
+    max_evals: int | None = Field(default=1760, ge=1, le=MAX_EVALS)
+    max_iters: int | None = Field(default=None, ge=1, le=MAX_EVALS)
+    max_time_s: float | None = Field(default=None, gt=0.0, le=MAX_STEP_TIME_S)
     warm_start: bool = True
     fallback: Literal["attraction-slow", "hold"] = "attraction-slow"
     fallback_speed_factor: float = Field(default=0.5, ge=0.0, le=1.0)
@@ -129,6 +129,9 @@ class ScdSapfPlanner:
 
     Attributes
     ----------
+    solver : str or None
+        The minimiser's method name (``minimizer.method``, as ``solvers.get_minimizer`` binds
+        it), which the runner records in the episode's metrics; None for a bare callable.
     last_scd : ScdResult or None
         The SCD geometry of the last step (for plots and diagnostics).
     last_problem : AvoidanceProblem or None
@@ -143,6 +146,8 @@ class ScdSapfPlanner:
         self.config = config or ScdSapfConfig()
         self.minimizer = minimizer
         self.name = name
+        method = getattr(minimizer, "method", None)
+        self.solver: str | None = method if isinstance(method, str) else None
         self._budget = self.config.budget
         self._rng: np.random.Generator | None = None
         self._x_prev: np.ndarray | None = None
