@@ -52,6 +52,7 @@ nav:
   - Scenario files: scenarios.md
   - Metrics: metrics.md
   - Vehicle model: vehicle.md
+  - Robustness to model mismatch: robustness.md
   - TAPF baseline: tapf.md
   - Tracking: tracking.md
   - SCD-SAPF: scd-sapf.md

@@ -16,12 +16,12 @@ CONFIG = Path(__file__).resolve().parents[2] / "studies" / "configs" / "robustne
 def test_shipped_config_crosses_every_variant_with_every_condition() -> None:
     study = load_study(CONFIG)
     names = [v.name for v in study.variants]
-    assert len(names) == 9 * 9  # tapf, vo, dwa, sbmpc + scd-sapf x 5 solvers; 9 conditions
+    assert len(names) == 9 * 7  # tapf, vo, dwa, sbmpc + scd-sapf x 5 solvers; 7 conditions
     assert "scd-sapf+qp@eq2-c0.5-cross-unknown" in names
-    v = next(v for v in study.variants if v.name == "tapf@eq2-c0.2-head")
+    v = next(v for v in study.variants if v.name == "tapf@eq2-c0.5-head")
     assert v.scenario_overrides == {
         "vehicle.plant": "eq2",
-        "current.speed": 0.2,
+        "current.speed": 0.5,
         "current.direction_deg": 270.0,
         "current.estimate": "true-mean",
     }
