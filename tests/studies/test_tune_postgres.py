@@ -89,9 +89,20 @@ def _distinct_params(trials: list) -> bool:
     return len(set(keys)) == len(keys)
 
 
-def test_three_processes_share_one_postgresql_study(postgres):
+SLOW_SUITE = """
+planner = "tapf"
+suite = { scenarios = ["paper-s4"], seeds = [0, 1, 2, 3] }
+"""
+
+
+def test_three_processes_share_one_postgresql_study(postgres, tmp_path):
     url = postgres.new_database("three")
-    procs = _machines(url, "s", 8, "--suite", "smoke")
+    # Trials of four paper-s4 episodes: long enough that the two machines joining once the
+    # study exists (after their own start-up) find work left; with the quick smoke suite the
+    # first machine sometimes finished all eight before the others had imported (CI, loaded).
+    cfg = tmp_path / "tune.toml"
+    cfg.write_text(SLOW_SUITE)
+    procs = _machines(url, "s", 8, "--config", str(cfg))
     docs = [_finish(p) for p in procs]
     assert all(d["complete"] == 8 for d in docs)
     study = _load(url, "s")
@@ -101,12 +112,6 @@ def test_three_processes_share_one_postgresql_study(postgres):
     assert not study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
     # They shared the work (each trial records the worker that ran it).
     assert len({t.user_attrs["worker"]["pid"] for t in done}) >= 2
-
-
-SLOW_SUITE = """
-planner = "tapf"
-suite = { scenarios = ["paper-s4"], seeds = [0, 1, 2, 3] }
-"""
 
 
 def test_kill_9_of_one_process_is_failed_by_optunas_heartbeat_and_retried(postgres, tmp_path):
