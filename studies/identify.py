@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import io
 import math
 from pathlib import Path
 
 import numpy as np
 
 from studies.atomic import write_bytes_atomic, write_text_atomic
+from studies.plots import png_bytes
 from studies.stats import markdown_table
 from toolkit.identification import Eq1Fit, identify_eq1
 from toolkit.plant import HULLS, VehicleModelSpec
@@ -110,10 +110,9 @@ def figure(fit: Eq1Fit, *, dpi: int = 90) -> bytes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
+    data = png_bytes(fig, dpi=dpi)
     plt.close(fig)
-    return buf.getvalue()
+    return data
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,7 +13,6 @@ not several, so the Wilson intervals are not narrowed by copies.
 from __future__ import annotations
 
 import argparse
-import io
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from studies.atomic import write_bytes_atomic, write_text_atomic
+from studies.plots import png_bytes
 from studies.stats import markdown_table, mean_ci, wilson
 
 #: Columns that identify an episode's outcome (timings excluded: they vary between reruns).
@@ -181,10 +181,9 @@ def figure(tab: Mapping[str, Any], *, dpi: int = 90) -> bytes:
     ax.set_title("success rate by planner and plant / current condition", fontsize=10)
     fig.colorbar(im, ax=ax, fraction=0.03, pad=0.02)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
+    data = png_bytes(fig, dpi=dpi)
     plt.close(fig)
-    return buf.getvalue()
+    return data
 
 
 def main(argv: list[str] | None = None) -> int:
