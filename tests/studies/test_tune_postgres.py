@@ -162,7 +162,10 @@ def test_kill_9_of_one_process_is_failed_by_optunas_heartbeat_and_retried(postgr
         ]
     assert len(retries) == 1
     assert retries[0].state == TrialState.COMPLETE
-    assert retries[0].params == killed.params
+    # The retry carries what the killed trial had sampled (the kill can land while the sampler
+    # is still drawing the trial's parameters: the retry then samples the rest itself).
+    failed = by_number[killed.number]
+    assert failed.params and failed.params.items() <= retries[0].params.items()
     assert retries[0].user_attrs["worker"]["pid"] != victim.pid
 
 
