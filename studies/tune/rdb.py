@@ -17,11 +17,18 @@ This is the path for workers on several machines sharing one ``postgresql://`` s
 
 Two things Optuna has no API for, done here with public API:
 
-* **Exact COMPLETE counts with several workers.** ``MaxTrialsCallback`` stops a worker after
-  its trial; three workers each finishing a trial at once overshoot. A worker starts a trial
-  only while ``complete + running < trials``; a trial asked in a race beyond that count is
-  pruned before it samples (user attribute ``surplus``); if it was a retry, its WAITING copy is
-  added back with ``Study.add_trial``, as the callback made it.
+* **Exact COMPLETE counts with several workers, and every retry run.** ``MaxTrialsCallback``
+  stops a worker after its trial; three workers each finishing a trial at once overshoot. A
+  trial that passes the count check below holds one of the ``trials`` slots (user attribute
+  ``counted``) until it completes, and so do its retries: a RUNNING trial, a WAITING retry,
+  and a stale-failed trial whose retry the callback has not added yet (Optuna fails the trial
+  and adds its copy in two steps; a worker counting in between would otherwise start a fresh
+  trial in its place and the study would reach its count with the retry left WAITING). A
+  worker starts a trial only while ``complete + held < trials`` or a trial is WAITING (``ask``
+  takes it). A fresh trial asked in a race beyond that count is pruned before it samples (user
+  attribute ``surplus``); a retry of a counted trial is never surplus (its slot was held all
+  along). A retry of a trial killed before it was counted is checked like a fresh one and, if
+  surplus, its WAITING copy is added back with ``Study.add_trial``, as the callback made it.
 * **A worker killed between ``ask`` and its first heartbeat** leaves a RUNNING trial that
   Optuna's heartbeat never fails (no heartbeat row). The objective's first act is to record its
   worker (``worker`` user attribute with the trial number); a RUNNING trial without it after
@@ -43,6 +50,9 @@ from studies.tune.config import TuneConfig
 MAX_RETRY = 3
 #: Seconds before a RUNNING trial that never recorded its worker counts as orphaned, at least.
 ORPHAN_MIN_S = 60.0
+#: Seconds a stale-failed trial holds its slot while waiting for the callback to add its retry
+#: (the worker that failed it could die in between; the slot is then given up).
+PENDING_RETRY_S = 60.0
 #: Attempts to open a storage while other workers create the schema of an empty database.
 SCHEMA_ATTEMPTS = 5
 
@@ -96,6 +106,43 @@ def _retried(trial: Any) -> int | None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         return RetryHeartbeatStaleTrialCallback.retried_trial_number(trial)
+
+
+def _history(trial: Any) -> list[int]:
+    import optuna
+    from optuna.storages import RetryHeartbeatStaleTrialCallback
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return list(RetryHeartbeatStaleTrialCallback.retry_history(trial))
+
+
+def slots(study: Any, *, now: float | None = None) -> tuple[int, list[Any]]:
+    """``(complete, held)``: the COMPLETE count and the trials holding one of the remaining
+    slots (see module docstring): RUNNING and WAITING trials, and counted trials failed by the
+    heartbeat whose retry is not in the study yet (for ``PENDING_RETRY_S`` at most).
+    """
+    from datetime import datetime
+
+    from optuna.trial import TrialState
+
+    trials = study.get_trials(deepcopy=False)
+    now_dt = datetime.fromtimestamp(time.time() if now is None else now)
+    complete = sum(t.state == TrialState.COMPLETE for t in trials)
+    held = [t for t in trials if t.state in (TrialState.RUNNING, TrialState.WAITING)]
+    retried = {n for t in trials for n in _history(t)}
+    for t in trials:
+        if (
+            t.state == TrialState.FAIL
+            and t.user_attrs.get("counted") == t.number
+            and "failed_reason" not in t.user_attrs  # the objective raised: not retried
+            and t.number not in retried
+            and len(_history(t)) < MAX_RETRY  # the callback will add a retry
+            and t.datetime_complete is not None
+            and (now_dt - t.datetime_complete).total_seconds() < PENDING_RETRY_S
+        ):
+            held.append(t)
+    return complete, held
 
 
 def fail_orphans(study: Any, grace_s: float) -> int:
@@ -164,7 +211,6 @@ def work_rdb(
     stats: Any,
     limit: int,
     poll_s: float,
-    counts: Callable[[Any], tuple[int, list[Any]]],
     evaluate: Callable[[Any], dict[str, Any]],
 ) -> Any:
     """Run trials until the study has ``cfg.trials`` COMPLETE trials (see module docstring).
@@ -173,6 +219,7 @@ def work_rdb(
     the other fields become user attributes.
     """
     import optuna
+    from optuna.trial import TrialState
 
     from studies.tune.run import _distributions
 
@@ -181,13 +228,28 @@ def work_rdb(
 
     def objective(trial: Any) -> Any:
         trial.set_user_attr("worker", {**identity, "trial": trial.number})
-        complete, running = counts(study)
-        ahead = sum(t.number < trial.number for t in running)
-        if complete + ahead >= cfg.trials:
-            _give_back(study, trial.number)
-            trial.set_user_attr("surplus", True)
-            stats.surplus += 1
-            raise optuna.TrialPruned("surplus: the remaining trials run elsewhere")
+        frozen = study.get_trials(deepcopy=False)[trial.number]
+        inherited = trial.user_attrs.get("counted")
+        if not (_retried(frozen) is not None and inherited in _history(frozen)):
+            # A fresh trial (or the retry of one killed before it was counted): it runs if the
+            # slots held by others ahead of it leave one free.
+            complete, held = slots(study)
+            # Ahead of it: every other holder except a fresh trial asked after it that has not
+            # passed this check yet (that one defers to this one).
+            ahead = sum(
+                t.number < trial.number
+                or t.state != TrialState.RUNNING
+                or _retried(t) is not None
+                or t.user_attrs.get("counted") == t.number
+                for t in held
+                if t.number != trial.number
+            )
+            if complete + ahead >= cfg.trials:
+                _give_back(study, trial.number)
+                trial.set_user_attr("surplus", True)
+                stats.surplus += 1
+                raise optuna.TrialPruned("surplus: the remaining trials run elsewhere")
+        trial.set_user_attr("counted", trial.number)
         params = suggest_all(trial, dists)
         try:
             result = evaluate(params)
@@ -203,11 +265,14 @@ def work_rdb(
     while True:
         _fail_stale(study)
         stats.recovered += fail_orphans(study, max(grace_s, ORPHAN_MIN_S))
-        complete, running = counts(study)
+        complete, held = slots(study)
         if complete >= cfg.trials:
             return stats
-        if complete + len(running) >= cfg.trials:
-            time.sleep(poll_s)  # the last trials run elsewhere; wait (they may still die)
+        waiting = any(t.state == TrialState.WAITING for t in held)
+        if complete + len(held) >= cfg.trials and not waiting:
+            # The last trials run elsewhere; wait (they may still die). A WAITING trial holds
+            # a slot too, but is this worker's to take: ``ask`` pops it.
+            time.sleep(poll_s)
             continue
         last_error.clear()
         before = stats.surplus

@@ -360,7 +360,6 @@ def work(
             stats=stats,
             limit=limit,
             poll_s=POLL_S,
-            counts=_counts,
             evaluate=run,
         )
     dists = _distributions(cfg)

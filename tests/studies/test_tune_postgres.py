@@ -228,3 +228,33 @@ def test_a_surplus_retry_is_given_back_with_its_history(tmp_path: Path):
             RetryHeartbeatStaleTrialCallback.retried_trial_number(study.get_trials()[again.number])
             == dead.number
         )
+
+
+def test_a_stale_failed_trial_holds_its_slot_until_its_retry_is_added(tmp_path: Path):
+    """Optuna fails a stale trial and adds its retry in two steps; in between, the trial still
+    holds its slot, or a worker counting then starts a fresh trial in its place and the study
+    reaches its count with the retry left WAITING (seen once in CI)."""
+    from studies.tune.rdb import PENDING_RETRY_S, slots
+
+    study = _sqlite_study(tmp_path, "pending")
+    done = study.ask()
+    done.suggest_float("x", 0.0, 1.0)
+    study.tell(done, 0.5)
+    dead = study.ask()
+    dead.set_user_attr("counted", dead.number)  # it passed the count check, then died
+    dead.suggest_float("x", 0.0, 1.0)
+    uncounted = study.ask()  # died before the count check: holds nothing once failed
+    bad = study.ask()  # its objective raised: not retried, holds nothing
+    bad.set_user_attr("counted", bad.number)
+    bad.set_user_attr("failed_reason", "ValueError: no")
+    for t in (dead, uncounted, bad):
+        study.tell(t, state=TrialState.FAIL)  # what fail_stale_trials does first
+    complete, held = slots(study)
+    assert complete == 1 and [t.number for t in held] == [dead.number]
+    later = time.time() + PENDING_RETRY_S + 1  # the failing worker died before the callback
+    assert slots(study, now=later) == (1, [])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        RetryHeartbeatStaleTrialCallback()(study, study.get_trials()[dead.number])
+    complete, held = slots(study)
+    assert [(t.state, t.params) for t in held] == [(TrialState.WAITING, dead.params)]
