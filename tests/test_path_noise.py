@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from studies.episodes import simulate
-from toolkit.planners.tapf import projection_speed_factor
+from toolkit.planners.tapf import force_share, projection_speed_factor
 from toolkit.scenarios import make
 
 
@@ -43,6 +43,30 @@ def test_projection_speed_factor():
     assert projection_speed_factor(np.array([1.0, -0.5]), att) == 0.0
     assert projection_speed_factor(np.array([3.0, 0.25]), att) == 0.25
     assert projection_speed_factor(att, np.zeros(2)) == 1.0
+
+
+def test_force_share_is_the_net_force_along_the_attraction():
+    att = np.array([0.0, 2.0])
+    assert force_share(att, att) == 1.0
+    assert force_share(np.array([5.0, 0.0]), att) == 0.0  # repulsion cancels it exactly
+    assert force_share(np.array([0.0, -1.0]), att) == -0.5
+    assert force_share(att, np.zeros(2)) == 1.0
+
+
+def test_local_minimum_is_reached_in_the_collinear_scenario():
+    """Scenario 2: at constant speed TAPF reaches the point where the repulsion cancels the
+    attraction (the net force reverses), then the obstacle runs it over; SCD-SAPF reports no
+    force, so the metric is null. (With the linear attraction 20 m out dwarfing the repulsion,
+    it never gets there.)"""
+    unit = {"attraction": "unit"}
+    ep, m = simulate("paper-s2", planner="tapf", planner_params=unit)
+    assert not m["success"] and m["local_minimum_s"] is not None
+    k = ep.rows["t"].index(m["local_minimum_s"])
+    assert ep.infos[k]["f_share"] <= 0.0 < min(i["f_share"] for i in ep.infos[:k])
+    _, m2 = simulate("paper-s2", planner="tapf", planner_params={"attraction": "linear"})
+    assert m2["local_minimum_s"] is None
+    _, m3 = simulate("paper-s2", planner="scd-sapf", solver="sa")
+    assert m3["local_minimum_s"] is None
 
 
 def test_projection_mode_slows_tapf_near_an_obstacle():

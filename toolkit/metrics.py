@@ -16,12 +16,18 @@ Definitions (``docs/metrics.md`` has the full table):
 * ``lateral_offset_m``: the signed largest distance of the path from the line through the
   start along the initial heading, positive to starboard (right of the initial heading); the
   side on which the AUV went round (Section 4.1, scenario 2: "to the right").
+* ``local_minimum_s``: the first time, before capture and before any collision, at which a
+  potential-field planner's net force had no component along its attraction left
+  (``Command.info["f_share"] <= 0``, :func:`toolkit.planners.tapf.force_share`): Section 4.1's
+  local minimum, where "the net force ... is zero" (``null`` if never, or for a planner that
+  reports no ``f_share``). At constant speed the AUV cannot stop there; it turns back.
 * ``step_time_ms_median`` / ``_max``: planner compute time per step (wall clock; excluded from
   determinism checks).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -49,6 +55,7 @@ class EpisodeMetrics:
     max_yaw_rate_radps: float
     path_length_m: float
     lateral_offset_m: float
+    local_minimum_s: float | None
     steps: int
     final_time_s: float
     solver_failures: int
@@ -79,6 +86,27 @@ def detect_deadlock(
     return bool(np.any(valid & (best[idx] - best < min_progress_m)))
 
 
+def _local_minimum(
+    share: np.ndarray | None,
+    step_t: np.ndarray | None,
+    sub_t: np.ndarray,
+    sub_clearance: np.ndarray,
+    captured_at: float | None,
+) -> float | None:
+    """First step time with ``share <= 0`` before capture and the first collision."""
+    if share is None or step_t is None:
+        return None
+    share = np.asarray(share, dtype=float)
+    step_t = np.asarray(step_t, dtype=float)
+    end = math.inf if captured_at is None else captured_at
+    if sub_clearance.size:
+        hit = np.nonzero(np.min(sub_clearance, axis=1) < 0)[0]
+        if hit.size:
+            end = min(end, float(sub_t[hit[0]]))
+    idx = np.nonzero((share <= 0.0) & (step_t < end))[0]  # NaN compares False
+    return float(step_t[idx[0]]) if idx.size else None
+
+
 def compute_metrics(
     *,
     scenario: ScenarioSpec,
@@ -97,9 +125,13 @@ def compute_metrics(
     solver_failures: int = 0,
     max_consecutive_solver_failures: int = 0,
     solver: str | None = None,
+    force_share: np.ndarray | None = None,
+    step_t: np.ndarray | None = None,
 ) -> EpisodeMetrics:
     """Metrics of one episode from its sub-sampled series (shapes: ``(n,)``, ``(n, 2)``,
-    ``(n,)``, ``(n, M)``) and per-step rates (``(steps,)``)."""
+    ``(n,)``, ``(n, M)``) and per-step rates (``(steps,)``); ``force_share`` and ``step_t``:
+    the planner's ``f_share`` and the time of each step (``(steps,)``; NaN where not
+    reported)."""
     captured = captured_at is not None
     seg = np.diff(sub_xy, axis=0)
     path = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) if len(seg) else 0.0
@@ -116,6 +148,7 @@ def compute_metrics(
         min_progress_m=scenario.deadlock_min_progress_m,
     )
     step_ms = np.asarray(step_ms, dtype=float)
+    local_min = _local_minimum(force_share, step_t, sub_t, sub_clearance, captured_at)
     return EpisodeMetrics(
         scenario=scenario.id,
         planner=planner,
@@ -131,6 +164,7 @@ def compute_metrics(
         max_yaw_rate_radps=float(np.max(yaw_rates)) if yaw_rates.size else 0.0,
         path_length_m=path,
         lateral_offset_m=lateral,
+        local_minimum_s=local_min,
         steps=int(steps),
         final_time_s=float(sub_t[-1]),
         solver_failures=int(solver_failures),

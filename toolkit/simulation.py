@@ -321,6 +321,8 @@ def run_episode(
         max_consecutive_solver_failures=max_consecutive_failures,
         # Optional on the Planner protocol: an optimising planner names its solver.
         solver=getattr(planner, "solver", None),
+        force_share=np.array([float(i.get("f_share", np.nan)) for i in infos]),
+        step_t=np.asarray(rows.get("t", []), dtype=float),
     )
     return Episode(
         scenario=scenario,

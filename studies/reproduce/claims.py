@@ -3,8 +3,15 @@
 Every claim is judged from episode metrics (Sections 4.1, 4.3) or prediction-error cells
 (Section 4.2) by the rules below, the same for every reading set:
 
-* **outcome** (one run): ``reproduced`` when our outcome is the paper's; for a "deadlock"
-  failure, ``partly`` when ours fails otherwise (collision); else ``not reproduced``.
+* **outcome** (one run): ``reproduced`` when our outcome is the paper's; else ``not
+  reproduced``. A "deadlock" (Section 4.1) is the local minimum the paper describes: "the
+  repulsive forces ... are equal in magnitude but opposite in direction to the target
+  attraction force", and its remedy makes "the net force at this point ... not zero". It is
+  reproduced when the run fails and, before it fails, TAPF's net force loses its whole
+  component along the attraction (metric ``local_minimum_s``) or the AUV stops making
+  progress (metric ``deadlock``); ``partly`` when it fails without either. (At the primary's
+  constant speed the AUV cannot "stop moving" there: it turns back and is run over; with
+  ``tapf_speed = projection`` it slows to a stop.)
 * **success over seeds**: ``reproduced`` when at least 95 % of the seeds succeed (19 of 20),
   ``partly`` when more than half do, else ``not reproduced``; the rate has a Wilson interval.
 * **failure under noise** (Table 14, TAPF): ``reproduced`` when TAPF fails in some noisy seeds
@@ -98,6 +105,7 @@ def _one(m: Mapping[str, Any]) -> dict[str, Any]:
     return {
         "outcome": _fate(m),
         "deadlock": bool(m["deadlock"]),
+        "local_minimum_s": m.get("local_minimum_s"),
         "tracking_time_s": m["tracking_time_s"],
         "max_yaw_rate_radps": m["max_yaw_rate_radps"],
         "min_clearance_m": m["min_clearance_m"],
@@ -132,8 +140,15 @@ def _outcome_claim(
             "not reproduced",
             (f"succeeds (clearance {m['min_clearance_m']:.2f} m, {m['tracking_time_s']:.1f} s)"),
         )
-    elif want == "deadlock" and not m["deadlock"]:
-        verdict, reason = "partly", f"fails by {fate}, not by a deadlock"
+    elif want == "deadlock" and not (m["deadlock"] or m.get("local_minimum_s") is not None):
+        verdict, reason = "partly", f"fails by {fate}, without reaching a local minimum"
+    elif want == "deadlock":
+        lm = m.get("local_minimum_s")
+        how = (
+            [f"net force along the attraction reaches zero at {lm:.1f} s"] if lm is not None else []
+        )
+        how += ["stops making progress"] if m["deadlock"] else []
+        verdict, reason = "reproduced", f"local minimum ({' and '.join(how)}), then {fate}"
     else:
         verdict = "reproduced"
         reason = f"fails ({fate}{', deadlock' if m['deadlock'] else ''})"

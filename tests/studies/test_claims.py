@@ -14,11 +14,12 @@ from studies.reproduce.claims import (
 )
 
 
-def m(success=True, collision=False, deadlock=False, t=50.0, yaw=0.5, lateral=1.0):
+def m(success=True, collision=False, deadlock=False, t=50.0, yaw=0.5, lateral=1.0, lm=None):
     return {
         "success": success,
         "collision": collision,
         "deadlock": deadlock,
+        "local_minimum_s": lm,
         "tracking_time_s": t,
         "max_yaw_rate_radps": yaw,
         "min_clearance_m": -0.1 if collision else 0.5,
@@ -76,6 +77,18 @@ def test_deadlock_claim_is_partly_when_tapf_fails_by_collision():
     assert by_id(runs)["s1-tapf-deadlock"].verdict == "partly"
     runs["s1-tapf"] = [m(success=True)]
     assert by_id(runs)["s1-tapf-deadlock"].verdict == "not reproduced"
+
+
+def test_deadlock_claim_holds_when_tapf_reaches_the_force_balance_then_fails():
+    """Section 4.1's deadlock is the point where the net force is zero: a constant-speed TAPF
+    that reaches it and is then run over reproduces it; one that collides first does not."""
+    runs = paper_like()
+    runs["s2-tapf"] = [m(success=False, collision=True, lm=13.5)]
+    c = by_id(runs)["s2-tapf-deadlock"]
+    assert c.verdict == "reproduced"
+    assert "13.5 s" in c.reason and "collision" in c.reason
+    runs["s2-tapf"] = [m(success=True, lm=13.5)]  # escaped it: no deadlock failure
+    assert by_id(runs)["s2-tapf-deadlock"].verdict == "not reproduced"
 
 
 @pytest.mark.parametrize(

@@ -42,7 +42,12 @@ def _study(out: Path, **kw):
 
 
 def _strip(rows):
-    return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows]
+    """Rows without timings; NaN (what a parquet round trip gives for None) as None, so that
+    equal rows compare equal."""
+    return [
+        {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
+        for r in ({k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows)
+    ]
 
 
 def test_run_writes_one_row_per_episode_with_provenance(tmp_path: Path):

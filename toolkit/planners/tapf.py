@@ -132,6 +132,23 @@ def repulsion_forces(
     return mag[:, None] * direction
 
 
+def force_share(f: np.ndarray, f_att: np.ndarray) -> float:
+    """``F . F_att / |F_att|^2``: the net force's component along the attraction, as a share of
+    it (1 if ``F_att`` is zero, at the goal).
+
+    1 without repulsion (or one perpendicular to the attraction); 0 where the repulsions
+    cancel the attraction along its direction, the local minimum of Section 4.1 ("the
+    repulsive forces ... are equal in magnitude but opposite in direction to the target
+    attraction force"; the remedy makes "the net force at this point ... not zero"); negative
+    once they outweigh it. ``info["f_share"]`` of every TAPF step; the episode metric
+    ``local_minimum_s`` is the first time it is <= 0.
+    """
+    a2 = float(f_att[0] ** 2 + f_att[1] ** 2)
+    if a2 <= 0.0:
+        return 1.0
+    return float((f[0] * f_att[0] + f[1] * f_att[1]) / a2)
+
+
 def projection_speed_factor(f: np.ndarray, f_att: np.ndarray) -> float:
     """``clip(F . F_att / |F_att|^2, 0, 1)``: the share of the attraction the net force keeps.
 
@@ -146,10 +163,7 @@ def projection_speed_factor(f: np.ndarray, f_att: np.ndarray) -> float:
         1 when no repulsion acts (or it is perpendicular to the attraction), 0 when the
         repulsion cancels or reverses the attraction; 1 if ``F_att`` is zero (at the goal).
     """
-    a2 = float(f_att[0] ** 2 + f_att[1] ** 2)
-    if a2 <= 0.0:
-        return 1.0
-    return float(np.clip((f[0] * f_att[0] + f[1] * f_att[1]) / a2, 0.0, 1.0))
+    return float(np.clip(force_share(f, f_att), 0.0, 1.0))
 
 
 class TapfPlanner:
@@ -188,5 +202,9 @@ class TapfPlanner:
         return Command(
             psi_c=psi_c,
             v_c=speed,
-            info={"f_att": float(np.hypot(*f_att)), "f_rep": float(np.hypot(*f_rep.sum(axis=0)))},
+            info={
+                "f_att": float(np.hypot(*f_att)),
+                "f_rep": float(np.hypot(*f_rep.sum(axis=0))),
+                "f_share": force_share(f, f_att),
+            },
         )
