@@ -1,12 +1,13 @@
-"""Sequential convex QP over the SAPF cost, registered as ``"qp"`` (OSQP, or cvxpy as a check).
+"""Sequential convex QP over the SAPF cost, registered as ``"qp"`` (Clarabel; OSQP or cvxpy).
 
 Each cost term of Eq. (20) is a convex outer function of a smooth inner map, as the cost
 itself defines it (:meth:`toolkit.cost.CompiledCost.pieces`, from the same
 :class:`toolkit.cost.Term` definitions as every other backend, so the model cannot drift):
-``|R_ij - l_ij|`` or ``max(0, R_ij - l_ij)`` for the risk, ``|wrap(psi_j - psi_{j-1})|`` and ``|V_j - V_{j-1}|`` for the changes, the
-goal distance, and ``max(0, |wrap(psi_j - beta)| - alpha/2)`` for the field of view. Around a
-reference plan ``x_r`` (the warm start: the previous plan, shifted) every inner map is
-linearised, which gives the *prox-linear* convex model of the cost:
+``|R_ij - l_ij|`` or ``max(0, R_ij - l_ij)`` for the risk, ``|wrap(psi_j - psi_{j-1})|`` and
+``|V_j - V_{j-1}|`` for the changes, the goal distance, and
+``max(0, |wrap(psi_j - beta)| - alpha/2)`` for the field of view. Around a reference plan
+``x_r`` (the warm start: the previous plan, shifted) every inner map is linearised, which
+gives the *prox-linear* convex model of the cost:
 
 * the predicted positions are linear in the command change (linearised Eq. 1 dynamics), so
   each linearised clearance ``l_ij`` is a half-plane: the tangent to the risk zone's circle
@@ -21,13 +22,25 @@ linearised, which gives the *prox-linear* convex model of the cost:
   QP strictly convex (a unique step) and the step near the reference, and a trust-region box
   ``|dx_i| <= trust * width_i`` bounds it.
 
-The QP is solved with OSQP directly, stated with a slack only for the entries whose outer
-function can change branch inside the trust/bound box (:func:`reduce_qp`: the others are
-linear there, so this is the same QP): a step with M = 50 obstacles and N = 20 steps has a few
-dozen risky obstacle-steps, not 1000 slacks. Each QP is set up afresh (its size changes), so a
-solve does not depend on earlier calls. ``backend="cvxpy"`` states the same QP
-with cvxpy parameters (DPP) and solves it with Clarabel: a readable check, tested to give the
-same step.
+**Lifted linearisation.** Every inner map sees the decision only through the trajectory,
+and the trajectory is a rollout of the commands (:mod:`toolkit.cost.parameterisation`), so
+``J = G B`` with ``B = d(commands)/dx`` (chain rule). For the potential-field decision
+(``x = (k_1..k_M, V_c)``, two commands) :func:`linearise` evaluates ``B`` and ``G = J B^+``
+(CasADi forward mode with the two columns of ``B^+``; ``(J B^+) B = J`` because ``J``'s rows lie
+in ``B``'s row space) instead of the ``n_e x (M + 1)`` Jacobian, and the QP keeps the rows
+factored.
+
+**The QP.** Only the entries whose outer function can change branch inside the trust/bound
+box get a slack (:func:`structured_model`, :func:`reduce_qp`: the others are linear there, so
+this is the same QP). The default back end, ``"clarabel"``, hands that QP to Clarabel (an
+interior-point method; :mod:`solvers._pwl_qp`) with the commands ``u = B dx`` as variables of
+their own when lifted, so every slack row has 3 nonzeros instead of M + 2; it solves the QP
+to ``qp_tol`` (1e-9) in 10-20 iterations whatever the number of slacks. OSQP (ADMM, the
+previous default, ``backend="osqp"``) needs thousands of iterations on these LP-like QPs
+once hundreds of entries have a kink in the box (every obstacle-step of a crowded step: it
+then stops at ``max_qp_iter``). ``backend="cvxpy"`` states the same QP with cvxpy
+parameters (DPP) and solves it with Clarabel: a readable check, tested to give the same
+step. Each QP is set up afresh, so a solve does not depend on earlier calls.
 
 After each QP the **true** (nonlinear) cost is evaluated at ``x_r + a dx`` for
 ``a in (1, 1/2, 1/4)`` in one ``evaluate`` call; the best point is accepted if it lowers the
@@ -37,7 +50,7 @@ warm start's.
 
 Budget semantics: ``max_evals`` counts ``evaluate`` rows (1 for the warm start, then 3 per QP
 with the line search, 1 without); ``max_iters`` caps the QPs (``nit``); ``max_time_s`` is
-passed to OSQP and checked between QPs.
+checked between QPs (and passed to OSQP).
 """
 
 from __future__ import annotations
@@ -81,8 +94,10 @@ class QPOptions:
 
     Attributes
     ----------
-    backend : {"osqp", "cvxpy"}
-        OSQP directly (default), or the same QP through cvxpy + Clarabel (slow; a check).
+    backend : {"clarabel", "osqp", "cvxpy"}
+        Clarabel on the structured QP over a working set (:mod:`solvers._pwl_qp`, default),
+        OSQP on the QP of :func:`reduce_qp`, or the same QP through cvxpy + Clarabel (slow; the
+        readable check).
     iterations : int
         QPs (re-linearisations) when the budget sets no ``max_iters`` (>= 1). Default 3.
     changes : {"l1", "quadratic"}
@@ -106,9 +121,19 @@ class QPOptions:
         instead of from zero. Default True.
     max_qp_iter : int
         OSQP iteration limit per QP. Default 4000.
+    qp_tol : float
+        ``"clarabel"``: Clarabel's gap and feasibility tolerances and the working set's
+        relative certificate (> 0). Default 1e-9.
+    qp_max_iter : int
+        ``"clarabel"``: Clarabel's iteration limit per QP (> 0). Default 100.
+    ws_radius : float or None
+        ``"clarabel"``: None (default) gives every entry with a kink in the box a slack;
+        a radius (>= 0, rad and m/s of the commands) solves over a working set that starts
+        with the entries whose kink lies that close to the reference
+        (:func:`solvers._pwl_qp.near_kinks`) and grows until the solution is certified.
     """
 
-    backend: Literal["osqp", "cvxpy"] = "osqp"
+    backend: Literal["clarabel", "osqp", "cvxpy"] = "clarabel"
     iterations: int = 3
     changes: Literal["l1", "quadratic"] = "l1"
     prox: float = 10.0
@@ -118,9 +143,12 @@ class QPOptions:
     polish: bool = False
     warm_start: bool = True
     max_qp_iter: int = 4000
+    qp_tol: float = 1e-9
+    qp_max_iter: int = 100
+    ws_radius: float | None = None
 
     def __post_init__(self) -> None:
-        check_choice(self, "backend", ("osqp", "cvxpy"))
+        check_choice(self, "backend", ("clarabel", "osqp", "cvxpy"))
         check_int(self, "iterations", low=1)
         check_choice(self, "changes", ("l1", "quadratic"))
         check_real(self, "prox", low=0.0, low_open=True)
@@ -130,6 +158,10 @@ class QPOptions:
         check_bool(self, "polish")
         check_bool(self, "warm_start")
         check_int(self, "max_qp_iter", low=1)
+        check_real(self, "qp_tol", low=0.0, low_open=True)
+        check_int(self, "qp_max_iter", low=1)
+        if self.ws_radius is not None:
+            check_real(self, "ws_radius", low=0.0)
 
 
 # --- the convex model: layout built once per structure ------------------------------------------
@@ -153,6 +185,12 @@ class QPLayout:
     code: np.ndarray  # (n_e,) outer kind per entry: _LINEAR, _SQUARE, _HINGE, _ABS, _HINGE_ABS
     kinds: list[tuple[str, str, int, int]]  # (name, outer, start, stop) of each piece in E
     solvers: dict[str, Any]
+    #: The factored linearisation ``J = G B`` when the commands are fewer than the decision
+    #: variables (potential-field: 2 commands, M + 1 gains and speed), else None:
+    #: ``(x, p, V) -> [E, J V, W, O]`` and ``(x, p) -> B`` (module docstring).
+    lift: Any = None
+    cmd_jac: Any = None
+    r: int = 0
 
 
 _LINEAR, _SQUARE, _HINGE, _ABS, _HINGE_ABS = range(5)
@@ -186,10 +224,28 @@ def _layout(graph: CompiledCost, changes: str) -> QPLayout:
         code = np.empty(n_e, dtype=np.int64)
         for _, outer, a, b in kinds:
             code[a:b] = _CODE[outer]
+        # Every inner map sees the decision only through the trajectory, a rollout of the
+        # commands (toolkit.cost.parameterisation): J = dE/dcmd * B, B = dcmd/dx (chain rule).
+        cmds = ca.vertcat(*graph.traj.psi_c, *graph.traj.v_c)
+        r = int(cmds.shape[0])
+        lift = cmd_jac = None
+        if r < graph.dim:
+            V = ca.SX.sym("V", graph.dim, r)
+            JV = ca.densify(ca.jtimes(E, graph.x, V))
+            lift = cc.FastFunction(
+                ca.Function("qp_lift", [graph.x, graph.p, V],
+                            [E, JV, ca.densify(W), ca.densify(Off)])
+            )  # fmt: skip
+            cmd_jac = cc.FastFunction(
+                ca.Function(
+                    "qp_cmd_jac", [graph.x, graph.p], [ca.densify(ca.jacobian(cmds, graph.x))]
+                )
+            )
         return QPLayout(
             d=graph.dim, n_e=n_e, lin=lin, jac_rows=jr, jac_cols=jc,
             linear_rows=np.flatnonzero(code == _LINEAR),
             square_rows=np.flatnonzero(code == _SQUARE), code=code, kinds=kinds, solvers={},
+            lift=lift, cmd_jac=cmd_jac, r=r,
         )  # fmt: skip
 
     layout: QPLayout = graph.function(("qp-layout", changes), build)
@@ -208,6 +264,8 @@ class QPData:
     dl: FloatArray  # trust/bound box of dx
     du: FloatArray
     prox_diag: FloatArray
+    G: FloatArray | None = None  # J = G B when the layout is lifted: (n_e, r)
+    B: FloatArray | None = None  # (r, d)
 
 
 def linearise(
@@ -217,8 +275,19 @@ def linearise(
     dl: FloatArray,
     du: FloatArray,
     prox_diag: FloatArray,
+    *,
+    lifted: bool = True,
 ) -> QPData:
-    """The convex model around ``x`` (module docstring)."""
+    """The convex model around ``x`` (module docstring); ``J = G B`` from the commands'
+    Jacobian ``B`` when the layout is lifted (and ``lifted``), else ``J`` directly."""
+    if lifted and lay.lift is not None:
+        r, d = lay.r, lay.d
+        (Bv,) = lay.cmd_jac(x, p)
+        B = Bv.reshape(d, r).T  # CasADi's column-major nonzeros of the (r, d) matrix
+        V = np.linalg.pinv(B)  # (d, r); J V = G B B^+ = G on B's row space, so (J V) B = J
+        E, JV, W, off = lay.lift(x, p, V.T.reshape(-1))
+        G = JV.reshape(r, lay.n_e).T
+        return QPData(E, G @ B, W, off, dl, du, prox_diag, G, B)
     E, Jnz, W, off = lay.lin(x, p)
     J = np.zeros((lay.n_e, lay.d))
     J[lay.jac_rows, lay.jac_cols] = Jnz
@@ -323,6 +392,83 @@ def exact_model_value(lay: QPLayout, x: FloatArray, p: FloatArray) -> float:
         kind = "abs" if outer == "square" else outer
         v += outer_value(kind, E[a:b], W[a:b], off[a:b])
     return v
+
+
+# --- the interior-point, OSQP and cvxpy back ends ----------------------------------------------
+
+
+def structured_model(lay: QPLayout, data: QPData) -> tuple[Any, np.ndarray, FloatArray, np.ndarray]:
+    """The model's QP in the form of :class:`solvers._pwl_qp.Model`.
+
+    As in :func:`reduce_qp`, only the entries whose outer function can change branch inside
+    the box keep a slack (the others are linear there and fold into ``c``); entries of zero
+    weight drop out; coordinates whose box is a point are fixed there; the slack rows stay
+    factored (``G B``) when the linearisation is lifted.
+
+    Returns
+    -------
+    (model, free, dx, entries)
+        ``free`` (d,) the coordinates the model is over, ``dx`` (d,) the fixed ones' values (0
+        elsewhere), ``entries`` (k,) the index in ``E`` of each slack entry.
+    """
+    from ._pwl_qp import Model
+
+    E, J, W, off, code = data.E, data.J, data.W, data.off, lay.code
+    free = data.du > data.dl
+    dl, du = data.dl[free], data.du[free]
+    dx = np.where(free, 0.0, data.dl)
+    if not free.all():
+        E = E + J[:, ~free] @ data.dl[~free]
+    Jf = J[:, free]
+    Jdl, Jdu = Jf * dl, Jf * du
+    z_hi = E + np.maximum(Jdl, Jdu).sum(axis=1)
+    z_lo = E + np.minimum(Jdl, Jdu).sum(axis=1)
+    hinge, ab, ha = code == _HINGE, code == _ABS, code == _HINGE_ABS
+    up = (hinge | ab) & (z_lo >= 0.0)  # z itself over the whole box
+    down = ab & (z_hi <= 0.0)  # -z
+    kink = ((hinge & (z_lo < 0.0) & (z_hi > 0.0)) | (ab & ~up & ~down) | ha) & (W > 0.0)
+    sign = np.where(up, 1.0, 0.0) - np.where(down, 1.0, 0.0)
+    sign[code == _LINEAR] = 1.0
+    c = (W * sign) @ Jf
+    Q = np.diag(data.prox_diag[free])
+    if lay.square_rows.size:
+        Js, ws = Jf[lay.square_rows], W[lay.square_rows]
+        Q = Q + 2.0 * (Js.T * ws) @ Js
+        c = c + 2.0 * (ws * E[lay.square_rows]) @ Js
+    sl = np.flatnonzero(kink)
+    ks = code[sl]
+    o_ha = np.where(ks == _HINGE_ABS, off[sl], 0.0)
+    lifted = data.G is not None and data.B is not None
+    model = Model(
+        Q=Q, c=c, L=None if lifted else Jf[sl],
+        G=data.G[sl] if lifted else None,  # type: ignore[index]
+        B=data.B[:, free] if lifted else None,  # type: ignore[index]
+        w=W[sl], b1=E[sl] - o_ha, b2=-E[sl] - o_ha,
+        has2=(ks == _ABS) | (ks == _HINGE_ABS), has3=(ks == _HINGE) | (ks == _HINGE_ABS),
+        dl=dl, du=du,
+    )  # fmt: skip
+    return model, free, dx, sl
+
+
+def clarabel_step(lay: QPLayout, data: QPData, o: QPOptions) -> tuple[FloatArray, str, bool, int]:
+    """Solve the model's QP with Clarabel (:mod:`solvers._pwl_qp`): ``(dx, status, ok,
+    iterations)``; over a working set from the entries near a kink at ``dx = 0`` when
+    ``o.ws_radius`` is set."""
+    from . import _pwl_qp
+
+    model, free, dx, _ = structured_model(lay, data)
+    if o.ws_radius is None:
+        W0 = np.ones(model.k, dtype=bool)
+    else:
+        W0 = _pwl_qp.near_kinks(model, np.clip(0.0, model.dl, model.du), o.ws_radius)
+    try:
+        res = _pwl_qp.solve(model, W0, tol=o.qp_tol, max_iter=o.qp_max_iter)
+    except (ValueError, FloatingPointError) as exc:  # bad data: a failed step
+        return np.full(lay.d, np.nan), f"Clarabel error: {exc}", False, 0
+    dx[free] = res.x
+    ok = res.ok and bool(np.isfinite(dx).all())
+    status = f"{res.status} ({res.rounds} rounds, {int(res.working.sum())}/{model.k} slacks)"
+    return dx, status, ok, res.iterations
 
 
 # --- OSQP and cvxpy back ends ------------------------------------------------------------------
@@ -457,7 +603,7 @@ def cvxpy_step(
     options=QPOptions,
     stochastic=False,
     requires=("compiled", "composite"),
-    summary="sequential convex QP (prox-linear model: half-planes, slacks) with OSQP or cvxpy",
+    summary="sequential convex QP (prox-linear model: half-planes, slacks) with Clarabel",
 )
 def solve_qp(
     problem: Problem,
@@ -481,7 +627,7 @@ def solve_qp(
     budget : Budget
         ``max_evals`` (rows of ``evaluate``), ``max_iters`` (QPs), ``max_time_s``.
     rng : numpy.random.Generator
-        Unused (deterministic up to OSQP's warm start).
+        Unused (the solver is deterministic).
     options : QPOptions
 
     Returns
@@ -541,7 +687,9 @@ def solve_qp(
             status, why = STATUS_FAILED, f"non-finite linearisation at QP {nit + 1}"
             break
         left = None if t_end is None else max(t_end - time.perf_counter(), 1e-6)
-        if options.backend == "osqp":
+        if options.backend == "clarabel":
+            dx, qp_status, ok, qit = clarabel_step(lay, data, options)
+        elif options.backend == "osqp":
             dx, qp_status, ok, qit = osqp_step(lay, data, options, left)
         else:
             dx, qp_status, ok, qit = cvxpy_step(lay, data)

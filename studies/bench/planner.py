@@ -215,7 +215,7 @@ def _scaling_solvers() -> tuple[str, ...]:
 
 
 def _fresh_steps(
-    m: int, n: int, solver: str, reps: int
+    m: int, n: int, solver: str, reps: int, solver_options: dict | None = None
 ) -> tuple[list[float], list[int], list[int]]:
     """Time ``reps`` planner steps on fresh risky situations of one structure.
 
@@ -227,7 +227,7 @@ def _fresh_steps(
     """
     import time
 
-    planner = planner_for(n, solver)
+    planner = planner_for(n, solver, solver_options)
     planner.plan(observation(m, n, seed=10_000))  # builds the structure's caches, untimed
     times: list[float] = []
     nits: list[int] = []
@@ -300,6 +300,12 @@ def scaling(quick: bool) -> dict[str, Any]:
         }
     sa50 = table.get("sa", {}).get(f"M50-N{ns_grid[0]}")
     qp50 = table.get("qp", {}).get(f"M50-N{ns_grid[-1]}")
+    # The qp solver's previous default (OSQP on the unlifted QP, capped at 4000 ADMM
+    # iterations per QP) on the same situations, in this run: the ratio carries over.
+    qp50_osqp = None
+    if qp50 is not None:
+        old, _, _ = _fresh_steps(50, ns_grid[-1], "qp", 1 if quick else 2, {"backend": "osqp"})
+        qp50_osqp = float(np.median(old))
     return {
         "ours_ms": sa50,
         "peer": None,
@@ -311,6 +317,8 @@ def scaling(quick: bool) -> dict[str, Any]:
         "situations": f"{reps} fresh risky situations per cell (new observations, planner "
         "reset: no warm start); median step time",
         "qp_M50_N20_ms": qp50,
+        "qp_M50_N20_osqp_ms": qp50_osqp,
+        "qp_M50_N20_speedup_vs_osqp": None if qp50_osqp is None else qp50_osqp / qp50,
         "M": list(ms_grid),
         "N": list(ns_grid),
         "table_ms": table,

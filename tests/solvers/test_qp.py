@@ -1,10 +1,14 @@
-"""The ``qp`` solver: the convex model, OSQP against the same QP in cvxpy, and the solver loop.
+"""The ``qp`` solver: the convex model, Clarabel's structured QP and OSQP against the same QP in
+cvxpy, the lifted linearisation, and the solver loop.
 
 The contract suite (``test_solvers_contract.py``) runs ``qp`` on avoidance problems like every
 other solver; here the QP's own model, back ends and loop.
 """
 
 from __future__ import annotations
+
+import dataclasses
+import zlib
 
 import numpy as np
 import pytest
@@ -57,6 +61,93 @@ def test_osqp_and_cvxpy_solve_the_same_qp(sid: str, t: float, cost: str, changes
         assert np.all(d_osqp >= data.dl - 1e-9) and np.all(d_osqp <= data.du + 1e-9)
 
 
+def assert_same_qp_solution(lay, data, dx, ref) -> None:
+    """``dx`` solves the model's QP as well as the reference ``ref`` (Clarabel through cvxpy)."""
+    m, m_ref = qp.model_value(lay, data, dx), qp.model_value(lay, data, ref)
+    tol = 1e-7 * max(1.0, abs(m_ref))
+    assert m == pytest.approx(m_ref, abs=tol)
+    # mu-strongly convex model (mu: the smallest proximal weight): two points within tol of
+    # the optimal value are within sqrt(2 tol / mu) of each other (x 2, each side).
+    mu = float(data.prox_diag.min())
+    assert np.abs(dx - ref).max() <= 2 * np.sqrt(2 * tol / mu)
+    assert np.all(dx >= data.dl - 1e-9) and np.all(dx <= data.du + 1e-9)
+
+
+@pytest.mark.parametrize("ws_radius", [None, 0.05])
+@pytest.mark.parametrize("changes", ["l1", "quadratic"])
+@pytest.mark.parametrize("cost", sorted(COSTS))
+@pytest.mark.parametrize("kind", ["sequence", "potential-field", "direct"])
+def test_clarabel_solves_the_reference_qp(
+    kind: str, cost: str, changes: str, ws_radius: float | None
+) -> None:
+    """The default back end (structured QP, lifted rows for the gains, optionally a working
+    set) against the same QP stated from the model in cvxpy, at random points of paper
+    scenarios 1 and 4."""
+    o = qp.QPOptions(ws_radius=ws_radius)
+    rng = np.random.default_rng(zlib.crc32(f"{kind}/{cost}/{changes}".encode()))
+    for sid, t in CASES[:2]:
+        prob = scenario_problem(sid, t=t, n_steps=5, kind=kind, cost=COSTS[cost])
+        for x in [prob.start(), *random_points(prob, 3, rng)]:
+            lay, data, _ = linearisation(prob, x, changes=changes)
+            assert (data.G is not None) == (kind == "potential-field" and lay.d > 2)
+            dx, st, ok, _ = qp.clarabel_step(lay, data, o)
+            ref, st_c, ok_c, _ = qp.cvxpy_step(lay, data)
+            assert ok and ok_c, (st, st_c)
+            assert_same_qp_solution(lay, data, dx, ref)
+
+
+@pytest.mark.parametrize("ws_radius", [None, 0.2])
+@pytest.mark.parametrize(("m", "n"), [(10, 10), (20, 5)])
+def test_clarabel_solves_the_reference_qp_of_crowded_steps(
+    m: int, n: int, ws_radius: float | None
+) -> None:
+    """Many obstacles (the scaling benchmark's situations): nearly every entry has a kink in
+    the trust box."""
+    from studies.bench.planner import situation
+
+    planner, _ = situation(m, n, solver="qp")
+    prob = planner.last_problem
+    lay, data, _ = linearisation(prob, prob.start())
+    dx, st, ok, _ = qp.clarabel_step(lay, data, qp.QPOptions(ws_radius=ws_radius))
+    ref, st_c, ok_c, _ = qp.cvxpy_step(lay, data)
+    assert ok and ok_c, (st, st_c)
+    assert_same_qp_solution(lay, data, dx, ref)
+
+
+@pytest.mark.parametrize("kind", ["potential-field", "direct", "sequence"])
+def test_lifted_linearisation_is_the_full_jacobian(kind: str) -> None:
+    """``J = G B`` (inner maps through the commands only) at random points, to rounding."""
+    prob = scenario_problem("paper-s4", t=5.0, n_steps=5, kind=kind)
+    graph, p = prob.compile(), prob.parameters()
+    lay = qp._layout(graph, "l1")
+    assert (lay.lift is not None) == (kind == "potential-field" and lay.d > 2)
+    lo, hi = prob.bounds
+    for x in [prob.start(), *random_points(prob, 5, np.random.default_rng(4))]:
+        a = qp.linearise(lay, x, p, lo - x, hi - x, np.ones(lay.d))
+        b = qp.linearise(lay, x, p, lo - x, hi - x, np.ones(lay.d), lifted=False)
+        np.testing.assert_array_equal(a.E, b.E)
+        np.testing.assert_allclose(a.J, b.J, rtol=0, atol=1e-11 * max(1.0, np.abs(b.J).max()))
+
+
+@pytest.mark.parametrize("kind", ["sequence", "potential-field"])
+def test_structured_model_is_the_model_up_to_a_constant(kind: str) -> None:
+    """Folding the entries without a kink in the box into ``c`` (and fixing coordinates whose
+    box is a point) changes the model's value by a constant only."""
+    prob = scenario_problem("paper-s1", t=12.0, n_steps=5, kind=kind, cost=COSTS["paper"])
+    rng = np.random.default_rng(5)
+    x = random_points(prob, 1, rng)[0]
+    lay, data, _ = linearisation(prob, x)
+    data = dataclasses.replace(data, du=np.where(np.arange(lay.d) == 1, data.dl, data.du))
+    model, free, fixed, _ = qp.structured_model(lay, data)
+    assert not free[1] and free.sum() == lay.d - 1
+    diffs = []
+    for _ in range(6):
+        dx = fixed.copy()
+        dx[free] = model.dl + (model.du - model.dl) * rng.random(model.dl.size)
+        diffs.append(qp.model_value(lay, data, dx) - model.value(dx[free]))
+    np.testing.assert_allclose(diffs, diffs[0], rtol=0, atol=1e-9 * max(1.0, abs(diffs[0])))
+
+
 @pytest.mark.parametrize("cost", sorted(COSTS))
 @pytest.mark.parametrize("kind", ["sequence", "potential-field", "direct"])
 def test_model_at_the_reference_is_the_true_cost(kind: str, cost: str) -> None:
@@ -83,7 +174,7 @@ def test_linearised_clearance_is_the_tangent_half_plane() -> None:
     assert errs[1] < errs[0] / 50  # quadratic decay
 
 
-@pytest.mark.parametrize("backend", ["osqp", "cvxpy"])
+@pytest.mark.parametrize("backend", ["clarabel", "osqp", "cvxpy"])
 @pytest.mark.parametrize(("sid", "t"), CASES)
 def test_solver_returns_the_true_cost_and_descends(sid: str, t: float, backend: str) -> None:
     prob = scenario_problem(sid, t=t, n_steps=5, kind="sequence")
@@ -105,6 +196,22 @@ def test_osqp_and_cvxpy_backends_agree_on_the_whole_solve() -> None:
     b = solvers.minimize(prob, prob.start(), method="qp", options={**opts, "backend": "cvxpy"})
     assert a.fun == pytest.approx(b.fun, rel=1e-6)
     np.testing.assert_allclose(a.x, b.x, atol=1e-4)
+
+
+@pytest.mark.parametrize("kind", ["sequence", "potential-field"])
+def test_clarabel_and_tight_osqp_agree_on_the_whole_solve(kind: str) -> None:
+    """The default back end and OSQP at a tight tolerance take the same steps (cvxpy's
+    Clarabel at its default 1e-8 is looser: its whole solve differs by ~1e-6 relative)."""
+    prob = scenario_problem("paper-s4", t=5.0, n_steps=5, kind=kind)
+    a = solvers.minimize(prob, prob.start(), method="qp")
+    tight = {"backend": "osqp", "eps": 1e-10, "polish": True, "warm_start": False,
+             "max_qp_iter": 200000}  # fmt: skip
+    b = solvers.minimize(prob, prob.start(), method="qp", options=tight)
+    assert a.extra["backend"] == "clarabel"
+    assert a.fun == pytest.approx(b.fun, rel=1e-7)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-5)
+    again = solvers.minimize(prob, prob.start(), method="qp")
+    np.testing.assert_array_equal(again.x, a.x)  # deterministic
 
 
 @pytest.mark.parametrize("max_evals", [1, 2, 4, 7, 100])
@@ -139,3 +246,7 @@ def test_bad_options_name_the_option() -> None:
         solvers.get_minimizer("qp", {"trust": 0.0})
     with pytest.raises(ValueError, match="changes"):
         solvers.get_minimizer("qp", {"changes": "huber"})
+    with pytest.raises(ValueError, match="ws_radius"):
+        solvers.get_minimizer("qp", {"ws_radius": -1.0})
+    with pytest.raises(ValueError, match="qp_tol"):
+        solvers.get_minimizer("qp", {"qp_tol": 0.0})
