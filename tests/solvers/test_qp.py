@@ -201,8 +201,12 @@ def test_osqp_and_cvxpy_backends_agree_on_the_whole_solve() -> None:
 @pytest.mark.parametrize("kind", ["sequence", "potential-field"])
 def test_clarabel_and_tight_osqp_agree_on_the_whole_solve(kind: str) -> None:
     """The default back end and OSQP at a tight tolerance take the same steps (cvxpy's
-    Clarabel at its default 1e-8 is looser: its whole solve differs by ~1e-6 relative)."""
-    prob = scenario_problem("paper-s4", t=5.0, n_steps=5, kind=kind)
+    Clarabel at its default 1e-8 is looser: its whole solve differs by ~1e-6 relative).
+
+    At t = 3.5 s (the first flagged step). At t = 5.0 s, since the local solvers may start
+    braking (solvers._start), the potential-field solve from the braked start ends its three
+    QPs 7e-6 apart in cost (5e-3 in a gain): the QP there is nearly flat along the gain."""
+    prob = scenario_problem("paper-s4", t=3.5, n_steps=5, kind=kind)
     a = solvers.minimize(prob, prob.start(), method="qp")
     tight = {"backend": "osqp", "eps": 1e-10, "polish": True, "warm_start": False,
              "max_qp_iter": 200000}  # fmt: skip

@@ -76,6 +76,20 @@ def test_escape_is_clipped_into_the_bounds_and_checks_its_argument() -> None:
         p.escape(np.zeros(5))
 
 
+@pytest.mark.parametrize("kind", KINDS)
+def test_brake_sets_every_speed_to_its_lower_bound(kind: str) -> None:
+    p = collinear(kind)
+    lo, _ = p.bounds
+    x = p.escape(p.start())
+    b = p.brake(x)
+    psi_x, _ = p.command(x)
+    psi_b, v_b = p.command(b)
+    assert v_b == lo[-1] and psi_b == psi_x  # slowest speed, same heading
+    assert np.count_nonzero(b != x) == (p.context.n if kind == "sequence" else 1)
+    with pytest.raises(ValueError, match="brake: x must have shape"):
+        p.brake(np.zeros(7))
+
+
 def test_no_flagged_obstacle_leaves_the_start_alone() -> None:
     p = scenario_problem("paper-s2", t=0.0)
     if p.context.flagged.any():
@@ -90,6 +104,7 @@ def test_local_start_is_the_best_candidate_and_counts_its_rows(kind: str) -> Non
     x0 = p.start()
     s = local_start(p, x0)
     cands = [x0, p.escape(x0), p.start(), p.escape(p.start())]
+    cands += [p.brake(cands[1]), p.brake(cands[3])]
     assert s.rows == len({c.tobytes() for c in cands})
     assert s.f == j(p, s.x) == min(j(p, c) for c in cands)
     assert np.array_equal(s.x, cands[s.index]) and s.name == CANDIDATES[s.index]
@@ -101,10 +116,12 @@ def test_local_start_keeps_a_better_warm_start_and_respects_max_rows() -> None:
     best = solvers.minimize(p, p.start(), method="sa", rng=0).x
     s = local_start(p, best)
     assert s.index == 0 and np.array_equal(s.x, best)
-    for cap in (0, 1):  # two distinct candidates do not fit: x0, unevaluated
+    for cap in (0, 1):  # fewer than two rows: x0, unevaluated
         t = local_start(p, p.start(), max_rows=cap)
         assert (t.rows, t.f, t.index) == (0, None, 0) and np.array_equal(t.x, p.start())
-    assert local_start(p, p.start(), max_rows=2).rows == 2
+    # A tight cap evaluates the first candidates in order: x0 and its escape.
+    two = local_start(p, p.start(), max_rows=2)
+    assert two.rows == 2 and two.f == min(j(p, p.start()), j(p, p.escape(p.start())))
 
 
 def test_local_start_leaves_other_problems_alone() -> None:
@@ -149,3 +166,22 @@ def test_every_solver_passes_paper_scenario_2_to_starboard(solver: str) -> None:
     x, y = np.array(ep.rows["auv_x"]), np.array(ep.rows["auv_y"])
     passing = (y > 12.0) & (y < 20.0)  # where the AUV meets the obstacle (it starts at y = 20)
     assert passing.any() and np.all(x[passing] > 0.0)
+
+
+@pytest.mark.parametrize("solver", ["gradient", "mpc", "qp"])
+def test_local_solvers_let_the_accelerating_obstacle_of_scenario_4_pass(solver: str) -> None:
+    """Under the primary reading (0.879 m/s) gradient and mpc used to race the obstacle of
+    scenario 4 at full speed from the current-speed start and were run over (-0.81 m); the
+    braking escape lets them find the basin the SA finds."""
+    from studies.reproduce.readings import primary_reading
+
+    r = primary_reading()
+    _, m = simulate(
+        "paper-s4",
+        planner="scd-sapf",
+        solver=solver,
+        planner_params=r.planner_params("scd-sapf"),
+        scenario_overrides=r.scenario_overrides("paper-s4"),
+        tracker={"model": "imm-igauss"},
+    )
+    assert m["success"] and m["min_clearance_m"] > 0.5, m

@@ -82,6 +82,10 @@ class Parameterisation:
         (:func:`escape_heading`), speeds kept; not clipped into the bounds."""
         raise NotImplementedError
 
+    def speeds(self, ctx: CostContext) -> slice:
+        """Where the commanded speeds are in ``x``."""
+        raise NotImplementedError
+
 
 def _held(bk: Any, ctx: CostContext, psi_c: Any, v_c: Any) -> Trajectory:
     px, py, ps, vv = bk.rollout(
@@ -181,6 +185,9 @@ class PotentialField(Parameterisation):
         out[: ctx.m] = escape_gains(ctx)
         return out
 
+    def speeds(self, ctx: CostContext) -> slice:
+        return slice(ctx.m, ctx.m + 1)
+
 
 class Direct(Parameterisation):
     """``x = (psi_c, V_c)`` held over the horizon."""
@@ -206,6 +213,9 @@ class Direct(Parameterisation):
         out = np.array(x, dtype=float)
         out[0] = _near(escape_heading(ctx), ctx.psi0)
         return out
+
+    def speeds(self, ctx: CostContext) -> slice:
+        return slice(1, 2)
 
 
 class Sequence(Parameterisation):
@@ -262,6 +272,9 @@ class Sequence(Parameterisation):
         out = np.array(x, dtype=float)
         out[0::2] = _near(escape_heading(ctx), ctx.psi0)
         return out
+
+    def speeds(self, ctx: CostContext) -> slice:
+        return slice(1, None, 2)
 
 
 PARAMETERISATIONS: dict[str, Parameterisation] = {

@@ -171,6 +171,22 @@ class AvoidanceProblem:
         lo, hi = self._bounds
         return np.clip(self._param.escape(self.context, self.decision, xv), lo, hi)
 
+    def brake(self, x: FloatArray) -> FloatArray:
+        """``x`` (d,) with every commanded speed at its lower bound (``DecisionConfig.v_min``),
+        the rest kept: the other start of the local solvers (:mod:`solvers._start`), the basin
+        of slowing down to let an obstacle pass ahead. With no obstacle flagged, ``x`` (clipped):
+        nothing to let pass."""
+        xv = np.array(x, dtype=float).reshape(-1)
+        if xv.shape != (self._dim,):
+            raise ValueError(
+                f"AvoidanceProblem.brake: x must have shape ({self._dim},), got {xv.shape}"
+            )
+        lo, hi = self._bounds
+        if np.any(self.context.flagged):
+            sl = self._param.speeds(self.context)
+            xv[sl] = lo[sl]
+        return np.clip(xv, lo, hi)
+
     # --- the compiled form (toolkit.optim.StructuredProblem) ---------------------------------
     @property
     def structure_key(self) -> tuple:
