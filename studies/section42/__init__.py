@@ -2,6 +2,8 @@
 
 - :mod:`~studies.section42.study`: the study (every model x the four motion states x seeds,
   one tracker parameter set :data:`SECTION42_TRACKER`, error definitions);
+- :mod:`~studies.section42.heldout`, :mod:`~studies.section42.tune_fuzzy`: the held-out
+  motions and the Optuna study that chose the fuzzy lambda :data:`SECTION42_FUZZY`;
 - :mod:`~studies.section42.figures`: the Fig. 11 and Fig. 12 analogues;
 - :mod:`~studies.section42.page`: :func:`reproduce_page`, the reproduction page body for
   ``auvoa reproduce``.
@@ -11,6 +13,7 @@ from studies.section42.page import reproduce_page
 from studies.section42.study import (
     MODELS,
     MOTIONS,
+    SECTION42_FUZZY,
     SECTION42_TRACKER,
     Envelope,
     ErrorSeries,
@@ -25,6 +28,7 @@ from studies.section42.study import (
 __all__ = [
     "MODELS",
     "MOTIONS",
+    "SECTION42_FUZZY",
     "SECTION42_TRACKER",
     "Envelope",
     "ErrorSeries",

@@ -40,6 +40,8 @@ NOISES = (0.1, 1.0)
 #: The piecewise motion states (Tables 6-7), the only ones the two readings differ in.
 RESTART_MOTIONS = ("motion-2", "motion-3")
 
+#: The rule of the fuzzy fields: chosen once on held-out motions (studies/section42/tune_fuzzy.py).
+_HELDOUT = "tuned on held-out motions, not Tables 5-8 (Tracking)"
 _PARAM_NOTES: dict[str, tuple[str, str]] = {
     "cv_sigma2": ("a_max² T (m²/s³)", "(A2) Q of CV; no value"),
     "ca_sigma2": ("(a_max/τ_m)² T (m²/s⁵)", "(A12); no value"),
@@ -65,11 +67,11 @@ _PARAM_NOTES: dict[str, tuple[str, str]] = {
     "imm_initial_probabilities": ("default", "–"),
 }
 _FUZZY_NOTES: dict[str, tuple[str, str]] = {
-    "acceleration_scale": ("a_max (m/s²)", "'normalized … within [0, 1]'"),
-    "innovation_scale": ("default (3σ → 1)", "'the innovation from the KF'"),
-    "output_levels": ("default", "Figure 5 (missing)"),
-    "acceleration_terms": ("default: uniform triangles", "Figure 5 (missing)"),
-    "innovation_terms": ("default: uniform triangles", "Figure 5 (missing)"),
+    "acceleration_scale": (_HELDOUT, "'normalized … within [0, 1]'"),
+    "innovation_scale": (_HELDOUT, "'the innovation from the KF'"),
+    "output_levels": (_HELDOUT, "Figure 5 (missing)"),
+    "acceleration_terms": (_HELDOUT, "Figure 5 (missing)"),
+    "innovation_terms": (_HELDOUT, "Figure 5 (missing)"),
     "defuzzification": ("default", "'the weighted average method'"),
     "rules": ("Table 2 as read in docs/tracking.md", "Table 2 (garbled)"),
 }
@@ -502,7 +504,11 @@ def reproduce_page(out_dir: Path, *, quick: bool, reading: Any = None) -> tuple[
         "model: each fixed-noise model's driving noise allows the changes the envelope allows "
         "in one sample (Bar-Shalom, Li and Kirubarajan 2001, Sec. 6.2; Singer 1970), and the "
         "adaptive models start from Singer's variance and may fall to the variance of one "
-        "sample's acceleration change at the envelope's jerk. Nothing was tuned on the results; "
+        "sample's acceleration change at the envelope's jerk. The one exception is I-Gauss's "
+        "fuzzy λ (memberships, output levels, input scales; Figure 5 is missing): it was chosen "
+        "once by Optuna on held-out manoeuvring motions of the same envelope, never on Tables "
+        "5-8 (`python -m studies.section42.tune_fuzzy`, [Tracking](../tracking.md)); on them the "
+        "best λ is small enough that σ² stays at its floor. Nothing was tuned on the results; "
         "the noise levels below show how the verdicts move with the sensor.\n"
     )
     p.append(_tracker_table(kw.get("tracker_overrides")))

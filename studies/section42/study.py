@@ -3,8 +3,10 @@
 Every model (:data:`MODELS`) tracks every motion state (``motion-1`` .. ``motion-4``, the
 paper's Tables 5-8) under ``seeds`` independent measurement-noise draws, with ONE tracker
 parameter set for the whole study, :data:`SECTION42_TRACKER`, derived by one stated rule
-(:func:`envelope_tracker`) from the motion class's maneuver envelope (:class:`Envelope`) and
-never tuned per motion state. The page (figures, tables, verdicts) is built in
+(:func:`envelope_tracker`) from the motion class's maneuver envelope (:class:`Envelope`),
+except the I-Gauss fuzzy lambda (:data:`SECTION42_FUZZY`), chosen once on held-out motions of
+that class (:mod:`studies.section42.tune_fuzzy`); never tuned per motion state or on Tables 5-8.
+The page (figures, tables, verdicts) is built in
 :mod:`studies.section42.page`.
 
 Error definitions (the same as :func:`studies.track.track_motion`; a test checks the two
@@ -38,6 +40,7 @@ from toolkit.tracking import TrackerConfig, make_tracker
 __all__ = [
     "MODELS",
     "MOTIONS",
+    "SECTION42_FUZZY",
     "SECTION42_TRACKER",
     "Envelope",
     "ErrorSeries",
@@ -146,8 +149,33 @@ def envelope_tracker(env: Envelope) -> dict[str, Any]:
     }
 
 
-#: The one tracker parameter set of the study (``TrackerConfig`` overrides), every motion state.
-SECTION42_TRACKER: dict[str, Any] = envelope_tracker(Envelope())
+#: The I-Gauss fuzzy lambda (``FuzzyConfig`` fields) of the study: chosen once, on held-out
+#: manoeuvring motions of the envelope's class (never Tables 5-8), by
+#: ``python -m studies.section42.tune_fuzzy --trials 80 --seed 0`` (best trial, 3 significant
+#: digits; docs/tracking.md). It replaces the envelope rule's ``acceleration_scale = a_max``.
+SECTION42_FUZZY: dict[str, Any] = {
+    "output_levels": [1.57e-4, 5.69e-4, 2.06e-3, 7.47e-3, 2.71e-2],
+    "acceleration_scale": 0.192,
+    "innovation_scale": 6.86,
+    "acceleration_terms": [
+        [0.0, 0.0, 0.0, 0.251],
+        [0.0, 0.251, 0.251, 0.501],
+        [0.251, 0.501, 0.501, 0.751],
+        [0.501, 0.751, 0.751, 1.0],
+        [0.751, 1.0, 1.0, 1.0],
+    ],
+    "innovation_terms": [
+        [0.0, 0.0, 0.0, 0.552],
+        [0.0, 0.552, 0.552, 0.743],
+        [0.552, 0.743, 0.743, 0.884],
+        [0.743, 0.884, 0.884, 1.0],
+        [0.884, 1.0, 1.0, 1.0],
+    ],
+}
+
+#: The one tracker parameter set of the study (``TrackerConfig`` overrides), every motion state:
+#: the envelope rule with the held-out-tuned fuzzy lambda.
+SECTION42_TRACKER: dict[str, Any] = {**envelope_tracker(Envelope()), "fuzzy": SECTION42_FUZZY}
 
 # field -> (rule, the paper's text); values come from the resolved TrackerConfig.
 

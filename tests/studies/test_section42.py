@@ -11,6 +11,7 @@ import pytest
 
 from studies.section42 import (
     MODELS,
+    SECTION42_FUZZY,
     SECTION42_TRACKER,
     Envelope,
     MotionSetup,
@@ -99,7 +100,8 @@ def test_parameter_set_follows_the_envelope_rule():
     assert p["init_velocity_std"] == 3.0
     assert p["init_acceleration_std"] == pytest.approx(math.sqrt(16 / 3))
     assert p["fuzzy"] == {"acceleration_scale": 4.0}
-    assert envelope_tracker(Envelope()) == SECTION42_TRACKER
+    # The study's set: the rule, with the fuzzy lambda chosen on held-out motions.
+    assert {**envelope_tracker(Envelope()), "fuzzy": SECTION42_FUZZY} == SECTION42_TRACKER
     TrackerConfig.model_validate(SECTION42_TRACKER)  # a valid configuration
 
 
@@ -210,7 +212,7 @@ def test_page_lists_the_parameter_set_and_the_readings(page: tuple[str, Path]):
     text, _ = page
     for field in SECTION42_TRACKER:
         assert f"`{field}`" in text or f"`fuzzy.{field}`" in text or field == "fuzzy"
-    assert "`fuzzy.acceleration_scale` | 10 |" in text
+    assert "`fuzzy.acceleration_scale` | 0.192 |" in text
     assert "| `sigma2_floor` | 0.25 |" in text
     assert "180000 m" in text  # the Table 6 jump at 200 s
     assert '`continuity = "restart"`' in text
