@@ -379,8 +379,15 @@ def reproduce_page(out_dir: Path, *, quick: bool, reading: Any = None) -> tuple[
     setup1 = motion_setup("motion-1")
     m2 = motion_setup("motion-2", overrides=kw.get("scenario_overrides", {}).get("motion-2"))
     env = Envelope()
+    # The speeds of the motions as this run reads them (the reading's Table 6-7 corrections).
+    over = kw.get("scenario_overrides", {})
     vmax = max(
-        float(np.max(np.abs(motion_setup(m).motion.state(study[(m, "cv")].t)[1]))) for m in MOTIONS
+        float(
+            np.max(
+                np.abs(motion_setup(m, overrides=over.get(m)).motion.state(study[(m, "cv")].t)[1])
+            )
+        )
+        for m in MOTIONS
     )
     p = []
     p.append(
