@@ -1,4 +1,4 @@
-"""The ``qp`` solver's convex model as a QP with slacks, solved by Clarabel over a working set.
+"""The ``qp`` solver's convex model as a QP with slacks, solved by Clarabel.
 
 The model (:mod:`solvers.qp`) is
 
@@ -13,25 +13,15 @@ already folded into ``c``), each ``t_e`` the largest of its *channels*: ``a_1 = 
 (every entry), ``a_2 = b2_e - l_e`` (``|.|`` and hinge-abs), ``a_3 = 0`` (hinge and
 hinge-abs), with ``l = L x`` the linearised inner maps.
 
-**Lifted rows.** For the held parameterisations (potential-field, direct) every inner map
-depends on the decision only through the commands, so ``L = G B`` with ``B`` the ``r x d``
-Jacobian of the commands (``r = 2``). Clarabel then gets the commands ``u = B x`` as
+**Lifted rows.** Every inner map depends on the decision only through the commands, so
+``L = G B`` with ``B`` the ``r x d`` Jacobian of the commands; the potential-field decision
+(M gains and a speed) has ``r = 2`` commands, and :func:`solvers.qp.linearise` factors it. Clarabel then gets the commands ``u = B x`` as
 variables of their own: each slack row has ``r + 1`` nonzeros instead of ``d + 1`` (M + 2 for
 potential-field gains).
 
-**Working set (exact).** Clarabel's cost grows with the slacks (M = 50 obstacles, N = 20 steps:
-~1000 entries, all with a kink in the trust box). For any choice of one channel ``j_e`` per
-entry, ``w_e a_{e j_e}(x) <= w_e t_e(x)``, so replacing the entries outside a working set
-``W`` by their chosen channel gives a QP whose objective is a *minorant* of the model's,
-equal to it where each folded entry's chosen channel is its largest. Hence: solve the QP of
-``W`` (slacks for ``W`` only) for ``x_W``; its minimum is a lower bound of the model's and the
-model at ``x_W`` an upper bound, and their difference is ``sum_{e not in W} w_e (t_e(x_W) -
-a_{e j_e}(x_W))``. When that is at most ``tol`` (relative), ``x_W`` is the model's minimiser
-(to ``tol`` and Clarabel's own tolerance); otherwise the entries that contribute join ``W``,
-the others take their largest channel at ``x_W``, and the QP is solved again (``W`` only
-grows, so this ends, at worst with ``W = S``). The first ``W`` is the entries whose kink is
-near the reference point (:func:`near_kinks`), or a set carried over from the previous QP of
-the same solve.
+The QP is stated for Clarabel (an interior-point method: 10-20 iterations whatever the
+number of slacks, where OSQP's ADMM needs thousands on these LP-like QPs) with ``A``
+assembled column by column in CSC order.
 """
 
 from __future__ import annotations
@@ -41,9 +31,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from toolkit.optim import FloatArray
-
-#: Rounds of the working-set loop after which the remaining entries all join at once.
-MAX_ROUNDS = 6
 
 
 @dataclass(frozen=True)
@@ -105,143 +92,89 @@ class Model:
         return 0.5 * float(x @ self.Q @ x) + float(self.c @ x) + float(self.w @ t)
 
 
-def near_kinks(model: Model, x: FloatArray, radius: float) -> np.ndarray:
-    """Entries with a kink within ``radius`` of ``x`` in the command space: ``(t_e - second
-    largest channel) / (2 |g_e|) <= radius``, ``g_e`` the entry's row of ``G`` (lifted: per
-    command, rad and m/s) or of ``L`` (a sequence decision is its commands). Boolean mask,
-    shape ``(k,)``."""
-    a = np.sort(model.channels(x), axis=1)
-    sep = a[:, 2] - a[:, 1]
-    rows = model.L if model.L is not None else model.G
-    assert rows is not None
-    norm = np.linalg.norm(rows, axis=1)
-    return sep <= 2.0 * radius * norm
-
-
 @dataclass(frozen=True)
 class Result:
     x: FloatArray
     ok: bool
-    iterations: int  # Clarabel iterations, all rounds
-    rounds: int
-    working: np.ndarray  # final working set (bool mask over the k entries)
+    iterations: int
     status: str
-    gap: float  # model at x minus the last minorant's minimum, relative (upper bound)
 
 
-def solve(
-    model: Model,
-    working: np.ndarray,
-    *,
-    tol: float = 1e-9,
-    max_iter: int = 100,
-) -> Result:
-    """Minimise the model by the working-set loop (module docstring), from ``working``
-    (bool mask, shape ``(k,)``); the folded entries start on their largest channel at the
-    box's centre point nearest 0 (the reference plan)."""
-    k = model.k
-    W = np.asarray(working, dtype=bool).copy()
-    x_ref = np.clip(0.0, model.dl, model.du)
-    choice = np.argmax(model.channels(x_ref), axis=1)
-    iters = 0
-    status = ""
-    for rnd in range(1, MAX_ROUNDS + 2):
-        if rnd > MAX_ROUNDS:
-            W[:] = True
-        x, ok, it, status, lower = _solve_subset(model, W, choice, tol, max_iter)
-        iters += it
-        if not ok:
-            return Result(x, False, iters, rnd, W, status, np.inf)
-        a = model.channels(x)
-        best = a.max(axis=1)
-        contrib = np.where(W, 0.0, model.w * (best - a[np.arange(k), choice]))
-        upper = model.value(x)
-        gap = max(upper - lower, 0.0) / (1.0 + abs(upper))
-        if float(contrib.sum()) <= tol * (1.0 + abs(upper)) or W.all():
-            return Result(x, True, iters, rnd, W, status, gap)
-        W |= contrib > 0.0
-        choice = np.argmax(a, axis=1)
-    raise AssertionError("unreachable: the last round has every entry in the working set")
-
-
-def _solve_subset(
-    model: Model, W: np.ndarray, choice: np.ndarray, tol: float, max_iter: int
-) -> tuple[FloatArray, bool, int, str, float]:
-    """The minorant QP of working set ``W`` (the others on channel ``choice``) by Clarabel:
-    ``(x, ok, iterations, status, minimum)``."""
+def solve(model: Model, *, tol: float = 1e-9, max_iter: int = 100) -> Result:
+    """Minimise the model with Clarabel (gap and feasibility tolerances ``tol``)."""
     import clarabel
     import scipy.sparse as sp
 
     d = model.c.size
-    fold = ~W
-    # Folded entries: w (l + b1) on channel 1, w (b2 - l) on channel 2, 0 on channel 3.
-    s1 = fold & (choice == 0)
-    s2 = fold & (choice == 1)
-    coef = model.w * (s1.astype(float) - s2.astype(float))
-    const = float(model.w[s1] @ model.b1[s1] + model.w[s2] @ model.b2[s2])
+    kw = model.k
+    h2, h3 = model.has2, model.has3
+    k2, k3 = int(h2.sum()), int(h3.sum())
     lifted = model.L is None
     if lifted:
         assert model.G is not None and model.B is not None
-        c = model.c + model.B.T @ (model.G.T @ coef)
+        c = model.c
         r = model.B.shape[0]
-        Lrows = model.G[W]
-        lcols = d + np.arange(r)
+        rows_l = model.G  # (kw, r): the rows of the commands' columns
     else:
         assert model.L is not None
-        c = model.c + model.L.T @ coef
+        c = model.c
         r = 0
-        Lrows = model.L[W]
-        lcols = np.arange(d)
-    ent = np.flatnonzero(W)
-    kw = ent.size
+        rows_l = model.L  # (kw, d): the rows of x's columns
+    # Clarabel: A z + s = b, s in [zero cone (r), nonnegative cone], z = (x, u, t). Rows:
+    # [B x - u = 0 (r)] [t - l >= b1 (kw)] [t + l >= b2 (k2)] [t >= 0 (k3)] [x <= du] [-x <= -dl],
+    # each as -(t -/+ l) + s = -rhs. A is assembled column by column, in CSC order.
+    r1, r2, r3 = r, r + kw, r + kw + k2
+    rb = r3 + k3
+    nr = rb + 2 * d
     n = d + r + kw
-    ot = d + r
-    nl = lcols.size
-    ri: list[np.ndarray] = []
-    ci: list[np.ndarray] = []
-    vi: list[np.ndarray] = []
-    bs: list[FloatArray] = []
-    nr = 0
-    if lifted:  # B x - u = 0
+    ch1 = r1 + np.arange(kw)
+    ch2 = r2 + np.arange(k2)
+    cols_l = np.vstack([rows_l, -rows_l[h2]]).T  # (columns, slack rows)
+    rows_lc = np.concatenate([ch1, ch2])
+    if lifted:
         assert model.B is not None
-        rr, cc = np.nonzero(model.B)
-        ri += [rr, np.arange(r)]
-        ci += [cc, d + np.arange(r)]
-        vi += [model.B[rr, cc], -np.ones(r)]
-        bs.append(np.zeros(r))
-        nr = r
-
-    def rows(pos: np.ndarray, sign: float, rhs: FloatArray) -> None:
-        # Clarabel's A z + s = b, s >= 0, for t_e >= sign * l_e + rhs_e.
-        nonlocal nr
-        m = pos.size
-        rr = nr + np.arange(m)
-        ri.extend([np.repeat(rr, nl), rr])
-        ci.extend([np.tile(lcols, m), ot + pos])
-        vi.extend([sign * Lrows[pos].reshape(-1), -np.ones(m)])
-        bs.append(-rhs)
-        nr += m
-
-    pos = np.arange(kw)
-    rows(pos, 1.0, model.b1[ent])
-    p2 = pos[model.has2[ent]]
-    rows(p2, -1.0, model.b2[ent][p2])
-    p3 = pos[model.has3[ent]]
-    ri.append(nr + np.arange(p3.size))
-    ci.append(ot + p3)
-    vi.append(-np.ones(p3.size))
-    bs.append(np.zeros(p3.size))
-    nr += p3.size
-    for sign, bound in ((1.0, model.du), (-1.0, -model.dl)):
-        ri.append(nr + np.arange(d))
-        ci.append(np.arange(d))
-        vi.append(np.full(d, sign))
-        bs.append(bound)
-        nr += d
-    A = sp.csc_matrix((np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))), shape=(nr, n))
-    Qu = sp.coo_matrix(np.triu(model.Q))
-    P = sp.csc_matrix((Qu.data, (Qu.row, Qu.col)), shape=(n, n))
-    q = np.concatenate([c, np.zeros(r), model.w[ent]])
+        # x_j: B[:, j] in the equality rows, then its two box rows.
+        x_idx = np.hstack([np.tile(np.arange(r), (d, 1)), rb + np.arange(d)[:, None],
+                           rb + d + np.arange(d)[:, None]])  # fmt: skip
+        x_val = np.hstack([model.B.T, np.ones((d, 1)), -np.ones((d, 1))])
+        # u_i: -1 in its equality row, then G's column in the slack rows.
+        u_idx = np.hstack([np.arange(r)[:, None], np.tile(rows_lc, (r, 1))])
+        u_val = np.hstack([-np.ones((r, 1)), cols_l])
+        head_idx = [x_idx.ravel(), u_idx.ravel()]
+        head_val = [x_val.ravel(), u_val.ravel()]
+        head_cnt = [np.full(d, r + 2), np.full(r, 1 + rows_lc.size)]
+    else:
+        x_idx = np.hstack([np.tile(rows_lc, (d, 1)), rb + np.arange(d)[:, None],
+                           rb + d + np.arange(d)[:, None]])  # fmt: skip
+        x_val = np.hstack([cols_l, np.ones((d, 1)), -np.ones((d, 1))])
+        head_idx, head_val = [x_idx.ravel()], [x_val.ravel()]
+        head_cnt = [np.full(d, rows_lc.size + 2)]
+    # t_e: -1 in each of its channel rows (ascending: channel 1, 2, 3 blocks).
+    t_rows = np.full((kw, 3), -1, dtype=np.int64)
+    t_rows[:, 0] = ch1
+    t_rows[h2, 1] = ch2
+    t_rows[h3, 2] = r3 + np.arange(k3)
+    keep = t_rows >= 0
+    t_idx = t_rows[keep]
+    counts = np.concatenate([*head_cnt, keep.sum(axis=1)])
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    indices = np.concatenate([*head_idx, t_idx])
+    data = np.concatenate([*head_val, -np.ones(t_idx.size)])
+    A = sp.csc_matrix((data, indices, indptr), shape=(nr, n))
+    bvec = np.concatenate([np.zeros(r), -model.b1, -model.b2[h2], np.zeros(k3),
+                           model.du, -model.dl])  # fmt: skip
+    Qd = np.diag(model.Q)
+    if np.count_nonzero(model.Q - np.diag(Qd)) == 0:  # the proximal diagonal alone
+        ptr = np.concatenate([np.arange(d + 1), np.full(n - d, d)])
+        P = sp.csc_matrix((Qd, np.arange(d), ptr), shape=(n, n))
+    else:  # upper triangle, column by column
+        iu = np.triu_indices(d)
+        order = np.lexsort((iu[0], iu[1]))
+        ptr = np.concatenate(
+            [[0], np.cumsum(np.arange(1, d + 1)), np.full(n - d, d * (d + 1) // 2)]
+        )
+        P = sp.csc_matrix((model.Q[iu][order], iu[0][order], ptr), shape=(n, n))
+    q = np.concatenate([c, np.zeros(r), model.w])
     cones = [clarabel.NonnegativeConeT(nr - r)]
     if lifted:
         cones.insert(0, clarabel.ZeroConeT(r))
@@ -249,8 +182,8 @@ def _solve_subset(
     st.verbose = False
     st.max_iter = max_iter
     st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
-    sol = clarabel.DefaultSolver(P, q, A, np.concatenate(bs), cones, st).solve()
+    sol = clarabel.DefaultSolver(P, q, A, bvec, cones, st).solve()
     x = np.clip(np.asarray(sol.x[:d], dtype=float), model.dl, model.du)
     status = str(sol.status)
     ok = status in ("Solved", "AlmostSolved") and bool(np.isfinite(x).all())
-    return x, ok, int(sol.iterations), status, float(sol.obj_val) + const
+    return Result(x, ok, int(sol.iterations), status)

@@ -95,9 +95,9 @@ class QPOptions:
     Attributes
     ----------
     backend : {"clarabel", "osqp", "cvxpy"}
-        Clarabel on the structured QP over a working set (:mod:`solvers._pwl_qp`, default),
-        OSQP on the QP of :func:`reduce_qp`, or the same QP through cvxpy + Clarabel (slow; the
-        readable check).
+        Clarabel on the structured QP (:func:`structured_model`, :mod:`solvers._pwl_qp`;
+        default), OSQP on the QP of :func:`reduce_qp`, or the same QP through cvxpy +
+        Clarabel (slow; the readable check).
     iterations : int
         QPs (re-linearisations) when the budget sets no ``max_iters`` (>= 1). Default 3.
     changes : {"l1", "quadratic"}
@@ -122,15 +122,9 @@ class QPOptions:
     max_qp_iter : int
         OSQP iteration limit per QP. Default 4000.
     qp_tol : float
-        ``"clarabel"``: Clarabel's gap and feasibility tolerances and the working set's
-        relative certificate (> 0). Default 1e-9.
+        ``"clarabel"``: Clarabel's gap and feasibility tolerances (> 0). Default 1e-9.
     qp_max_iter : int
         ``"clarabel"``: Clarabel's iteration limit per QP (> 0). Default 100.
-    ws_radius : float or None
-        ``"clarabel"``: None (default) gives every entry with a kink in the box a slack;
-        a radius (>= 0, rad and m/s of the commands) solves over a working set that starts
-        with the entries whose kink lies that close to the reference
-        (:func:`solvers._pwl_qp.near_kinks`) and grows until the solution is certified.
     """
 
     backend: Literal["clarabel", "osqp", "cvxpy"] = "clarabel"
@@ -145,7 +139,6 @@ class QPOptions:
     max_qp_iter: int = 4000
     qp_tol: float = 1e-9
     qp_max_iter: int = 100
-    ws_radius: float | None = None
 
     def __post_init__(self) -> None:
         check_choice(self, "backend", ("clarabel", "osqp", "cvxpy"))
@@ -160,8 +153,6 @@ class QPOptions:
         check_int(self, "max_qp_iter", low=1)
         check_real(self, "qp_tol", low=0.0, low_open=True)
         check_int(self, "qp_max_iter", low=1)
-        if self.ws_radius is not None:
-            check_real(self, "ws_radius", low=0.0)
 
 
 # --- the convex model: layout built once per structure ------------------------------------------
@@ -451,24 +442,18 @@ def structured_model(lay: QPLayout, data: QPData) -> tuple[Any, np.ndarray, Floa
 
 
 def clarabel_step(lay: QPLayout, data: QPData, o: QPOptions) -> tuple[FloatArray, str, bool, int]:
-    """Solve the model's QP with Clarabel (:mod:`solvers._pwl_qp`): ``(dx, status, ok,
-    iterations)``; over a working set from the entries near a kink at ``dx = 0`` when
-    ``o.ws_radius`` is set."""
+    """Solve the model's QP (:func:`structured_model`) with Clarabel (:mod:`solvers._pwl_qp`):
+    ``(dx, status, ok, iterations)``."""
     from . import _pwl_qp
 
     model, free, dx, _ = structured_model(lay, data)
-    if o.ws_radius is None:
-        W0 = np.ones(model.k, dtype=bool)
-    else:
-        W0 = _pwl_qp.near_kinks(model, np.clip(0.0, model.dl, model.du), o.ws_radius)
     try:
-        res = _pwl_qp.solve(model, W0, tol=o.qp_tol, max_iter=o.qp_max_iter)
+        res = _pwl_qp.solve(model, tol=o.qp_tol, max_iter=o.qp_max_iter)
     except (ValueError, FloatingPointError) as exc:  # bad data: a failed step
         return np.full(lay.d, np.nan), f"Clarabel error: {exc}", False, 0
     dx[free] = res.x
     ok = res.ok and bool(np.isfinite(dx).all())
-    status = f"{res.status} ({res.rounds} rounds, {int(res.working.sum())}/{model.k} slacks)"
-    return dx, status, ok, res.iterations
+    return dx, f"{res.status} ({model.k} slacks)", ok, res.iterations
 
 
 # --- OSQP and cvxpy back ends ------------------------------------------------------------------

@@ -73,17 +73,13 @@ def assert_same_qp_solution(lay, data, dx, ref) -> None:
     assert np.all(dx >= data.dl - 1e-9) and np.all(dx <= data.du + 1e-9)
 
 
-@pytest.mark.parametrize("ws_radius", [None, 0.05])
 @pytest.mark.parametrize("changes", ["l1", "quadratic"])
 @pytest.mark.parametrize("cost", sorted(COSTS))
 @pytest.mark.parametrize("kind", ["sequence", "potential-field", "direct"])
-def test_clarabel_solves_the_reference_qp(
-    kind: str, cost: str, changes: str, ws_radius: float | None
-) -> None:
-    """The default back end (structured QP, lifted rows for the gains, optionally a working
-    set) against the same QP stated from the model in cvxpy, at random points of paper
-    scenarios 1 and 4."""
-    o = qp.QPOptions(ws_radius=ws_radius)
+def test_clarabel_solves_the_reference_qp(kind: str, cost: str, changes: str) -> None:
+    """The default back end (structured QP, lifted rows for the gains) against the same QP
+    stated from the model in cvxpy, at random points of paper scenarios 1 and 4."""
+    o = qp.QPOptions()
     rng = np.random.default_rng(zlib.crc32(f"{kind}/{cost}/{changes}".encode()))
     for sid, t in CASES[:2]:
         prob = scenario_problem(sid, t=t, n_steps=5, kind=kind, cost=COSTS[cost])
@@ -96,11 +92,8 @@ def test_clarabel_solves_the_reference_qp(
             assert_same_qp_solution(lay, data, dx, ref)
 
 
-@pytest.mark.parametrize("ws_radius", [None, 0.2])
 @pytest.mark.parametrize(("m", "n"), [(10, 10), (20, 5)])
-def test_clarabel_solves_the_reference_qp_of_crowded_steps(
-    m: int, n: int, ws_radius: float | None
-) -> None:
+def test_clarabel_solves_the_reference_qp_of_crowded_steps(m: int, n: int) -> None:
     """Many obstacles (the scaling benchmark's situations): nearly every entry has a kink in
     the trust box."""
     from studies.bench.planner import situation
@@ -108,7 +101,7 @@ def test_clarabel_solves_the_reference_qp_of_crowded_steps(
     planner, _ = situation(m, n, solver="qp")
     prob = planner.last_problem
     lay, data, _ = linearisation(prob, prob.start())
-    dx, st, ok, _ = qp.clarabel_step(lay, data, qp.QPOptions(ws_radius=ws_radius))
+    dx, st, ok, _ = qp.clarabel_step(lay, data, qp.QPOptions())
     ref, st_c, ok_c, _ = qp.cvxpy_step(lay, data)
     assert ok and ok_c, (st, st_c)
     assert_same_qp_solution(lay, data, dx, ref)
@@ -246,7 +239,7 @@ def test_bad_options_name_the_option() -> None:
         solvers.get_minimizer("qp", {"trust": 0.0})
     with pytest.raises(ValueError, match="changes"):
         solvers.get_minimizer("qp", {"changes": "huber"})
-    with pytest.raises(ValueError, match="ws_radius"):
-        solvers.get_minimizer("qp", {"ws_radius": -1.0})
+    with pytest.raises(ValueError, match="qp_max_iter"):
+        solvers.get_minimizer("qp", {"qp_max_iter": 0})
     with pytest.raises(ValueError, match="qp_tol"):
         solvers.get_minimizer("qp", {"qp_tol": 0.0})
