@@ -140,15 +140,24 @@ def solve(model: Model, *, tol: float = 1e-9, max_iter: int = 100) -> Result:
         # u_i: -1 in its equality row, then G's column in the slack rows.
         u_idx = np.hstack([np.arange(r)[:, None], np.tile(rows_lc, (r, 1))])
         u_val = np.hstack([-np.ones((r, 1)), cols_l])
-        head_idx = [x_idx.ravel(), u_idx.ravel()]
-        head_val = [x_val.ravel(), u_val.ravel()]
-        head_cnt = [np.full(d, r + 2), np.full(r, 1 + rows_lc.size)]
+        # Structural zeros left out (a speed change does not see the heading command).
+        nx, nu = x_val != 0.0, u_val != 0.0
+        nx[:, -2:] = True
+        nu[:, 0] = True
+        head_idx = [x_idx[nx], u_idx[nu]]
+        head_val = [x_val[nx], u_val[nu]]
+        head_cnt = [nx.sum(axis=1), nu.sum(axis=1)]
     else:
+        # x_j: L's column in the slack rows (its structural zeros left out: a heading change
+        # sees two commands, a risk entry the commands up to its step; explicit zeros would
+        # be fill in Clarabel's factorisation), then its two box rows.
         x_idx = np.hstack([np.tile(rows_lc, (d, 1)), rb + np.arange(d)[:, None],
                            rb + d + np.arange(d)[:, None]])  # fmt: skip
         x_val = np.hstack([cols_l, np.ones((d, 1)), -np.ones((d, 1))])
-        head_idx, head_val = [x_idx.ravel()], [x_val.ravel()]
-        head_cnt = [np.full(d, rows_lc.size + 2)]
+        nz = x_val != 0.0
+        nz[:, -2:] = True
+        head_idx, head_val = [x_idx[nz]], [x_val[nz]]
+        head_cnt = [nz.sum(axis=1)]
     # t_e: -1 in each of its channel rows (ascending: channel 1, 2, 3 blocks).
     t_rows = np.full((kw, 3), -1, dtype=np.int64)
     t_rows[:, 0] = ch1

@@ -13,7 +13,10 @@
 * ``qp-osqp-vs-cvxpy``: one QP of the ``qp`` solver (the convex model at the warm start of
   the same problems) through OSQP directly (``update`` + ``solve``) against the same QP stated
   in cvxpy (parameters assigned, DPP, solved with OSQP at the same tolerance). No target;
-  requirement: OSQP median <= 0.3 ms. Also reported at the planner's ``N = 5``.
+  requirement: OSQP median <= 0.3 ms. Also reported at the planner's ``N = 5``, and the
+  default back end (Clarabel on the structured QP) on the same QPs and on one crowded QP (the
+  scaling benchmark's M = 50, N = 20 reference situation from its start point, cold) beside
+  OSQP at its default 4000-iteration cap.
 * ``gradient-step``: one ``gradient`` solve per planner step on the problems an SA episode of
   paper scenario 1 meets (potential-field gains, ``N = 5``), against SciPy's L-BFGS-B with
   2-point finite differences of ``evaluate`` (the usual way without exact derivatives).
@@ -202,6 +205,50 @@ def _qp_times(probs: Any, reps: int) -> tuple[list[float], list[float], list[flo
     return ours, peer, diff, iters
 
 
+def _clarabel_times(probs: Any, reps: int) -> list[float]:
+    from solvers import qp
+
+    out = []
+    for p, x0 in probs:
+        lay, data, o = _qp_data(p, x0)
+        out.append(
+            median_ms(
+                lambda lay=lay, data=data, o=o: qp.clarabel_step(lay, data, o),
+                repeats=reps,
+                warmup=3,
+            )
+        )
+    return out
+
+
+def _crowded_qp(quick: bool) -> dict[str, Any]:
+    """One QP of the scaling benchmark's M = 50, N = 20 situation: Clarabel vs OSQP, cold."""
+    from solvers import qp
+    from studies.bench.planner import situation
+
+    planner, _ = situation(50, 20, solver="qp")
+    prob = planner.last_problem
+    lay, data, o = _qp_data(prob, prob.start())
+    cl = median_ms(lambda: qp.clarabel_step(lay, data, o), repeats=3 if quick else 10, warmup=1)
+    os_ = median_ms(lambda: qp.osqp_step(lay, data, o), repeats=1, warmup=0)
+    d1, _, _, it1 = qp.clarabel_step(lay, data, o)
+    d2, st2, _, it2 = qp.osqp_step(lay, data, o)
+    d3, _, _, _ = qp.cvxpy_step(lay, data, "CLARABEL")
+    # The solver clips each step into the trust box (an OSQP iterate at its cap may lie outside).
+    m1, m2, m3 = (qp.model_value(lay, data, np.clip(d, data.dl, data.du)) for d in (d1, d2, d3))
+    return {
+        "crowded_clarabel_ms": cl,
+        "crowded_osqp_ms": os_,
+        "crowded_speedup": os_ / cl,
+        "crowded_clarabel_iterations": it1,
+        "crowded_osqp_iterations": it2,
+        "crowded_osqp_status": st2,
+        "crowded_slacks": int(qp.structured_model(lay, data)[0].k),
+        "crowded_clarabel_model_rel_diff_vs_cvxpy": (m1 - m3) / max(1.0, abs(m3)),
+        "crowded_osqp_model_rel_diff_vs_cvxpy": (m2 - m3) / max(1.0, abs(m3)),
+    }
+
+
 def bench_qp_osqp_vs_cvxpy(quick: bool) -> dict[str, Any]:
     """One QP of the ``qp`` solver: OSQP directly vs the same QP through cvxpy."""
     import solvers
@@ -220,6 +267,9 @@ def bench_qp_osqp_vs_cvxpy(quick: bool) -> dict[str, Any]:
     with blas_threads(1):
         ours, peer, diff, iters = _qp_times(probs, reps)
         ours5, peer5, diff5, iters5 = _qp_times(small, reps)
+        clarabel = _clarabel_times(probs, reps)
+        clarabel5 = _clarabel_times(small, reps)
+        crowded = _crowded_qp(quick)
     ours_ms, peer_ms = statistics.median(ours), statistics.median(peer)
     return {
         "ours_ms": ours_ms,
@@ -236,6 +286,9 @@ def bench_qp_osqp_vs_cvxpy(quick: bool) -> dict[str, Any]:
         "n5_osqp_iterations_median": float(np.median(iters5)),
         "n5_meets_abs_ms": statistics.median(ours5) <= REQ_OSQP_MS,
         "n5_model_value_rel_diff_max": max(diff5),
+        "clarabel_ms": statistics.median(clarabel),
+        "n5_clarabel_ms": statistics.median(clarabel5),
+        **crowded,
         "problems": len(probs),
         "problem": f"{MPC_CASE} N={N_MPC} M=3 ({len(probs)} steps); paper-s1 N=5 M=2",
         "quick": quick,
