@@ -32,6 +32,9 @@ import numpy as np
 
 from toolkit.optim import FloatArray
 
+#: Clarabel statuses whose iterate is used as the step.
+_USABLE = ("Solved", "AlmostSolved", "MaxIterations", "MaxTime", "InsufficientProgress")
+
 
 @dataclass(frozen=True)
 class Model:
@@ -100,8 +103,11 @@ class Result:
     status: str
 
 
-def solve(model: Model, *, tol: float = 1e-9, max_iter: int = 100) -> Result:
-    """Minimise the model with Clarabel (gap and feasibility tolerances ``tol``)."""
+def solve(
+    model: Model, *, tol: float = 1e-9, max_iter: int = 100, time_limit: float | None = None
+) -> Result:
+    """Minimise the model with Clarabel (gap and feasibility tolerances ``tol``, at most
+    ``max_iter`` iterations and ``time_limit`` seconds)."""
     import clarabel
     import scipy.sparse as sp
 
@@ -191,8 +197,13 @@ def solve(model: Model, *, tol: float = 1e-9, max_iter: int = 100) -> Result:
     st.verbose = False
     st.max_iter = max_iter
     st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
+    if time_limit is not None:
+        st.time_limit = float(time_limit)
     sol = clarabel.DefaultSolver(P, q, A, bvec, cones, st).solve()
     x = np.clip(np.asarray(sol.x[:d], dtype=float), model.dl, model.du)
     status = str(sol.status)
-    ok = status in ("Solved", "AlmostSolved") and bool(np.isfinite(x).all())
+    # The QP is always feasible (the slacks): an iterate stopped by a limit or by slow
+    # progress is still a step of the box, and the solver's line search on the true cost
+    # decides whether it helps.
+    ok = status in _USABLE and bool(np.isfinite(x).all())
     return Result(x, ok, int(sol.iterations), status)

@@ -50,7 +50,7 @@ warm start's.
 
 Budget semantics: ``max_evals`` counts ``evaluate`` rows (1 for the warm start, then 3 per QP
 with the line search, 1 without); ``max_iters`` caps the QPs (``nit``); ``max_time_s`` is
-checked between QPs (and passed to OSQP).
+passed to Clarabel (or OSQP) and checked between QPs.
 """
 
 from __future__ import annotations
@@ -441,14 +441,16 @@ def structured_model(lay: QPLayout, data: QPData) -> tuple[Any, np.ndarray, Floa
     return model, free, dx, sl
 
 
-def clarabel_step(lay: QPLayout, data: QPData, o: QPOptions) -> tuple[FloatArray, str, bool, int]:
+def clarabel_step(
+    lay: QPLayout, data: QPData, o: QPOptions, time_limit: float | None = None
+) -> tuple[FloatArray, str, bool, int]:
     """Solve the model's QP (:func:`structured_model`) with Clarabel (:mod:`solvers._pwl_qp`):
     ``(dx, status, ok, iterations)``."""
     from . import _pwl_qp
 
     model, free, dx, _ = structured_model(lay, data)
     try:
-        res = _pwl_qp.solve(model, tol=o.qp_tol, max_iter=o.qp_max_iter)
+        res = _pwl_qp.solve(model, tol=o.qp_tol, max_iter=o.qp_max_iter, time_limit=time_limit)
     except (ValueError, FloatingPointError) as exc:  # bad data: a failed step
         return np.full(lay.d, np.nan), f"Clarabel error: {exc}", False, 0
     dx[free] = res.x
@@ -673,7 +675,7 @@ def solve_qp(
             break
         left = None if t_end is None else max(t_end - time.perf_counter(), 1e-6)
         if options.backend == "clarabel":
-            dx, qp_status, ok, qit = clarabel_step(lay, data, options)
+            dx, qp_status, ok, qit = clarabel_step(lay, data, options, left)
         elif options.backend == "osqp":
             dx, qp_status, ok, qit = osqp_step(lay, data, options, left)
         else:

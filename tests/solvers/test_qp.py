@@ -207,6 +207,20 @@ def test_clarabel_and_tight_osqp_agree_on_the_whole_solve(kind: str) -> None:
     np.testing.assert_array_equal(again.x, a.x)  # deterministic
 
 
+def test_a_clarabel_iterate_at_its_limit_is_still_a_step() -> None:
+    """Stopped by ``qp_max_iter``, Clarabel's iterate (clipped into the box) is used, and the
+    true-cost line search keeps the result no worse than the start."""
+    prob = scenario_problem("paper-s4", t=5.0, n_steps=5, kind="sequence")
+    x0 = prob.start()
+    res = solvers.minimize(prob, x0, method="qp", options={"qp_max_iter": 2})
+    assert res.success, res.message
+    assert "MaxIterations" in res.extra["qp_status"]
+    lo, hi = prob.bounds
+    assert np.all((res.x >= lo) & (res.x <= hi))
+    assert res.fun == pytest.approx(float(prob.evaluate(res.x[None])[0]), rel=1e-13)
+    assert res.fun <= float(prob.evaluate(x0[None])[0])
+
+
 @pytest.mark.parametrize("max_evals", [1, 2, 4, 7, 100])
 def test_evaluation_budget_is_exact(max_evals: int) -> None:
     counted = CountingProblem(scenario_problem("paper-s4", t=5.0, n_steps=5, kind="sequence"))
