@@ -293,8 +293,9 @@ class ReducedQP:
     An entry ``z_e = E_e + J_e dx`` whose range over the trust/bound box lies on one side of
     its kink is linear there: a hinge below zero drops out, a hinge above zero or an abs of
     fixed sign enters ``q`` directly. This is the same QP as the full model (same minimiser),
-    with ``k`` slacks instead of ``n_e`` (M = 50 obstacles, N = 20 steps: a few dozen risky
-    obstacle-steps instead of 1000).
+    with ``k`` slacks instead of ``n_e`` (hardly fewer in a crowded step: in the scaling
+    benchmark's M = 50, N = 20 situations 1003 of the 1004 entries can cross their kink).
+    This is OSQP's form; Clarabel's is :func:`structured_model`.
     """
 
     P: Any  # scipy.sparse CSC, upper triangle
