@@ -117,6 +117,7 @@ class OptiPeer:
 def bench_mpc_fast_vs_opti(quick: bool) -> dict[str, Any]:
     """``mpc`` (own SQP) vs ``casadi.Opti`` + IPOPT on warm-started N=20, M=3 steps."""
     import solvers
+    from solvers._start import local_start
     from solvers._threads import blas_threads
 
     count, reps = (4, 5) if quick else (10, 15)
@@ -127,9 +128,13 @@ def bench_mpc_fast_vs_opti(quick: bool) -> dict[str, Any]:
     ours_t, peer_t, ipopt_t, rel, nits = [], [], [], [], []
     with blas_threads(1):
         for p, x0 in probs:
+            # The peer descends from the point our start rule picks (solvers._start), so both
+            # solve from the same start: a cost difference is then the solver's, not the
+            # start's (ours pays for choosing it inside its time).
+            xs = local_start(p, x0).x
             ours_t.append(median_ms(lambda p=p, x0=x0: fast(p, x0), repeats=reps, warmup=2))
             peer_t.append(
-                median_ms(lambda p=p, x0=x0: peer.solve(p, x0), repeats=max(3, reps // 3), warmup=1)
+                median_ms(lambda p=p, xs=xs: peer.solve(p, xs), repeats=max(3, reps // 3), warmup=1)
             )
             ipopt_t.append(
                 median_ms(lambda p=p, x0=x0: ipopt(p, x0), repeats=max(3, reps // 3), warmup=1)
@@ -137,12 +142,12 @@ def bench_mpc_fast_vs_opti(quick: bool) -> dict[str, Any]:
             r = fast(p, x0)
             nits.append(r.nit)
             f_ours = r.fun
-            f_peer = float(p.evaluate(peer.solve(p, x0)[None])[0])
+            f_peer = float(p.evaluate(peer.solve(p, xs)[None])[0])
             rel.append(abs(f_ours - f_peer) / max(1.0, abs(f_peer)))
     ours_ms, peer_ms = statistics.median(ours_t), statistics.median(peer_t)
     return {
         "ours_ms": ours_ms,
-        "peer": "casadi.Opti + IPOPT (same cost, MX, parameters)",
+        "peer": "casadi.Opti + IPOPT (same cost, MX, parameters, from the same start)",
         "peer_ms": peer_ms,
         "speedup": peer_ms / ours_ms,
         "target": TARGET_SPEEDUP,
