@@ -99,22 +99,20 @@ def _fail_stale(study: Any) -> None:
         fail_stale_trials(study)
 
 
-def _retried(trial: Any) -> int | None:
-    import optuna
-    from optuna.storages import RetryHeartbeatStaleTrialCallback
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        return RetryHeartbeatStaleTrialCallback.retried_trial_number(trial)
-
-
 def _history(trial: Any) -> list[int]:
+    """The trial numbers this trial retries, the original first (Optuna's retry callback)."""
     import optuna
     from optuna.storages import RetryHeartbeatStaleTrialCallback
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         return list(RetryHeartbeatStaleTrialCallback.retry_history(trial))
+
+
+def _retried(trial: Any) -> int | None:
+    """The original trial this one retries (``retried_trial_number``), or None."""
+    h = _history(trial)
+    return h[0] if h else None
 
 
 def slots(study: Any, *, now: float | None = None) -> tuple[int, list[Any]]:
