@@ -22,10 +22,27 @@ potential-field gains).
 The QP is stated for Clarabel (an interior-point method: 10-20 iterations whatever the
 number of slacks, where OSQP's ADMM needs thousands on these LP-like QPs) with ``A``
 assembled column by column in CSC order.
+
+**Working set.** In a crowded step nearly every entry has a kink somewhere in the box (972
+of 1004 in the scaling benchmark's M = 50, N = 20 situations), but at the minimiser only a
+few entries sit at one (one to a few dozen): the rest are on a single channel nearby. Replacing
+``t_e`` by one of its channels gives a *minorant* of the model (``max_j a_ej >= a_ej``), equal
+to it wherever that channel is the largest. So :func:`solve` hands Clarabel the minorant
+that keeps slacks for a set ``W`` and fixes every other entry on its channel (linear, folded
+into ``c``; :meth:`Model.restricted`): if at the minorant's minimiser ``x_W`` every fixed
+channel is still the largest, the minorant equals the model at ``x_W`` and is below it
+everywhere, so ``x_W`` minimises the model (uniquely: ``Q`` is positive definite); otherwise
+the entries that broke it join ``W`` and the smaller QP is solved again. ``W`` is seeded at an
+approximate minimiser, projected Newton on the log-sum-exp smoothing of the model
+(:func:`smoothed_minimiser`): the entries whose two largest channels are within a few
+smoothing widths there. At M = 50, N = 20 the seed costs ~2 ms, the certified QP has 1-40
+slacks and is solved in one round; the whole QP goes to Clarabel when the set grows past
+half the entries or a round is not solved, and below :data:`WS_MIN_SLACKS` slacks.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,20 +111,45 @@ class Model:
         t = self.channels(x).max(axis=1)
         return 0.5 * float(x @ self.Q @ x) + float(self.c @ x) + float(self.w @ t)
 
+    def ell_t(self, y: FloatArray) -> FloatArray:
+        """``L^T y``, shape ``(d,)``, for ``y`` of shape ``(k,)``."""
+        if self.L is not None:
+            return self.L.T @ y
+        assert self.G is not None and self.B is not None
+        return self.B.T @ (self.G.T @ y)
+
+    def restricted(self, keep: np.ndarray, channel: np.ndarray) -> Model:
+        """The model with slacks only for the entries ``keep`` (bool, ``(k,)``); every other
+        entry ``e`` is replaced by its single channel ``channel[e]`` (0, 1 or 2), a linear
+        function folded into ``c``. Since ``max_j a_ej >= a_e,channel[e]``, the result is a
+        minorant of the model, equal to it wherever those channels are the largest."""
+        sign = np.where(channel == 0, 1.0, np.where(channel == 1, -1.0, 0.0))
+        c = self.c + self.ell_t(np.where(keep, 0.0, self.w * sign))
+        return Model(
+            Q=self.Q, c=c, L=None if self.L is None else self.L[keep],
+            G=None if self.G is None else self.G[keep], B=self.B, w=self.w[keep],
+            b1=self.b1[keep], b2=self.b2[keep], has2=self.has2[keep], has3=self.has3[keep],
+            dl=self.dl, du=self.du,
+        )  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Result:
+    """A solve: the step ``x``, whether it is usable, Clarabel's iterations (summed over the
+    working-set rounds), its last status, the slacks of the last QP it was given and the
+    number of QPs (rounds)."""
+
     x: FloatArray
     ok: bool
     iterations: int
     status: str
+    slacks: int = 0
+    rounds: int = 1
 
 
-def solve(
-    model: Model, *, tol: float = 1e-9, max_iter: int = 100, time_limit: float | None = None
-) -> Result:
+def _clarabel(model: Model, tol: float, max_iter: int, time_limit: float | None) -> Result:
     """Minimise the model with Clarabel (gap and feasibility tolerances ``tol``, at most
-    ``max_iter`` iterations and ``time_limit`` seconds)."""
+    ``max_iter`` iterations and ``time_limit`` seconds), every entry with its slack."""
     import clarabel
     import scipy.sparse as sp
 
@@ -206,4 +248,158 @@ def solve(
     # progress is still a step of the box, and the solver's line search on the true cost
     # decides whether it helps.
     ok = status in _USABLE and bool(np.isfinite(x).all())
-    return Result(x, ok, int(sol.iterations), status)
+    return Result(x, ok, int(sol.iterations), status, kw)
+
+
+# --- exact working set, seeded by a smoothed minimiser ------------------------------------------
+
+
+def solve(
+    model: Model,
+    *,
+    tol: float = 1e-9,
+    max_iter: int = 100,
+    time_limit: float | None = None,
+    working_set: bool = True,
+) -> Result:
+    """Minimise the model (Clarabel, gap and feasibility tolerances ``tol``, at most
+    ``max_iter`` iterations per QP and ``time_limit`` seconds in all).
+
+    With ``working_set`` and more than :data:`WS_MIN_SLACKS` slacks, Clarabel is given only
+    the entries whose kink lies near the minimiser (module docstring, **Working set**): the
+    minorant :meth:`Model.restricted` of a set ``W`` seeded at :func:`smoothed_minimiser`'s
+    point, grown by every entry whose fixed channel is not the largest at the minorant's
+    minimiser until there is none; that minimiser is then the model's own (the minorant
+    equals the model there and is below it everywhere; ``Q`` positive definite makes it
+    unique). When the set grows past half the entries, a round is not solved, or the seed
+    fails, the whole QP goes to Clarabel.
+    """
+    if not working_set or model.k <= WS_MIN_SLACKS:
+        return _clarabel(model, tol, max_iter, time_limit)
+    t_end = None if time_limit is None else time.perf_counter() + time_limit
+    iters = done = 0
+    try:
+        xs = smoothed_minimiser(model)
+    except np.linalg.LinAlgError:
+        xs = None
+    if xs is not None and bool(np.isfinite(xs).all()):
+        a = model.channels(xs)
+        # The middle of three channels is the runner-up (every entry has at least two).
+        runner_up = np.partition(a, 1, axis=1)[:, 1]
+        channel = a.argmax(axis=1)
+        keep = a.max(axis=1) - runner_up < WS_BAND * _smoothing(model)[-1]
+        rows = np.arange(model.k)
+        for rounds in range(1, WS_MAX_ROUNDS + 1):
+            if 2 * int(keep.sum()) > model.k:
+                break
+            left = None if t_end is None else max(t_end - time.perf_counter(), 1e-6)
+            res = _clarabel(model.restricted(keep, channel), tol, max_iter, left)
+            iters, done = iters + res.iterations, rounds
+            if res.status not in ("Solved", "AlmostSolved"):
+                break
+            a = model.channels(res.x)
+            grow = ~keep & (a.max(axis=1) > a[rows, channel])
+            if not grow.any():  # certified: the model's own minimiser
+                return Result(res.x, res.ok, iters, res.status, res.slacks, rounds)
+            keep |= grow
+            if t_end is not None and time.perf_counter() > t_end:
+                # Out of time: a step of the box all the same (the line search decides).
+                return Result(res.x, res.ok, iters, "MaxTime", res.slacks, rounds)
+    left = None if t_end is None else max(t_end - time.perf_counter(), 1e-6)
+    res = _clarabel(model, tol, max_iter, left)
+    return Result(res.x, res.ok, iters + res.iterations, res.status, res.slacks, done + 1)
+
+
+#: Below this many slacks the whole QP goes to Clarabel (the working set would not pay).
+WS_MIN_SLACKS = 64
+#: Working-set rounds before the whole QP goes to Clarabel.
+WS_MAX_ROUNDS = 6
+#: An entry joins the seed set when its two largest channels at the smoothed minimiser are
+#: within ``WS_BAND`` smoothing widths (its log-sum-exp weights there not yet saturated:
+#: the runner-up's weight is above ``exp(-WS_BAND)``).
+WS_BAND = 20.0
+#: Smoothing widths of the continuation, relative to the largest channel offset, and the
+#: projected Newton iterations per width.
+_TAUS = (1e-1, 1e-2, 1e-3)
+_NEWTON = 4
+_DECREMENT = 1.0
+
+
+def _smoothing(model: Model) -> tuple[float, ...]:
+    scale = max(1.0, float(np.abs(model.b1).max(initial=0.0)))
+    return tuple(t * scale for t in _TAUS)
+
+
+def smoothed_minimiser(model: Model) -> FloatArray:
+    """An approximate minimiser of the model: projected Newton on its log-sum-exp smoothing.
+
+    Each ``max_j a_ej`` is replaced by ``tau log sum_j exp(a_ej / tau)`` (within
+    ``tau log 3`` of it, smooth and convex), for ``tau`` decreasing along :data:`_TAUS`
+    (continuation, :data:`_NEWTON` iterations each, from ``x = 0``); each iteration is a Newton
+    step on the variables not held at a bound (Bertsekas' projected Newton, with an Armijo
+    backtrack along the projection arc). The Hessian is ``Q + L^T diag(w v / tau) L`` with
+    ``v`` the variance of the channels' slopes (1, -1, 0) under the softmax weights, formed
+    as ``B^T (G^T diag G) B`` when the rows are lifted. Only a seed for :func:`solve`'s
+    working set, never returned as a step.
+    """
+    lifted = model.L is None
+    rows = model.G if lifted else model.L
+    assert rows is not None
+    B = model.B
+    Q, c, w, lo, hi = model.Q, model.c, model.w, model.dl, model.du
+    b1 = model.b1
+    b2 = np.where(model.has2, model.b2, -np.inf)
+    a3 = np.where(model.has3, 0.0, -np.inf)
+
+    def parts(x: FloatArray, tau: float) -> tuple[float, FloatArray, FloatArray]:
+        ell = rows @ (B @ x) if lifted else rows @ x  # type: ignore[operator]
+        a1, a2 = ell + b1, b2 - ell
+        top = np.maximum(np.maximum(a1, a2), a3)
+        e1, e2 = np.exp((a1 - top) / tau), np.exp((a2 - top) / tau)
+        tot = e1 + e2 + np.exp((a3 - top) / tau)
+        val = 0.5 * float(x @ (Q @ x)) + float(c @ x) + float(w @ (top + tau * np.log(tot)))
+        return val, e1 / tot, e2 / tot
+
+    qd = np.diag(Q).copy()
+    # None with quadratic tracking rows in Q: then the dense Newton system.
+    q_diag = None if np.count_nonzero(Q - np.diag(qd)) else qd
+    x = np.clip(np.zeros_like(c), lo, hi)
+    width = float(np.max(hi - lo, initial=1.0))
+    for tau in _smoothing(model):
+        f, p1, p2 = parts(x, tau)
+        for _ in range(_NEWTON):
+            slope = p1 - p2  # the smoothed max's derivative in ell
+            g = Q @ x + c + model.ell_t(w * slope)
+            curv = w * (p1 + p2 - slope * slope) / tau
+            free = ~(((x <= lo) & (g > 0.0)) | ((x >= hi) & (g < 0.0)))
+            step = np.zeros_like(x)
+            if lifted and q_diag is not None:
+                # H = D + B^T C B with C = G^T diag(curv) G (r x r): Woodbury on the free block.
+                assert B is not None
+                C = (rows.T * curv) @ rows
+                Bf = B[:, free]
+                dinv_g = g[free] / q_diag[free]
+                M = (Bf / q_diag[free]) @ Bf.T
+                y = np.linalg.solve(np.eye(C.shape[0]) + C @ M, C @ (Bf @ dinv_g))
+                step[free] = -(dinv_g - (Bf.T @ y) / q_diag[free])
+            elif free.any():
+                if lifted:
+                    assert B is not None
+                    H = Q + B.T @ ((rows.T * curv) @ rows) @ B
+                else:
+                    H = Q + (rows.T * curv) @ rows
+                step[free] = -np.linalg.solve(H[np.ix_(free, free)], g[free])
+            if -float(g @ step) <= _DECREMENT * tau:  # near this width's minimiser
+                break
+            t = 1.0
+            for _ in range(30):
+                xn = np.minimum(np.maximum(x + t * step, lo), hi)
+                fn, q1, q2 = parts(xn, tau)
+                if fn <= f + 1e-4 * float(g @ (xn - x)):
+                    break
+                t *= 0.5
+            moved = float(np.max(np.abs(xn - x), initial=0.0))
+            x, f, p1, p2 = xn, fn, q1, q2
+            if moved <= 1e-12 * width:
+                break
+    return x

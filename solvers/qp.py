@@ -35,7 +35,12 @@ box get a slack (:func:`structured_model`, :func:`reduce_qp`: the others are lin
 this is the same QP). The default back end, ``"clarabel"``, hands that QP to Clarabel (an
 interior-point method; :mod:`solvers._pwl_qp`) with the commands ``u = B dx`` as variables of
 their own when lifted, so every slack row has 3 nonzeros instead of M + 2; it solves the QP
-to ``qp_tol`` (1e-9) in 10-20 iterations whatever the number of slacks. OSQP (ADMM, the
+to ``qp_tol`` (1e-9) in 10-20 iterations whatever the number of slacks. In a crowded step
+(hundreds of slacks) Clarabel is given only a certified *working set* (``working_set``,
+:func:`solvers._pwl_qp.solve`): the entries whose kink lies near the minimiser, seeded at the
+minimiser of a smoothed model, every other entry on the channel it takes there; the step is
+the whole QP's minimiser, certified (it is re-solved with more entries until every fixed
+channel is the largest at the step), with 1-40 slacks instead of ~1000 at M = 50, N = 20. OSQP (ADMM, the
 previous default, ``backend="osqp"``) needs thousands of iterations on these LP-like QPs
 once hundreds of entries have a kink in the box (every obstacle-step of a crowded step: it
 then stops at ``max_qp_iter``). ``backend="cvxpy"`` states the same QP with cvxpy
@@ -125,6 +130,10 @@ class QPOptions:
         ``"clarabel"``: Clarabel's gap and feasibility tolerances (> 0). Default 1e-9.
     qp_max_iter : int
         ``"clarabel"``: Clarabel's iteration limit per QP (> 0). Default 100.
+    working_set : bool
+        ``"clarabel"``: give Clarabel only the entries whose kink lies near the QP's
+        minimiser, grown until the minimiser is certified to be the whole QP's
+        (:func:`solvers._pwl_qp.solve`; the same step to Clarabel's tolerance). Default True.
     """
 
     backend: Literal["clarabel", "osqp", "cvxpy"] = "clarabel"
@@ -139,6 +148,7 @@ class QPOptions:
     max_qp_iter: int = 4000
     qp_tol: float = 1e-9
     qp_max_iter: int = 100
+    working_set: bool = True
 
     def __post_init__(self) -> None:
         check_choice(self, "backend", ("clarabel", "osqp", "cvxpy"))
@@ -153,6 +163,7 @@ class QPOptions:
         check_int(self, "max_qp_iter", low=1)
         check_real(self, "qp_tol", low=0.0, low_open=True)
         check_int(self, "qp_max_iter", low=1)
+        check_bool(self, "working_set")
 
 
 # --- the convex model: layout built once per structure ------------------------------------------
@@ -451,12 +462,18 @@ def clarabel_step(
 
     model, free, dx, _ = structured_model(lay, data)
     try:
-        res = _pwl_qp.solve(model, tol=o.qp_tol, max_iter=o.qp_max_iter, time_limit=time_limit)
+        res = _pwl_qp.solve(
+            model, tol=o.qp_tol, max_iter=o.qp_max_iter, time_limit=time_limit,
+            working_set=o.working_set,
+        )  # fmt: skip
     except (ValueError, FloatingPointError) as exc:  # bad data: a failed step
         return np.full(lay.d, np.nan), f"Clarabel error: {exc}", False, 0
     dx[free] = res.x
     ok = res.ok and bool(np.isfinite(dx).all())
-    return dx, f"{res.status} ({model.k} slacks)", ok, res.iterations
+    how = f"{model.k} slacks"
+    if res.rounds > 1 or res.slacks < model.k:
+        how += f", working set {res.slacks} in {res.rounds} QPs"
+    return dx, f"{res.status} ({how})", ok, res.iterations
 
 
 # --- OSQP and cvxpy back ends ------------------------------------------------------------------

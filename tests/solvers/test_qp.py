@@ -107,6 +107,98 @@ def test_clarabel_solves_the_reference_qp_of_crowded_steps(m: int, n: int) -> No
     assert_same_qp_solution(lay, data, dx, ref)
 
 
+def crowded_model(m: int, n: int):
+    """The structured model at the start of the scaling benchmark's reference situation
+    (potential-field gains: lifted rows), or of a three-obstacle N = 20 sequence (``m = 3``:
+    dense rows)."""
+    from studies.bench.planner import situation
+
+    if m == 3:
+        prob = scenario_problem("family:multi/seed=0/index=0", t=2.0, n_steps=n, kind="sequence")
+    else:
+        prob = situation(m, n, solver="qp")[0].last_problem
+    lay, data, _ = linearisation(prob, prob.start())
+    return qp.structured_model(lay, data)[0]
+
+
+def assert_same_model_minimiser(model, x, ref, mu: float, tol: float = 1e-8) -> None:
+    """``x`` minimises the (mu-strongly convex) model as well as ``ref``, to ``tol`` relative."""
+    v, v_ref = model.value(x), model.value(ref)
+    atol = tol * max(1.0, abs(v_ref))
+    assert v == pytest.approx(v_ref, abs=atol)
+    assert np.abs(x - ref).max() <= 2 * np.sqrt(2 * atol / mu)
+
+
+@pytest.mark.parametrize(("m", "n"), [(20, 20), (50, 5), (3, 20)])
+def test_working_set_step_is_the_whole_qps_step(m: int, n: int) -> None:
+    """Clarabel on the certified working set (solvers._pwl_qp.solve) returns the minimiser of
+    the whole QP: the same model value as Clarabel given every slack, with far fewer slacks."""
+    from solvers import _pwl_qp
+
+    model = crowded_model(m, n)
+    assert model.k > _pwl_qp.WS_MIN_SLACKS
+    assert (model.L is None) == (m > 3)
+    whole = _pwl_qp.solve(model, working_set=False)
+    ws = _pwl_qp.solve(model)
+    assert whole.status == ws.status == "Solved" and ws.ok
+    assert ws.slacks < model.k / 2 and whole.slacks == model.k
+    mu = float(np.diag(model.Q).min())
+    assert_same_model_minimiser(model, ws.x, whole.x, mu)
+    np.testing.assert_array_equal(_pwl_qp.solve(model).x, ws.x)  # deterministic
+
+
+def test_restricted_model_is_a_minorant_equal_where_its_channels_lead() -> None:
+    from solvers import _pwl_qp
+
+    model = crowded_model(10, 10)
+    rng = np.random.default_rng(7)
+    keep = rng.random(model.k) < 0.2
+    for _ in range(5):
+        x = model.dl + (model.du - model.dl) * rng.random(model.dl.size)
+        lead = model.channels(x).argmax(axis=1)
+        for channel in (lead, rng.integers(0, 3, model.k)):
+            # An entry can only be fixed on a channel it has.
+            channel = np.where(model.has2 | (channel != 1), channel, 0)
+            channel = np.where(model.has3 | (channel != 2), channel, 0)
+            sub = model.restricted(keep, channel)
+            # restricted() drops the fixed channels' constants: add them back.
+            b = np.select([channel == 0, channel == 1], [model.b1, model.b2], 0.0)
+            const = float(model.w[~keep] @ b[~keep])
+            gap = model.value(x) - (sub.value(x) + const)
+            scale = max(1.0, abs(model.value(x)))
+            if channel is lead:
+                assert gap == pytest.approx(0.0, abs=1e-10 * scale)
+            else:
+                assert gap >= -1e-10 * scale
+    assert _pwl_qp.Model.restricted(model, np.ones(model.k, bool), lead).k == model.k
+
+
+@pytest.mark.parametrize("how", ["grow", "fall-back", "bad-seed"])
+def test_working_set_grows_or_falls_back_to_the_same_step(how: str, monkeypatch) -> None:
+    """From an empty seed set the working set grows round by round; past its rounds it hands
+    the whole QP to Clarabel; from a poor seed it still certifies the minimiser."""
+    from solvers import _pwl_qp
+
+    model = crowded_model(10, 10)
+    whole = _pwl_qp.solve(model, working_set=False)
+    if how == "grow":
+        monkeypatch.setattr(_pwl_qp, "WS_BAND", 0.0)
+    elif how == "fall-back":
+        monkeypatch.setattr(_pwl_qp, "WS_BAND", 0.0)
+        monkeypatch.setattr(_pwl_qp, "WS_MAX_ROUNDS", 1)
+    else:
+        monkeypatch.setattr(
+            _pwl_qp, "smoothed_minimiser", lambda mo: np.clip(0 * mo.c, mo.dl, mo.du)
+        )
+    res = _pwl_qp.solve(model)
+    assert res.ok and res.status == "Solved"
+    if how == "grow":
+        assert res.rounds > 1 and res.slacks < model.k
+    elif how == "fall-back":
+        assert res.rounds == 2 and res.slacks == model.k
+    assert_same_model_minimiser(model, res.x, whole.x, float(np.diag(model.Q).min()))
+
+
 @pytest.mark.parametrize("kind", ["potential-field", "direct", "sequence"])
 def test_lifted_linearisation_is_the_full_jacobian(kind: str) -> None:
     """``J = G B`` (inner maps through the commands only) at random points, to rounding."""
