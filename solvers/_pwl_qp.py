@@ -318,8 +318,10 @@ WS_MAX_ROUNDS = 6
 #: within ``WS_BAND`` smoothing widths (its log-sum-exp weights there not yet saturated:
 #: the runner-up's weight is above ``exp(-WS_BAND)``).
 WS_BAND = 20.0
-#: Smoothing widths of the continuation, relative to the largest channel offset, and the
-#: projected Newton iterations per width.
+#: Smoothing widths of the continuation, relative to the largest channel offset; the
+#: projected Newton iterations per width, at most; and the Newton decrement (in smoothing
+#: widths) below which a width is done. Chosen on 96 QPs of fresh scaling situations (M = 5
+#: to 50): every one certified in one round.
 _TAUS = (1e-1, 1e-2, 1e-3)
 _NEWTON = 4
 _DECREMENT = 1.0
@@ -335,7 +337,8 @@ def smoothed_minimiser(model: Model) -> FloatArray:
 
     Each ``max_j a_ej`` is replaced by ``tau log sum_j exp(a_ej / tau)`` (within
     ``tau log 3`` of it, smooth and convex), for ``tau`` decreasing along :data:`_TAUS`
-    (continuation, :data:`_NEWTON` iterations each, from ``x = 0``); each iteration is a Newton
+    (continuation from ``x = 0``, at most :data:`_NEWTON` iterations each, until the Newton
+    decrement ``-g . step`` is below :data:`_DECREMENT` ``tau``); each iteration is a Newton
     step on the variables not held at a bound (Bertsekas' projected Newton, with an Armijo
     backtrack along the projection arc). The Hessian is ``Q + L^T diag(w v / tau) L`` with
     ``v`` the variance of the channels' slopes (1, -1, 0) under the softmax weights, formed
@@ -350,38 +353,42 @@ def smoothed_minimiser(model: Model) -> FloatArray:
     b1 = model.b1
     b2 = np.where(model.has2, model.b2, -np.inf)
     a3 = np.where(model.has3, 0.0, -np.inf)
+    qd = np.diag(Q).copy()
+    # None with quadratic tracking rows in Q: then the dense Newton system.
+    q_diag = None if np.count_nonzero(Q - np.diag(qd)) else qd
 
     def parts(x: FloatArray, tau: float) -> tuple[float, FloatArray, FloatArray]:
         ell = rows @ (B @ x) if lifted else rows @ x  # type: ignore[operator]
         a1, a2 = ell + b1, b2 - ell
         top = np.maximum(np.maximum(a1, a2), a3)
-        e1, e2 = np.exp((a1 - top) / tau), np.exp((a2 - top) / tau)
-        tot = e1 + e2 + np.exp((a3 - top) / tau)
-        val = 0.5 * float(x @ (Q @ x)) + float(c @ x) + float(w @ (top + tau * np.log(tot)))
-        return val, e1 / tot, e2 / tot
+        inv = 1.0 / tau
+        e1, e2 = np.exp((a1 - top) * inv), np.exp((a2 - top) * inv)
+        tot = e1 + e2 + np.exp((a3 - top) * inv)
+        quad = float(x @ (q_diag * x)) if q_diag is not None else float(x @ (Q @ x))
+        val = 0.5 * quad + float(c @ x) + float(w @ (top + tau * np.log(tot)))
+        inv_tot = 1.0 / tot
+        return val, e1 * inv_tot, e2 * inv_tot
 
-    qd = np.diag(Q).copy()
-    # None with quadratic tracking rows in Q: then the dense Newton system.
-    q_diag = None if np.count_nonzero(Q - np.diag(qd)) else qd
     x = np.clip(np.zeros_like(c), lo, hi)
     width = float(np.max(hi - lo, initial=1.0))
     for tau in _smoothing(model):
         f, p1, p2 = parts(x, tau)
         for _ in range(_NEWTON):
             slope = p1 - p2  # the smoothed max's derivative in ell
-            g = Q @ x + c + model.ell_t(w * slope)
+            g = (q_diag * x if q_diag is not None else Q @ x) + c + model.ell_t(w * slope)
             curv = w * (p1 + p2 - slope * slope) / tau
             free = ~(((x <= lo) & (g > 0.0)) | ((x >= hi) & (g < 0.0)))
             step = np.zeros_like(x)
             if lifted and q_diag is not None:
-                # H = D + B^T C B with C = G^T diag(curv) G (r x r): Woodbury on the free block.
+                # H = D + B^T C B with C = G^T diag(curv) G (r x r): Woodbury on the free block,
+                # (I + C M) y = C B D^-1 g with M = B D^-1 B^T (I + C M has eigenvalues >= 1).
                 assert B is not None
                 C = (rows.T * curv) @ rows
-                Bf = B[:, free]
-                dinv_g = g[free] / q_diag[free]
-                M = (Bf / q_diag[free]) @ Bf.T
-                y = np.linalg.solve(np.eye(C.shape[0]) + C @ M, C @ (Bf @ dinv_g))
-                step[free] = -(dinv_g - (Bf.T @ y) / q_diag[free])
+                Bf, df = B[:, free], q_diag[free]
+                dinv_g = g[free] / df
+                K = np.eye(C.shape[0]) + C @ ((Bf / df) @ Bf.T)
+                y = _solve_small(K, C @ (Bf @ dinv_g))
+                step[free] = (Bf.T @ y) / df - dinv_g
             elif free.any():
                 if lifted:
                     assert B is not None
@@ -389,7 +396,8 @@ def smoothed_minimiser(model: Model) -> FloatArray:
                 else:
                     H = Q + (rows.T * curv) @ rows
                 step[free] = -np.linalg.solve(H[np.ix_(free, free)], g[free])
-            if -float(g @ step) <= _DECREMENT * tau:  # near this width's minimiser
+            slope_g = float(g @ step)
+            if -slope_g <= _DECREMENT * tau:  # near this width's minimiser
                 break
             t = 1.0
             for _ in range(30):
@@ -403,3 +411,13 @@ def smoothed_minimiser(model: Model) -> FloatArray:
             if moved <= 1e-12 * width:
                 break
     return x
+
+
+def _solve_small(K: FloatArray, b: FloatArray) -> FloatArray:
+    """``K^-1 b`` for a small ``K``: Cramer's rule at 2 x 2 (``numpy.linalg.solve`` costs
+    ~30 us of overhead there, called once per Newton iteration), LAPACK otherwise."""
+    if K.shape == (2, 2):
+        det = K[0, 0] * K[1, 1] - K[0, 1] * K[1, 0]
+        y = np.array([K[1, 1] * b[0] - K[0, 1] * b[1], K[0, 0] * b[1] - K[1, 0] * b[0]])
+        return np.asarray(y / det, dtype=np.float64)
+    return np.asarray(np.linalg.solve(K, b), dtype=np.float64)

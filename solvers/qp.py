@@ -422,10 +422,11 @@ def structured_model(lay: QPLayout, data: QPData) -> tuple[Any, np.ndarray, Floa
     dx = np.where(free, 0.0, data.dl)
     if not free.all():
         E = E + J[:, ~free] @ data.dl[~free]
-    Jf = J[:, free]
-    Jdl, Jdu = Jf * dl, Jf * du
-    z_hi = E + np.maximum(Jdl, Jdu).sum(axis=1)
-    z_lo = E + np.minimum(Jdl, Jdu).sum(axis=1)
+    Jf = J if free.all() else J[:, free]
+    # Range of z over the box: its value at the centre +- |J| times the half-widths.
+    z_mid = E + Jf @ (0.5 * (dl + du))
+    z_rad = np.abs(Jf) @ (0.5 * (du - dl))
+    z_hi, z_lo = z_mid + z_rad, z_mid - z_rad
     hinge, ab, ha = code == _HINGE, code == _ABS, code == _HINGE_ABS
     up = (hinge | ab) & (z_lo >= 0.0)  # z itself over the whole box
     down = ab & (z_hi <= 0.0)  # -z
