@@ -23,6 +23,7 @@ import numpy as np
 from studies.bench._timing import median_ms
 
 SA_BUDGET = 1760
+REQ_QP_M50_N20_MS = 20.0
 SCALING_M = (1, 2, 5, 10, 20, 50)
 SCALING_N = (5, 10, 20)
 
@@ -302,23 +303,30 @@ def scaling(quick: bool) -> dict[str, Any]:
     qp50 = table.get("qp", {}).get(f"M50-N{ns_grid[-1]}")
     # The qp solver's previous default (OSQP on the unlifted QP, capped at 4000 ADMM
     # iterations per QP) on the same situations, in this run: the ratio carries over.
-    qp50_osqp = None
+    qp50_osqp = qp50_whole = None
     if qp50 is not None:
         old, _, _ = _fresh_steps(50, ns_grid[-1], "qp", 1 if quick else 2, {"backend": "osqp"})
         qp50_osqp = float(np.median(old))
+        # Clarabel given every slack (no working set, solvers._pwl_qp), same situations.
+        whole, _, _ = _fresh_steps(50, ns_grid[-1], "qp", reps, {"working_set": False})
+        qp50_whole = float(np.median(whole))
     return {
         "ours_ms": sa50,
         "peer": None,
         "peer_ms": None,
         "speedup": None,
         "target": None,
-        "requirement": "sa: M = 50, N = 5 under 10 ms; qp: M = 50, N = 20 under 20 ms; "
+        "requirement": f"sa: M = 50, N = 5 under 10 ms; qp: M = 50, N = 20 under "
+        f"{REQ_QP_M50_N20_MS:g} ms; "
         "slopes in M and N <= 1",
         "situations": f"{reps} fresh risky situations per cell (new observations, planner "
         "reset: no warm start); median step time",
         "qp_M50_N20_ms": qp50,
         "qp_M50_N20_osqp_ms": qp50_osqp,
         "qp_M50_N20_speedup_vs_osqp": None if qp50_osqp is None else qp50_osqp / qp50,
+        "qp_M50_N20_whole_qp_ms": qp50_whole,
+        "qp_M50_N20_speedup_vs_whole_qp": None if qp50_whole is None else qp50_whole / qp50,
+        "meets_qp_M50_N20": None if qp50 is None else qp50 < REQ_QP_M50_N20_MS,
         "M": list(ms_grid),
         "N": list(ns_grid),
         "table_ms": table,
