@@ -16,7 +16,7 @@
   requirement: OSQP median <= 0.3 ms. Also reported at the planner's ``N = 5``, and the
   default back end (Clarabel on the structured QP) on the same QPs and on one crowded QP (the
   scaling benchmark's M = 50, N = 20 reference situation from its start point, cold) beside
-  OSQP at its default 4000-iteration cap.
+  OSQP at its default 4000-iteration cap and Clarabel given every slack (no working set).
 * ``gradient-step``: one ``gradient`` solve per planner step on the problems an SA episode of
   paper scenario 1 meets (potential-field gains, ``N = 5``), against SciPy's L-BFGS-B with
   2-point finite differences of ``evaluate`` (the usual way without exact derivatives).
@@ -235,14 +235,20 @@ def _crowded_qp(quick: bool) -> dict[str, Any]:
     prob = planner.last_problem
     lay, data, o = _qp_data(prob, prob.start())
     cl = median_ms(lambda: qp.clarabel_step(lay, data, o), repeats=3 if quick else 10, warmup=1)
+    whole = dataclasses.replace(o, working_set=False)
+    cl_whole = median_ms(
+        lambda: qp.clarabel_step(lay, data, whole), repeats=3 if quick else 10, warmup=1
+    )
     os_ = median_ms(lambda: qp.osqp_step(lay, data, o), repeats=1, warmup=0)
-    d1, _, _, it1 = qp.clarabel_step(lay, data, o)
+    d1, st1, _, it1 = qp.clarabel_step(lay, data, o)
     d2, st2, _, it2 = qp.osqp_step(lay, data, o)
     d3, _, _, _ = qp.cvxpy_step(lay, data, "CLARABEL")
     # The solver clips each step into the trust box (an OSQP iterate at its cap may lie outside).
     m1, m2, m3 = (qp.model_value(lay, data, np.clip(d, data.dl, data.du)) for d in (d1, d2, d3))
     return {
         "crowded_clarabel_ms": cl,
+        "crowded_clarabel_whole_qp_ms": cl_whole,
+        "crowded_clarabel_status": st1,
         "crowded_osqp_ms": os_,
         "crowded_speedup": os_ / cl,
         "crowded_clarabel_iterations": it1,
