@@ -786,6 +786,18 @@ class CompiledProblem:
         self.kernel._fn(X.ctypes.data, rs // 8, cs // 8, B, self._p_address, self._buf_address)
         return self._buf[:B].copy()
 
+    def bound_kernel(self) -> Callable[[int, int, int, int, int], int]:
+        """The kernel with this problem's parameters bound, for callers that own fixed buffers.
+
+        ``run(X_address, rs, cs, B, out_address)`` writes ``J`` of the ``B`` rows of the
+        float64 matrix at ``X_address`` (row and column strides ``rs``, ``cs`` in elements)
+        into the ``B`` float64 at ``out_address``: :meth:`evaluate` without its checks, its
+        allocations and its copy (the SA's hot loop, :mod:`solvers.sa`). The caller keeps both
+        buffers alive and sized; the values are :meth:`evaluate`'s, bit for bit.
+        """
+        fn, p_address = self.kernel._fn, self._p_address
+        return lambda x, rs, cs, b, out: fn(x, rs, cs, b, p_address, out)
+
     def __getattr__(self, name: str) -> Any:
         return getattr(self.problem, name)
 

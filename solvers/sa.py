@@ -285,11 +285,14 @@ def _anneal(
     o: SAOptions,
     *,
     vector_chains: bool,
+    direct_kernel: bool = True,
 ) -> OptimizeResult:
     """Plan the levels the budget allows, run the chosen loop, and build the result.
 
-    ``vector_chains=True`` forces the vectorised-chains batch loop even for one chain (the test
-    suite checks it is bitwise identical to the scalar hot path).
+    ``vector_chains=True`` forces the vectorised-chains batch loop even for one chain, and
+    ``direct_kernel=False`` makes the one-chain loop call the compiled evaluator's ``evaluate``
+    instead of its bound kernel (the test suite checks that both are bitwise identical to the
+    scalar hot path).
     """
     d = x0.shape[0]
     C, L = o.n_chains, o.L
@@ -303,13 +306,17 @@ def _anneal(
     info: dict[str, Any] = {"variant": o.variant, "n_chains": C, "levels_planned": K}
     evaluate: Callable[[FloatArray], FloatArray] = problem.evaluate
     compiled = None
+    kernel = None
     if o.evaluator == "compiled" and k_run > 0:
-        from ._compiled import compiled_evaluator
+        from ._compiled import CompiledProblem, compiled_evaluator
 
         compiled, ev_info = compiled_evaluator(problem)
         info.update(ev_info)
         if compiled is not None:
             evaluate = compiled
+            owner = getattr(compiled, "__self__", None)
+            if isinstance(owner, CompiledProblem):
+                kernel = owner.bound_kernel()
     else:
         info["evaluator"] = "numpy"
     if k_run == 0:
@@ -338,15 +345,17 @@ def _anneal(
     std = (o.scale * width) * rel[:k_run, None]  # (k_run, d), units of x
     t_end = None if budget.max_time_s is None else time.perf_counter() + budget.max_time_s
 
-    if o.variant == "sequential":
-        loop = _loop_sequential
-    elif C == 1 and not vector_chains:
-        loop = _loop_batch_single
-    else:
-        loop = _loop_batch
     state = _Run(starts)
     try:
-        loop(evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end)
+        if o.variant == "sequential":
+            _loop_sequential(evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end)
+        elif C == 1 and not vector_chains:
+            _loop_batch_single(
+                evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end,
+                kernel=kernel if direct_kernel else None,
+            )  # fmt: skip
+        else:
+            _loop_batch(evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end)
     except ObjectiveError as exc:
         x_fb, f_fb = state.best()
         if compiled is not None and math.isfinite(f_fb):
@@ -526,6 +535,8 @@ def _loop_batch_single(
     k_run: int,
     props: int,
     t_end: float | None,
+    *,
+    kernel: Callable[[int, int, int, int, int], int] | None = None,
 ) -> None:
     """Batch variant for one chain with scalar bookkeeping: the planner's hot path.
 
@@ -534,7 +545,13 @@ def _loop_batch_single(
     current point is the column ``(d, 1)`` of the last accepted batch (no copy). Counters are
     locals, thresholds Python floats and the guarded evaluation is inlined: at ~13 levels per
     solve, every microsecond per level is ~2 % of the planner's per-step budget.
-    Bitwise identical to :func:`_loop_batch` with one chain (tested).
+
+    With ``kernel`` (a compiled cost's :meth:`~solvers._compiled.CompiledProblem.bound_kernel`)
+    every level is written into one proposal buffer and one value buffer allocated per solve,
+    and the kernel is called on their addresses (no checks, allocations or copies per level;
+    an accepted column is copied out, since the buffer is overwritten). The same proposals,
+    values and decisions as through ``evaluate``. Bitwise identical to :func:`_loop_batch`
+    with one chain, with or without ``kernel`` (tested).
     """
     d = lower.shape[0]
     L = o.L
@@ -547,6 +564,10 @@ def _loop_batch_single(
     xbest = cur
     nit = n_acc = n_up = 0
     shape = (L,)
+    if kernel is not None:
+        buf = np.empty((d, L))  # rows of the kernel's X are its columns: strides (1, L)
+        vals = np.empty(L)
+        buf_address, vals_address = buf.ctypes.data, vals.ctypes.data
     try:
         for k0 in range(0, k_run, blk):
             k1 = min(k0 + blk, k_run)
@@ -555,22 +576,38 @@ def _loop_batch_single(
             thr = thresh.ravel().tolist()
             for i in range(k1 - k0):
                 nit += 1
-                if nit <= n_full:
-                    P = delta[i] + cur
-                    np.maximum(P, lo, out=P)
-                    np.minimum(P, hi, out=P)
-                else:  # a last level truncated by max_evals
-                    n = props - n_full * L
-                    P = delta[i][:, :n] + cur
-                    np.maximum(P, lo[:, :n], out=P)
-                    np.minimum(P, hi[:, :n], out=P)
-                    shape = (n,)
-                try:
-                    f = np.asarray(evaluate(P.T), dtype=np.float64)
-                except Exception as exc:  # becomes a STATUS_FAILED result, never an exception
-                    raise _objective_raised(exc) from exc
-                if f.shape != shape:
-                    raise _objective_bad_shape(f, shape[0])
+                if kernel is not None:
+                    n = L if nit <= n_full else props - n_full * L
+                    if n == L:
+                        P = buf
+                        np.add(delta[i], cur, out=P)
+                        np.maximum(P, lo, out=P)
+                        np.minimum(P, hi, out=P)
+                        f = vals
+                    else:  # a last level truncated by max_evals
+                        P = buf[:, :n]
+                        np.add(delta[i][:, :n], cur, out=P)
+                        np.maximum(P, lo[:, :n], out=P)
+                        np.minimum(P, hi[:, :n], out=P)
+                        f = vals[:n]
+                    kernel(buf_address, 1, L, n, vals_address)
+                else:
+                    if nit <= n_full:
+                        P = delta[i] + cur
+                        np.maximum(P, lo, out=P)
+                        np.minimum(P, hi, out=P)
+                    else:  # a last level truncated by max_evals
+                        n = props - n_full * L
+                        P = delta[i][:, :n] + cur
+                        np.maximum(P, lo[:, :n], out=P)
+                        np.minimum(P, hi[:, :n], out=P)
+                        shape = (n,)
+                    try:
+                        f = np.asarray(evaluate(P.T), dtype=np.float64)
+                    except Exception as exc:  # a STATUS_FAILED result, never an exception
+                        raise _objective_raised(exc) from exc
+                    if f.shape != shape:
+                        raise _objective_bad_shape(f, shape[0])
                 j = int(f.argmin())
                 fb = float(f[j])
                 if not math.isfinite(fb):  # NaN or -inf won argmin: map non-finite to +inf
@@ -581,7 +618,7 @@ def _loop_batch_single(
                     n_acc += 1
                     if fb > fcur:
                         n_up += 1
-                    cur = P[:, j : j + 1]
+                    cur = P[:, j : j + 1] if kernel is None else P[:, j : j + 1].copy()
                     fcur = fb
                     if fb < fbest:
                         fbest = fb

@@ -333,6 +333,35 @@ def test_sa_keeps_the_contract_and_finds_what_numpy_finds(
         assert fast.fun == pytest.approx(ref.fun, rel=1e-9)
 
 
+@pytest.mark.parametrize("budget", [BUDGET, Budget(max_evals=1000), Budget(max_iters=5)])
+def test_sa_direct_kernel_loop_is_bitwise_the_evaluate_loop(
+    budget: Budget, paper_problems: dict, toolchain_or_skip: Any
+) -> None:
+    # The one-chain hot loop calls the bound kernel on buffers of its own; through the
+    # compiled evaluate instead (and through the vectorised-chains loop), every proposal,
+    # value and decision is the same: the results are bitwise equal (a truncated last level
+    # included: 1000 = 7 x 135 + 55).
+    from solvers.sa import SAOptions, _anneal
+
+    o = SAOptions()
+    for scenario in ("paper-s2", "paper-s4"):
+        for problem in paper_problems[scenario]:
+            lo, hi = problem.bounds
+            x0 = problem.start()
+            runs = [
+                _anneal(problem, x0, lo, hi, budget, np.random.default_rng(7), o,
+                        vector_chains=vc, direct_kernel=dk)
+                for vc, dk in ((False, True), (False, False), (True, True))
+            ]  # fmt: skip
+            fast = runs[0]
+            assert fast.extra["evaluator"] == "compiled"
+            for other in runs[1:]:
+                assert fast.x.tobytes() == other.x.tobytes()
+                assert (fast.fun, fast.nfev, fast.nit, fast.status, fast.extra) == (
+                    other.fun, other.nfev, other.nit, other.status, other.extra,
+                )  # fmt: skip
+
+
 def test_without_confirmation_fun_is_the_kernels_value(paper_problems: dict, toolchain_or_skip):
     problem = paper_problems["paper-s4"][0]
     fast = solvers.minimize(
