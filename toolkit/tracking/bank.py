@@ -165,17 +165,17 @@ def _readonly(*arrays: np.ndarray) -> None:
         a.setflags(write=False)
 
 
-def _pad3(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-axis ``(..., 2, n)`` / ``(..., 2, n, n)`` with n in {2, 3} -> joint 6-state arrays."""
-    n = mean.shape[-1]
-    batch = mean.shape[:-2]
-    m6 = np.zeros((*batch, 6))
-    c6 = np.zeros((*batch, 6, 6))
+def _pad3_axes(means: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis ``(M, 2, K, n)`` / ``(M, 2, K, n, n)`` with n in {2, 3} (axis before the
+    steps, as :func:`toolkit.tracking.kalman.predict_n` returns them) -> joint 6-state arrays
+    ``(M, K, 6)`` / ``(M, K, 6, 6)``, zero-padded, block-diagonal across the axes."""
+    m, _, k, n = means.shape
+    m6 = np.zeros((m, k, 2, 3))
+    m6[..., :n] = means.transpose(0, 2, 1, 3)
+    c6 = np.zeros((m, k, 2, 3, 2, 3))
     for axis in (0, 1):
-        o = 3 * axis
-        m6[..., o : o + n] = mean[..., axis, :]
-        c6[..., o : o + n, o : o + n] = cov[..., axis, :, :]
-    return m6, c6
+        c6[:, :, axis, :n, axis, :n] = covs[:, axis]
+    return m6.reshape(m, k, 6), c6.reshape(m, k, 6, 6)
 
 
 class TrackerBank(ABC):
@@ -440,12 +440,11 @@ class _KalmanBank(TrackerBank):
         a_bar = self._a_bar(self.state)
         drift = None if a_bar is None or self.model.u is None else self.model.u * a_bar[..., None]
         means, covs = K.predict_n(self.state, self.model.phi, q, n, drift)  # (M, 2, n+1, k)
-        means = np.moveaxis(means, -2, 1)  # (M, n+1, 2, k)
-        covs = np.moveaxis(covs, -3, 1)
-        pos = means[..., 0].copy()
+        # Copies out of the per-axis layout: no arithmetic, so bitwise what the layout holds.
+        pos = means[..., 0].transpose(0, 2, 1).copy()  # (M, n+1, 2)
         pcov = np.zeros((*pos.shape, 2))
-        pcov[..., 0, 0], pcov[..., 1, 1] = covs[..., 0, 0, 0], covs[..., 1, 0, 0]
-        m6, c6 = _pad3(means, covs)
+        pcov[..., 0, 0], pcov[..., 1, 1] = covs[:, 0, :, 0, 0], covs[:, 1, :, 0, 0]
+        m6, c6 = _pad3_axes(means, covs)
         _readonly(pos, pcov, m6, c6)
         return Prediction(position=pos, position_cov=pcov, mean=m6, cov=c6)
 

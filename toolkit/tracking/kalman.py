@@ -715,18 +715,28 @@ def predict_n(
     if not isinstance(n_steps, int | np.integer) or n_steps < 0:
         raise ValueError(f"n_steps must be an int >= 0, got {n_steps!r}")
     mean, cov = state.mean, state.cov
-    batch = np.broadcast_shapes(mean.shape[:-1], phi.shape[:-2], q.shape[:-2])
     n = mean.shape[-1]
+    batch = mean.shape[:-1]
+    if cov.shape[:-2] == batch and phi.shape[:-2] in ((), batch) and q.shape[:-2] in ((), batch):
+        # Nothing broadcasts (a tracker bank's call): the arrays themselves, which have the
+        # memory layout broadcast_to's views would have, so every product is the same.
+        m, p = mean, cov
+    else:
+        batch = np.broadcast_shapes(batch, phi.shape[:-2], q.shape[:-2])
+        m = np.broadcast_to(mean, (*batch, n))
+        p = np.broadcast_to(cov, (*batch, n, n))
     means = np.empty((*batch, n_steps + 1, n))
     covs = np.empty((*batch, n_steps + 1, n, n))
-    m = np.broadcast_to(mean, (*batch, n))
-    p = np.broadcast_to(cov, (*batch, n, n))
-    means[..., 0, :] = m
-    covs[..., 0, :, :] = p
+    # Step j of every batch entry is a plain index on the axis before the state axes.
+    means_j = means.reshape(-1, n_steps + 1, n).swapaxes(0, 1)
+    covs_j = covs.reshape(-1, n_steps + 1, n, n).swapaxes(0, 1)
+    flat = (-1, n)
+    means_j[0] = m.reshape(flat)
+    covs_j[0] = p.reshape(-1, n, n)
     for j in range(1, n_steps + 1):
         m, p = predict_arrays(m, p, phi, q, drift)
-        means[..., j, :] = m
-        covs[..., j, :, :] = p
+        means_j[j] = m.reshape(flat)
+        covs_j[j] = p.reshape(-1, n, n)
     covs = 0.5 * (covs + covs.swapaxes(-1, -2))
     return means, covs
 

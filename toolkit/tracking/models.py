@@ -59,7 +59,8 @@ def _check_dt(dt: Any) -> float:
 
 def _check_sigma2(sigma2: Any) -> np.ndarray:
     arr = np.asarray(sigma2, dtype=float)
-    if not np.all(np.isfinite(arr)) or not np.all(arr >= 0):
+    # min >= 0 fails on NaN and -inf, max < inf on +inf (reductions: cheaper than np.all).
+    if arr.size and not (arr.min() >= 0.0 and arr.max() < math.inf):
         raise ValueError(f"sigma2 must be finite and >= 0, got {sigma2!r}")
     return arr
 

@@ -1,0 +1,88 @@
+"""The planner-step fast paths of the prediction are bitwise the reference formulas.
+
+:func:`toolkit.tracking.kalman.predict_n` skips broadcasting when nothing broadcasts and writes
+each step through one index; a bank's :meth:`predict` assembles its outputs from the per-axis
+arrays without moving axes. Both only copy values, so they must equal the straightforward
+loop and the ``moveaxis``/padding assembly exactly, for every model and batch shape.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import toolkit.tracking.kalman as K
+from toolkit.tracking import TrackerConfig, make_tracker
+
+
+def _reference_predict_n(state, phi, q, n_steps, drift=None):
+    mean, cov = state.mean, state.cov
+    batch = np.broadcast_shapes(mean.shape[:-1], phi.shape[:-2], q.shape[:-2])
+    n = mean.shape[-1]
+    means = np.empty((*batch, n_steps + 1, n))
+    covs = np.empty((*batch, n_steps + 1, n, n))
+    m = np.broadcast_to(mean, (*batch, n))
+    p = np.broadcast_to(cov, (*batch, n, n))
+    means[..., 0, :] = m
+    covs[..., 0, :, :] = p
+    for j in range(1, n_steps + 1):
+        m, p = K.predict_arrays(m, p, phi, q, drift)
+        means[..., j, :] = m
+        covs[..., j, :, :] = p
+    return means, 0.5 * (covs + covs.swapaxes(-1, -2))
+
+
+def _spd(rng, shape, n):
+    a = rng.normal(size=(*shape, n, n))
+    return a @ a.swapaxes(-1, -2) + np.eye(n)
+
+
+@pytest.mark.parametrize(
+    ("mean_batch", "phi_batch", "q_batch"),
+    [((3, 2), (), (3, 2)), ((1, 2), (), ()), ((5, 2), (), (5, 2)), ((2,), (4, 2), ()),
+     ((), (3,), (3,)), ((0, 2), (), (0, 2))],
+)  # fmt: skip
+@pytest.mark.parametrize("with_drift", [False, True])
+def test_predict_n_is_bitwise_the_reference_loop(mean_batch, phi_batch, q_batch, with_drift):
+    rng = np.random.default_rng(len(mean_batch) + 10 * len(phi_batch) + with_drift)
+    n = 3
+    state = K.GaussianState.trusted(rng.normal(size=(*mean_batch, n)), _spd(rng, mean_batch, n))
+    phi = rng.normal(size=(*phi_batch, n, n))
+    q = _spd(rng, q_batch, n)
+    batch = np.broadcast_shapes(mean_batch, phi_batch, q_batch)
+    drift = rng.normal(size=(*batch, n)) if with_drift else None
+    for steps in (0, 1, 5):
+        got = K.predict_n(state, phi, q, steps, drift)
+        want = _reference_predict_n(state, phi, q, steps, drift)
+        for g, w in zip(got, want, strict=True):
+            assert g.shape == w.shape and g.tobytes() == w.tobytes()
+
+
+@pytest.mark.parametrize("model", ["cv", "ca", "singer", "agauss", "igauss"])
+def test_bank_prediction_is_bitwise_the_padded_moved_axes(model):
+    m = 3
+    bank = make_tracker(TrackerConfig(model=model), n_objects=m, dt=0.5, noise_std=0.1)
+    rng = np.random.default_rng(4)
+    p = rng.normal(size=(m, 2))
+    for _ in range(8):
+        p = p + 0.3 + 0.05 * rng.normal(size=(m, 2))
+        bank.step(p)
+    got = bank.predict(5)
+    q = bank.model.q if bank.sigma2 is None else bank.model.noise(bank.sigma2)
+    a_bar = bank._a_bar(bank.state)
+    drift = None if a_bar is None else bank.model.u * a_bar[..., None]
+    means, covs = _reference_predict_n(bank.state, bank.model.phi, q, 5, drift)
+    means, covs = np.moveaxis(means, -2, 1), np.moveaxis(covs, -3, 1)
+    k = means.shape[-1]
+    m6, c6 = np.zeros((*means.shape[:2], 6)), np.zeros((*means.shape[:2], 6, 6))
+    for axis in (0, 1):
+        o = 3 * axis
+        m6[..., o : o + k] = means[..., axis, :]
+        c6[..., o : o + k, o : o + k] = covs[..., axis, :, :]
+    pcov = np.zeros((*means.shape[:2], 2, 2))
+    pcov[..., 0, 0], pcov[..., 1, 1] = covs[..., 0, 0, 0], covs[..., 1, 0, 0]
+    want = {"position": means[..., 0], "position_cov": pcov, "mean": m6, "cov": c6}
+    for name, w in want.items():
+        g = getattr(got, name)
+        assert g.shape == w.shape and g.tobytes() == np.ascontiguousarray(w).tobytes(), name
+        assert not g.flags.writeable
