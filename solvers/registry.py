@@ -192,8 +192,10 @@ def validate_problem(problem: Problem, x0: Any) -> tuple[FloatArray, FloatArray,
     if lo.ndim == 1 and lo.shape == hi.shape == x.shape and lo.size:
         # Fast path (called every planning step): one pass decides that all is well; any
         # doubt (NaN, inf, overflow, lower > upper) goes to the exact checks below.
-        w = hi - lo
-        if w.min() >= 0.0 and math.isfinite(float(w.sum()) + float(lo.sum()) + float(x.sum())):
+        # Python floats: for a handful of coordinates, numpy's reductions cost more than this.
+        # A finite total implies every term finite; anything else takes the exact checks.
+        wl = (hi - lo).tolist()
+        if min(wl) >= 0.0 and math.isfinite(sum(wl) + sum(lo.tolist()) + sum(x.tolist())):
             return lo, hi, np.minimum(np.maximum(x, lo), hi)
     if lo.ndim != 1 or lo.shape != hi.shape or lo.size == 0:
         raise ValueError(

@@ -194,3 +194,24 @@ def test_new_weights_reuse_every_compiled_form_of_the_structure():
     except _compiled.CompileUnavailable:
         return
     assert _compiled.kernel_for(trial) is kernel
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_parameters_are_the_raveled_fields_weights_and_numbers(name):
+    # The layout writes each field into its slice of one buffer (no temporaries): the same
+    # vector as concatenating the raveled fields, the scalars, the weights and (eps, beta).
+    cost = CONFIGS[name]
+    for kind in ("potential-field", "direct", "sequence"):
+        prob = _problem(cost, DecisionConfig(kind=kind), seed=3)
+        lay = prob.compile().layout
+        ctx = prob.context
+        want = np.concatenate(
+            [np.ravel(getattr(ctx, f)) for f, _ in lay.arrays]
+            + [np.array([getattr(ctx, f) for f in lay.scalars]
+                        + [getattr(cost.weights, f) for f in lay.weights]
+                        + [cost.smooth_eps, cost.softplus_beta], dtype=np.float64)],
+            dtype=np.float64,
+        )  # fmt: skip
+        got = lay.pack(ctx, cost)
+        assert got.dtype == np.float64 and got.shape == (lay.n_p,)
+        assert got.tobytes() == want.tobytes()

@@ -87,7 +87,10 @@ def structure_key(kind: str, ctx: CostContext, cfg: CostConfig, terms: list[Term
     shapes = []
     for name in data:
         v = getattr(ctx, name)
-        shapes.append(None if v is None else () if type(v) is float else np.shape(v))
+        if type(v) is np.ndarray:  # np.shape's dispatch costs more than the attribute
+            shapes.append(v.shape)
+        else:
+            shapes.append(None if v is None else () if type(v) is float else np.shape(v))
     return (
         kind,
         type(ctx).__qualname__,
@@ -137,13 +140,21 @@ class ParameterLayout:
 
     def pack(self, ctx: CostContext, cfg: CostConfig) -> np.ndarray:
         """``p`` of a context and a configuration, shape ``(n_p,)``, float64."""
-        parts = [np.ravel(getattr(ctx, name)) for name, _ in self.arrays]
+        parts = [np.asarray(getattr(ctx, name)) for name, _ in self.arrays]
         tail = [getattr(ctx, name) for name in self.scalars]
         w = cfg.weights
         tail += [getattr(w, name) for name in self.weights]
         tail += [cfg.smooth_eps, cfg.softplus_beta]
-        parts.append(np.array(tail, dtype=np.float64))
-        return np.concatenate(parts, dtype=np.float64)
+        # Each array copied (cast) into its slice of one buffer: the same values as raveling
+        # and concatenating, without the temporaries.
+        out = np.empty(self.n_p)
+        k = 0
+        for a in parts:
+            size = a.size
+            out[k : k + size] = a.reshape(-1)
+            k += size
+        out[k:] = tail
+        return out
 
     def unpack(self, p: Any) -> tuple[dict[str, Any], dict[str, Any], Any, Any]:
         """The symbolic data fields, weights, ``eps`` and ``beta`` as slices of ``p``."""
