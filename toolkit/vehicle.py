@@ -143,6 +143,18 @@ def _numpy_tables(
     return out
 
 
+@cache
+def _numpy_tables_nd(
+    n_steps: int, substeps: int, dt: float, tau_v: float, tau_psi: float, nd: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_numpy_tables` with ``t`` and the two decays shaped ``(n_nodes,) + (1,) * nd``."""
+    t, wdt, ev, epsi = _numpy_tables(n_steps, substeps, dt, tau_v, tau_psi)
+    if nd == 0:
+        return t, wdt, ev, epsi
+    shape = (-1,) + (1,) * nd
+    return t.reshape(shape), wdt, ev.reshape(shape), epsi.reshape(shape)
+
+
 def _rollout_numpy(
     x: Any, y: Any, psi: Any, v: Any, v_c: Any, e0: Any,
     dt: float, n_steps: int, substeps: int, params: VehicleParams,
@@ -158,14 +170,18 @@ def _rollout_numpy(
     (``toolkit.cost``), hence the in-place passes; ``tests/cost/test_rollout_numpy.py`` checks
     it against the reference formulas.
     """
-    t, wdt, ev, epsi = _numpy_tables(n_steps, substeps, float(dt), params.tau_v, params.tau_psi)
     tau, r = params.tau_psi, params.max_yaw_rate
-    x, y, psi, v, v_c, e0 = (np.asarray(a, dtype=float) for a in (x, y, psi, v, v_c, e0))
+    x, y, psi, v, v_c, e0 = (
+        np.asarray(x, dtype=float), np.asarray(y, dtype=float), np.asarray(psi, dtype=float),
+        np.asarray(v, dtype=float), np.asarray(v_c, dtype=float), np.asarray(e0, dtype=float),
+    )  # fmt: skip
     nd = max(x.ndim, y.ndim, psi.ndim, v.ndim, v_c.ndim, e0.ndim)
-    if nd > 0:  # node axis first, broadcasting against inputs of any rank
-        t, ev, epsi = (a.reshape((-1,) + (1,) * nd) for a in (t, ev, epsi))
+    # Node axis first, broadcasting against inputs of any rank.
+    t, wdt, ev, epsi = _numpy_tables_nd(
+        n_steps, substeps, float(dt), params.tau_v, params.tau_psi, nd
+    )
     # "not all within": a NaN row must not switch the saturated branch off for the others.
-    if e0.size and not (np.abs(e0) <= r * tau).all():
+    if e0.size and not (abs(float(e0)) <= r * tau if nd == 0 else (np.abs(e0) <= r * tau).all()):
         # heading_error(), evaluated with in-place passes (same operations, same rounding).
         t1 = np.maximum((np.abs(e0) - r * tau) / r, 0.0)
         err = np.minimum(t, t1)
