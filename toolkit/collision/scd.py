@@ -277,13 +277,15 @@ def detection_zones(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray,
     dx = diff[..., 0]
     dy = diff[..., 1]
     dist = np.sqrt(dx * dx + dy * dy)
-    a_in_b = dist + ra <= rb
-    b_in_a = dist + rb <= ra
+    dist_ra = dist + ra
+    dist_rb = dist + rb
+    a_in_b = dist_ra <= rb
+    b_in_a = dist_rb <= ra
     # u is only used when neither circle contains the other, which implies dist > 0.
     safe = np.where(dist > 0.0, dist, 1.0)
-    shift = 0.5 * (dist + rb - ra) / safe
+    shift = 0.5 * (dist_rb - ra) / safe
     centre = a + shift[..., None] * diff
-    radius = 0.5 * (dist + ra + rb)
+    radius = 0.5 * (dist_ra + rb)
     # Contained circles: the larger one (a_in_b wins when both hold, i.e. equal circles).
     np.copyto(centre, a, where=b_in_a[..., None])
     np.copyto(radius, ra, where=b_in_a)
