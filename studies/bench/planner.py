@@ -303,13 +303,16 @@ def scaling(quick: bool) -> dict[str, Any]:
     qp50 = table.get("qp", {}).get(f"M50-N{ns_grid[-1]}")
     # The qp solver's previous default (OSQP on the unlifted QP, capped at 4000 ADMM
     # iterations per QP) on the same situations, in this run: the ratio carries over.
-    qp50_osqp = qp50_whole = None
+    qp50_osqp = qp50_whole = qp50_again = None
     if qp50 is not None:
         old, _, _ = _fresh_steps(50, ns_grid[-1], "qp", 1 if quick else 2, {"backend": "osqp"})
         qp50_osqp = float(np.median(old))
-        # Clarabel given every slack (no working set, solvers._pwl_qp), same situations.
+        # Clarabel given every slack (no working set, solvers._pwl_qp) on the same situations,
+        # timed next to the default again: the load of this shared machine changes between
+        # the grid's cell and here, so the ratio uses the adjacent pair.
+        again, _, _ = _fresh_steps(50, ns_grid[-1], "qp", reps)
         whole, _, _ = _fresh_steps(50, ns_grid[-1], "qp", reps, {"working_set": False})
-        qp50_whole = float(np.median(whole))
+        qp50_again, qp50_whole = float(np.median(again)), float(np.median(whole))
     return {
         "ours_ms": sa50,
         "peer": None,
@@ -324,8 +327,11 @@ def scaling(quick: bool) -> dict[str, Any]:
         "qp_M50_N20_ms": qp50,
         "qp_M50_N20_osqp_ms": qp50_osqp,
         "qp_M50_N20_speedup_vs_osqp": None if qp50_osqp is None else qp50_osqp / qp50,
+        "qp_M50_N20_again_ms": qp50_again,
         "qp_M50_N20_whole_qp_ms": qp50_whole,
-        "qp_M50_N20_speedup_vs_whole_qp": None if qp50_whole is None else qp50_whole / qp50,
+        "qp_M50_N20_speedup_vs_whole_qp": None
+        if qp50_whole is None or qp50_again is None
+        else qp50_whole / qp50_again,
         "meets_qp_M50_N20": None if qp50 is None else qp50 < REQ_QP_M50_N20_MS,
         "M": list(ms_grid),
         "N": list(ns_grid),
