@@ -61,12 +61,39 @@ def test_local_minimum_is_reached_in_the_collinear_scenario():
     unit = {"attraction": "unit"}
     ep, m = simulate("paper-s2", planner="tapf", planner_params=unit)
     assert not m["success"] and m["local_minimum_s"] is not None
-    k = ep.rows["t"].index(m["local_minimum_s"])
-    assert ep.infos[k]["f_share"] <= 0.0 < min(i["f_share"] for i in ep.infos[:k])
+    # The zero lies between the last step with a positive share and the first without.
+    share = [i["f_share"] for i in ep.infos]
+    k = next(j for j, s in enumerate(share) if s <= 0.0)
+    assert k > 0 and min(share[:k]) > 0.0
+    assert ep.rows["t"][k - 1] < m["local_minimum_s"] <= ep.rows["t"][k]
     _, m2 = simulate("paper-s2", planner="tapf", planner_params={"attraction": "linear"})
     assert m2["local_minimum_s"] is None
     _, m3 = simulate("paper-s2", planner="scd-sapf", solver="sa")
     assert m3["local_minimum_s"] is None
+
+
+def _local_minimum(share, clear_at=None, captured_at=None):
+    from toolkit.metrics import _local_minimum as lm
+
+    step_t = np.arange(len(share)) * 0.5
+    sub_t = np.arange(4 * len(share)) * 0.125
+    clearance = np.ones((sub_t.size, 1))
+    if clear_at is not None:
+        clearance[sub_t >= clear_at] = -0.1
+    return lm(np.asarray(share, float), step_t, sub_t, clearance, captured_at)
+
+
+def test_local_minimum_is_located_between_the_bracketing_steps():
+    # Zero crossing a quarter of the way from t = 1.0 (share 0.1) to t = 1.5 (share -0.3).
+    assert _local_minimum([1.0, 0.5, 0.1, -0.3, -1.0]) == pytest.approx(1.125)
+    assert _local_minimum([0.0, 1.0]) == 0.0  # the first sample is its own time
+    assert _local_minimum([1.0, 1.0, 0.0]) == 1.0  # exactly zero at a step
+    assert _local_minimum([1.0, 0.8, 0.6]) is None
+    # A collision (sub-sampled) before the interpolated zero hides it; one after does not.
+    assert _local_minimum([1.0, 0.5, 0.1, -0.3], clear_at=1.0) is None
+    assert _local_minimum([1.0, 0.5, 0.1, -0.3], clear_at=1.25) == pytest.approx(1.125)
+    assert _local_minimum([1.0, 0.5, 0.1, -0.3], captured_at=1.1) is None
+    assert _local_minimum([1.0, float("nan"), -1.0]) == 1.0  # no interpolation across a NaN
 
 
 def test_projection_mode_slows_tapf_near_an_obstacle():

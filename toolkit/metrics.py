@@ -18,9 +18,11 @@ Definitions (``docs/metrics.md`` has the full table):
   side on which the AUV went round (Section 4.1, scenario 2: "to the right").
 * ``local_minimum_s``: the first time, before capture and before any collision, at which a
   potential-field planner's net force had no component along its attraction left
-  (``Command.info["f_share"] <= 0``, :func:`toolkit.planners.tapf.force_share`): Section 4.1's
-  local minimum, where "the net force ... is zero" (``null`` if never, or for a planner that
-  reports no ``f_share``). At constant speed the AUV cannot stop there; it turns back.
+  (``Command.info["f_share"]`` reaches 0, :func:`toolkit.planners.tapf.force_share`; located
+  between the two planner steps that bracket the sign change by linear interpolation, since
+  capture and collision are located at sub-samples too): Section 4.1's local minimum, where
+  "the net force ... is zero" (``null`` if never, or for a planner that reports no
+  ``f_share``). At constant speed the AUV cannot stop there; it turns back.
 * ``step_time_ms_median`` / ``_max``: planner compute time per step (wall clock; excluded from
   determinism checks).
 """
@@ -93,7 +95,16 @@ def _local_minimum(
     sub_clearance: np.ndarray,
     captured_at: float | None,
 ) -> float | None:
-    """First step time with ``share <= 0`` before capture and the first collision."""
+    """The first zero of ``share`` before capture and the first collision (or ``None``).
+
+    ``share`` is sampled at the planner steps ``step_t``, while capture and collision are
+    located at the simulation's sub-samples. The zero is located the same way: between the
+    last step with ``share > 0`` and the first with ``share <= 0``, by linear interpolation
+    (event location, as an ODE solver locates an event between two steps); a first sample
+    already ``<= 0`` is its own time. Taking the first sample past the zero instead would
+    report it up to one step late and could put it after a collision that happened later than
+    the balance itself.
+    """
     if share is None or step_t is None:
         return None
     share = np.asarray(share, dtype=float)
@@ -103,8 +114,15 @@ def _local_minimum(
         hit = np.nonzero(np.min(sub_clearance, axis=1) < 0)[0]
         if hit.size:
             end = min(end, float(sub_t[hit[0]]))
-    idx = np.nonzero((share <= 0.0) & (step_t < end))[0]  # NaN compares False
-    return float(step_t[idx[0]]) if idx.size else None
+    idx = np.nonzero(share <= 0.0)[0]  # NaN compares False
+    if not idx.size:
+        return None
+    k = int(idx[0])
+    t_zero = float(step_t[k])
+    if k > 0 and share[k - 1] > 0.0:  # bracketed by a positive sample: interpolate
+        s0, s1 = float(share[k - 1]), float(share[k])
+        t_zero = float(step_t[k - 1]) + (t_zero - float(step_t[k - 1])) * s0 / (s0 - s1)
+    return t_zero if t_zero < end else None
 
 
 def compute_metrics(

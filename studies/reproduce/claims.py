@@ -145,7 +145,7 @@ def _outcome_claim(
     elif want == "deadlock":
         lm = m.get("local_minimum_s")
         how = (
-            [f"net force along the attraction reaches zero at {lm:.1f} s"] if lm is not None else []
+            [f"net force along the attraction reaches zero at {lm:.2f} s"] if lm is not None else []
         )
         how += ["stops making progress"] if m["deadlock"] else []
         verdict, reason = "reproduced", f"local minimum ({' and '.join(how)}), then {fate}"

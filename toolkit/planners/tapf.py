@@ -141,7 +141,7 @@ def force_share(f: np.ndarray, f_att: np.ndarray) -> float:
     repulsive forces ... are equal in magnitude but opposite in direction to the target
     attraction force"; the remedy makes "the net force at this point ... not zero"); negative
     once they outweigh it. ``info["f_share"]`` of every TAPF step; the episode metric
-    ``local_minimum_s`` is the first time it is <= 0.
+    ``local_minimum_s`` is the first time it reaches 0 (interpolated between steps).
     """
     a2 = float(f_att[0] ** 2 + f_att[1] ** 2)
     if a2 <= 0.0:
