@@ -39,12 +39,18 @@ class Weights(BaseModel):
     sprinted to ``max_speed`` whenever SCD flagged a risk. 0.9 is the middle of the range
     that ``auvoa tune`` found best on the scenario families and that satisfies the bound
     (``docs/scd-sapf.md``, "Speed policy").
+
+    ``heading`` (0.1, per radian of heading change) was chosen the same way, once, on the
+    scenario families with the other weights at these values: ``auvoa tune --config
+    studies/configs/tune-scd-sapf-heading.toml`` found the objective flat at its best for
+    0.05-0.18 (best 0.117); the former 1.0 scored worse on tuning and on held-out family
+    draws alike (``docs/scd-sapf.md``, "Heading weight").
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     risk: float = Field(default=10.0, ge=0.0)
-    heading: float = Field(default=1.0, ge=0.0)
+    heading: float = Field(default=0.1, ge=0.0)
     speed: float = Field(default=0.9, ge=0.0)
     goal: float = Field(default=0.5, ge=0.0)
     fov: float = Field(default=10.0, ge=0.0)
