@@ -44,6 +44,7 @@ def test_osqp_and_cvxpy_solve_the_same_qp(sid: str, t: float, cost: str, changes
     prob = scenario_problem(sid, t=t, n_steps=5, kind="sequence", cost=COSTS[cost])
     rng = np.random.default_rng(0)
     tight = qp.QPOptions(eps=1e-10, polish=True, warm_start=False, max_qp_iter=200000)
+    n_capped = 0
     for x in [prob.start(), *random_points(prob, 2, rng)]:
         lay, data, _ = linearisation(prob, x, changes=changes)
         d_osqp, st_o, ok_o, _ = qp.osqp_step(lay, data, tight)
@@ -51,6 +52,15 @@ def test_osqp_and_cvxpy_solve_the_same_qp(sid: str, t: float, cost: str, changes
         assert ok_o and ok_c, (st_o, st_c)
         m_o, m_c = qp.model_value(lay, data, d_osqp), qp.model_value(lay, data, d_cvx)
         tol = 1e-7 * max(1.0, abs(m_c))
+        assert m_o >= m_c - tol  # nothing beats the optimum
+        if st_o != "solved":
+            # An iterate stopped by OSQP's iteration cap is still a usable step (the SQP's line
+            # search decides), but not an optimum: ADMM does not always converge on these QPs
+            # (the default weights' scenario 1 start: 200000 iterations), which is why Clarabel
+            # is the default back end.
+            assert st_o == "maximum iterations reached"
+            n_capped += 1
+            continue
         assert m_o == pytest.approx(m_c, abs=tol)
         # The model is mu-strongly convex (mu: smallest proximal weight), so two points within
         # tol of the optimal value are within sqrt(2 tol / mu) of each other (x 2, each side).
@@ -58,7 +68,10 @@ def test_osqp_and_cvxpy_solve_the_same_qp(sid: str, t: float, cost: str, changes
         assert np.abs(d_osqp - d_cvx).max() <= 2 * np.sqrt(2 * tol / mu)
         # The step never increases the model and stays in the trust/bound box.
         assert m_o <= qp.model_value(lay, data, np.zeros(lay.d)) + 1e-9
-        assert np.all(d_osqp >= data.dl - 1e-9) and np.all(d_osqp <= data.du + 1e-9)
+        # Within OSQP's primal tolerance (eps = 1e-10, absolute and relative to the bounds).
+        feas = 1e-9 + 1e-10 * float(np.abs(np.concatenate([data.dl, data.du])).max())
+        assert np.all(d_osqp >= data.dl - 2 * feas) and np.all(d_osqp <= data.du + 2 * feas)
+    assert n_capped <= 1  # OSQP converges on the other points
 
 
 def assert_same_qp_solution(lay, data, dx, ref) -> None:

@@ -86,7 +86,7 @@ def test_deadlock_claim_holds_when_tapf_reaches_the_force_balance_then_fails():
     runs["s2-tapf"] = [m(success=False, collision=True, lm=13.5)]
     c = by_id(runs)["s2-tapf-deadlock"]
     assert c.verdict == "reproduced"
-    assert "13.5 s" in c.reason and "collision" in c.reason
+    assert "13.50 s" in c.reason and "collision" in c.reason
     runs["s2-tapf"] = [m(success=True, lm=13.5)]  # escaped it: no deadlock failure
     assert by_id(runs)["s2-tapf-deadlock"].verdict == "not reproduced"
 
