@@ -150,7 +150,7 @@ DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
         Param(name="tracker.fuzzy.acceleration_scale", low=0.2, high=5.0, log=True),
         Param(name="tracker.fuzzy.innovation_scale", low=1.0, high=6.0),
         Param(name="planner.cost.weights.risk", low=1.0, high=100.0, log=True),
-        Param(name="planner.cost.weights.heading", low=0.1, high=10.0, log=True),
+        Param(name="planner.cost.weights.heading", low=0.01, high=10.0, log=True),
         Param(name="planner.cost.weights.speed", low=0.05, high=5.0, log=True),
         Param(name="planner.cost.weights.goal", low=0.05, high=5.0, log=True),
     ),
