@@ -78,6 +78,19 @@ def check_choice(obj: object, name: str, choices: Iterable[str]) -> str:
     return v
 
 
+_DEFAULTS: dict[type, Any] = {}
+
+
+def _defaults(cls: type[T]) -> T:
+    """The default instance of a frozen options class, built and validated once: a solve
+    without options (``solvers.minimize(..., options=None)``) then reuses it, with whatever it
+    caches (the SA's schedule), instead of validating a new one per call."""
+    got = _DEFAULTS.get(cls)
+    if got is None:
+        got = _DEFAULTS[cls] = cls()
+    return got
+
+
 def parse_options(cls: type[T], options: Mapping[str, Any] | T | None, *, method: str) -> T:
     """Build ``cls`` from a mapping of option values, or pass an instance of ``cls`` through.
 
@@ -97,7 +110,7 @@ def parse_options(cls: type[T], options: Mapping[str, Any] | T | None, *, method
         neither a mapping nor an instance of ``cls``.
     """
     if options is None:
-        return cls()
+        return _defaults(cls)
     if isinstance(options, cls):
         return options
     if not isinstance(options, Mapping):
