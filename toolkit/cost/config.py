@@ -50,7 +50,7 @@ class Weights(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     risk: float = Field(default=10.0, ge=0.0)
-    heading: float = Field(default=0.1, ge=0.0)
+    heading: float = Field(default=0.35, ge=0.0)
     speed: float = Field(default=0.9, ge=0.0)
     goal: float = Field(default=0.5, ge=0.0)
     fov: float = Field(default=10.0, ge=0.0)
