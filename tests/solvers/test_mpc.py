@@ -15,8 +15,7 @@ import pytest
 import solvers
 from solvers._cases import CountingProblem, scenario_problem, with_nan_data
 from solvers._start import local_start
-from toolkit.cost import AvoidanceProblem, CostConfig
-from toolkit.cost.config import Weights
+from toolkit.cost import AvoidanceProblem
 from toolkit.optim import STATUS_BUDGET, STATUS_FAILED, STATUS_OK, Budget
 
 METHODS = ["sqp", "rti", "ipopt", "sqpmethod"]
@@ -29,9 +28,6 @@ CASES = {
     "s3-sequence": ("paper-s3", 8.0, "sequence"),
     "s1-potential-field": ("paper-s1", 12.0, "potential-field"),
 }
-
-
-_HEADING_1 = CostConfig(weights=Weights(heading=1.0))
 
 
 def case(name: str):
@@ -65,12 +61,7 @@ def test_result_is_usable_true_cost_and_no_worse_than_x0(method: str, name: str)
     "name", ["s1-sequence", "s4-sequence-early", "s2-sequence", "s1-potential-field"]
 )
 def test_own_sqp_and_ipopt_find_the_same_local_minimum(name: str) -> None:
-    # At the former heading weight 1.0 each of these problems has one local minimum reachable
-    # from the start. At the default 0.1 turning is cheap and scenario 1's sequence problem has
-    # two: the own SQP reaches 29.54, IPOPT 30.27 (both stationary). The test is that the two
-    # methods agree on a minimum, so it keeps the problems where that minimum is unique.
-    sid, t, kind = CASES[name]
-    prob = scenario_problem(sid, t=t, n_steps=5, kind=kind, cost=_HEADING_1)
+    prob = case(name)
     a = solvers.minimize(prob, prob.start(), method="mpc", options={"method": "sqp"})
     b = solvers.minimize(prob, prob.start(), method="mpc", options={"method": "ipopt"})
     assert a.status == STATUS_OK and b.status == STATUS_OK
