@@ -40,11 +40,11 @@ class Weights(BaseModel):
     that ``auvoa tune`` found best on the scenario families and that satisfies the bound
     (``docs/scd-sapf.md``, "Speed policy").
 
-    ``heading`` (0.1, per radian of heading change) was chosen the same way, once, on the
-    scenario families with the other weights at these values: ``auvoa tune --config
-    studies/configs/tune-scd-sapf-heading.toml`` found the objective flat at its best for
-    0.05-0.18 (best 0.117); the former 1.0 scored worse on tuning and on held-out family
-    draws alike (``docs/scd-sapf.md``, "Heading weight").
+    ``heading`` (0.35, per radian of heading change) was chosen the same way, once, on the
+    scenario families (seed 0, like the baselines') with the other weights at these values:
+    ``auvoa tune --config studies/configs/tune-scd-sapf-heading.toml`` found its best at 0.353
+    and the objective flat from 0.03 to 0.35 apart from single lost encounters; the former 1.0
+    scored worse there and on held-out family draws (``docs/scd-sapf.md``, "Heading weight").
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
