@@ -40,17 +40,18 @@ class Weights(BaseModel):
     that ``auvoa tune`` found best on the scenario families and that satisfies the bound
     (``docs/scd-sapf.md``, "Speed policy").
 
-    ``heading`` (0.35, per radian of heading change) was chosen the same way, once, on the
-    scenario families (seed 0, like the baselines') with the other weights at these values:
-    ``auvoa tune --config studies/configs/tune-scd-sapf-heading.toml`` found its best at 0.353
-    and the objective flat from 0.03 to 0.35 apart from single lost encounters; the former 1.0
-    scored worse there and on held-out family draws (``docs/scd-sapf.md``, "Heading weight").
+    ``heading`` stays 1.0 (per radian). Tuned alone on the scenario families
+    (``auvoa tune --config studies/configs/tune-scd-sapf-heading.toml``) a lower weight scores
+    better (best 0.35), but it makes turning cheap, and the potential-field turn for a crossing
+    obstacle runs along the obstacle's track: at the file speed of paper scenario 4 it loses the
+    race with the accelerating obstacle by 1.2 cm, which 1.0 wins by 0.47 m. Not adopted
+    (``docs/scd-sapf.md``, "Heading weight").
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     risk: float = Field(default=10.0, ge=0.0)
-    heading: float = Field(default=0.35, ge=0.0)
+    heading: float = Field(default=1.0, ge=0.0)
     speed: float = Field(default=0.9, ge=0.0)
     goal: float = Field(default=0.5, ge=0.0)
     fov: float = Field(default=10.0, ge=0.0)
