@@ -8,7 +8,9 @@
   not capture;
 * the encounter, zoomed: the AUV and the nearest obstacle around their closest approach, the
   obstacle's safety circle and the AUV's position at the same few times, each circle labelled
-  with its time;
+  with its time; for a potential-field planner that reached Section 4.1's local minimum
+  (metric ``local_minimum_s``), a black diamond where the AUV was then (and a dashed line at
+  that time in the time series);
 * time series over the whole run: speed and course (Fig. 14), and, when the planner recorded
   them, the repulsion gains (Fig. 13d, with the steps SCD flagged shaded) and the risk radii
   (Fig. 15c).
@@ -164,12 +166,30 @@ def _encounter(ep: Episode, r: dict[str, np.ndarray]) -> _Encounter | None:
     return _Encounter(step, obstacle, np.arange(lo, hi + 1), collision)
 
 
+def _local_minimum_point(
+    ep: Episode, r: dict[str, np.ndarray]
+) -> tuple[float, float, float] | None:
+    """``(t, x, y)`` of the AUV at the force balance (``local_minimum_s``, located between two
+    recorded steps): its recorded positions interpolated linearly; ``None`` if never reached."""
+    t_lm = ep.metrics.local_minimum_s
+    if t_lm is None or len(r["t"]) == 0:
+        return None
+    t = r["t"]
+    return (
+        float(t_lm),
+        float(np.interp(t_lm, t, r["auv_x"])),
+        float(np.interp(t_lm, t, r["auv_y"])),
+    )
+
+
 def _outcome(ep: Episode, enc: _Encounter | None = None) -> str:
     m = ep.metrics
     tt = m.tracking_time_s
     if m.collision:
         at = f" at {enc.collision[0]:.1f} s" if enc is not None and enc.collision else ""
-        return f"collision{at}" + (f" (captured at {tt:.1f} s)" if tt is not None else "")
+        lm = m.local_minimum_s
+        bal = f", after the force balance at {lm:.1f} s" if lm is not None else ""
+        return f"collision{at}{bal}" + (f" (captured at {tt:.1f} s)" if tt is not None else "")
     if m.success:
         return f"success, tracking time {tt:.1f} s"
     return f"not captured in {m.final_time_s:.0f} s"
@@ -289,6 +309,12 @@ def _zoom(
         )  # fmt: skip
     if enc.collision is not None:
         _mark_outcome(ax, ep, r, enc)
+    lm = _local_minimum_point(ep, r)
+    if lm is not None and r["t"][w[0]] <= lm[0] <= r["t"][w[-1]]:
+        ax.plot(
+            lm[1], lm[2], "D", color="k", mfc="none", mew=1.4, ms=9, zorder=7,
+            label=f"force balance ({lm[0]:.2f} s)",
+        )  # fmt: skip
     xs = np.r_[r["auv_x"][w], r[f"obs{i}_x"][w]]
     ys = np.r_[r["auv_y"][w], r[f"obs{i}_y"][w]]
     _frame(ax, xs, ys, pad=rad + 1.0, min_span=8.0)
@@ -403,6 +429,8 @@ def episode_figure(ep: Episode, *, label: str | None = None) -> Any:
         ax.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + 1.0)
         if enc is not None and enc.collision is not None:
             ax.axvline(enc.collision[0], color="red", lw=0.8, ls=":")
+        if ep.metrics.local_minimum_s is not None:
+            ax.axvline(ep.metrics.local_minimum_s, color="k", lw=0.8, ls="--")
     axes[-1].set_xlabel("t (s)")
     has_risk = _series(ep, "risk") is not None
     axes[0].set_title(

@@ -78,3 +78,27 @@ def test_figures_are_matplotlib_figures_with_the_label_in_the_title(collided):
 def test_comparison_figure_refuses_no_episodes():
     with pytest.raises(ValueError, match="episodes"):
         comparison_figure([], title="none")
+
+
+def test_the_force_balance_is_marked_where_the_auv_was_then():
+    """Section 4.1: scenario 1's TAPF (unit attraction) reaches the force balance between two
+    steps, before it is hit; the figure marks the AUV there and says so in its title."""
+    from studies.plots import _local_minimum_point, _rows
+
+    ep, m = simulate("paper-s1", planner="tapf", planner_params={"attraction": "unit"})
+    t_lm = m["local_minimum_s"]
+    assert t_lm is not None and m["collision"]
+    t, x, y = _local_minimum_point(ep, _rows(ep))
+    r = {k: np.asarray(v) for k, v in ep.rows.items()}
+    k = int(np.searchsorted(r["t"], t_lm))
+    assert t == t_lm and r["t"][k - 1] < t_lm < r["t"][k]
+    lo_x, hi_x = sorted((r["auv_x"][k - 1], r["auv_x"][k]))
+    lo_y, hi_y = sorted((r["auv_y"][k - 1], r["auv_y"][k]))
+    assert lo_x <= x <= hi_x and lo_y <= y <= hi_y
+    fig = episode_figure(ep)
+    assert "after the force balance at 13.5 s" in fig._suptitle.get_text()
+    labels = [h.get_label() for a in fig.axes for h in a.get_lines()]
+    assert any(lab.startswith("force balance (13.52 s)") for lab in labels)
+    # A run that never reaches the balance (linear attraction, Section 4.1) gets no marker.
+    ep2, _ = simulate("paper-s1", planner="tapf", planner_params={"attraction": "linear"})
+    assert _local_minimum_point(ep2, _rows(ep2)) is None
