@@ -40,8 +40,8 @@ to ``qp_tol`` (1e-9) in 10-20 iterations whatever the number of slacks. In a cro
 :func:`solvers._pwl_qp.solve`): the entries whose kink lies near the minimiser, seeded at the
 minimiser of a smoothed model, every other entry on the channel it takes there; the step is
 the whole QP's minimiser, certified (it is re-solved with more entries until every fixed
-channel is the largest at the step), with 1-40 slacks instead of ~1000 at M = 50, N = 20. OSQP (ADMM, the
-previous default, ``backend="osqp"``) needs thousands of iterations on these LP-like QPs
+channel is the largest at the step), with 1-40 slacks instead of ~1000 at M = 50, N = 20.
+OSQP (ADMM, the previous default, ``backend="osqp"``) needs thousands of iterations on these LP-like QPs
 once hundreds of entries have a kink in the box (every obstacle-step of a crowded step: it
 then stops at ``max_qp_iter``). ``backend="cvxpy"`` states the same QP with cvxpy
 parameters (DPP) and solves it with Clarabel: a readable check, tested to give the same

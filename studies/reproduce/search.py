@@ -41,7 +41,8 @@ PLANNER_AXES = ("tapf_attraction", "tapf_speed", "auv_speed", "s5_noise", "obsta
 #: Largest group evaluated exhaustively; larger groups are sampled with Optuna.
 MAX_EXHAUSTIVE = 128
 #: Seeds of the noisy scenario and of the Section 4.2 cells (full / --quick): the full search
-#: runs the noisy scenario on the claim pages' 20 seeds, so that the primary set's row agrees with them.
+#: runs the noisy scenario on the claim pages' 20 seeds, so that the primary set's row agrees
+#: with them.
 SEEDS = {"full": (20, 5), "quick": (2, 2)}
 
 
