@@ -576,32 +576,23 @@ def _loop_batch_single(
             thr = thresh.ravel().tolist()
             for i in range(k1 - k0):
                 nit += 1
+                n = L if nit <= n_full else props - n_full * L
+                if n == L:
+                    d_i, lo_i, hi_i = delta[i], lo, hi
+                else:  # a last level truncated by max_evals
+                    d_i, lo_i, hi_i = delta[i][:, :n], lo[:, :n], hi[:, :n]
+                    shape = (n,)
+                if kernel is not None:  # into the solve's own buffer
+                    P = buf if n == L else buf[:, :n]
+                    np.add(d_i, cur, out=P)
+                else:
+                    P = d_i + cur
+                np.maximum(P, lo_i, out=P)
+                np.minimum(P, hi_i, out=P)
                 if kernel is not None:
-                    n = L if nit <= n_full else props - n_full * L
-                    if n == L:
-                        P = buf
-                        np.add(delta[i], cur, out=P)
-                        np.maximum(P, lo, out=P)
-                        np.minimum(P, hi, out=P)
-                        f = vals
-                    else:  # a last level truncated by max_evals
-                        P = buf[:, :n]
-                        np.add(delta[i][:, :n], cur, out=P)
-                        np.maximum(P, lo[:, :n], out=P)
-                        np.minimum(P, hi[:, :n], out=P)
-                        f = vals[:n]
+                    f = vals if n == L else vals[:n]
                     kernel(buf_address, 1, L, n, vals_address)
                 else:
-                    if nit <= n_full:
-                        P = delta[i] + cur
-                        np.maximum(P, lo, out=P)
-                        np.minimum(P, hi, out=P)
-                    else:  # a last level truncated by max_evals
-                        n = props - n_full * L
-                        P = delta[i][:, :n] + cur
-                        np.maximum(P, lo[:, :n], out=P)
-                        np.minimum(P, hi[:, :n], out=P)
-                        shape = (n,)
                     try:
                         f = np.asarray(evaluate(P.T), dtype=np.float64)
                     except Exception as exc:  # a STATUS_FAILED result, never an exception
