@@ -40,6 +40,7 @@ COSTS = {
     "default": CostConfig(),
     "paper": cost_preset("paper"),
     "obstacle-step": CostConfig(clearance="obstacle", mask="step", radius="risk"),
+    "approach": CostConfig(weights=Weights(approach=5.0), approach_horizon=4.0),
     "paper-l-zone-mask": CostConfig(
         clearance="paper", radius="zone", mask="obstacle", weights=Weights(fov=3.0, goal=2.0)
     ),

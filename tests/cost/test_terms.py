@@ -55,13 +55,19 @@ def make_ctx(**kw):
         f_att=np.array([[0.0, 1.0]]),
         f_rep=np.array([[1.0, 0.0]]),
         flagged=np.array([True]),
+        obs_xn=np.array([[3.0]]),
+        obs_yn=np.array([[4.0]]),
+        obs_vxn=np.array([[0.0]]),
+        obs_vyn=np.array([[0.0]]),
+        approach_radius=np.array([[2.0]]),
+        approach_horizon=5.0,
     )
     base.update(kw)
     return CostContext(**base)
 
 
 def only(term, **cfg):
-    weights = {k: 0.0 for k in ("risk", "heading", "speed", "goal", "fov")}
+    weights = {k: 0.0 for k in ("risk", "heading", "speed", "goal", "fov", "approach")}
     weights[term] = 1.0
     return CostConfig(weights=Weights(**weights), **cfg)
 
@@ -168,6 +174,80 @@ def test_goal_is_the_predicted_distance_at_step_n():
     p = _auv_path(0.2, 1.5, ctx)
     got = direct(ctx, only("goal"), [0.2, 1.5])
     assert got[0] == pytest.approx(math.hypot(10.0 - p[-1, 0], p[-1, 1]), rel=1e-13)
+
+
+def _closest_approach(psi_c, v_c, ctx, horizon):
+    """The closest distance after step N, by a bounded scalar search (independent of the term's
+    closed form): AUV and obstacle carried on at their step-N velocities."""
+    from scipy.optimize import minimize_scalar
+
+    px, py, psi, v = rollout(
+        NUMPY, ctx.x0, ctx.y0, ctx.psi0, ctx.v0, psi_c, v_c, dt=DT, n_steps=N, params=PARAMS
+    )
+    a = np.array([px[-1], py[-1]])
+    va = v[-1] * np.array([math.cos(psi[-1]), math.sin(psi[-1])])
+    o = np.array([ctx.obs_xn[0, 0], ctx.obs_yn[0, 0]])
+    vo = np.array([ctx.obs_vxn[0, 0], ctx.obs_vyn[0, 0]])
+
+    def dist(t):
+        return float(np.hypot(*((a + va * t) - (o + vo * t))))
+
+    if horizon == 0.0:
+        return dist(0.0)
+    res = minimize_scalar(dist, bounds=(0.0, horizon), method="bounded", options={"xatol": 1e-10})
+    return min(res.fun, dist(0.0), dist(horizon))
+
+
+@pytest.mark.parametrize(
+    ("obs", "vel", "horizon"),
+    [
+        ((6.0, 3.0), (0.0, -1.5), 5.0),  # crosses the AUV's course after the horizon
+        ((6.0, 3.0), (0.0, 1.5), 5.0),  # moving away: the closest approach is at step N
+        ((9.0, 0.5), (-1.0, 0.0), 5.0),  # head-on
+        ((9.0, 0.5), (-1.0, 0.0), 0.5),  # head-on, a short look past the horizon
+        ((9.0, 0.5), (-1.0, 0.0), 0.0),  # no look past the horizon: the distance at step N
+        ((40.0, 0.0), (0.0, 0.0), 5.0),  # out of reach: no penalty
+    ],
+)
+def test_approach_is_the_hinge_on_the_closest_approach_past_the_horizon(obs, vel, horizon):
+    ctx = make_ctx(
+        obs_xn=np.array([[obs[0]]]),
+        obs_yn=np.array([[obs[1]]]),
+        obs_vxn=np.array([[vel[0]]]),
+        obs_vyn=np.array([[vel[1]]]),
+        approach_radius=np.array([[4.0]]),
+        approach_horizon=horizon,
+    )
+    for x in ([0.0, 1.0], [0.4, 1.6], [-0.3, 0.5]):
+        expect = max(0.0, 4.0 - _closest_approach(x[0], x[1], ctx, horizon))
+        assert direct(ctx, only("approach"), x)[0] == pytest.approx(expect, rel=1e-9, abs=1e-9)
+
+
+def test_approach_sees_the_end_of_a_race_that_the_horizon_cuts_off():
+    # An obstacle 6 m ahead-right, crossing toward the AUV's course: within the N steps it never
+    # reaches the risk radius, but carried on it would pass within it; braking avoids that.
+    ctx = make_ctx(
+        centre_x=np.full((1, N), 40.0),
+        centre_y=np.full((1, N), 40.0),
+        obs_xn=np.array([[5.0]]),
+        obs_yn=np.array([[4.0]]),
+        obs_vxn=np.array([[0.0]]),
+        obs_vyn=np.array([[-1.0]]),
+        approach_radius=np.array([[1.5]]),
+    )
+    cfg = CostConfig(
+        weights=Weights(risk=10.0, heading=0.0, speed=0.0, goal=0.0, fov=0.0, approach=1.0)
+    )
+    keep, brake = direct(ctx, cfg, [0.0, 1.5])[0], direct(ctx, cfg, [0.0, 0.1])[0]
+    assert direct(ctx, only("risk"), [0.0, 1.5])[0] == 0.0
+    assert keep > 0.0
+    assert brake == 0.0
+    # Off by default: the stock objective has no approach term.
+    assert Weights().approach == 0.0
+    assert (
+        direct(ctx, CostConfig(), [0.0, 1.5])[0]
+        == direct(ctx, CostConfig(weights=Weights(approach=0.0)), [0.0, 1.5])[0]
+    )
 
 
 @pytest.mark.parametrize(("psi_c", "expect"), [(0.3, 0.0), (0.7, 0.2), (-0.9, 0.4)])

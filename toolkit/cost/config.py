@@ -55,6 +55,7 @@ class Weights(BaseModel):
     speed: float = Field(default=0.9, ge=0.0)
     goal: float = Field(default=0.5, ge=0.0)
     fov: float = Field(default=10.0, ge=0.0)
+    approach: float = Field(default=0.0, ge=0.0)
 
 
 class CostConfig(BaseModel):
@@ -89,6 +90,10 @@ class CostConfig(BaseModel):
         each term in its own unit).
     softplus_beta : float
         ``beta`` of the softplus, 1/unit of its argument.
+    approach_horizon : float
+        How far past step N the ``approach`` term looks, s: the closest approach of the AUV
+        and each obstacle, both carried on from step N at their step-N velocities, within
+        this time.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -102,6 +107,7 @@ class CostConfig(BaseModel):
     smooth: bool = False
     smooth_eps: float = Field(default=1e-2, gt=0.0)
     softplus_beta: float = Field(default=10.0, gt=0.0)
+    approach_horizon: float = Field(default=5.0, ge=0.0, le=600.0)
 
     @property
     def effective_phi(self) -> Phi:

@@ -63,6 +63,14 @@ class CostContext:
         (``DecisionConfig.repulsion``); zero for unflagged obstacles.
     flagged : ndarray of bool, shape (M,)
         Obstacles flagged by SCD.
+    obs_xn, obs_yn : ndarray, shape (M, 1)
+        Predicted obstacle positions at step N, m (the ``approach`` term).
+    obs_vxn, obs_vyn : ndarray, shape (M, 1)
+        Predicted obstacle velocities over the last prediction step, m/s.
+    approach_radius : ndarray, shape (M, 1)
+        Eq. (17) risk radius at step N, m.
+    approach_horizon : float
+        ``CostConfig.approach_horizon``, s.
 
     ``m``, ``n``, ``dt``, ``params`` and ``substeps`` are structure (:data:`STRUCTURE`);
     the other fields are the step's data.
@@ -91,6 +99,12 @@ class CostContext:
     f_att: np.ndarray
     f_rep: np.ndarray
     flagged: np.ndarray
+    obs_xn: np.ndarray
+    obs_yn: np.ndarray
+    obs_vxn: np.ndarray
+    obs_vyn: np.ndarray
+    approach_radius: np.ndarray
+    approach_horizon: float
 
 
 def attraction_vector(
@@ -190,6 +204,9 @@ def build_context(
     else:
         mask = scd.risk.astype(float)
     p0 = np.array([auv.x, auv.y])
+    obs = scd.obstacle_positions
+    m = scd.n_obstacles
+    obs_v = (obs[:, n, :] - obs[:, n - 1, :]) / float(dt) if n >= 1 else np.zeros((m, 2))
     lo, hi = fov_heading_window(p0, tp[1], params.fov)
     f_att = attraction_vector(p0, tgt, form=decision.attraction, k_att=decision.k_att)
     return CostContext(
@@ -216,4 +233,10 @@ def build_context(
         f_att=f_att.reshape(1, 2),
         f_rep=_repulsion(scd.repulsion, decision.repulsion),
         flagged=scd.flagged,
+        obs_xn=np.ascontiguousarray(obs[:, n, 0:1]),
+        obs_yn=np.ascontiguousarray(obs[:, n, 1:2]),
+        obs_vxn=np.ascontiguousarray(obs_v[:, 0:1]),
+        obs_vyn=np.ascontiguousarray(obs_v[:, 1:2]),
+        approach_radius=np.ascontiguousarray(scd.radii[:, n : n + 1]),
+        approach_horizon=float(cost.approach_horizon),
     )

@@ -29,6 +29,10 @@ Terms (weights in :class:`~toolkit.cost.config.Weights`):
     ``sum_c change(V_c - V_{c-1})``, ``V_0`` the current speed: Eq. (20)'s ``|V - V_0|``.
 ``goal``
     Distance from the AUV's predicted position at step N to the target's (not in Eq. 20).
+``approach``
+    ``sum_i phi(R_iN - d_cpa,i)``: beyond the horizon (not in Eq. 20). The AUV and each
+    obstacle carried on from step N at their step-N velocities; ``d_cpa,i`` their closest
+    distance within ``CostConfig.approach_horizon`` seconds. Weight 0 (off) by default.
 ``fov``
     ``hinge(|wrap(psi_c1 - beta)| - alpha/2)``: how far the next commanded heading leaves the
     Eq. (3) window ``beta +- alpha/2`` (:func:`toolkit.vehicle.fov_heading_window`, bearing
@@ -53,6 +57,7 @@ __all__ = [
     "TERMS",
     "Settings",
     "Term",
+    "approach_margin",
     "convex_outer",
     "outer",
     "outer_value",
@@ -262,6 +267,35 @@ def _goal_distance(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) -> 
     return bk.xp.sqrt(dx * dx + dy * dy + eps2)
 
 
+def approach_margin(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) -> Any:
+    """``R_iN - d_cpa,i`` per obstacle, the inner map of the ``approach`` term.
+
+    From step N the AUV is carried on at its predicted step-N velocity
+    ``v_N (cos psi_N, sin psi_N)`` and obstacle i at its velocity over the last prediction
+    step; ``d_cpa,i = |r + w t*|`` with ``r`` the relative position at step N, ``w`` the
+    relative velocity and ``t* = clip(-r.w / |w|^2, 0, T)``, ``T = approach_horizon``: the
+    closest approach within T seconds past the horizon (``sqrt(|.|^2 + eps^2)`` when smooth).
+    It sees the end of a race that the N-step horizon cuts off. Shape: the backend's
+    per-obstacle layout (one entry per obstacle).
+    """
+    xp = bk.xp
+    const = bk.obstacle_const
+    px = bk.last(traj.px)
+    py = bk.last(traj.py)
+    psi = bk.last(traj.psi)
+    v = bk.last(traj.v)
+    rx = px - const(ctx.obs_xn)
+    ry = py - const(ctx.obs_yn)
+    wx = v * xp.cos(psi) - const(ctx.obs_vxn)
+    wy = v * xp.sin(psi) - const(ctx.obs_vyn)
+    t = -(rx * wx + ry * wy) / (wx * wx + wy * wy + 1e-9)
+    t = xp.fmin(xp.fmax(t, 0.0), ctx.approach_horizon)
+    dx = rx + wx * t
+    dy = ry + wy * t
+    eps2 = s.eps * s.eps if s.smooth else 0.0
+    return const(ctx.approach_radius) - xp.sqrt(dx * dx + dy * dy + eps2)
+
+
 def _fov_offset(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) -> Any:
     """``wrap(psi_c1 - beta)``: the next commanded heading relative to the Eq. (3) window's
     centre (only the first command: the window is the next step's)."""
@@ -281,6 +315,12 @@ TERMS: dict[str, Term] = {
         Term("heading", _heading_changes, lambda s: s.change),
         Term("speed", _speed_changes, lambda s: s.change),
         Term("goal", _goal_distance, lambda s: "linear"),
+        Term(
+            "approach",
+            approach_margin,
+            lambda s: "smooth-hinge" if s.smooth else "hinge",
+            active=lambda ctx: ctx.m > 0,
+        ),
         Term(
             "fov",
             _fov_offset,
