@@ -153,6 +153,7 @@ DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
         Param(name="planner.cost.weights.heading", low=0.01, high=10.0, log=True),
         Param(name="planner.cost.weights.speed", low=0.05, high=5.0, log=True),
         Param(name="planner.cost.weights.goal", low=0.05, high=5.0, log=True),
+        Param(name="planner.cost.weights.approach", low=0.0, high=30.0),
     ),
     "tapf": (
         Param(name="planner.k_att", low=0.2, high=5.0, log=True),

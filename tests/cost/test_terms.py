@@ -242,12 +242,12 @@ def test_approach_sees_the_end_of_a_race_that_the_horizon_cuts_off():
     assert direct(ctx, only("risk"), [0.0, 1.5])[0] == 0.0
     assert keep > 0.0
     assert brake == 0.0
-    # Off by default: the stock objective has no approach term.
-    assert Weights().approach == 0.0
-    assert (
-        direct(ctx, CostConfig(), [0.0, 1.5])[0]
-        == direct(ctx, CostConfig(weights=Weights(approach=0.0)), [0.0, 1.5])[0]
+    # A zero weight removes it; the paper preset has none.
+    off = CostConfig(
+        weights=Weights(risk=10.0, heading=0.0, speed=0.0, goal=0.0, fov=0.0, approach=0.0)
     )
+    assert direct(ctx, off, [0.0, 1.5])[0] == 0.0
+    assert cost_preset("paper").weights.approach == 0.0
 
 
 @pytest.mark.parametrize(("psi_c", "expect"), [(0.3, 0.0), (0.7, 0.2), (-0.9, 0.4)])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from toolkit.collision import RiskRadiusConfig, ScdConfig
-from toolkit.cost import DecisionConfig, cost_preset
+from toolkit.cost import CostConfig, DecisionConfig, Weights, cost_preset
 from toolkit.optim import STATUS_FAILED, STATUS_OK, Budget, OptimizeResult, Problem
 from toolkit.planners.base import Observation, Planner
 from toolkit.planners.scd_sapf import (
@@ -169,10 +169,20 @@ def test_collinear_head_on_turns_to_starboard():
 
 
 def test_slowing_down_is_an_avoidance_option():
-    # With the default v_min the cheapest way to keep out of the zones over the horizon is to
-    # slow down (no heading or field-of-view cost): the optimiser may change speed (Sec. 4.3).
-    cmd = _planner().plan(_obs(AUV, HEAD_ON))
+    # Without the approach term the cheapest way to keep out of the zones over the horizon is
+    # to slow down (no heading or field-of-view cost): the optimiser may change speed (Sec. 4.3).
+    cfg = ScdSapfConfig(cost=CostConfig(weights=Weights(approach=0.0)))
+    cmd = _planner(cfg).plan(_obs(AUV, HEAD_ON))
     assert cmd.info["mode"] == MODE_AVOID and cmd.v_c < 0.5
+
+
+def test_the_approach_term_turns_away_from_an_obstacle_that_keeps_coming():
+    # Stopping in front of a head-on obstacle keeps it out of the 2.5 s horizon, but it keeps
+    # coming: past the horizon its closest approach is a hit. With the approach term (default)
+    # the planner turns away instead of waiting for it.
+    cmd = _planner().plan(_obs(AUV, HEAD_ON))
+    assert cmd.info["mode"] == MODE_AVOID and cmd.v_c > 0.5
+    assert abs(cmd.psi_c - AUV.psi) > 0.5
 
 
 def test_risk_radius_is_reported_per_obstacle():
@@ -343,3 +353,15 @@ def test_closed_loop_scenario_4_at_the_derived_speed_passes_without_sprinting():
     ep = run_episode(spec, ScdSapfPlanner(ScdSapfConfig(), _sa()), seed=0)
     assert ep.metrics.success and ep.metrics.min_clearance_m > 0.5
     assert max(ep.rows["auv_speed"]) <= 0.88 + 0.01  # slows down, never speeds up
+
+
+def test_closed_loop_scenario_4_at_the_file_speed_passes_behind_instead_of_racing():
+    # At 1.0 m/s the race with the accelerating crosser is decided after the 2.5 s horizon:
+    # without the approach term SCD-SAPF sprinted (2 m/s) and, with the heading weight at 0.35,
+    # lost it by 1.2 cm. The approach term sees the closest approach past the horizon.
+    from toolkit.scenarios import make
+    from toolkit.simulation import run_episode
+
+    ep = run_episode(make("paper-s4"), ScdSapfPlanner(ScdSapfConfig(), _sa()), seed=0)
+    assert ep.metrics.success and ep.metrics.min_clearance_m > 0.5
+    assert max(ep.rows["auv_speed"]) <= 1.0 + 0.01

@@ -30,7 +30,8 @@ class Weights(BaseModel):
     """Term weights of the objective (>= 0; a zero weight removes the term).
 
     Units: ``risk`` per metre of ``R - l`` per obstacle-step, ``heading`` per radian, ``speed``
-    per m/s, ``goal`` per metre, ``fov`` per radian outside the Eq. (3) window.
+    per m/s, ``goal`` per metre, ``fov`` per radian outside the Eq. (3) window, ``approach``
+    per metre of ``R_iN - d_cpa`` per obstacle (not in Eq. 20; ``toolkit.cost.terms``).
 
     ``speed`` (0.9) exceeds ``1.58 * goal``: a held speed change ``dV`` moves the predicted
     position at step N by at most ``dV (N dt - tau_v (1 - exp(-N dt / tau_v)))``, 1.58 dV for
@@ -40,22 +41,25 @@ class Weights(BaseModel):
     that ``auvoa tune`` found best on the scenario families and that satisfies the bound
     (``docs/scd-sapf.md``, "Speed policy").
 
-    ``heading`` stays 1.0 (per radian). Tuned alone on the scenario families
-    (``auvoa tune --config studies/configs/tune-scd-sapf-heading.toml``) a lower weight scores
-    better (best 0.35), but it makes turning cheap, and the potential-field turn for a crossing
-    obstacle runs along the obstacle's track: at the file speed of paper scenario 4 it loses the
-    race with the accelerating obstacle by 1.2 cm, which 1.0 wins by 0.47 m. Not adopted
-    (``docs/scd-sapf.md``, "Heading weight").
+    ``heading`` is 0.35 (per radian) and ``approach`` 10 (per metre of intrusion of the closest
+    approach past the horizon into the risk radius), chosen together on the scenario families
+    (family seed 0, 128 encounters; ``auvoa compare --config studies/configs/approach-term.toml``)
+    and checked on held-out family seed 2: 128 of 128 encounters pass (the former 1.0 / 0: 125),
+    1.5 s faster. A lower heading weight alone makes turning cheap, and the potential-field turn
+    for a crossing obstacle runs along the obstacle's track, so SCD-SAPF raced paper scenario 4's
+    accelerating obstacle at its file speed and lost by 1.2 cm; the ``approach`` term sees the end
+    of that race, which the N-step horizon cuts off, and the AUV passes behind
+    (``docs/scd-sapf.md``, "Beyond the horizon").
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     risk: float = Field(default=10.0, ge=0.0)
-    heading: float = Field(default=1.0, ge=0.0)
+    heading: float = Field(default=0.35, ge=0.0)
     speed: float = Field(default=0.9, ge=0.0)
     goal: float = Field(default=0.5, ge=0.0)
     fov: float = Field(default=10.0, ge=0.0)
-    approach: float = Field(default=0.0, ge=0.0)
+    approach: float = Field(default=10.0, ge=0.0)
 
 
 class CostConfig(BaseModel):
@@ -126,7 +130,7 @@ class CostConfig(BaseModel):
 
 PRESETS: dict[str, CostConfig] = {
     "paper": CostConfig(
-        weights=Weights(risk=1.0, heading=1.0, speed=1.0, goal=0.0, fov=0.0),
+        weights=Weights(risk=1.0, heading=1.0, speed=1.0, goal=0.0, fov=0.0, approach=0.0),
         phi="abs",
         change="abs",
         clearance="paper",

@@ -32,7 +32,7 @@ Terms (weights in :class:`~toolkit.cost.config.Weights`):
 ``approach``
     ``sum_i phi(R_iN - d_cpa,i)``: beyond the horizon (not in Eq. 20). The AUV and each
     obstacle carried on from step N at their step-N velocities; ``d_cpa,i`` their closest
-    distance within ``CostConfig.approach_horizon`` seconds. Weight 0 (off) by default.
+    distance within ``CostConfig.approach_horizon`` seconds (weight 10 by default; 0 removes it).
 ``fov``
     ``hinge(|wrap(psi_c1 - beta)| - alpha/2)``: how far the next commanded heading leaves the
     Eq. (3) window ``beta +- alpha/2`` (:func:`toolkit.vehicle.fov_heading_window`, bearing
@@ -274,7 +274,8 @@ def approach_margin(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) ->
     ``v_N (cos psi_N, sin psi_N)`` and obstacle i at its velocity over the last prediction
     step; ``d_cpa,i = |r + w t*|`` with ``r`` the relative position at step N, ``w`` the
     relative velocity and ``t* = clip(-r.w / |w|^2, 0, T)``, ``T = approach_horizon``: the
-    closest approach within T seconds past the horizon (``sqrt(|.|^2 + eps^2)`` when smooth).
+    closest approach within T seconds past the horizon (when smooth: ``sqrt(|.|^2 + eps^2)``,
+    and the clip by two softplus clamps of ``CostConfig.softplus_beta``).
     It sees the end of a race that the N-step horizon cuts off. Shape: the backend's
     per-obstacle layout (one entry per obstacle).
     """
@@ -289,7 +290,13 @@ def approach_margin(bk: Any, traj: Trajectory, ctx: CostContext, s: Settings) ->
     wx = v * xp.cos(psi) - const(ctx.obs_vxn)
     wy = v * xp.sin(psi) - const(ctx.obs_vyn)
     t = -(rx * wx + ry * wy) / (wx * wx + wy * wy + 1e-9)
-    t = xp.fmin(xp.fmax(t, 0.0), ctx.approach_horizon)
+    if s.smooth:  # softplus clamps, so that the smooth variant has no kink at 0 or T
+        t = penalty(xp, "smooth-hinge", t, eps=s.eps, beta=s.beta)
+        t = ctx.approach_horizon - penalty(
+            xp, "smooth-hinge", ctx.approach_horizon - t, eps=s.eps, beta=s.beta
+        )
+    else:
+        t = xp.fmin(xp.fmax(t, 0.0), ctx.approach_horizon)
     dx = rx + wx * t
     dy = ry + wy * t
     eps2 = s.eps * s.eps if s.smooth else 0.0
