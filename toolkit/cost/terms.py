@@ -30,9 +30,10 @@ Terms (weights in :class:`~toolkit.cost.config.Weights`):
 ``goal``
     Distance from the AUV's predicted position at step N to the target's (not in Eq. 20).
 ``approach``
-    ``sum_i phi(R_iN - d_cpa,i)``: beyond the horizon (not in Eq. 20). The AUV and each
-    obstacle carried on from step N at their step-N velocities; ``d_cpa,i`` their closest
-    distance within ``CostConfig.approach_horizon`` seconds (weight 10 by default; 0 removes it).
+    ``sum_i hinge(R_iN - d_cpa,i)`` over every obstacle in view (the risk term's mask does not
+    apply): beyond the horizon (not in Eq. 20). The AUV and each obstacle carried on from step
+    N at their step-N velocities; ``d_cpa,i`` their closest distance within
+    ``CostConfig.approach_horizon`` seconds (weight 10 by default; 0 removes it).
 ``fov``
     ``hinge(|wrap(psi_c1 - beta)| - alpha/2)``: how far the next commanded heading leaves the
     Eq. (3) window ``beta +- alpha/2`` (:func:`toolkit.vehicle.fov_heading_window`, bearing
