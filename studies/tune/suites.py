@@ -31,10 +31,19 @@ SUITES: dict[str, tuple[tuple[str, int], ...]] = {
 }
 
 
-def _families_small() -> tuple[tuple[str, int], ...]:
-    from toolkit.scenarios.families import case_id, family_names
+#: The families of ``families-small``: the eight the baselines' documented tuning ran on
+#: (docs/planners.md). ``accelerating-crossing``, added later as a held-out stress family, is
+#: not in it, so that those tuning runs stay reproducible.
+SMALL_FAMILIES = (
+    "head-on", "crossing-port", "crossing-starboard", "overtaking", "overtaken", "multi",
+    "maneuvering", "noisy",
+)  # fmt: skip
 
-    return tuple((case_id(name, 0, 0), 0) for name in family_names())
+
+def _families_small() -> tuple[tuple[str, int], ...]:
+    from toolkit.scenarios.families import case_id
+
+    return tuple((case_id(name, 0, 0), 0) for name in SMALL_FAMILIES)
 
 
 def suite_names() -> list[str]:

@@ -37,6 +37,7 @@ def test_every_family_is_registered_by_id():
         "multi",
         "maneuvering",
         "noisy",
+        "accelerating-crossing",
     }
     for name in FAMILIES:
         assert f"family:{name}" in known
@@ -63,7 +64,9 @@ def test_cases_validate_and_are_solvable_at_auv_scale(name: str):
             for ob in spec.obstacles:
                 p0, v0, _ = ob.motion.state(np.array([0.0]))
                 assert math.hypot(*p0[0]) >= ob.radius + START_MARGIN_M
-                if name not in ("maneuvering",):
+                if name == "accelerating-crossing":
+                    assert math.hypot(*v0[0]) <= 0.3 + 1e-6
+                elif name not in ("maneuvering",):
                     assert 0.5 - 1e-6 <= math.hypot(*v0[0]) <= 2.0 + 1e-6
             if name == "noisy":
                 assert spec.sensor.noise_std > 0
@@ -104,6 +107,30 @@ def test_encounters_are_on_a_collision_course_with_the_named_geometry(name, lo, 
         assert miss < spec.obstacles[0].radius
         rel = _rel_deg(h_obs, h_auv) % 360.0 if name == "head-on" else _rel_deg(h_obs, h_auv)
         assert lo <= rel <= hi, (index, rel)
+
+
+def test_accelerating_crossers_cross_the_path_fast_and_on_a_collision_course():
+    sides = set()
+    for index in range(10):
+        spec = make(case_id("accelerating-crossing", 4, index))
+        miss, h_auv, h_obs = _nominal_encounter(spec)
+        assert miss < spec.obstacles[0].radius
+        rel = _rel_deg(h_obs, h_auv)
+        assert 90.0 - 18.0 <= abs(rel) <= 90.0 + 18.0, (index, rel)
+        sides.add(rel > 0)
+        ob = spec.obstacles[0]
+        _, _, a0 = ob.motion.state(np.array([0.0]))
+        assert 0.0 < math.hypot(*a0[0]) <= 0.5
+        # 2.5-4 m/s where it crosses the nominal path (its closest approach to it)
+        path = nominal_path(
+            np.asarray(spec.target.position),
+            np.asarray(spec.target.velocity),
+            spec.auv.cruise_speed,
+        )
+        p, v, _ = ob.motion.state(path.t)
+        k = int(np.argmin(np.hypot(*(p - path.xy).T)))
+        assert 2.5 - 0.1 <= math.hypot(*v[k]) <= 4.0 + 0.1, (index, math.hypot(*v[k]))
+    assert sides == {True, False}
 
 
 def test_maneuvering_draws_all_three_motion_forms_and_they_conflict():

@@ -11,9 +11,12 @@ A *family* is a generator function ``f(rng) -> raw scenario dict`` for one kind 
 ``multi``              2-5 obstacles, each a head-on or crossing encounter, at staggered times
 ``maneuvering``        one obstacle that turns (piecewise), accelerates, or moves on a circle
 ``noisy``              a head-on or crossing encounter seen through a noisy position sensor
+``accelerating-        paper scenario 4's kind: an obstacle from (nearly) rest on either side
+crossing``             accelerating across the AUV's path, 2.5-4 m/s at the conflict point
 =====================  ===============================================================
 
-Scale (AUV): AUV cruise speed 0.5-2 m/s, obstacle speeds 0.5-2 m/s, target 20-100 m ahead,
+Scale (AUV): AUV cruise speed 0.5-2 m/s, obstacle speeds 0.5-2 m/s (``accelerating-crossing``:
+0-0.3 m/s at the start, 2.5-4 m/s at the conflict), target 20-100 m ahead,
 planner step ``dt = 0.5`` s, obstacle safety radii 1-2 m. The AUV starts at the origin
 heading +y (90 deg), like the paper's scenarios, with the paper scenarios' vehicle (lags 1 s,
 yaw-rate limit 120 deg/s, field of view 120 deg).
@@ -378,6 +381,33 @@ def _draw_noisy(rng: np.random.Generator) -> dict[str, Any]:
     )
 
 
+def _draw_accelerating_crossing(rng: np.random.Generator) -> dict[str, Any]:
+    # Paper scenario 4's encounter (Table 11: from rest at 0.5 m/s^2 across the AUV's path,
+    # about 3.2 m/s where it crosses): a race the AUV's horizon sees late. The conflict comes
+    # early (10-30 % of the capture time, at least 8 s), so the acceleration is 0.05-0.5 m/s^2.
+    auv, u = _draw_auv(rng, 0.5, 2.0)
+    target, path = _draw_target(rng, u)
+    t_c, c, h = _conflict(rng, path, 0.1, 0.3)
+    side = 1.0 if rng.uniform() < 0.5 else -1.0
+    h2 = h + side * math.pi / 2 + rng.uniform(-0.3, 0.3)
+    v0, v1 = rng.uniform(0.0, 0.3), rng.uniform(2.5, 4.0)
+    a = (v1 - v0) / t_c
+    radius = rng.uniform(1.0, 2.0)
+    miss = rng.uniform(-0.5, 0.5) * radius * _unit(h2 + math.pi / 2)
+    p0 = c + miss - (v0 * t_c + 0.5 * a * t_c**2) * _unit(h2)
+    obstacle = {
+        "position": _vec(p0),
+        "velocity": _vec(v0 * _unit(h2)),
+        "acceleration": _vec(a * _unit(h2)),
+        "radius": _r(radius),
+    }
+    where = "port" if side < 0 else "starboard"
+    return _case(
+        auv, target, path, [obstacle],
+        f"Family accelerating-crossing: an obstacle accelerating across from {where}.",
+    )  # fmt: skip
+
+
 _DRAWS: dict[str, Callable[[np.random.Generator], dict[str, Any]]] = {
     "head-on": _draw_encounter("head-on"),
     "crossing-port": _draw_encounter("crossing-port"),
@@ -387,6 +417,7 @@ _DRAWS: dict[str, Callable[[np.random.Generator], dict[str, Any]]] = {
     "multi": _draw_multi,
     "maneuvering": _draw_maneuvering,
     "noisy": _draw_noisy,
+    "accelerating-crossing": _draw_accelerating_crossing,
 }
 
 
