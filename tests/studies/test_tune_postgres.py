@@ -120,7 +120,10 @@ def test_kill_9_of_one_process_is_failed_by_optunas_heartbeat_and_retried(postgr
     cfg.write_text(SLOW_SUITE)
     trials = 6
     procs = _machines(url, "k", trials, "--config", str(cfg))
-    victim = procs[1]
+    # The victim is the machine that created the study: it starts running trials at once. A
+    # joining machine could find every trial taken before it started (it then ends normally,
+    # which made this test flaky under load).
+    victim = procs[0]
     killed = None
     try:
         deadline = time.monotonic() + 120
