@@ -215,6 +215,21 @@ def _linear_obstacle(
     }
 
 
+def _accelerating_obstacle(
+    point: np.ndarray, t_c: float, heading: float, v0: float, v1: float, radius: float
+) -> dict[str, Any]:
+    """A uniformly accelerating obstacle along ``heading`` that passes ``point`` (m) at ``t_c``
+    (s), from ``v0`` at the start to ``v1`` there (m/s)."""
+    a = (v1 - v0) / t_c
+    p0 = point - (v0 * t_c + 0.5 * a * t_c**2) * _unit(heading)
+    return {
+        "position": _vec(p0),
+        "velocity": _vec(v0 * _unit(heading)),
+        "acceleration": _vec(a * _unit(heading)),
+        "radius": radius,
+    }
+
+
 _ENCOUNTER_HEADING = {
     # Obstacle heading relative to the AUV's nominal heading at the conflict point, and the
     # half-width of its uniform spread (rad). Port is the AUV's left: an obstacle crossing from
@@ -331,14 +346,7 @@ def _draw_maneuvering(rng: np.random.Generator) -> dict[str, Any]:
         # From 0-0.5 m/s, uniformly accelerating to 1-2 m/s at the conflict point.
         h2 = h + side * math.pi / 2 + rng.uniform(-0.5, 0.5)
         v0, v1 = rng.uniform(0.0, 0.5), rng.uniform(1.0, 2.0)
-        a = (v1 - v0) / t_c
-        p0 = c - (v0 * t_c + 0.5 * a * t_c**2) * _unit(h2)
-        obstacle = {
-            "position": _vec(p0),
-            "velocity": _vec(v0 * _unit(h2)),
-            "acceleration": _vec(a * _unit(h2)),
-            "radius": radius,
-        }
+        obstacle = _accelerating_obstacle(c, t_c, h2, v0, v1, radius)
     else:
         # A circle of 10-30 m through C, traversed at 0.5-2 m/s, passing C at t_c.
         r_c = rng.uniform(10.0, 30.0)
@@ -391,16 +399,9 @@ def _draw_accelerating_crossing(rng: np.random.Generator) -> dict[str, Any]:
     side = 1.0 if rng.uniform() < 0.5 else -1.0
     h2 = h + side * math.pi / 2 + rng.uniform(-0.3, 0.3)
     v0, v1 = rng.uniform(0.0, 0.3), rng.uniform(2.5, 4.0)
-    a = (v1 - v0) / t_c
     radius = rng.uniform(1.0, 2.0)
     miss = rng.uniform(-0.5, 0.5) * radius * _unit(h2 + math.pi / 2)
-    p0 = c + miss - (v0 * t_c + 0.5 * a * t_c**2) * _unit(h2)
-    obstacle = {
-        "position": _vec(p0),
-        "velocity": _vec(v0 * _unit(h2)),
-        "acceleration": _vec(a * _unit(h2)),
-        "radius": _r(radius),
-    }
+    obstacle = _accelerating_obstacle(c + miss, t_c, h2, v0, v1, _r(radius))
     where = "port" if side < 0 else "starboard"
     return _case(
         auv, target, path, [obstacle],
