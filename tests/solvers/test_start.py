@@ -98,6 +98,17 @@ def test_no_flagged_obstacle_leaves_the_start_alone() -> None:
     assert local_start(p, p.start()).rows == 0
 
 
+def fan(problem) -> list[np.ndarray]:
+    """The sequence fan, restated: constant headings psi0 +- 15..90 deg at V0 and V_max."""
+    ctx, (lo, hi) = problem.context, problem.bounds
+    return [
+        np.clip(np.tile([ctx.psi0 + side * math.radians(deg), v], ctx.n), lo, hi)
+        for deg in range(15, 91, 15)
+        for side in (-1.0, 1.0)
+        for v in (ctx.v0, hi[1])
+    ]
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_local_start_is_the_best_candidate_and_counts_its_rows(kind: str) -> None:
     p = collinear(kind)
@@ -105,10 +116,27 @@ def test_local_start_is_the_best_candidate_and_counts_its_rows(kind: str) -> Non
     s = local_start(p, x0)
     cands = [x0, p.escape(x0), p.start(), p.escape(p.start())]
     cands += [p.brake(cands[1]), p.brake(cands[3])]
-    assert s.rows == len({c.tobytes() for c in cands})
-    assert s.f == j(p, s.x) == min(j(p, c) for c in cands)
-    assert np.array_equal(s.x, cands[s.index]) and s.name == CANDIDATES[s.index]
+    extra = fan(p) if kind == "sequence" else []
+    assert s.rows == len({c.tobytes() for c in cands}) + len(extra)
+    assert s.f == j(p, s.x) == min(j(p, c) for c in cands + extra)
+    if s.index < 6:
+        assert np.array_equal(s.x, cands[s.index])
+    else:
+        assert any(np.array_equal(s.x, c) for c in extra)
+        assert s.turn < 0.0  # the collinear tie keeps the escape's side: starboard
+    assert s.name == CANDIDATES[s.index]
     assert s.f <= j(p, x0)
+
+
+def test_the_fan_only_replaces_a_strictly_worse_choice_and_is_cut_first() -> None:
+    p = collinear("sequence")
+    best = solvers.minimize(p, p.start(), method="mpc").x
+    s = local_start(p, best)  # a solved plan beats every constant sequence
+    assert s.index == 0 and np.array_equal(s.x, best)
+    e = p.escape(p.start())
+    n_old = len({c.tobytes() for c in (p.start(), e, p.brake(e))})  # distinct rows of 1-6
+    cut = local_start(p, p.start(), max_rows=n_old)
+    assert cut.rows == n_old and cut.index < 6
 
 
 def test_local_start_keeps_a_better_warm_start_and_respects_max_rows() -> None:
