@@ -89,6 +89,9 @@ _ETA = 1e-4
 _TR_INIT = 0.1
 _TR_MAX = 1.0
 _TR_MIN = 1e-9
+#: Growth of the radius after a boundary step whose decrease the model predicted to within
+#: 10 % (2x for agreement between 75 and 90 %).
+_TR_GROW_GOOD = 4.0
 #: Step halvings tried by one real-time iteration.
 _RTI_BACKTRACKS = 20
 #: Step halvings (values only) tried after a rejected SQP step, before a new QP.
@@ -415,13 +418,15 @@ def _sqp(
     warm-started from the last rejected step). A step is accepted when the actual decrease is
     at least ``_ETA`` of the predicted one; a rejected step is first halved up to
     ``_SQP_BACKTRACKS`` times along its direction (values only, each against the model's
-    decrease at that length), the first acceptable fraction taken as a poorly agreeing step;
-    the radius shrinks on poor agreement and grows on
-    good agreement at the boundary (Nocedal & Wright, Algorithm 4.1, with the infinity norm so
-    that the subproblem stays a box QP). Converged when the projected gradient's infinity
-    norm is at most ``tol``, or when a full (not trust-region-cut) QP step decreased the cost
-    by at most ``ftol * max(|f_k|, |f_k+1|, 1)`` (SciPy's ``ftol`` test; with the exact
-    Hessian's fast local convergence the remaining gap is then far below ``ftol``).
+    decrease at that length), the first acceptable fraction taken and the radius set to its
+    length (as after a line search: Nocedal & Yuan's combination of the two). Otherwise the
+    radius shrinks on poor agreement and grows at the boundary on good agreement, 2x, or
+    ``_TR_GROW_GOOD`` when the model predicted the decrease to within 10 % (Nocedal & Wright,
+    Algorithm 4.1, with the infinity norm so that the subproblem stays a box QP). Converged
+    when the projected gradient's infinity norm is at most ``tol``, or when a full (not
+    trust-region-cut) QP step decreased the cost by at most ``ftol * max(|f_k|, |f_k+1|, 1)``
+    (SciPy's ``ftol`` test; with the exact Hessian's fast local convergence the remaining gap
+    is then far below ``ftol``).
     ``evals`` counts CasADi evaluations (``fg`` and Hessian calls).
     """
     width = np.where(hi > lo, hi - lo, 1.0)
@@ -485,6 +490,7 @@ def _sqp(
         fn = float(fns.f(xn, p)[0][0])
         n_evals += 1
         rho = (f - fn) / pred if math.isfinite(fn) else -math.inf
+        backtracked = False
         s_norm = float(_max(np.abs(step) / width))
         inside = s_norm < 0.99 * delta  # the QP step was not cut by the trust region
         if not rho > _ETA:
@@ -499,17 +505,24 @@ def _sqp(
                 n_evals += 1
                 pa = -(a * gs + 0.5 * a * a * sbs)
                 if pa > 0.0 and math.isfinite(fa) and (f - fa) / pa > _ETA:
-                    # accepted, with the trust region shrunk as after a poor agreement
                     xn, fn, step = xa, fa, a * step
-                    rho, s_norm, inside = min((f - fa) / pa, 0.2), a * s_norm, False
+                    rho, s_norm, inside = (f - fa) / pa, a * s_norm, False
+                    backtracked = True
                     break
         if rho > _ETA:
             gn = fns.fg(xn, p)[1]
             n_evals += 1
-        if rho < 0.25:
+        if backtracked:
+            # The radius is the accepted step's length, as after a line search (Nocedal &
+            # Yuan 1998): the model held that far. A quarter of it (the rule for a poor
+            # full step) shrank the radius 8-16x per backtrack, and regrowing it at 2x per
+            # iteration was most of a cold solve. With the 4x growth: the benchmark's cold
+            # step 36 -> 20 iterations, 105 sequence problems 1070 -> 960, no cost higher.
+            delta = s_norm
+        elif rho < 0.25:
             delta = 0.25 * s_norm
         elif rho > 0.75 and not inside:
-            delta = min(2.0 * delta, _TR_MAX)
+            delta = min((_TR_GROW_GOOD if rho > 0.9 else 2.0) * delta, _TR_MAX)
         if rho > _ETA:
             small = inside and f - fn <= ftol * max(abs(f), abs(fn), 1.0)
             if hessian == "exact":

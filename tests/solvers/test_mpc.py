@@ -196,3 +196,36 @@ def test_episode_records_injected_failures_and_completes() -> None:
     assert m["solver_failures"] == modes.count(2)  # MODE_FALLBACK
     assert m["steps"] == len(ep.infos) and m["steps"] > 1
     assert m["captured"] or math.isclose(m["final_time_s"], ep.scenario.t_max)
+
+
+@pytest.fixture(scope="module")
+def bench_steps():
+    """The ``mpc-fast-vs-opti`` benchmark's problems (studies/bench/optimisers.py): ten
+    closed-loop N = 20 steps of family:multi/seed=0/index=0 from t = 2 s, driven by IPOPT; the
+    first is cold (x0 = the no-avoidance start), the others warm (the shifted plan)."""
+    from solvers._cases import receding_horizon
+
+    ip = solvers.get_minimizer("mpc", {"method": "ipopt"})
+    seq = receding_horizon(
+        "family:multi/seed=0/index=0", lambda p, x0: ip(p, x0).x, t0=2.0, count=10, n_steps=20
+    )
+    return [(p, x0) for p, x0, _ in seq]
+
+
+def test_cold_step_of_the_benchmark_takes_few_sqp_iterations(bench_steps) -> None:
+    """Iterations are the deterministic part of the benchmark's p95 <= 3x median (issue 12):
+    the cold step took 57 from the braking escape (the old start rule and trust-region update),
+    36 from the sequence fan's best point with the old update, 20 now; warm steps take 5-13."""
+    p, x0 = bench_steps[0]
+    res = solvers.minimize(p, x0, method="mpc")
+    assert res.success and res.extra["start"] == "fan"
+    assert res.nit <= 25
+    ip = solvers.minimize(p, local_start(p, x0).x, method="mpc", options={"method": "ipopt"})
+    assert res.fun <= ip.fun + 1e-3 * max(1.0, abs(ip.fun))  # the benchmark's quality check
+
+
+def test_benchmark_iterations_p95_is_at_most_three_medians(bench_steps) -> None:
+    """The benchmark's p95 <= 3x median in iterations (the times follow them: every iteration
+    costs about the same). Before the fan and the radius rule: 4.5 (57 against a median of 8)."""
+    nits = [solvers.minimize(p, x0, method="mpc").nit for p, x0 in bench_steps]
+    assert np.percentile(nits, 95) <= 3.0 * np.median(nits), nits
