@@ -60,7 +60,7 @@ _PARAM_NOTES: dict[str, tuple[str, str]] = {
     "min_measurement_std": ("default (inactive: noise 0.5 m)", "–"),
     "mean_acceleration": ("default", "Eq. 12: ā 'taken as the optimal estimate'"),
     "imm_alphas": (
-        "default: 1/(2τ_m), 5/τ_m, 20/τ_m",
+        "(0.1, 1, 4)/τ_m: the defaults' ratios about the single models' α = 1/τ_m",
         "'three … improved models with different α'; no values",
     ),
     "imm_transition": ("default", "ref. [23]; no values"),

@@ -111,6 +111,12 @@ class Envelope:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
 
 
+#: The IMM's three manoeuvre frequencies relative to the envelope's ``1 / tau_m``: the
+#: ``TrackerConfig.imm_alphas`` defaults' own ratios (0.05 : 0.5 : 2.0 = 0.1 : 1 : 4) about
+#: the single-model rule's ``alpha = 1 / tau_m``.
+IMM_ALPHA_RATIOS = (0.1, 1.0, 4.0)
+
+
 def envelope_tracker(env: Envelope) -> dict[str, Any]:
     """``TrackerConfig`` fields from the maneuver envelope: the same rule for every model.
 
@@ -120,7 +126,8 @@ def envelope_tracker(env: Envelope) -> dict[str, Any]:
       ``~a_max T`` per sample (Bar-Shalom, Li & Kirubarajan 2001, Sec. 6.2);
     - CA (white jerk, Eq. A12): PSD ``j^2 T``, the acceleration may change by ``~j T`` per
       sample (same rule, one derivative up);
-    - Singer, adaptive Gauss, I-Gauss: ``alpha = 1 / tau_m``; Singer's
+    - Singer, adaptive Gauss, I-Gauss: ``alpha = 1 / tau_m``; the IMM's three I-Gauss modes
+      bracket it, ``(0.1, 1, 4) / tau_m`` (:data:`IMM_ALPHA_RATIOS`); Singer's
       ``sigma_a^2 = a_max^2 / 3`` (Singer 1970, uniform maneuver density, no
       probability mass at +-a_max or 0), also the adaptive models' start value
       ``sigma2_init``;
@@ -141,6 +148,7 @@ def envelope_tracker(env: Envelope) -> dict[str, Any]:
         "singer_sigma2": s2,
         "agauss_alpha": 1.0 / env.tau_m,
         "igauss_alpha": 1.0 / env.tau_m,
+        "imm_alphas": tuple(r / env.tau_m for r in IMM_ALPHA_RATIOS),
         "sigma2_init": s2,
         "sigma2_floor": (j * env.dt) ** 2,
         "init_velocity_std": env.v0_max,
@@ -154,22 +162,22 @@ def envelope_tracker(env: Envelope) -> dict[str, Any]:
 #: ``python -m studies.section42.tune_fuzzy --trials 80 --seed 0`` (best trial, 3 significant
 #: digits; docs/tracking.md). It replaces the envelope rule's ``acceleration_scale = a_max``.
 SECTION42_FUZZY: dict[str, Any] = {
-    "output_levels": [1.57e-4, 5.69e-4, 2.06e-3, 7.47e-3, 2.71e-2],
-    "acceleration_scale": 0.192,
-    "innovation_scale": 6.86,
+    "output_levels": [2.88e-4, 7.36e-4, 1.88e-3, 4.80e-3, 1.23e-2],
+    "acceleration_scale": 0.123,
+    "innovation_scale": 2.37,
     "acceleration_terms": [
-        [0.0, 0.0, 0.0, 0.251],
-        [0.0, 0.251, 0.251, 0.501],
-        [0.251, 0.501, 0.501, 0.751],
-        [0.501, 0.751, 0.751, 1.0],
-        [0.751, 1.0, 1.0, 1.0],
+        [0.0, 0.0, 0.0, 0.0393],
+        [0.0, 0.0393, 0.0393, 0.198],
+        [0.0393, 0.198, 0.198, 0.511],
+        [0.198, 0.511, 0.511, 1.0],
+        [0.511, 1.0, 1.0, 1.0],
     ],
     "innovation_terms": [
-        [0.0, 0.0, 0.0, 0.552],
-        [0.0, 0.552, 0.552, 0.743],
-        [0.552, 0.743, 0.743, 0.884],
-        [0.743, 0.884, 0.884, 1.0],
-        [0.884, 1.0, 1.0, 1.0],
+        [0.0, 0.0, 0.0, 0.528],
+        [0.0, 0.528, 0.528, 0.726],
+        [0.528, 0.726, 0.726, 0.876],
+        [0.726, 0.876, 0.876, 1.0],
+        [0.876, 1.0, 1.0, 1.0],
     ],
 }
 

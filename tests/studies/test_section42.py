@@ -96,6 +96,9 @@ def test_parameter_set_follows_the_envelope_rule():
     assert p["ca_sigma2"] == pytest.approx(j**2 * 0.25)
     assert p["singer_sigma2"] == p["sigma2_init"] == pytest.approx(16 / 3)
     assert p["singer_alpha"] == p["agauss_alpha"] == p["igauss_alpha"] == 0.5
+    # The IMM's modes bracket the single models' alpha (the TrackerConfig defaults' ratios).
+    assert p["imm_alphas"] == pytest.approx((0.05, 0.5, 2.0))
+    assert p["imm_alphas"][1] == p["igauss_alpha"]
     assert p["sigma2_floor"] == pytest.approx((j * 0.25) ** 2)
     assert p["init_velocity_std"] == 3.0
     assert p["init_acceleration_std"] == pytest.approx(math.sqrt(16 / 3))
@@ -212,7 +215,7 @@ def test_page_lists_the_parameter_set_and_the_readings(page: tuple[str, Path]):
     text, _ = page
     for field in SECTION42_TRACKER:
         assert f"`{field}`" in text or f"`fuzzy.{field}`" in text or field == "fuzzy"
-    assert "`fuzzy.acceleration_scale` | 0.192 |" in text
+    assert "`fuzzy.acceleration_scale` | 0.123 |" in text
     assert "| `sigma2_floor` | 0.25 |" in text
     assert "180000 m" in text  # the Table 6 jump at 200 s
     assert '`continuity = "restart"`' in text
