@@ -1,9 +1,12 @@
-"""The planner-step fast paths of the prediction are bitwise the reference formulas.
+"""The planner-step fast paths of the prediction against the reference formulas.
 
 :func:`toolkit.tracking.kalman.predict_n` skips broadcasting when nothing broadcasts and writes
-each step through one index; a bank's :meth:`predict` assembles its outputs from the per-axis
-arrays without moving axes. Both only copy values, so they must equal the straightforward
-loop and the ``moveaxis``/padding assembly exactly, for every model and batch shape.
+each step through one index; a bank's recursive prediction assembles its outputs from the
+per-axis arrays without moving axes. Both only copy values, so they must equal the
+straightforward loop and the ``moveaxis``/padding assembly exactly, for every model and batch
+shape. A bank's :meth:`predict` is the same recursion in closed form (powers of ``Phi`` and
+sums of ``Phi^i Q Phi^iT`` built once per horizon): equal to it to rounding, and exactly
+symmetric.
 """
 
 from __future__ import annotations
@@ -59,7 +62,7 @@ def test_predict_n_is_bitwise_the_reference_loop(mean_batch, phi_batch, q_batch,
 
 
 @pytest.mark.parametrize("model", ["cv", "ca", "singer", "agauss", "igauss"])
-def test_bank_prediction_is_bitwise_the_padded_moved_axes(model):
+def test_bank_recursive_prediction_is_bitwise_the_padded_moved_axes(model):
     m = 3
     bank = make_tracker(TrackerConfig(model=model), n_objects=m, dt=0.5, noise_std=0.1)
     rng = np.random.default_rng(4)
@@ -67,7 +70,7 @@ def test_bank_prediction_is_bitwise_the_padded_moved_axes(model):
     for _ in range(8):
         p = p + 0.3 + 0.05 * rng.normal(size=(m, 2))
         bank.step(p)
-    got = bank.predict(5)
+    got = bank._predict_recursive(5)
     q = bank.model.q if bank.sigma2 is None else bank.model.noise(bank.sigma2)
     a_bar = bank._a_bar(bank.state)
     drift = None if a_bar is None else bank.model.u * a_bar[..., None]
@@ -86,3 +89,27 @@ def test_bank_prediction_is_bitwise_the_padded_moved_axes(model):
         g = getattr(got, name)
         assert g.shape == w.shape and g.tobytes() == np.ascontiguousarray(w).tobytes(), name
         assert not g.flags.writeable
+
+
+@pytest.mark.parametrize("model", ["cv", "ca", "singer", "agauss", "igauss"])
+@pytest.mark.parametrize("mean_acceleration", ["filtered", "predicted"])
+@pytest.mark.parametrize("m", [0, 1, 3, 7])
+def test_bank_closed_form_prediction_is_the_recursion_to_rounding(model, mean_acceleration, m):
+    config = TrackerConfig(model=model, mean_acceleration=mean_acceleration)
+    bank = make_tracker(config, n_objects=m, dt=0.5, noise_std=0.1)
+    rng = np.random.default_rng(7 + m)
+    p = rng.normal(size=(m, 2))
+    for _ in range(10):
+        p = p + 0.3 + 0.05 * rng.normal(size=(m, 2))
+        bank.step(p)
+        for n in (0, 1, 5, 20):
+            got, want = bank.predict(n), bank._predict_recursive(n)
+            bank._cache_key = ()  # the next n is a new prediction
+            for name in ("position", "position_cov", "mean", "cov"):
+                g, w = getattr(got, name), getattr(want, name)
+                assert g.shape == w.shape and not g.flags.writeable, name
+                scale = max(float(np.abs(w).max(initial=0.0)), 1e-300)
+                assert float(np.abs(g - w).max(initial=0.0)) <= 1e-12 * scale, name
+                assert np.array_equal(g == 0.0, w == 0.0), name  # the same zero padding
+            for c in (got.position_cov, got.cov):
+                assert np.array_equal(c, c.swapaxes(-1, -2))

@@ -178,6 +178,90 @@ def _pad3_axes(means: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, np.ndar
     return m6.reshape(m, k, 6), c6.reshape(m, k, 6, 6)
 
 
+@dataclass(frozen=True, eq=False)
+class _HorizonMaps:
+    """Eq. (16) over ``N`` steps in closed form: matrices from the per-axis state of ``M``
+    objects to the joint 6-state outputs (:func:`_horizon_maps`); ``K = N + 1`` steps,
+    per-axis dimension ``n``, ``U = n (n + 1) / 2`` distinct entries of a per-axis covariance.
+
+    Attributes
+    ----------
+    mean : ndarray, shape (2 n, K 6)
+        ``mean.reshape(M, 2 n) @ mean`` is ``m6 (M, K, 6)`` without the drift: ``Phi^j x_0``.
+    drift : ndarray, shape (2, K 6) or None
+        ``a_bar (M, 2) @ drift`` adds ``sum_{i<j} Phi^i U a_bar`` (current-statistical model).
+    cov : ndarray, shape (2 n^2, 2 K U + 1)
+        ``cov.reshape(M, 2 n^2) @ cov``: the distinct entries ``(a <= a')`` of
+        ``Phi^j P_0 Phi^jT`` per axis and step, then a zero.
+    noise : ndarray, shape (2, 2 K U + 1) or (2 K U + 1,)
+        Added as ``sigma2 (M, 2) @ noise`` (adaptive models, ``Q = sigma2 Q1``) or ``noise``
+        (a fixed ``Q``): the same entries of ``sum_{i<j} Phi^i Q Phi^iT``.
+    full, position : ndarray of int, shapes (K, 6, 6) and (K, 2, 2)
+        Columns of those entries that make ``c6 (M, K, 6, 6)`` and the position covariance
+        (the zero column off the axis blocks): symmetric by construction.
+    """
+
+    mean: np.ndarray
+    drift: np.ndarray | None
+    cov: np.ndarray
+    noise: np.ndarray
+    full: np.ndarray
+    position: np.ndarray
+
+
+def _horizon_maps(model: M.DiscreteModel, n_steps: int, adaptive: bool) -> _HorizonMaps:
+    """The closed-form Eq. (16) maps of ``model`` over ``n_steps`` (a bank builds them once per
+    horizon): ``x_j = Phi^j x_0 + sum_{i<j} Phi^i U a_bar`` and
+    ``P_j = Phi^j P_0 Phi^jT + sum_{i<j} Phi^i Q Phi^iT``, the recursion of
+    :func:`toolkit.tracking.kalman.predict_n` unrolled (equal to it to rounding, tested)."""
+    phi = model.phi
+    n, k = phi.shape[-1], n_steps + 1
+    q1 = model.q_unit if adaptive else model.q
+    power = np.empty((k, n, n))  # Phi^j
+    s_u = np.zeros((k, n))  # sum_{i<j} Phi^i U
+    s_q = np.zeros((k, n, n))  # sum_{i<j} Phi^i Q1 Phi^iT
+    power[0] = np.eye(n)
+    for j in range(1, k):
+        prev = power[j - 1]
+        power[j] = phi @ prev
+        if model.u is not None:
+            s_u[j] = s_u[j - 1] + prev @ model.u
+        s_q[j] = s_q[j - 1] + prev @ q1 @ prev.T
+    rows, cols = np.triu_indices(n)
+    nu = rows.shape[0]
+    mean = np.zeros((2, n, k, 2, 3))
+    drift = np.zeros((2, k, 2, 3))
+    cov = np.zeros((2, n, n, 2 * k * nu + 1))
+    noise = np.zeros((2, 2 * k * nu + 1))
+    # cov[ax, c, c', (ax, j, u)] = Phi^j[a_u, c] Phi^j[a'_u, c']
+    pp = np.einsum("juc,jud->cdju", power[:, rows, :], power[:, cols, :]).reshape(n, n, k * nu)
+    for ax in (0, 1):
+        mean[ax, :, :, ax, :n] = power.transpose(2, 0, 1)  # [c, j, a] = Phi^j[a, c]
+        drift[ax, :, ax, :n] = s_u
+        cov[ax, :, :, ax * k * nu : (ax + 1) * k * nu] = pp
+        noise[ax, ax * k * nu : (ax + 1) * k * nu] = s_q[:, rows, cols].reshape(-1)
+    # Column of each joint entry: the distinct entry of its axis block, or the zero column.
+    where = np.full((n, n), -1)
+    where[rows, cols] = where[cols, rows] = np.arange(nu)
+    full = np.full((k, 6, 6), 2 * k * nu)
+    for ax in (0, 1):
+        for a in range(n):
+            for b in range(n):
+                full[:, 3 * ax + a, 3 * ax + b] = ax * k * nu + np.arange(k) * nu + where[a, b]
+    out = _HorizonMaps(
+        mean=mean.reshape(2 * n, k * 6),
+        drift=None if model.u is None else drift.reshape(2, k * 6),
+        cov=cov.reshape(2 * n * n, -1),
+        noise=noise if adaptive else noise.sum(axis=0),
+        full=full,
+        position=full[:, ::3, ::3].copy(),
+    )
+    for arr in (out.mean, out.drift, out.cov, out.noise, out.full, out.position):
+        if arr is not None:
+            arr.setflags(write=False)
+    return out
+
+
 class TrackerBank(ABC):
     """Batched tracker over ``M`` objects; built by :func:`make_tracker`.
 
@@ -343,6 +427,7 @@ class _KalmanBank(TrackerBank):
         self.last_innovation = np.zeros((n_objects, 2))
         self.last_innovation_var = np.zeros((n_objects, 2))
         self.last_lambda: np.ndarray | None = None
+        self._maps: dict[tuple[int, M.DiscreteModel], _HorizonMaps] = {}  # per horizon, model
 
     def _initial_state(self, z: np.ndarray) -> K.GaussianState:
         n, m, c = self.model.n, self.n_objects, self.config
@@ -435,6 +520,40 @@ class _KalmanBank(TrackerBank):
         return self._cached(n, lambda: self._predict(n))
 
     def _predict(self, n: int) -> Prediction:
+        """Eq. (16) in closed form: each output is one product with the horizon's maps
+        (:func:`_horizon_maps`, built once per model and horizon), instead of ``n`` steps of
+        the recursion and a re-assembly of its per-axis layout; equal to
+        :meth:`_predict_recursive` to rounding (``tests/tracking/test_predict_fast.py``)."""
+        state = self.state
+        assert state is not None
+        model = self.model
+        if model.phi.ndim != 2 or (model.u is not None and model.u.ndim != 1):
+            return self._predict_recursive(n)
+        maps = self._maps.get((n, model))
+        if maps is None:
+            maps = self._maps[n, model] = _horizon_maps(model, n, self.sigma2 is not None)
+        m, k = self.n_objects, n + 1
+        mean, cov = state.mean, state.cov
+        nx = mean.shape[-1]
+        m6 = mean.reshape(m, 2 * nx) @ maps.mean
+        a_bar = self._a_bar(state)
+        if maps.drift is not None and a_bar is not None:
+            m6 += a_bar @ maps.drift
+        u = cov.reshape(m, 2 * nx * nx) @ maps.cov
+        if self.sigma2 is None:
+            u += maps.noise
+        else:
+            u += M._check_sigma2(self.sigma2) @ maps.noise
+        c6 = u[:, maps.full]  # (M, K, 6, 6): symmetric and zero-padded by construction
+        pcov = u[:, maps.position]
+        m6 = m6.reshape(m, k, 6)
+        pos = m6[:, :, ::3].copy()
+        _readonly(pos, pcov, m6, c6)
+        return Prediction(position=pos, position_cov=pcov, mean=m6, cov=c6)
+
+    def _predict_recursive(self, n: int) -> Prediction:
+        """Eq. (16) by :func:`toolkit.tracking.kalman.predict_n`'s recursion (the reference of
+        :meth:`_predict`, and its path for a batched model)."""
         assert self.state is not None
         q = self.model.q if self.sigma2 is None else self.model.noise(self.sigma2)
         a_bar = self._a_bar(self.state)
