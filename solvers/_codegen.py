@@ -317,6 +317,59 @@ def kernel_source(
     return _Emitter(width, hoisted, row, result, segment, name).source()
 
 
+#: The one-chain levels of the simulated annealing (``solvers.sa._loop_batch_single``) over
+#: the kernel: each level's proposals are ``clip(cur + delta_k, lo, hi)``, laid out as the
+#: columns of ``buf`` (d, L) (kernel strides ``(1, L)``), evaluated in one kernel call; the best
+#: of the level (the first minimum, a non-finite value counting as ``+inf``) is accepted when
+#: ``f <= f_cur + thr_k``. The same operations in the same order as the Python loop, so the
+#: same decisions and values, bit for bit (``tests/solvers/test_sa.py``).
+#: ``state`` = (f_cur, f_best, levels run, accepted, accepted uphill), read and written.
+_ANNEAL = """\
+int KERNEL_anneal(const double *restrict delta, const double *restrict thr,
+    const double *restrict lo, const double *restrict hi, ptrdiff_t d, ptrdiff_t L,
+    ptrdiff_t nk, ptrdiff_t props, const double *restrict p, double *restrict buf,
+    double *restrict vals, double *restrict cur, double *restrict xbest,
+    double *restrict state) {
+  double fcur = state[0], fbest = state[1];
+  ptrdiff_t nit = (ptrdiff_t)state[2], n_acc = (ptrdiff_t)state[3], n_up = (ptrdiff_t)state[4];
+  const ptrdiff_t n_full = props / L;
+  for (ptrdiff_t k = 0; k < nk; ++k) {
+    nit += 1;
+    const ptrdiff_t n = nit <= n_full ? L : props - n_full * L;
+    const double *restrict dk = delta + k * d * L;
+    for (ptrdiff_t c = 0; c < d; ++c) {
+      const double x = cur[c], l = lo[c], h = hi[c];
+      for (ptrdiff_t b = 0; b < n; ++b) {
+        double v = dk[c * L + b] + x;
+        v = v < l ? l : v; /* np.maximum, np.minimum (no NaN, no signed zero here) */
+        buf[c * L + b] = v > h ? h : v;
+      }
+    }
+    KERNEL(buf, 1, L, n, p, vals);
+    ptrdiff_t j = 0;
+    double fb = INFINITY;
+    for (ptrdiff_t b = 0; b < n; ++b) {
+      const double v = isfinite(vals[b]) ? vals[b] : INFINITY;
+      if (v < fb) { fb = v; j = b; }
+    }
+    if (fb <= fcur + thr[k]) {
+      n_acc += 1;
+      if (fb > fcur) n_up += 1;
+      for (ptrdiff_t c = 0; c < d; ++c) cur[c] = buf[c * L + j];
+      fcur = fb;
+      if (fb < fbest) {
+        fbest = fb;
+        for (ptrdiff_t c = 0; c < d; ++c) xbest[c] = cur[c];
+      }
+    }
+  }
+  state[0] = fcur; state[1] = fbest;
+  state[2] = (double)nit; state[3] = (double)n_acc; state[4] = (double)n_up;
+  return 0;
+}
+"""
+
+
 class _Emitter:
     """C text of a translated algorithm (see :func:`kernel_source`)."""
 
@@ -420,6 +473,7 @@ class _Emitter:
             lines.append(f"  {self.name}_s sp;")
         lines += self._loop(t, body, res)
         lines += ["  return 0;", "}", ""]
+        lines.append(_ANNEAL.replace("KERNEL", self.name))
         function = "\n".join(lines)
         return KernelSource(
             code=prelude + function,

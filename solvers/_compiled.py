@@ -529,6 +529,7 @@ class Kernel:
         self.n_segments = n_segments
         self.reported = False
         self._fn = load_kernel(path)
+        self._anneal = load_anneal(path)
         _COUNTS["kernels_loaded"] += 1
         if compile_s > 0.0:
             _COUNTS["kernels_compiled"] += 1
@@ -585,6 +586,18 @@ def load_kernel(path: Path, symbol: str = KERNEL_NAME) -> Any:
         ctypes.c_void_p, ctypes.c_ssize_t, ctypes.c_ssize_t, ctypes.c_ssize_t,
         ctypes.c_void_p, ctypes.c_void_p,
     )  # fmt: skip
+    return fn
+
+
+def load_anneal(path: Path, symbol: str = KERNEL_NAME + "_anneal") -> Any:
+    """The SA level loop beside the kernel of the cached shared object ``path``
+    (:data:`solvers._codegen._ANNEAL`), as a ctypes function of addresses and sizes:
+    ``(delta, thr, lo, hi, d, L, n_levels, props, p, buf, vals, cur, xbest, state)``.
+    Loaded as :func:`load_kernel` loads the kernel."""
+    fn = getattr(_load_verified(path), symbol)
+    fn.restype = ctypes.c_int
+    ptr, size = ctypes.c_void_p, ctypes.c_ssize_t
+    fn.argtypes = (ptr, ptr, ptr, ptr, size, size, size, size, ptr, ptr, ptr, ptr, ptr, ptr)
     return fn
 
 
@@ -797,6 +810,17 @@ class CompiledProblem:
         """
         fn, p_address = self.kernel._fn, self._p_address
         return lambda x, rs, cs, b, out: fn(x, rs, cs, b, p_address, out)
+
+    def bound_anneal(self) -> Callable[..., int]:
+        """The kernel's SA level loop (:func:`load_anneal`) with this problem's parameters
+        bound: ``run(delta, thr, lo, hi, d, L, n_levels, props, buf, vals, cur, xbest,
+        state)``, all arrays by address (:func:`solvers.sa._loop_batch_single` owns them)."""
+        fn, p_address = self.kernel._anneal, self._p_address
+
+        def run(*args: int) -> int:  # p goes after the sizes, before the buffers
+            return int(fn(*args[:8], p_address, *args[8:]))
+
+        return run
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.problem, name)

@@ -306,7 +306,7 @@ def _anneal(
     info: dict[str, Any] = {"variant": o.variant, "n_chains": C, "levels_planned": K}
     evaluate: Callable[[FloatArray], FloatArray] = problem.evaluate
     compiled = None
-    kernel = None
+    kernel = anneal = None
     if o.evaluator == "compiled" and k_run > 0:
         from ._compiled import CompiledProblem, compiled_evaluator
 
@@ -317,6 +317,7 @@ def _anneal(
             owner = getattr(compiled, "__self__", None)
             if isinstance(owner, CompiledProblem):
                 kernel = owner.bound_kernel()
+                anneal = owner.bound_anneal()
     else:
         info["evaluator"] = "numpy"
     if k_run == 0:
@@ -353,6 +354,7 @@ def _anneal(
             _loop_batch_single(
                 evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end,
                 kernel=kernel if direct_kernel else None,
+                anneal=anneal if direct_kernel else None,
             )  # fmt: skip
         else:
             _loop_batch(evaluate, state, lower, upper, rng, o, temps, std, k_run, props, t_end)
@@ -537,6 +539,7 @@ def _loop_batch_single(
     t_end: float | None,
     *,
     kernel: Callable[[int, int, int, int, int], int] | None = None,
+    anneal: Callable[..., int] | None = None,
 ) -> None:
     """Batch variant for one chain with scalar bookkeeping: the planner's hot path.
 
@@ -552,7 +555,15 @@ def _loop_batch_single(
     an accepted column is copied out, since the buffer is overwritten). The same proposals,
     values and decisions as through ``evaluate``. Bitwise identical to :func:`_loop_batch`
     with one chain, with or without ``kernel`` (tested).
+
+    With ``anneal`` as well (the kernel's level loop in C,
+    :meth:`~solvers._compiled.CompiledProblem.bound_anneal`) and no time budget, the levels of
+    each block of random numbers run in one C call: the same operations as this loop, without
+    its ~7 us of Python per level; bitwise the same again (tested).
     """
+    if anneal is not None and t_end is None:
+        _levels_in_c(anneal, s, lower, upper, rng, o, temps, std, k_run, props)
+        return
     d = lower.shape[0]
     L = o.L
     lo = np.repeat(lower, L).reshape(d, L)
@@ -625,6 +636,52 @@ def _loop_batch_single(
         s.n_acc, s.n_up = n_acc, n_up
         # A level whose evaluation raised made no Metropolis test.
         s.n_tests = nit if s.timed_out or s.nfev == props or nit == 0 else nit - 1
+
+
+def _levels_in_c(
+    anneal: Callable[..., int],
+    s: _Run,
+    lower: FloatArray,
+    upper: FloatArray,
+    rng: np.random.Generator,
+    o: SAOptions,
+    temps: FloatArray,
+    std: FloatArray,
+    k_run: int,
+    props: int,
+) -> None:
+    """:func:`_loop_batch_single`'s levels by the kernel's C loop, one call per block."""
+    d = lower.shape[0]
+    L = o.L
+    cur = np.array(s.xbest[:, 0], dtype=np.float64)  # (d,): the start, then the current point
+    xbest = cur.copy()
+    lo = np.ascontiguousarray(lower, dtype=np.float64)
+    hi = np.ascontiguousarray(upper, dtype=np.float64)
+    buf = np.empty((d, L))
+    vals = np.empty(L)
+    state = np.array([math.inf, math.inf, 0.0, 0.0, 0.0])  # f_cur, f_best, nit, acc, up
+    addresses = (
+        lo.ctypes.data, hi.ctypes.data, buf.ctypes.data, vals.ctypes.data, cur.ctypes.data,
+        xbest.ctypes.data, state.ctypes.data,
+    )  # fmt: skip
+    a_lo, a_hi, a_buf, a_vals, a_cur, a_xbest, a_state = addresses
+    blk = _block_levels(o, d)
+    for k0 in range(0, k_run, blk):
+        k1 = min(k0 + blk, k_run)
+        delta, thresh = _draw_block(rng, o, temps, std, k0, k1, 1)
+        delta = np.ascontiguousarray(delta, dtype=np.float64)
+        thresh = np.ascontiguousarray(thresh, dtype=np.float64)
+        anneal(
+            delta.ctypes.data, thresh.ctypes.data, a_lo, a_hi, d, L, k1 - k0, props,
+            a_buf, a_vals, a_cur, a_xbest, a_state,
+        )  # fmt: skip
+    nit = int(state[2])
+    s.xbest = xbest.reshape(d, 1)
+    s.fbest = np.array([state[1]])
+    s.nit = s.n_calls = nit
+    s.nfev = min(nit * L, props)
+    s.n_acc, s.n_up = int(state[3]), int(state[4])
+    s.n_tests = nit
 
 
 def _loop_batch(

@@ -17,6 +17,7 @@ Kernels are compiled once per run of this module into its own cache directory (e
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -337,28 +338,35 @@ def test_sa_keeps_the_contract_and_finds_what_numpy_finds(
 def test_sa_direct_kernel_loop_is_bitwise_the_evaluate_loop(
     budget: Budget, paper_problems: dict, toolchain_or_skip: Any
 ) -> None:
-    # The one-chain hot loop calls the bound kernel on buffers of its own; through the
-    # compiled evaluate instead (and through the vectorised-chains loop), every proposal,
-    # value and decision is the same: the results are bitwise equal (a truncated last level
-    # included: 1000 = 7 x 135 + 55).
+    # The one-chain hot loop runs its levels in the kernel's C loop; through the bound kernel
+    # on buffers of its own (the Python loop a time budget takes), through the compiled
+    # evaluate instead, and through the vectorised-chains loop, every proposal, value and
+    # decision is the same: the results are bitwise equal (a truncated last level included:
+    # 1000 = 7 x 135 + 55).
     from solvers.sa import SAOptions, _anneal
 
     o = SAOptions()
+    timed = dataclasses.replace(budget, max_time_s=1e6)  # never binds
     for scenario in ("paper-s2", "paper-s4"):
         for problem in paper_problems[scenario]:
             lo, hi = problem.bounds
             x0 = problem.start()
             runs = [
-                _anneal(problem, x0, lo, hi, budget, np.random.default_rng(7), o,
+                _anneal(problem, x0, lo, hi, b, np.random.default_rng(7), o,
                         vector_chains=vc, direct_kernel=dk)
-                for vc, dk in ((False, True), (False, False), (True, True))
+                for b, vc, dk in ((budget, False, True), (timed, False, True),
+                                  (budget, False, False), (budget, True, True))
             ]  # fmt: skip
             fast = runs[0]
             assert fast.extra["evaluator"] == "compiled"
+
+            def stats(r: Any) -> dict:  # the solve that built the kernel also says what it cost
+                return {k: v for k, v in r.extra.items() if k not in ("compile_s", "build_s")}
+
             for other in runs[1:]:
                 assert fast.x.tobytes() == other.x.tobytes()
-                assert (fast.fun, fast.nfev, fast.nit, fast.status, fast.extra) == (
-                    other.fun, other.nfev, other.nit, other.status, other.extra,
+                assert (fast.fun, fast.nfev, fast.nit, fast.status, stats(fast)) == (
+                    other.fun, other.nfev, other.nit, other.status, stats(other),
                 )  # fmt: skip
 
 
