@@ -318,29 +318,32 @@ def kernel_source(
 
 
 #: The one-chain levels of the simulated annealing (``solvers.sa._loop_batch_single``) over
-#: the kernel: each level's proposals are ``clip(cur + delta_k, lo, hi)``, laid out as the
-#: columns of ``buf`` (d, L) (kernel strides ``(1, L)``), evaluated in one kernel call; the best
-#: of the level (the first minimum, a non-finite value counting as ``+inf``) is accepted when
-#: ``f <= f_cur + thr_k``. The same operations in the same order as the Python loop, so the
-#: same decisions and values, bit for bit (``tests/solvers/test_sa.py``).
+#: the kernel: level ``k``'s proposal steps are ``(r - offset) * scale_k`` (``r`` the block's
+#: raw draws, ``(k, c, b)``; the first step of the solve's first level zero), its proposals
+#: ``clip(cur + step, lo, hi)``, laid out as the columns of ``buf`` (d, L) (kernel strides
+#: ``(1, L)``) and evaluated in one kernel call; the best of the level (the first minimum, a
+#: non-finite value counting as ``+inf``) is accepted when ``f <= f_cur + thr_k``. The same
+#: operations in the same order as ``solvers.sa._draw_block`` and the Python loop, so the same
+#: decisions and values, bit for bit (``tests/solvers/test_compiled_eval.py``).
 #: ``state`` = (f_cur, f_best, levels run, accepted, accepted uphill), read and written.
 _ANNEAL = """\
-int KERNEL_anneal(const double *restrict delta, const double *restrict thr,
-    const double *restrict lo, const double *restrict hi, ptrdiff_t d, ptrdiff_t L,
-    ptrdiff_t nk, ptrdiff_t props, const double *restrict p, double *restrict buf,
-    double *restrict vals, double *restrict cur, double *restrict xbest,
-    double *restrict state) {
+int KERNEL_anneal(const double *restrict raw, const double *restrict scale, double offset,
+    ptrdiff_t zero_first, const double *restrict thr, const double *restrict lo,
+    const double *restrict hi, ptrdiff_t d, ptrdiff_t L, ptrdiff_t nk, ptrdiff_t props,
+    const double *restrict p, double *restrict buf, double *restrict vals,
+    double *restrict cur, double *restrict xbest, double *restrict state) {
   double fcur = state[0], fbest = state[1];
   ptrdiff_t nit = (ptrdiff_t)state[2], n_acc = (ptrdiff_t)state[3], n_up = (ptrdiff_t)state[4];
   const ptrdiff_t n_full = props / L;
   for (ptrdiff_t k = 0; k < nk; ++k) {
     nit += 1;
     const ptrdiff_t n = nit <= n_full ? L : props - n_full * L;
-    const double *restrict dk = delta + k * d * L;
+    const double *restrict rk = raw + k * d * L;
     for (ptrdiff_t c = 0; c < d; ++c) {
-      const double x = cur[c], l = lo[c], h = hi[c];
+      const double x = cur[c], l = lo[c], h = hi[c], s = scale[k * d + c];
       for (ptrdiff_t b = 0; b < n; ++b) {
-        double v = dk[c * L + b] + x;
+        const double step = (k == 0 && zero_first && b == 0) ? 0.0 : (rk[c * L + b] - offset) * s;
+        double v = step + x;
         v = v < l ? l : v; /* np.maximum, np.minimum (no NaN, no signed zero here) */
         buf[c * L + b] = v > h ? h : v;
       }

@@ -591,13 +591,16 @@ def load_kernel(path: Path, symbol: str = KERNEL_NAME) -> Any:
 
 def load_anneal(path: Path, symbol: str = KERNEL_NAME + "_anneal") -> Any:
     """The SA level loop beside the kernel of the cached shared object ``path``
-    (:data:`solvers._codegen._ANNEAL`), as a ctypes function of addresses and sizes:
-    ``(delta, thr, lo, hi, d, L, n_levels, props, p, buf, vals, cur, xbest, state)``.
-    Loaded as :func:`load_kernel` loads the kernel."""
+    (:data:`solvers._codegen._ANNEAL`), as a ctypes function of addresses, sizes and numbers:
+    ``(raw, scale, offset, zero_first, thr, lo, hi, d, L, n_levels, props, p, buf, vals, cur,
+    xbest, state)``. Loaded as :func:`load_kernel` loads the kernel."""
     fn = getattr(_load_verified(path), symbol)
     fn.restype = ctypes.c_int
     ptr, size = ctypes.c_void_p, ctypes.c_ssize_t
-    fn.argtypes = (ptr, ptr, ptr, ptr, size, size, size, size, ptr, ptr, ptr, ptr, ptr, ptr)
+    fn.argtypes = (
+        ptr, ptr, ctypes.c_double, size, ptr, ptr, ptr, size, size, size, size,
+        ptr, ptr, ptr, ptr, ptr, ptr,
+    )  # fmt: skip
     return fn
 
 
@@ -813,12 +816,13 @@ class CompiledProblem:
 
     def bound_anneal(self) -> Callable[..., int]:
         """The kernel's SA level loop (:func:`load_anneal`) with this problem's parameters
-        bound: ``run(delta, thr, lo, hi, d, L, n_levels, props, buf, vals, cur, xbest,
-        state)``, all arrays by address (:func:`solvers.sa._loop_batch_single` owns them)."""
+        bound: ``run(raw, scale, offset, zero_first, thr, lo, hi, d, L, n_levels, props, buf,
+        vals, cur, xbest, state)``, arrays by address (:func:`solvers.sa._levels_in_c` owns
+        them)."""
         fn, p_address = self.kernel._anneal, self._p_address
 
-        def run(*args: int) -> int:  # p goes after the sizes, before the buffers
-            return int(fn(*args[:8], p_address, *args[8:]))
+        def run(*args: float) -> int:  # p goes after the sizes, before the buffers
+            return int(fn(*args[:11], p_address, *args[11:]))
 
         return run
 

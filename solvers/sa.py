@@ -511,6 +511,47 @@ def _draw_block(
     return delta, thresh
 
 
+def _draw_block_raw(
+    rng: np.random.Generator,
+    o: SAOptions,
+    temps: FloatArray,
+    std: FloatArray,
+    k0: int,
+    k1: int,
+) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+    """:func:`_draw_block` for one chain and one test per level, the proposal steps left for
+    the C level loop to form: the same draws from ``rng``, in the same order.
+
+    Returns
+    -------
+    raw : ndarray, shape (k1 - k0, d, L), C order
+        The draws of the steps: a step is ``(raw - offset) * scale``, the operations
+        :func:`_draw_block` does (its zero first step of level 0 is the C loop's too).
+    scale : ndarray, shape (k1 - k0, d)
+        Per level and coordinate.
+    offset : float
+        0.5 (uniform proposals) or 0.0 (normal: ``raw - 0.0`` is ``raw``).
+    thresh : ndarray, shape (k1 - k0,)
+        The Metropolis thresholds, as :func:`_draw_block`'s.
+    """
+    nk = k1 - k0
+    d = std.shape[1]
+    L = o.L
+    n_delta = nk * d * L
+    if o.proposal == "uniform":
+        r = rng.random(n_delta + nk)
+        raw, u = r[:n_delta], r[n_delta:]
+        scale = (2.0 * _SQRT3) * std[k0:k1]
+        offset = 0.5
+    else:
+        raw = rng.standard_normal((nk, d, 1, L)).reshape(-1)
+        scale = np.ascontiguousarray(std[k0:k1])
+        offset = 0.0
+        u = rng.random(nk)
+    thresh = metropolis_threshold(temps[k0:k1, None, None], u.reshape(nk, 1, 1))
+    return raw, scale, offset, np.ascontiguousarray(thresh.reshape(nk))
+
+
 def _block_levels(o: SAOptions, d: int) -> int:
     return max(1, _BLOCK_NUMBERS // (d * o.n_chains * o.L))
 
@@ -668,12 +709,10 @@ def _levels_in_c(
     blk = _block_levels(o, d)
     for k0 in range(0, k_run, blk):
         k1 = min(k0 + blk, k_run)
-        delta, thresh = _draw_block(rng, o, temps, std, k0, k1, 1)
-        delta = np.ascontiguousarray(delta, dtype=np.float64)
-        thresh = np.ascontiguousarray(thresh, dtype=np.float64)
+        raw, scale, offset, thresh = _draw_block_raw(rng, o, temps, std, k0, k1)
         anneal(
-            delta.ctypes.data, thresh.ctypes.data, a_lo, a_hi, d, L, k1 - k0, props,
-            a_buf, a_vals, a_cur, a_xbest, a_state,
+            raw.ctypes.data, scale.ctypes.data, offset, int(k0 == 0), thresh.ctypes.data,
+            a_lo, a_hi, d, L, k1 - k0, props, a_buf, a_vals, a_cur, a_xbest, a_state,
         )  # fmt: skip
     nit = int(state[2])
     s.xbest = xbest.reshape(d, 1)

@@ -370,6 +370,34 @@ def test_sa_direct_kernel_loop_is_bitwise_the_evaluate_loop(
                 )  # fmt: skip
 
 
+@pytest.mark.parametrize("proposal", ["uniform", "normal"])
+def test_sa_c_levels_are_bitwise_the_python_loop_across_blocks(
+    proposal: str, paper_problems: dict, toolchain_or_skip: Any, monkeypatch: Any
+) -> None:
+    # The C level loop forms the proposal steps from the block's raw draws; with one level per
+    # block of random numbers (a small _BLOCK_NUMBERS) and a random start too, it still makes
+    # the Python loop's every decision.
+    import solvers.sa as sa
+
+    problem = paper_problems["paper-s4"][0]
+    lo, hi = problem.bounds
+    x0 = problem.start()
+    o = sa.SAOptions(proposal=proposal, start="random")  # type: ignore[arg-type]
+    for blocks in (sa._BLOCK_NUMBERS, 500):
+        monkeypatch.setattr(sa, "_BLOCK_NUMBERS", blocks)
+        for budget in (Budget(max_evals=1760), Budget(max_evals=777)):
+            runs = [
+                sa._anneal(problem, x0, lo, hi, b, np.random.default_rng(3), o, vector_chains=False)
+                for b in (budget, dataclasses.replace(budget, max_time_s=1e6))
+            ]
+            assert runs[0].x.tobytes() == runs[1].x.tobytes()
+            assert (runs[0].fun, runs[0].nit, runs[0].nfev, runs[0].extra["n_calls"]) == (
+                runs[1].fun, runs[1].nit, runs[1].nfev, runs[1].extra["n_calls"],
+            )  # fmt: skip
+            for key in ("acceptance_rate", "uphill_acceptance_rate", "fun_compiled"):
+                assert runs[0].extra[key] == runs[1].extra[key]
+
+
 def test_without_confirmation_fun_is_the_kernels_value(paper_problems: dict, toolchain_or_skip):
     problem = paper_problems["paper-s4"][0]
     fast = solvers.minimize(
