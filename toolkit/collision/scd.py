@@ -274,9 +274,8 @@ def detection_zones(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray,
     ra = radii[..., :-1]
     rb = radii[..., 1:]
     diff = b - a
-    dx = diff[..., 0]
-    dy = diff[..., 1]
-    dist = np.sqrt(dx * dx + dy * dy)
+    sq = diff * diff
+    dist = np.sqrt(sq[..., 0] + sq[..., 1])
     dist_ra = dist + ra
     dist_rb = dist + rb
     a_in_b = dist_ra <= rb
@@ -287,10 +286,13 @@ def detection_zones(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray,
     centre = a + shift[..., None] * diff
     radius = 0.5 * (dist_ra + rb)
     # Contained circles: the larger one (a_in_b wins when both hold, i.e. equal circles).
-    np.copyto(centre, a, where=b_in_a[..., None])
-    np.copyto(radius, ra, where=b_in_a)
-    np.copyto(centre, b, where=a_in_b[..., None])
-    np.copyto(radius, rb, where=a_in_b)
+    # (Usually none is: the copies are skipped then.)
+    if b_in_a.any():
+        np.copyto(centre, a, where=b_in_a[..., None])
+        np.copyto(radius, ra, where=b_in_a)
+    if a_in_b.any():
+        np.copyto(centre, b, where=a_in_b[..., None])
+        np.copyto(radius, rb, where=a_in_b)
     return centre, radius
 
 
@@ -452,10 +454,11 @@ def detect(
     auv_pos[1:, 1] = py
 
     radii = risk_radii(radii_in, cov, config.risk_radius, obstacle_full_cov)
-    gap = auv_pos[None, 1:, :] - pos[:, 1:, :]
-    risk = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) <= radii[:, 1:]
+    gap = auv_pos[1:] - pos[:, 1:]
+    sq = gap * gap
+    risk = np.sqrt(sq[..., 0] + sq[..., 1]) <= radii[:, 1:]
     flagged = risk.any(axis=1)
-    first = np.where(flagged, np.argmax(risk, axis=1) + 1, 0)
+    first = np.where(flagged, risk.argmax(axis=1) + 1, 0)
 
     zc, zr = detection_zones(pos, radii)
     dist, cross = line_geometry(zc, p0, psi_c)
