@@ -511,47 +511,6 @@ def _draw_block(
     return delta, thresh
 
 
-def _draw_block_raw(
-    rng: np.random.Generator,
-    o: SAOptions,
-    temps: FloatArray,
-    std: FloatArray,
-    k0: int,
-    k1: int,
-) -> tuple[FloatArray, FloatArray, float, FloatArray]:
-    """:func:`_draw_block` for one chain and one test per level, the proposal steps left for
-    the C level loop to form: the same draws from ``rng``, in the same order.
-
-    Returns
-    -------
-    raw : ndarray, shape (k1 - k0, d, L), C order
-        The draws of the steps: a step is ``(raw - offset) * scale``, the operations
-        :func:`_draw_block` does (its zero first step of level 0 is the C loop's too).
-    scale : ndarray, shape (k1 - k0, d)
-        Per level and coordinate.
-    offset : float
-        0.5 (uniform proposals) or 0.0 (normal: ``raw - 0.0`` is ``raw``).
-    thresh : ndarray, shape (k1 - k0,)
-        The Metropolis thresholds, as :func:`_draw_block`'s.
-    """
-    nk = k1 - k0
-    d = std.shape[1]
-    L = o.L
-    n_delta = nk * d * L
-    if o.proposal == "uniform":
-        r = rng.random(n_delta + nk)
-        raw, u = r[:n_delta], r[n_delta:]
-        scale = (2.0 * _SQRT3) * std[k0:k1]
-        offset = 0.5
-    else:
-        raw = rng.standard_normal((nk, d, 1, L)).reshape(-1)
-        scale = np.ascontiguousarray(std[k0:k1])
-        offset = 0.0
-        u = rng.random(nk)
-    thresh = metropolis_threshold(temps[k0:k1, None, None], u.reshape(nk, 1, 1))
-    return raw, scale, offset, np.ascontiguousarray(thresh.reshape(nk))
-
-
 def _block_levels(o: SAOptions, d: int) -> int:
     return max(1, _BLOCK_NUMBERS // (d * o.n_chains * o.L))
 
@@ -691,35 +650,62 @@ def _levels_in_c(
     k_run: int,
     props: int,
 ) -> None:
-    """:func:`_loop_batch_single`'s levels by the kernel's C loop, one call per block."""
+    """:func:`_loop_batch_single`'s levels by the kernel's C loop, one call per block.
+
+    Everything the loop reads and writes lives in one float64 workspace (one address to take):
+    the state ``(f_cur, f_best, levels, accepted, uphill)``, the current and best points, the
+    bounds, the value and proposal buffers, and per block the step scales, the Metropolis
+    thresholds and the raw draws. Those are :func:`_draw_block`'s draws from ``rng`` in its
+    order, and its operations: a step is ``(raw - offset) * scale`` (``offset`` 0.5 for uniform
+    proposals, 0 for normal ones; formed in C), a threshold ``-T log1p(-u)``.
+    """
     d = lower.shape[0]
     L = o.L
-    cur = np.array(s.xbest[:, 0], dtype=np.float64)  # (d,): the start, then the current point
-    xbest = cur.copy()
-    lo = np.ascontiguousarray(lower, dtype=np.float64)
-    hi = np.ascontiguousarray(upper, dtype=np.float64)
-    buf = np.empty((d, L))
-    vals = np.empty(L)
-    state = np.array([math.inf, math.inf, 0.0, 0.0, 0.0])  # f_cur, f_best, nit, acc, up
-    addresses = (
-        lo.ctypes.data, hi.ctypes.data, buf.ctypes.data, vals.ctypes.data, cur.ctypes.data,
-        xbest.ctypes.data, state.ctypes.data,
-    )  # fmt: skip
-    a_lo, a_hi, a_buf, a_vals, a_cur, a_xbest, a_state = addresses
-    blk = _block_levels(o, d)
-    for k0 in range(0, k_run, blk):
-        k1 = min(k0 + blk, k_run)
-        raw, scale, offset, thresh = _draw_block_raw(rng, o, temps, std, k0, k1)
+    nb = min(_block_levels(o, d), k_run)  # levels per block
+    i_cur, i_best, i_lo, i_hi = 5, 5 + d, 5 + 2 * d, 5 + 3 * d
+    i_vals = 5 + 4 * d
+    i_buf = i_vals + L
+    i_scale = i_buf + d * L
+    i_thr = i_scale + nb * d
+    i_raw = i_thr + nb
+    ws = np.empty(i_raw + nb * (d * L + 1))
+    ws[:5] = (math.inf, math.inf, 0.0, 0.0, 0.0)
+    ws[i_cur:i_best] = s.xbest[:, 0]
+    ws[i_best:i_lo] = s.xbest[:, 0]
+    ws[i_lo:i_hi] = lower
+    ws[i_hi:i_vals] = upper
+    a = ws.ctypes.data
+    uniform = o.proposal == "uniform"
+    offset = 0.5 if uniform else 0.0
+    for k0 in range(0, k_run, nb):
+        k1 = min(k0 + nb, k_run)
+        nk = k1 - k0
+        n_delta = nk * d * L
+        raw = ws[i_raw : i_raw + n_delta + nk]
+        scale = ws[i_scale : i_scale + nk * d].reshape(nk, d)
+        if uniform:  # one call: the steps' draws, then the thresholds'
+            rng.random(out=raw)
+            np.multiply(std[k0:k1], 2.0 * _SQRT3, out=scale)
+        else:
+            rng.standard_normal(out=raw[:n_delta])
+            rng.random(out=raw[n_delta:])
+            scale[...] = std[k0:k1]
+        thr = ws[i_thr : i_thr + nk]
+        np.negative(raw[n_delta:], out=thr)  # -T log1p(-u), as metropolis_threshold
+        np.log1p(thr, out=thr)
+        np.multiply(thr, temps[k0:k1], out=thr)
+        np.negative(thr, out=thr)
         anneal(
-            raw.ctypes.data, scale.ctypes.data, offset, int(k0 == 0), thresh.ctypes.data,
-            a_lo, a_hi, d, L, k1 - k0, props, a_buf, a_vals, a_cur, a_xbest, a_state,
+            a + 8 * i_raw, a + 8 * i_scale, offset, int(k0 == 0), a + 8 * i_thr,
+            a + 8 * i_lo, a + 8 * i_hi, d, L, nk, props, a + 8 * i_buf, a + 8 * i_vals,
+            a + 8 * i_cur, a + 8 * i_best, a,
         )  # fmt: skip
-    nit = int(state[2])
-    s.xbest = xbest.reshape(d, 1)
-    s.fbest = np.array([state[1]])
+    nit = int(ws[2])
+    s.xbest = ws[i_best:i_lo].reshape(d, 1).copy()
+    s.fbest = ws[1:2].copy()
     s.nit = s.n_calls = nit
     s.nfev = min(nit * L, props)
-    s.n_acc, s.n_up = int(state[3]), int(state[4])
+    s.n_acc, s.n_up = int(ws[3]), int(ws[4])
     s.n_tests = nit
 
 
