@@ -28,7 +28,7 @@ Equal budget: the planner's ``max_evals = 1760`` for every solver. SA uses all o
 annealing stops at it, gradient counts every value-and-gradient call and usually converges
 well before it. MPC and QP evaluate the cost through their own CasADi graphs (value,
 gradient, Hessian, Jacobians), which are not ``evaluate`` rows; they use 2 (MPC) or at most
-10 (QP, 3 QPs) rows of the budget and are matched by their wall time instead, which the
+10 (QP, 3 QPs) rows of the budget besides the start rule's candidates (``solvers._start``) and are matched by their wall time instead, which the
 tables report beside every solver's. BLAS runs on one thread throughout
 (``solvers._threads``), the same for every solver.
 """
