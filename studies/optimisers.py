@@ -12,32 +12,34 @@ Two parts, every solver minimising the **same** cost (``toolkit.cost``, default
    noisy scenario 5 over ``seeds`` seeds, the others once: they are deterministic),
    through :func:`studies.episodes.simulate`: success, tracking time, max yaw rate, min
    clearance, the cost reached and the evaluations per solve (from the planner's per-step
-   info), solver failures, and the planner-step latency (median and p95 over all steps).
+   info) and solver failures.
    Each solver runs with its natural decision: SA, dual annealing and gradient on the paper's
    potential-field gains (``x = (k_1..k_M, V)``), MPC and QP on ``N`` commanded
    (heading, speed) pairs; MPC and QP are also run on the potential-field decision, and the
    gradient solver also with 4 random starts besides the warm start.
 2. **Same problems.** The problems met in closed loop (recorded from an SA run for the
    potential-field decision and from an MPC run for the sequence decision) are re-solved by
-   every solver from the same warm start with the same budget: latency per solve (median and
-   p95 over the problems of each problem's median of 5 timed repeats, after an untimed run
-   that warms the build caches; dual annealing: 1 repeat), evaluations, the relative gap to
-   the best value any solver found on that problem, and failures.
+   every solver from the same warm start with the same budget: evaluations and iterations per
+   solve, the relative gap to the best value any solver found on that problem, and failures.
+
+The page holds only what a rerun on the same code reproduces byte for byte (no wall times);
+the solvers' latencies are measured by ``auvoa bench`` (rows ``planner_step``,
+``planner_steps``, ``mpc-fast-vs-opti``, ``qp-osqp-vs-cvxpy``, ``gradient-step``), as ratios
+against a peer in the same run.
 
 Equal budget: the planner's ``max_evals = 1760`` for every solver. SA uses all of it, dual
 annealing stops at it, gradient counts every value-and-gradient call and usually converges
 well before it. MPC and QP evaluate the cost through their own CasADi graphs (value,
 gradient, Hessian, Jacobians), which are not ``evaluate`` rows; they use 2 (MPC) or at most
-10 (QP, 3 QPs) rows of the budget besides the start rule's candidates (``solvers._start``) and are matched by their wall time instead, which the
-tables report beside every solver's. BLAS runs on one thread throughout
-(``solvers._threads``), the same for every solver.
+10 (QP, 3 QPs) rows of the budget besides the start rule's candidates (``solvers._start``);
+their iterations are reported beside the evaluations, and their time in ``auvoa bench``.
+BLAS runs on one thread throughout (``solvers._threads``), the same for every solver.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,7 +47,6 @@ from typing import Any
 import numpy as np
 
 from studies.atomic import write_bytes_atomic, write_text_atomic
-from studies.bench._timing import median_ms
 from studies.episodes import simulate
 from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
 
@@ -54,8 +55,6 @@ NOISY = frozenset({"paper-s5-noisy"})
 #: The planner's default per-step budget (ScdSapfConfig.max_evals), shared by every solver.
 MAX_EVALS = 1760
 SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
-#: Timed repeats per solve in the same-problems part (dual annealing: ~0.3-1.5 s a solve).
-TIMING_REPEATS = {"dual-annealing": 1}
 
 
 @dataclass(frozen=True)
@@ -150,33 +149,21 @@ def same_problems(*, every: int) -> list[dict[str, Any]]:
         probs = [pp for sid in SCENARIOS for pp in record_problems(sid, ref, decision, 0)][::every]
         mins = {name: solvers.get_minimizer(name) for name in SOLVER_NAMES}
         res: dict[str, list[Any]] = {name: [] for name in SOLVER_NAMES}
-        ms_: dict[str, list[float]] = {name: [] for name in SOLVER_NAMES}
         for k, (prob, x0) in enumerate(probs):
             for name, m in mins.items():
-                res[name].append(m(prob, x0, budget=budget, rng=k))  # also warms the caches
-                # Deterministic given rng=k: time repeats of the same solve (median), because
-                # single timings on a shared machine are hit by preemption (up to 100x).
-                ms_[name].append(
-                    median_ms(
-                        lambda m=m, prob=prob, x0=x0, k=k: m(prob, x0, budget=budget, rng=k),
-                        repeats=TIMING_REPEATS.get(name, 5),
-                        warmup=0,
-                    )
-                )
+                res[name].append(m(prob, x0, budget=budget, rng=k))  # deterministic given rng
         best = np.array([min(res[n][k].fun for n in SOLVER_NAMES) for k in range(len(probs))])
         for name in SOLVER_NAMES:
             rs = res[name]
             f = np.array([r.fun for r in rs])
             gap = (f - best) / np.maximum(1.0, np.abs(best))
-            ms = np.array(ms_[name])
             out.append(
                 {
                     "decision": decision,
                     "solver": name,
                     "problems": len(rs),
-                    "median_ms": float(np.median(ms)),
-                    "p95_ms": float(np.percentile(ms, 95)),
                     "nfev": float(np.mean([r.nfev for r in rs])),
+                    "nit": float(np.mean([r.nit for r in rs])),
                     "gap_mean": float(np.mean(gap[np.isfinite(gap)])),
                     "gap_max": float(np.max(gap[np.isfinite(gap)])),
                     "best_share": float(np.mean(gap <= 1e-6)),
@@ -201,7 +188,6 @@ def render(
     seeds: int,
     every: int,
     command: str,
-    elapsed_s: float,
 ) -> str:
     from studies.sweep.provenance import git_describe
 
@@ -220,8 +206,6 @@ def render(
                 fmt_ci(*mean_ci([s["J"] for s in ss]), digits=2),
                 fmt_ci(*mean_ci([s["nfev"] for s in ss]), digits=0),
                 sum(int(m["solver_failures"]) for m in ms),
-                fmt_ci(*mean_ci([m["step_time_ms_median"] for m in ms]), digits=2),
-                fmt_ci(*mean_ci([m["step_time_ms_p95"] for m in ms]), digits=2),
             ]
         )
     h1 = [
@@ -234,17 +218,14 @@ def render(
         "cost per solve",
         "evaluations per solve",
         "failed solves",
-        "step ms (median)",
-        "step ms (p95)",
     ]
     t2 = [
         [
             r["decision"],
             r["solver"],
             r["problems"],
-            f"{r['median_ms']:.2f}",
-            f"{r['p95_ms']:.2f}",
             f"{r['nfev']:.0f}",
+            f"{r['nit']:.1f}",
             f"{r['gap_mean']:.2e}",
             f"{r['gap_max']:.2e}",
             f"{100 * r['best_share']:.0f} %",
@@ -256,9 +237,8 @@ def render(
         "decision",
         "solver",
         "problems",
-        "solve ms (median)",
-        "solve ms (p95)",
         "evaluations",
+        "iterations",
         "mean gap to best",
         "max gap to best",
         "best (gap <= 1e-6)",
@@ -266,15 +246,15 @@ def render(
     ]
     return (
         f"<!-- generated by `{command}`; do not edit -->\n\n"
-        f"Code `{git_describe() or 'unknown'}`; {elapsed_s:.0f} s. Budget per solve: "
+        f"Code `{git_describe() or 'unknown'}`. Budget per solve: "
         f"`max_evals={MAX_EVALS}` (see the notes on MPC and QP below). Noisy scenario: {seeds} "
         "seeds (mean and 95 % interval; success rate with Wilson interval); the others are "
         "deterministic: one run. Cost: `CostConfig()` defaults; tracker and simulator "
         "defaults.\n\n"
         "**Closed loop** (SCD-SAPF planner, `studies.episodes.simulate`). *cost per solve* and "
         "*evaluations per solve* are means over the steps that called the solver (each episode "
-        "meets different problems, so costs compare only loosely across rows); step latency "
-        "is over all planner steps (steps without a flagged risk do not solve).\n\n"
+        "meets different problems, so costs compare only loosely across rows). No wall times: "
+        "the solvers' latencies are in `auvoa bench` (the Performance page).\n\n"
         + markdown_table(h1, t1)
         + "\n**Same problems** (the problems met in closed loop by SA for the potential-field "
         "decision and by MPC for the sequence decision"
@@ -291,7 +271,7 @@ def _marker(v: Variant) -> str:
 
 
 def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int = 80) -> bytes:
-    """Latency vs cost gap on the same problems, and min clearance per scenario (PNG)."""
+    """Cost gap per solver on the same problems, and min clearance per scenario (PNG)."""
     import io
 
     import matplotlib
@@ -302,17 +282,15 @@ def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int =
 
     colors = dict(zip(SOLVER_NAMES, ("C0", "C1", "C2", "C3", "C4"), strict=True))
     fig, (a, b) = plt.subplots(1, 2, figsize=(9.0, 3.6), dpi=dpi)
-    for r in same:
-        mk = "o" if r["decision"] == "potential-field" else "s"
-        y = max(r["gap_mean"], 1e-9)
-        a.scatter(r["median_ms"], y, color=colors[r["solver"]], marker=mk)
-        a.annotate(r["solver"], (r["median_ms"], y), fontsize=7, xytext=(3, 3),
-                   textcoords="offset points")  # fmt: skip
-    a.set_xscale("log")
+    for j, decision in enumerate(("potential-field", "sequence")):
+        for i, name in enumerate(SOLVER_NAMES):
+            r = next(x for x in same if x["decision"] == decision and x["solver"] == name)
+            a.bar(i + (j - 0.5) * 0.4, max(r["gap_mean"], 1e-9), width=0.38,
+                  color=colors[name], hatch="" if j == 0 else "//", edgecolor="k", lw=0.4)  # fmt: skip
     a.set_yscale("log")
-    a.set_xlabel("median solve time (ms)")
+    a.set_xticks(range(len(SOLVER_NAMES)), SOLVER_NAMES, fontsize=7)
     a.set_ylabel("mean relative gap to best")
-    a.set_title("same problems", fontsize=9)
+    a.set_title("same problems (plain: gains, hatched: sequences)", fontsize=9)
     n = len(VARIANTS)
     for i, sid in enumerate(SCENARIOS):
         for j, v in enumerate(VARIANTS):
@@ -351,15 +329,13 @@ def main(argv: list[str] | None = None) -> int:
     every = 3 if args.quick else 1
     from solvers._threads import blas_threads
 
-    t0 = time.perf_counter()
     with blas_threads(1):
         loop = closed_loop(seeds=seeds)
         same = same_problems(every=every)
     cmd = "python -m studies.optimisers" + (" --quick" if args.quick else "")
     if args.seeds:
         cmd += f" --seeds {args.seeds}"
-    text = render(loop, same, seeds=seeds, every=every, command=cmd,
-                  elapsed_s=time.perf_counter() - t0)  # fmt: skip
+    text = render(loop, same, seeds=seeds, every=every, command=cmd)
     write_text_atomic(Path(args.out), text)
     if args.figure:
         write_bytes_atomic(Path(args.figure), figure(same, loop))
