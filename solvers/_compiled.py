@@ -773,6 +773,14 @@ class CompiledProblem:
         self.problem = problem
         self.kernel = kernel
         self.parameters = kernel.pack(problem)
+        if not np.isfinite(self.parameters).all():
+            # C's fmin/fmax (CasADi's) drop a NaN that numpy's minimum/maximum propagate: a
+            # corrupted step's data would get a finite kernel value where problem.evaluate
+            # gives NaN (and the solve fails, as it should). Such a step runs on numpy.
+            raise CompileUnavailable(
+                "the step's data (the cost's parameters) has non-finite values: evaluated "
+                "with problem.evaluate, which propagates them"
+            )
         self._p_address = self.parameters.ctypes.data
         self._buf = np.empty(0)
         self._buf_address = 0

@@ -129,18 +129,21 @@ class SAOptions:
         How the proposals are evaluated. ``"compiled"`` (default): for a
         :class:`toolkit.cost.AvoidanceProblem`, the same cost compiled to a SIMD C kernel once
         per problem structure and machine (:mod:`solvers._compiled`; ~5x faster than numpy
-        for one ``(135, 4)`` level); the reported ``fun`` is still ``problem.evaluate`` at
-        ``x``. Any other problem, or no working C compiler, falls back to
-        ``problem.evaluate`` and records why in ``extra["evaluator_fallback"]``. ``"numpy"``:
+        for one ``(135, 4)`` level); the reported ``fun`` is the kernel's (see ``confirm``).
+        Any other problem, or no working C compiler, falls back to ``problem.evaluate`` and
+        records why in ``extra["evaluator_fallback"]``. ``"numpy"``:
         always ``problem.evaluate``. The two evaluate the same cost up to rounding (~1e-15
         relative), so a seed gives the same search unless a comparison falls within it.
     confirm : bool
         With the compiled evaluator, evaluate the best point once more with
-        ``problem.evaluate`` and report that as ``fun`` (default ``True``), so that
-        ``fun == problem.evaluate(x[None])[0]`` exactly, as for every solver. ``False``
-        reports the kernel's value (``extra["fun_compiled"]`` either way), which differs from
-        it by rounding only, as the numpy evaluator's batch values do, and saves that numpy
-        evaluation (~50-90 us of a planner step). No effect with the numpy evaluator.
+        ``problem.evaluate`` and report that as ``fun``, so that
+        ``fun == problem.evaluate(x[None])[0]`` bit for bit. Default ``False``: ``fun`` is the
+        kernel's value of the same cost at ``x`` (``extra["fun_compiled"]`` either way), equal
+        to ``problem.evaluate`` to rounding (~1e-15 relative; tested to 1e-9 at every paper
+        scenario): the solver contract's tolerance, which the other solvers need too (they
+        report values of batch rows, and numpy's value of a row in a batch and alone can
+        differ in the last bit). The numpy row costs ~0.1-0.18 ms of a ~1 ms planner step for a
+        check that the tests already make. No effect with the numpy evaluator.
     """
 
     T0: float = 1.0
@@ -154,7 +157,7 @@ class SAOptions:
     start: Literal["x0", "random"] = "x0"
     proposal: Literal["uniform", "normal"] = "uniform"
     evaluator: Literal["compiled", "numpy"] = "compiled"
-    confirm: bool = True
+    confirm: bool = False
 
     def __post_init__(self) -> None:
         check_real(self, "T0", low=0.0, low_open=True)
@@ -381,7 +384,7 @@ def _anneal(
     why_not = None
     if compiled is not None and math.isfinite(f_best):
         info["fun_compiled"] = f_best
-        if o.confirm:  # the result contract: fun == problem.evaluate(x[None])[0]
+        if o.confirm:  # bitwise problem.evaluate(x[None])[0], on request
             f_best, why_not = _problem_value(problem, x_best, f_best)
     if why_not is not None:
         status, success, message = STATUS_FAILED, False, why_not

@@ -305,10 +305,10 @@ def test_an_untranslated_op_is_reported() -> None:
 BUDGET = Budget(max_evals=1760)
 
 
-def _sa(problem: Any, evaluator: str, seed: int) -> Any:
+def _sa(problem: Any, evaluator: str, seed: int, **options: Any) -> Any:
     return solvers.minimize(
         problem, problem.start(), method="sa", budget=BUDGET, rng=seed,
-        options={"evaluator": evaluator},
+        options={"evaluator": evaluator, **options},
     )  # fmt: skip
 
 
@@ -319,13 +319,18 @@ def test_sa_keeps_the_contract_and_finds_what_numpy_finds(
     for problem in paper_problems[scenario]:
         fast = _sa(problem, "compiled", 3)
         again = _sa(problem, "compiled", 3)
+        confirmed = _sa(problem, "compiled", 3, confirm=True)
         ref = _sa(problem, "numpy", 3)
         assert fast.extra["evaluator"] == "compiled" and ref.extra["evaluator"] == "numpy"
         assert fast.success and fast.nfev == ref.nfev == 1755
-        # Deterministic, and the reported value is problem.evaluate's (the result contract).
+        # Deterministic; the reported value is the kernel's, problem.evaluate's to rounding
+        # (the result contract), and bitwise problem.evaluate's with confirm=True.
         assert fast.x.tobytes() == again.x.tobytes() and fast.fun == again.fun
-        assert fast.fun == float(problem.evaluate(fast.x[None, :])[0])
-        assert fast.extra["fun_compiled"] == pytest.approx(fast.fun, rel=RTOL)
+        assert fast.fun == fast.extra["fun_compiled"]
+        assert fast.fun == pytest.approx(float(problem.evaluate(fast.x[None, :])[0]), rel=RTOL)
+        assert confirmed.x.tobytes() == fast.x.tobytes()
+        assert confirmed.fun == float(problem.evaluate(fast.x[None, :])[0])
+        assert confirmed.extra["fun_compiled"] == fast.fun
         # The same search: here rounding-level differences in J change no decision, so x is
         # bitwise numpy's and fun equal to its (batch) value to rounding. A decision could in
         # principle flip on a near-tie on another CPU, so the check is on what matters.
@@ -403,7 +408,7 @@ def test_without_confirmation_fun_is_the_kernels_value(paper_problems: dict, too
     fast = solvers.minimize(
         problem, problem.start(), method="sa", budget=BUDGET, rng=3, options={"confirm": False}
     )
-    ref = _sa(problem, "compiled", 3)
+    ref = _sa(problem, "compiled", 3, confirm=True)
     assert fast.x.tobytes() == ref.x.tobytes() and fast.fun == ref.extra["fun_compiled"]
     assert fast.fun == fast.extra["fun_compiled"]
     assert fast.fun == pytest.approx(float(problem.evaluate(fast.x[None, :])[0]), rel=RTOL)
@@ -421,7 +426,7 @@ def test_a_failed_confirmation_is_a_failed_result(paper_problems: dict, toolchai
 
     problem.evaluate = evaluate  # type: ignore[method-assign]
     try:
-        bad = _sa(problem, "compiled", 0)
+        bad = _sa(problem, "compiled", 0, confirm=True)
     finally:
         del problem.evaluate
     assert not bad.success and bad.status == STATUS_FAILED
@@ -602,3 +607,16 @@ def test_the_compiler_runs_once_per_structure(
     finally:
         monkeypatch.undo()
         _compiled.clear_cache()
+
+
+def test_non_finite_step_data_is_evaluated_by_numpy(paper_problems: dict, toolchain_or_skip: Any):
+    # The kernel's fmin/fmax would turn a NaN radius into a finite value; numpy propagates it,
+    # so a step with non-finite data runs on problem.evaluate and the solve fails, as it should.
+    from solvers._cases import with_nan_data
+
+    problem = with_nan_data(paper_problems["paper-s4"][0], "radius")
+    res = _sa(problem, "compiled", 0)
+    assert res.extra["evaluator"] == "numpy" and "non-finite" in res.extra["evaluator_fallback"]
+    assert not res.success and res.status == STATUS_FAILED
+    with pytest.raises(_compiled.CompileUnavailable, match="non-finite"):
+        _compiled.compiled_problem(problem)
