@@ -773,7 +773,7 @@ class CompiledProblem:
         self.problem = problem
         self.kernel = kernel
         self.parameters = kernel.pack(problem)
-        if not np.isfinite(self.parameters).all():
+        if np.count_nonzero(np.isfinite(self.parameters)) != self.parameters.size:
             # C's fmin/fmax (CasADi's) drop a NaN that numpy's minimum/maximum propagate: a
             # corrupted step's data would get a finite kernel value where problem.evaluate
             # gives NaN (and the solve fails, as it should). Such a step runs on numpy.

@@ -292,7 +292,9 @@ def _run(
         res = failed_result(x0c, np.inf, str(exc), nit=0, nfev=0)
     x = res.x
     if not (
-        isinstance(x, np.ndarray) and x.shape == lo.shape and bool(((x >= lo) & (x <= hi)).all())
+        isinstance(x, np.ndarray)
+        and x.shape == lo.shape
+        and np.count_nonzero((x >= lo) & (x <= hi)) == lo.size
     ):
         res = failed_result(
             x0c,

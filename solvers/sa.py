@@ -201,6 +201,14 @@ class SAOptions:
         rel.flags.writeable = False
         return temps, rel
 
+    @cached_property
+    def _completed(self) -> tuple[int, str]:
+        # (evaluations of the full schedule, the message of a completed one), per options object.
+        temps = self._schedule[0]
+        return self.schedule_evals, (
+            f"annealing schedule completed: {temps.shape[0]} levels down to T={temps[-1]:.3g}"
+        )
+
 
 @register(
     "sa",
@@ -392,9 +400,9 @@ def _anneal(
         status, success = STATUS_FAILED, False
         message = f"no finite objective value in {state.nfev} evaluations"
         x_best = x0
-    elif state.nit == K and state.nfev == o.schedule_evals:
+    elif state.nit == K and state.nfev == o._completed[0]:
         status, success = STATUS_OK, True
-        message = f"annealing schedule completed: {K} levels down to T={temps[-1]:.3g}"
+        message = o._completed[1]
     else:
         status, success = STATUS_BUDGET, True
         evals_bind = budget.max_evals is not None and budget.max_evals // C < k_cap * L

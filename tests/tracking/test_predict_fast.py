@@ -113,3 +113,22 @@ def test_bank_closed_form_prediction_is_the_recursion_to_rounding(model, mean_ac
                 assert np.array_equal(g == 0.0, w == 0.0), name  # the same zero padding
             for c in (got.position_cov, got.cov):
                 assert np.array_equal(c, c.swapaxes(-1, -2))
+
+
+def test_a_prediction_is_read_only_and_its_lazy_covariances_are_the_recursions():
+    # The closed-form prediction computes its covariances on first access (the planner reads
+    # only the target's positions): the values are those of the bank's state at predict time,
+    # even when the bank has stepped since, and every access returns the same array.
+    bank = make_tracker(TrackerConfig(model="igauss"), n_objects=2, dt=0.5, noise_std=0.1)
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        bank.step(rng.normal(size=(2, 2)))
+    pred = bank.predict(4)
+    ref = bank._predict_recursive(4)
+    bank.step(rng.normal(size=(2, 2)))  # after predict, before the covariances are read
+    np.testing.assert_allclose(pred.position_cov, ref.position_cov, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(pred.cov, ref.cov, rtol=1e-12, atol=1e-15)
+    assert pred.cov is pred.cov and pred.position_cov is pred.position_cov
+    assert not pred.cov.flags.writeable and not pred.position_cov.flags.writeable
+    with pytest.raises(AttributeError, match="read-only"):
+        pred.position = ref.position  # type: ignore[misc]

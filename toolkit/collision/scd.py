@@ -173,7 +173,7 @@ class ScdResult:
     @property
     def any_risk(self) -> bool:
         """True when at least one obstacle is flagged."""
-        return bool(self.flagged.any())
+        return np.count_nonzero(self.flagged) > 0  # ndarray.any's Python wrapper: ~2 us
 
     @property
     def n_obstacles(self) -> int:
@@ -287,10 +287,10 @@ def detection_zones(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray,
     radius = 0.5 * (dist_ra + rb)
     # Contained circles: the larger one (a_in_b wins when both hold, i.e. equal circles).
     # (Usually none is: the copies are skipped then.)
-    if b_in_a.any():
+    if np.count_nonzero(b_in_a):
         np.copyto(centre, a, where=b_in_a[..., None])
         np.copyto(radius, ra, where=b_in_a)
-    if a_in_b.any():
+    if np.count_nonzero(a_in_b):
         np.copyto(centre, b, where=a_in_b[..., None])
         np.copyto(radius, rb, where=a_in_b)
     return centre, radius
@@ -457,7 +457,7 @@ def detect(
     gap = auv_pos[1:] - pos[:, 1:]
     sq = gap * gap
     risk = np.sqrt(sq[..., 0] + sq[..., 1]) <= radii[:, 1:]
-    flagged = risk.any(axis=1)
+    flagged = np.logical_or.reduce(risk, axis=1)  # risk.any(axis=1), without its wrapper
     first = np.where(flagged, risk.argmax(axis=1) + 1, 0)
 
     zc, zr = detection_zones(pos, radii)

@@ -140,20 +140,17 @@ class ParameterLayout:
 
     def pack(self, ctx: CostContext, cfg: CostConfig) -> np.ndarray:
         """``p`` of a context and a configuration, shape ``(n_p,)``, float64."""
-        parts = [np.asarray(getattr(ctx, name)) for name, _ in self.arrays]
+        parts = [
+            np.asarray(getattr(ctx, name), dtype=np.float64).ravel() for name, _ in self.arrays
+        ]
         tail = [getattr(ctx, name) for name in self.scalars]
         w = cfg.weights
         tail += [getattr(w, name) for name in self.weights]
         tail += [cfg.smooth_eps, cfg.softplus_beta]
-        # Each array copied (cast) into its slice of one buffer: the same values as raveling
-        # and concatenating, without the temporaries.
-        out = np.empty(self.n_p)
-        k = 0
-        for a in parts:
-            size = a.size
-            out[k : k + size] = a.reshape(-1)
-            k += size
-        out[k:] = tail
+        parts.append(np.array(tail, dtype=np.float64))
+        out = np.concatenate(parts)
+        if out.shape != (self.n_p,):
+            raise ValueError(f"ParameterLayout.pack: {out.shape[0]} numbers for n_p={self.n_p}")
         return out
 
     def unpack(self, p: Any) -> tuple[dict[str, Any], dict[str, Any], Any, Any]:

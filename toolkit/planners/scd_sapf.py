@@ -285,4 +285,5 @@ class ScdSapfPlanner:
     @staticmethod
     def _usable(res: OptimizeResult, problem: AvoidanceProblem) -> bool:
         x = np.asarray(res.x, dtype=float)
-        return bool(res.success) and x.shape == (problem.dim,) and bool(np.isfinite(x).all())
+        ok = x.shape == (problem.dim,) and np.count_nonzero(np.isfinite(x)) == x.size
+        return bool(res.success) and bool(ok)

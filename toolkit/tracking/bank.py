@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -140,9 +141,12 @@ class Estimate:
     position_cov: np.ndarray
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
 class Prediction:
     """N-step prediction of Eq. (16) for ``M`` objects, steps ``0..n`` (0 = current estimate).
+
+    Read-only. ``position_cov`` and ``cov`` may be given as zero-argument callables, called
+    once, on first access: a planner that reads only positions (the target's prediction) or
+    only the position covariances (SCD's default risk radius) does not pay for the rest.
 
     Attributes
     ----------
@@ -154,10 +158,47 @@ class Prediction:
         Full-state covariance, same order (``P <- Phi P Phi^T + Q`` per step).
     """
 
+    __slots__ = ("_cov", "_position_cov", "mean", "position")
+
     position: np.ndarray
-    position_cov: np.ndarray
     mean: np.ndarray
-    cov: np.ndarray
+
+    def __init__(
+        self,
+        *,
+        position: np.ndarray,
+        position_cov: np.ndarray | Callable[[], np.ndarray],
+        mean: np.ndarray,
+        cov: np.ndarray | Callable[[], np.ndarray],
+    ) -> None:
+        setattr_ = object.__setattr__
+        setattr_(self, "position", position)
+        setattr_(self, "mean", mean)
+        setattr_(self, "_position_cov", position_cov)
+        setattr_(self, "_cov", cov)
+
+    @property
+    def position_cov(self) -> np.ndarray:
+        v = self._position_cov
+        if callable(v):
+            v = v()
+            object.__setattr__(self, "_position_cov", v)
+        return v
+
+    @property
+    def cov(self) -> np.ndarray:
+        v = self._cov
+        if callable(v):
+            v = v()
+            object.__setattr__(self, "_cov", v)
+        return v
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"Prediction is read-only: cannot set {name!r}")
+
+    def __repr__(self) -> str:
+        m, k = self.position.shape[:2]
+        return f"Prediction(M={m}, steps 0..{k - 1})"
 
 
 def _readonly(*arrays: np.ndarray) -> None:
@@ -539,17 +580,33 @@ class _KalmanBank(TrackerBank):
         a_bar = self._a_bar(state)
         if maps.drift is not None and a_bar is not None:
             m6 += a_bar @ maps.drift
-        u = cov.reshape(m, 2 * nx * nx) @ maps.cov
-        if self.sigma2 is None:
-            u += maps.noise
-        else:
-            u += M._check_sigma2(self.sigma2) @ maps.noise
-        c6 = u[:, maps.full]  # (M, K, 6, 6): symmetric and zero-padded by construction
-        pcov = u[:, maps.position]
+        sigma2 = self.sigma2  # the bank replaces it at its next step, never mutates it
+        memo: list[np.ndarray] = []
+
+        def propagated() -> np.ndarray:  # both covariances are slices of this one product
+            if not memo:
+                u = cov.reshape(m, 2 * nx * nx) @ maps.cov
+                if sigma2 is None:
+                    u += maps.noise
+                else:
+                    u += M._check_sigma2(sigma2) @ maps.noise
+                memo.append(u)
+            return memo[0]
+
+        def position_cov() -> np.ndarray:
+            pcov = propagated()[:, maps.position]
+            pcov.setflags(write=False)
+            return pcov
+
+        def full_cov() -> np.ndarray:
+            c6 = propagated()[:, maps.full]  # (M, K, 6, 6): symmetric and zero-padded
+            c6.setflags(write=False)
+            return c6
+
         m6 = m6.reshape(m, k, 6)
         pos = m6[:, :, ::3].copy()
-        _readonly(pos, pcov, m6, c6)
-        return Prediction(position=pos, position_cov=pcov, mean=m6, cov=c6)
+        _readonly(pos, m6)
+        return Prediction(position=pos, position_cov=position_cov, mean=m6, cov=full_cov)
 
     def _predict_recursive(self, n: int) -> Prediction:
         """Eq. (16) by :func:`toolkit.tracking.kalman.predict_n`'s recursion (the reference of
