@@ -15,6 +15,7 @@ otherwise do no work); the solver's iterations and evaluations are reported besi
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import cache
 from typing import Any
 
@@ -96,14 +97,17 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
     if planner.last_problem is None:
         raise RuntimeError("bench: the benchmark situation flagged no risk")
 
-    def fresh_step() -> None:
-        # In an episode the trackers take a new measurement before every step, so their
-        # cached estimate/prediction is never reused; forget it to time that real path.
-        for bank in (obs.target, obs.obstacles):
-            bank._cache_key = ()
-        planner.plan(obs)
+    def fresh(planner: Any, obs: Any) -> Callable[[], None]:
+        def step() -> None:
+            # In an episode the trackers take a new measurement before every step, so their
+            # cached estimate/prediction is never reused; forget it to time that real path.
+            for bank in (obs.target, obs.obstacles):
+                bank._cache_key = ()
+            planner.plan(obs)
 
-    step_ms = median_ms(fresh_step, repeats=30 if quick else 200, warmup=5)
+        return step
+
+    step_ms = median_ms(fresh(planner, obs), repeats=30 if quick else 200, warmup=5)
     cached_ms = median_ms(lambda: planner.plan(obs), repeats=30 if quick else 200, warmup=5)
     problem = planner.last_problem
     x0 = problem.start()
@@ -135,9 +139,10 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         warmup=5,
     )
     ev = _evaluate_us(problem, quick)
-    # The same step with the SA reporting the kernel's value (no confirming numpy row).
-    planner_nc, obs_nc = situation(3, 5, solver_options={"confirm": False})
-    step_nc_ms = median_ms(lambda: planner_nc.plan(obs_nc), repeats=30 if quick else 200, warmup=5)
+    # The same step with the SA confirming its value by one more numpy row (confirm=True,
+    # bitwise problem.evaluate; the default reports the kernel's value).
+    planner_c, obs_c = situation(3, 5, solver_options={"confirm": True})
+    step_c_ms = median_ms(fresh(planner_c, obs_c), repeats=30 if quick else 200, warmup=5)
     return {
         "ours_ms": sa_ms,
         "peer": "scipy.optimize.dual_annealing (same cost, same max_evals)",
@@ -157,7 +162,7 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         "sa_simd_width": sa_res.extra.get("simd_width"),
         "sa_numpy_evaluator_ms": sa_numpy_ms,
         "speedup_numpy_evaluator": da_ms / sa_numpy_ms,
-        "planner_step_confirm_false_ms": step_nc_ms,
+        "planner_step_confirm_true_ms": step_c_ms,
         **ev,
     }
 
