@@ -28,9 +28,10 @@ def _inputs(step_ms: float) -> tuple[list, list]:
             ]
             loop.append({"scenario": sid, "variant": v, "metrics": ms,
                          "solves": [{"J": 10.0, "nfev": 1755.0}] * n})  # fmt: skip
+    row = {"problems": 4, "nfev": 30.0, "nit": 6.5, "gap_mean": 1e-3, "gap_max": 1e-2,
+           "best_share": 0.5, "failures": 0}  # fmt: skip
     same = [
-        {"decision": d, "solver": s, "problems": 4, "nfev": 30.0, "nit": 6.5, "gap_mean": 1e-3,
-         "gap_max": 1e-2, "best_share": 0.5, "failures": 0}  # fmt: skip
+        {"decision": d, "solver": s, **row}
         for d in ("potential-field", "sequence")
         for s in opt.SOLVER_NAMES
     ]

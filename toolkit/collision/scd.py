@@ -173,7 +173,7 @@ class ScdResult:
     @property
     def any_risk(self) -> bool:
         """True when at least one obstacle is flagged."""
-        return np.count_nonzero(self.flagged) > 0  # ndarray.any's Python wrapper: ~2 us
+        return bool(np.count_nonzero(self.flagged))  # ndarray.any's Python wrapper: ~2 us
 
     @property
     def n_obstacles(self) -> int:

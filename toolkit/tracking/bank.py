@@ -162,6 +162,8 @@ class Prediction:
 
     position: np.ndarray
     mean: np.ndarray
+    _position_cov: np.ndarray | Callable[[], np.ndarray]
+    _cov: np.ndarray | Callable[[], np.ndarray]
 
     def __init__(
         self,
