@@ -152,6 +152,7 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         "planner_step_ms": step_ms,
         "planner_step_cached_tracks_ms": cached_ms,
         "planner_step_requirement_ms": 1.0,
+        "planner_step_meets_requirement": bool(step_ms <= 1.0),
         "sa_nfev": int(sa_n),
         "ours_fun_mean": float(np.mean(sa_f)),
         "peer_fun_mean": float(np.mean(da_f)),
