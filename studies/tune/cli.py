@@ -23,7 +23,7 @@ from studies.argtypes import (
 def cmd_tune(args: argparse.Namespace) -> int:
     """Run or resume a tuning study; print its best trial; export and plot on request."""
     from studies.atomic import check_output_file
-    from studies.tune.config import load_tune, parse_storage
+    from studies.tune.config import load_tune, parse_storage, redact_storage
     from studies.tune.run import best_trial, export_best, plot_study, run_tune
     from toolkit.errors import blame_flags
 
@@ -57,7 +57,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     best = best_trial(res.study, cfg)
     doc: dict[str, Any] = {
         "study": cfg.study,
-        "storage": cfg.storage,
+        "storage": redact_storage(cfg.storage),
         "complete": res.complete,
         "failed": res.failed,
         "recovered": res.recovered,
@@ -72,7 +72,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(json.dumps(doc, allow_nan=False))
         return 0
     print(
-        f"study {cfg.study} ({cfg.storage}): {res.complete} complete trials "
+        f"study {cfg.study} ({redact_storage(cfg.storage)}): {res.complete} complete trials "
         f"({res.attempts} attempts, {res.failed} failed, {res.recovered} recovered from dead "
         "workers)"
     )

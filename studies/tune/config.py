@@ -227,7 +227,7 @@ class TuneConfig:
             "suite": self.suite,
             "trials": self.trials,
             "seed": self.seed,
-            "storage": self.storage,
+            "storage": redact_storage(self.storage),
             **self.identity(),
         }
 
@@ -281,6 +281,22 @@ def _drop_none(obj: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- storage URLs
+_USERINFO = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*://)([^/?#@]*)@")
+_QUERY_PASSWORD = re.compile(r"([?&]password=)[^&#]*", re.IGNORECASE)
+
+
+def redact_storage(url: str) -> str:
+    """``url`` with its password replaced by ``***`` (in the user info or a ``password=`` query
+    parameter), for messages, logs and files: ``postgresql://u:***@host/db``. A journal path or
+    a URL without a password is returned unchanged."""
+    text = str(url)
+    m = _USERINFO.match(text)
+    if m and ":" in m.group(2):
+        user = m.group(2).split(":", 1)[0]
+        text = f"{m.group(1)}{user}:***@{text[m.end() :]}"
+    return _QUERY_PASSWORD.sub(r"\1***", text)
+
+
 def parse_storage(url: str, source: str = "--storage") -> tuple[str, str]:
     """``(kind, target)``: ``("journal", path)`` or ``("rdb", url)``.
 
@@ -307,7 +323,7 @@ def parse_storage(url: str, source: str = "--storage") -> tuple[str, str]:
     raise ConfigError(
         source,
         "storage",
-        text,
+        redact_storage(text),
         f"unsupported storage URL scheme {scheme!r} "
         "(use a journal file path, file://, sqlite:/// or postgresql://)",
     )

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from studies.tune.config import TuneConfig, parse_storage
+from studies.tune.config import TuneConfig, parse_storage, redact_storage
 from toolkit.errors import ConfigError, ReportedError
 
 #: Seconds between heartbeats of a running trial (Optuna's ``heartbeat_interval`` on RDB).
@@ -88,13 +88,19 @@ def open_storage(
         )
     except ImportError as exc:  # postgresql:// without its driver (psycopg2, ...)
         raise ConfigError(
-            "--storage", "storage", url, f"needs a database driver that is not installed ({exc})"
+            "--storage",
+            "storage",
+            redact_storage(url),
+            f"needs a database driver that is not installed ({exc})",
         ) from None
     except Exception as exc:  # sqlalchemy's OperationalError, ArgumentError: bad URL or server
         if type(exc).__module__.split(".")[0] != "sqlalchemy":
             raise
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ConfigError("--storage", "storage", url, f"cannot open: {reason}") from None
+        reason = reason.replace(url, redact_storage(url))  # sqlalchemy may quote the URL
+        raise ConfigError(
+            "--storage", "storage", redact_storage(url), f"cannot open: {reason}"
+        ) from None
 
 
 def _sampler(cfg: TuneConfig, worker: int, n_existing: int = 0) -> Any:
@@ -138,11 +144,13 @@ def open_study(
             "--study",
             "study",
             cfg.study,
-            f"already exists in {cfg.storage}: use --resume to continue it",
+            f"already exists in {redact_storage(cfg.storage)}: use --resume to continue it",
         )
     if not exists:
         if not create:
-            raise ConfigError("--study", "study", cfg.study, f"not found in {cfg.storage}")
+            raise ConfigError(
+                "--study", "study", cfg.study, f"not found in {redact_storage(cfg.storage)}"
+            )
         study = optuna.create_study(
             study_name=cfg.study,
             storage=storage,
@@ -498,7 +506,10 @@ def run_tune(
         summaries = optuna.get_all_study_summaries(storage, include_best_trial=False)
         if cfg.study not in {s.study_name for s in summaries}:
             raise ConfigError(
-                "--resume", "study", cfg.study, f"no such study in {cfg.storage} to resume"
+                "--resume",
+                "study",
+                cfg.study,
+                f"no such study in {redact_storage(cfg.storage)} to resume",
             )
     # Creates the study, or checks the configuration.
     study = open_study(cfg, resume=resume, storage=storage)
@@ -615,7 +626,8 @@ def export_best(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
     code = code_version()
     vals = ", ".join(f"{v:.6g}" for v in t.values)
     header = (
-        f"# auvoa tune: best trial {t.number} of study {cfg.study!r} ({cfg.storage})\n"
+        f"# auvoa tune: best trial {t.number} of study {cfg.study!r} "
+        f"({redact_storage(cfg.storage)})\n"
         f"# objective {cfg.objective} on suite {cfg.suite!r}: {vals}\n"
         f"# code auvoa {code['auvoa']}, git {code['git_describe'] or 'unknown'}\n"
     )

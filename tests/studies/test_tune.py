@@ -59,6 +59,35 @@ def test_storage_urls_and_schemes():
             parse_storage(bad)
 
 
+def test_storage_passwords_are_redacted_for_display():
+    from studies.tune.config import redact_storage
+
+    assert redact_storage("postgresql://user:s3cret@db:5432/optuna") == (
+        "postgresql://user:***@db:5432/optuna"
+    )
+    assert redact_storage("postgresql+psycopg2://u:p%40ss@h/db?password=x&sslmode=require") == (
+        "postgresql+psycopg2://u:***@h/db?password=***&sslmode=require"
+    )
+    for plain in ("tune.log", "sqlite:///x.db", "postgresql://user@db/optuna", "/tmp/a:b@c"):
+        assert redact_storage(plain) == plain
+    with pytest.raises(ConfigError) as err:
+        parse_storage("mysql://root:s3cret@h/db")
+    assert "s3cret" not in str(err.value) and "root:***@h" in str(err.value)
+
+
+def test_tune_never_prints_the_storage_password(tmp_path: Path, capsys):
+    # A PostgreSQL URL whose server is not there: the one-line error names the storage, with
+    # its password replaced (port 1 of localhost refuses the connection at once).
+    from studies.cli import main
+
+    url = "postgresql://auvoa:s3cret@127.0.0.1:1/optuna?connect_timeout=2"
+    argv = ["tune", "--planner", "tapf", "--suite", "smoke", "--trials", "1"]
+    assert main([*argv, "--storage", url, "--study", "p"]) == 2
+    err = capsys.readouterr().err
+    assert "s3cret" not in err and "auvoa:***@127.0.0.1:1" in err, err
+    assert len(err.strip().splitlines()) == 1
+
+
 @pytest.mark.parametrize(
     ("over", "field", "value"),
     [
