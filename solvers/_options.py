@@ -49,6 +49,13 @@ def check_real(
     return fv
 
 
+#: Largest iteration count an option accepts: a solve of more iterations than this is a typo
+#: (an extra zero or two), not a setting; the budget caps the work of a step anyway.
+MAX_ITERATIONS = 1_000_000
+#: Largest thread count an option accepts.
+MAX_THREADS = 1024
+
+
 def check_int(obj: object, name: str, *, low: int | None = None, high: int | None = None) -> int:
     """Check that ``obj.name`` is an integer (not bool) in ``[low, high]``."""
     v = getattr(obj, name)

@@ -55,7 +55,7 @@ from toolkit.optim import (
 
 from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
-from ._options import check_bool, check_choice, check_int, check_real
+from ._options import MAX_ITERATIONS, MAX_THREADS, check_bool, check_choice, check_int, check_real
 from ._start import local_start
 from ._threads import blas_threads
 from .registry import register
@@ -103,13 +103,13 @@ class GradientOptions:
 
     def __post_init__(self) -> None:
         check_choice(self, "method", ("L-BFGS-B", "SLSQP"))
-        check_int(self, "n_starts", low=0)
+        check_int(self, "n_starts", low=0, high=10_000)
         check_bool(self, "smooth")
         check_choice(self, "derivatives", ("auto", "parametric", "problem"))
-        check_int(self, "maxiter", low=1)
+        check_int(self, "maxiter", low=1, high=MAX_ITERATIONS)
         check_real(self, "gtol", low=0.0, low_open=True)
         check_real(self, "ftol", low=0.0, low_open=True)
-        check_int(self, "blas_threads", low=0)
+        check_int(self, "blas_threads", low=0, high=MAX_THREADS)
 
 
 class _Stop(Exception):

@@ -76,7 +76,7 @@ from . import _casadi_cost as cc
 from ._boxqp import solve_box_qp, solve_box_qp_pdas
 from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
-from ._options import check_bool, check_choice, check_int, check_real
+from ._options import MAX_ITERATIONS, MAX_THREADS, check_bool, check_choice, check_int, check_real
 from ._sequence_hessian import sequence_hessian
 from ._start import local_start
 from ._threads import blas_threads
@@ -146,9 +146,9 @@ class MPCOptions:
         check_choice(self, "method", _METHODS)
         check_choice(self, "risk", ("penalty", "constraint"))
         check_bool(self, "smooth")
-        check_int(self, "max_iter", low=1)
+        check_int(self, "max_iter", low=1, high=MAX_ITERATIONS)
         check_real(self, "tol", low=0.0, low_open=True)
-        check_int(self, "blas_threads", low=0)
+        check_int(self, "blas_threads", low=0, high=MAX_THREADS)
         check_choice(self, "hessian", ("exact", "bfgs"))
         check_real(self, "ftol", low=0.0)
         if self.risk == "constraint" and self.method in ("sqp", "rti"):

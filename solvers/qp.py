@@ -81,7 +81,7 @@ from toolkit.optim import (
 from . import _casadi_cost as cc
 from ._interior import interior_bounds
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows, failed_result
-from ._options import check_bool, check_choice, check_int, check_real
+from ._options import MAX_ITERATIONS, check_bool, check_choice, check_int, check_real
 from ._start import local_start
 from .registry import register
 
@@ -152,7 +152,7 @@ class QPOptions:
 
     def __post_init__(self) -> None:
         check_choice(self, "backend", ("clarabel", "osqp", "cvxpy"))
-        check_int(self, "iterations", low=1)
+        check_int(self, "iterations", low=1, high=MAX_ITERATIONS)
         check_choice(self, "changes", ("l1", "quadratic"))
         check_real(self, "prox", low=0.0, low_open=True)
         check_real(self, "trust", low=0.0, high=1.0, low_open=True)
@@ -160,9 +160,9 @@ class QPOptions:
         check_real(self, "eps", low=0.0, low_open=True)
         check_bool(self, "polish")
         check_bool(self, "warm_start")
-        check_int(self, "max_qp_iter", low=1)
+        check_int(self, "max_qp_iter", low=1, high=MAX_ITERATIONS)
         check_real(self, "qp_tol", low=0.0, low_open=True)
-        check_int(self, "qp_max_iter", low=1)
+        check_int(self, "qp_max_iter", low=1, high=MAX_ITERATIONS)
         check_bool(self, "working_set")
 
 

@@ -68,6 +68,14 @@ from ._objective import ObjectiveError, as_plus_inf, evaluate_rows
 from ._options import check_bool, check_choice, check_int, check_real
 from .registry import register
 
+#: Bounds of the options that size the SA's arrays (a level holds ``n_chains x L`` rows, the
+#: schedule ``n_levels`` temperatures): far above any useful setting, below an allocation that
+#: fails. The paper's schedule is 13 levels of 135 rows, one chain.
+MAX_L = 1_000_000
+MAX_CHAINS = 10_000
+MAX_LEVEL_ROWS = 10_000_000
+MAX_LEVELS = 100_000
+
 #: Random numbers drawn per block of levels, at most (bounds the memory of long schedules).
 _BLOCK_NUMBERS = 1 << 18
 _SQRT3 = math.sqrt(3.0)
@@ -165,15 +173,25 @@ class SAOptions:
         if self.Tf > self.T0:
             raise ValueError(f"SAOptions.Tf: must be <= T0={self.T0!r}, got {self.Tf!r}")
         check_real(self, "cooling", low=0.0, high=1.0, low_open=True, high_open=True)
-        check_int(self, "L", low=1)
+        check_int(self, "L", low=1, high=MAX_L)
         check_real(self, "scale", low=0.0, low_open=True)
         check_real(self, "scale_decay", low=0.0)
         check_choice(self, "variant", ("batch", "sequential"))
-        check_int(self, "n_chains", low=1)
+        check_int(self, "n_chains", low=1, high=MAX_CHAINS)
+        if self.L * self.n_chains > MAX_LEVEL_ROWS:
+            raise ValueError(
+                f"SAOptions.L: L x n_chains must be <= {MAX_LEVEL_ROWS:,} rows per level, got "
+                f"{self.L} x {self.n_chains}"
+            )
         check_choice(self, "start", ("x0", "random"))
         check_choice(self, "proposal", ("uniform", "normal"))
         check_choice(self, "evaluator", ("compiled", "numpy"))
         check_bool(self, "confirm")
+        if self.n_levels > MAX_LEVELS:
+            raise ValueError(
+                f"SAOptions.cooling: the schedule from T0={self.T0!r} to Tf={self.Tf!r} at "
+                f"cooling={self.cooling!r} has {self.n_levels:,} levels, more than {MAX_LEVELS:,}"
+            )
 
     @property
     def n_levels(self) -> int:

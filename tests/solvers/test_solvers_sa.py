@@ -65,6 +65,8 @@ def test_options_are_frozen_and_ints_become_floats() -> None:
         ("scale_decay", -0.1),
         ("variant", "parallel"),
         ("n_chains", 0),
+        ("L", 10**12),  # absurd sizes: a clear error, not a 50 TiB allocation
+        ("n_chains", 10**8),
         ("start", "middle"),
         ("proposal", "cauchy"),
     ],
@@ -73,6 +75,24 @@ def test_bad_option_value_is_named(name: str, value: object) -> None:
     with pytest.raises(ValueError, match=name) as err:
         solvers.minimize(ShiftedSphere(), np.zeros(4), options={name: value})
     assert repr(value) in str(err.value)
+
+
+def test_absurd_schedules_are_refused_before_anything_is_allocated() -> None:
+    with pytest.raises(ValueError, match=r"cooling.*69,077,547,071 levels"):
+        solvers.SAOptions(cooling=0.9999999999)
+    with pytest.raises(ValueError, match=r"L x n_chains must be <= 10,000,000"):
+        solvers.SAOptions(L=100_000, n_chains=1_000)
+    solvers.SAOptions(cooling=0.9999, L=10_000, n_chains=64)  # large but sane: accepted
+
+
+@pytest.mark.parametrize(
+    ("method", "name"),
+    [("gradient", "maxiter"), ("gradient", "n_starts"), ("mpc", "max_iter"),
+     ("qp", "iterations"), ("qp", "qp_max_iter"), ("mpc", "blas_threads")],
+)  # fmt: skip
+def test_absurd_iteration_counts_are_named(method: str, name: str) -> None:
+    with pytest.raises(ValueError, match=rf"{name}: must be <= \d+, got 10000000000"):
+        solvers.get_minimizer(method, {name: 10**10})
 
 
 def test_options_instance_or_dict_give_the_same_run() -> None:
