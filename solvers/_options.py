@@ -13,6 +13,8 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any, TypeVar
 
+from toolkit.limits import MAX_EVALS, MAX_WORKERS
+
 T = TypeVar("T")
 
 
@@ -49,11 +51,11 @@ def check_real(
     return fv
 
 
-#: Largest iteration count an option accepts: a solve of more iterations than this is a typo
-#: (an extra zero or two), not a setting; the budget caps the work of a step anyway.
-MAX_ITERATIONS = 1_000_000
-#: Largest thread count an option accepts.
-MAX_THREADS = 1024
+#: Largest iteration count an option accepts (``toolkit.limits.MAX_EVALS``, the largest
+#: budget of a step): more is a typo's extra zeros, not a setting.
+MAX_ITERATIONS = MAX_EVALS
+#: Largest thread count an option accepts (``toolkit.limits.MAX_WORKERS``).
+MAX_THREADS = MAX_WORKERS
 
 
 def check_int(obj: object, name: str, *, low: int | None = None, high: int | None = None) -> int:

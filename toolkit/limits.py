@@ -21,6 +21,10 @@ MAX_STEP_TIME_S = 600.0
 #: Sensor noise standard deviation, m: ten kilometres swamps every scenario; its square
 #: must stay finite through the Kalman filters.
 MAX_NOISE_STD = 1e4
+#: Tracker settings: a standard deviation (m, m/s, m/s^2) up to MAX_NOISE_STD, a variance or
+#: noise density up to its square, a maneuver frequency up to 1e4 1/s (a 0.1 ms maneuver).
+MAX_TRACKER_VARIANCE = MAX_NOISE_STD**2
+MAX_RATE = 1e4
 #: Size of a TOML file read as a config or scenario (``--config /dev/zero`` stops here).
 MAX_CONFIG_BYTES = 4 * 2**20
 #: Cases of a scenario family written or expanded at once.

@@ -191,3 +191,9 @@ def test_bad_arguments_raise() -> None:
         TrackerConfig(imm_transition=((0.5, 0.5, 0.1), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))
     with pytest.raises(ValidationError, match="imm_alphas"):
         TrackerConfig(imm_alphas=(0.1, 0.0, 1.0))
+    # Absurd but finite: refused at validation (a squared 1e300 overflows in the filter).
+    for field in ("min_measurement_std", "sigma2_init", "singer_alpha", "cv_sigma2"):
+        with pytest.raises(ValidationError, match=field):
+            TrackerConfig(**{field: 1e300})
+    with pytest.raises(ValidationError, match="imm_alphas"):
+        TrackerConfig(imm_alphas=(0.1, 1e300, 1.0))

@@ -39,6 +39,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from toolkit.limits import MAX_NOISE_STD, MAX_RATE, MAX_TRACKER_VARIANCE
 from toolkit.tracking import kalman as K
 from toolkit.tracking import models as M
 from toolkit.tracking.adaptive import variance_adaptive_gauss, variance_igauss
@@ -52,7 +53,8 @@ ModelName = Literal["raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss
 class TrackerConfig(BaseModel):
     """Tracker choice and every model parameter (frozen; ``extra="forbid"``).
 
-    Units: m, s. ``*_sigma2`` of CV and CA are white-noise power spectral densities
+    Upper bounds (:mod:`toolkit.limits`: stds 1e4, variances 1e8, frequencies 1e4 1/s) only
+    refuse absurd values (a squared 1e300 overflows). Units: m, s. ``*_sigma2`` of CV and CA are white-noise power spectral densities
     (acceleration m^2/s^3, jerk m^2/s^5); the others are acceleration variances
     ``sigma_a^2`` (m^2/s^4). Defaults suit slow underwater obstacles (< ~2 m/s, maneuvers
     of ~0.1 m/s^2, a 0.1-1 s sample time); the paper gives none of these values.
@@ -61,29 +63,29 @@ class TrackerConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     model: ModelName = "igauss"
-    min_measurement_std: float = Field(default=0.05, gt=0.0)
+    min_measurement_std: float = Field(default=0.05, gt=0.0, le=MAX_NOISE_STD)
     """Floor (m) on the measurement std used by the filter when the sensor is noiseless."""
-    init_velocity_std: float = Field(default=1.0, gt=0.0)
+    init_velocity_std: float = Field(default=1.0, gt=0.0, le=MAX_NOISE_STD)
     """Initial velocity std (m/s) of the one-point initialisation."""
-    init_acceleration_std: float = Field(default=0.5, gt=0.0)
+    init_acceleration_std: float = Field(default=0.5, gt=0.0, le=MAX_NOISE_STD)
     """Initial acceleration std (m/s^2)."""
-    cv_sigma2: float = Field(default=0.01, ge=0.0)
+    cv_sigma2: float = Field(default=0.01, ge=0.0, le=MAX_TRACKER_VARIANCE)
     """CV white-acceleration PSD (m^2/s^3), Eq. (A2)."""
-    ca_sigma2: float = Field(default=0.001, ge=0.0)
+    ca_sigma2: float = Field(default=0.001, ge=0.0, le=MAX_TRACKER_VARIANCE)
     """CA white-jerk PSD (m^2/s^5), Eq. (A12)."""
-    singer_alpha: float = Field(default=0.1, gt=0.0)
+    singer_alpha: float = Field(default=0.1, gt=0.0, le=MAX_RATE)
     """Singer maneuver frequency (1/s): a 10 s maneuver time constant."""
-    singer_sigma2: float = Field(default=0.01, ge=0.0)
+    singer_sigma2: float = Field(default=0.01, ge=0.0, le=MAX_TRACKER_VARIANCE)
     """Singer acceleration variance (m^2/s^4): sigma_a = 0.1 m/s^2."""
-    agauss_alpha: float = Field(default=0.1, gt=0.0)
+    agauss_alpha: float = Field(default=0.1, gt=0.0, le=MAX_RATE)
     """Adaptive-Gauss maneuver frequency (1/s)."""
-    agauss_b: float = Field(default=1.0, gt=0.0)
+    agauss_b: float = Field(default=1.0, gt=0.0, le=MAX_RATE)
     """Eq. (13)-(14) adaptive coefficient b (1/s in Eq. 14's units)."""
-    igauss_alpha: float = Field(default=0.1, gt=0.0)
+    igauss_alpha: float = Field(default=0.1, gt=0.0, le=MAX_RATE)
     """I-Gauss maneuver frequency (1/s) of the single-model tracker."""
-    sigma2_init: float = Field(default=0.01, gt=0.0)
+    sigma2_init: float = Field(default=0.01, gt=0.0, le=MAX_TRACKER_VARIANCE)
     """Acceleration variance (m^2/s^4) before Eq. (14)/(15) has its history."""
-    sigma2_floor: float = Field(default=1e-4, ge=0.0)
+    sigma2_floor: float = Field(default=1e-4, ge=0.0, le=MAX_TRACKER_VARIANCE)
     """Variance floor (m^2/s^4) of Eq. (14)/(15); 0 lets the filter freeze."""
     mean_acceleration: Literal["filtered", "predicted"] = "filtered"
     """Current-statistical a_bar: the filtered a(k|k) (mean prediction = CA) or the
@@ -104,8 +106,8 @@ class TrackerConfig(BaseModel):
     @field_validator("imm_alphas")
     @classmethod
     def _alphas_positive(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if any(a <= 0 for a in v):
-            raise ValueError(f"imm_alphas must be > 0, got {v}")
+        if any(not 0 < a <= MAX_RATE for a in v):
+            raise ValueError(f"imm_alphas must be > 0 and <= {MAX_RATE:g} (1/s), got {v}")
         return v
 
     @model_validator(mode="after")

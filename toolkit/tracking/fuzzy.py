@@ -94,8 +94,8 @@ class FuzzyConfig(BaseModel):
     output_half_widths: tuple[float, float, float, float, float] = (0.03, 0.03, 0.03, 0.03, 0.03)
     rules: tuple[tuple[str, ...], ...] = TABLE_2
     defuzzification: Literal["weighted-average", "centroid"] = "weighted-average"
-    acceleration_scale: float = Field(default=1.0, gt=0.0)
-    innovation_scale: float = Field(default=3.0, gt=0.0)
+    acceleration_scale: float = Field(default=1.0, gt=0.0, le=1e6)
+    innovation_scale: float = Field(default=3.0, gt=0.0, le=1e6)
     fallback: float = 0.1
 
     @field_validator("acceleration_terms", "innovation_terms")
