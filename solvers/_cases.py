@@ -161,7 +161,8 @@ def receding_horizon(
 class CountingProblem:
     """An avoidance problem seen through a counter, for budget and contract tests.
 
-    Forwards ``bounds``, ``context``, ``cost``, ``decision``, ``dim``, ``escape``, ``brake``, ``start``,
+    Forwards ``bounds``, ``context``, ``cost``, ``decision``, ``decision_kind``, ``dim``,
+    ``escape``, ``brake``, ``start``,
     ``terms``, ``command`` and the compiled form (``capabilities``, ``structure_key``, ``compile``,
     ``parameters``) of the wrapped problem; counts the rows passed to ``evaluate`` (``rows``) and the
     ``value_and_grad`` calls (``grad_calls``), also through ``smooth_variant`` (whose problem
@@ -188,8 +189,9 @@ class CountingProblem:
         return list(self._counts["bad"])
 
     def __getattr__(self, name: str) -> Any:
-        if name in ("context", "cost", "decision", "dim", "escape", "brake", "start", "terms",
-                    "capabilities", "structure_key", "compile", "parameters", "command"):  # fmt: skip
+        if name in ("context", "cost", "decision", "decision_kind", "dim", "escape", "brake",
+                    "start", "terms", "capabilities", "structure_key", "compile", "parameters",
+                    "command"):  # fmt: skip
             return getattr(self.inner, name)
         raise AttributeError(name)
 

@@ -53,10 +53,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
-from toolkit.optim import FloatArray, Problem
+from toolkit.optim import FloatArray, Problem, StartsProblem, capabilities_of
 
 from ._objective import ObjectiveError, as_plus_inf, evaluate_rows
 
@@ -116,8 +117,8 @@ def local_start(problem: Problem, x0: FloatArray, *, max_rows: int | None = None
     Parameters
     ----------
     problem : Problem
-        The problem; candidates other than ``x0`` need ``escape(x)``, ``brake(x)`` and
-        ``start()``.
+        The problem; candidates other than ``x0`` need its ``"starts"`` capability
+        (:class:`toolkit.optim.StartsProblem`); without it ``x0`` is kept.
     x0 : ndarray, shape (d,)
         The caller's warm start, inside the bounds.
     max_rows : int or None
@@ -131,14 +132,12 @@ def local_start(problem: Problem, x0: FloatArray, *, max_rows: int | None = None
         When ``problem.evaluate`` raises or answers in the wrong shape, ``x0`` with ``f`` None
         and the rows spent (the solver's own evaluation of ``x0`` then reports the error).
     """
-    escape = getattr(problem, "escape", None)
-    start = getattr(problem, "start", None)
-    brake = getattr(problem, "brake", None)
-    if escape is None or start is None or brake is None:
+    if "starts" not in capabilities_of(problem):
         return LocalStart(x0, None, 0, 0)
-    s = np.asarray(start(), dtype=float)
-    cands = [x0, escape(x0), s, escape(s)]
-    cands += [brake(cands[1]), brake(cands[3])]
+    sp = cast(StartsProblem, problem)
+    s = np.asarray(sp.start(), dtype=float)
+    cands = [x0, sp.escape(x0), s, sp.escape(s)]
+    cands += [sp.brake(cands[1]), sp.brake(cands[3])]
     keep: list[int] = []  # distinct rows, first occurrence first
     for i, c in enumerate(cands):
         if not any(np.array_equal(c, cands[j]) for j in keep):
@@ -186,8 +185,7 @@ def _fan(problem: Problem, s: FloatArray, e: FloatArray) -> tuple[list[FloatArra
     turns : list of float
         The signed heading turn of each row, rad.
     """
-    decision = getattr(problem, "decision", None)
-    if getattr(decision, "kind", None) != "sequence" or s.size < 2:
+    if cast(StartsProblem, problem).decision_kind != "sequence" or s.size < 2:
         return [], []
     lo, hi = problem.bounds
     first = 1.0 if float(e[0]) > float(s[0]) else -1.0  # nothing flagged: starboard first

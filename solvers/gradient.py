@@ -39,7 +39,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -50,6 +50,7 @@ from toolkit.optim import (
     FloatArray,
     OptimizeResult,
     Problem,
+    SmoothProblem,
     capabilities_of,
 )
 
@@ -199,8 +200,8 @@ def _derivatives(problem: Problem, o: GradientOptions) -> tuple[ValueGrad, bool,
 
         return vg, True, "parametric"
     target: Any = problem
-    if o.smooth and hasattr(problem, "smooth_variant"):
-        target = problem.smooth_variant(True)
+    if o.smooth and "smooth" in capabilities_of(problem):
+        target = cast(SmoothProblem, problem).smooth_variant(True)
     if hasattr(target, "value_and_grad"):
         return target.value_and_grad, True, "value_and_grad"
     if hasattr(target, "gradient"):

@@ -61,6 +61,13 @@ CAPABILITIES: dict[str, str] = {
         "compile().pieces(): every term of the compiled cost as a convex outer function of a "
         "smooth inner map (the data of a prox-linear / convex-QP model)"
     ),
+    "starts": (
+        "start() -> the no-avoidance point; escape(x) -> x turned to the Eq. 19 side of the "
+        "flagged obstacles; brake(x) -> x at its lowest speeds; decision_kind -> "
+        "'potential-field', 'direct' or 'sequence' (pairs (psi_j, V_j)): the local solvers' "
+        "start rule (solvers._start)"
+    ),
+    "smooth": "smooth_variant(smooth) -> the same problem with smoothed outer functions",
 }
 
 
@@ -92,6 +99,34 @@ class StructuredProblem(Problem, Protocol):
     def compile(self) -> Any: ...
 
     def parameters(self) -> FloatArray: ...
+
+
+@runtime_checkable
+class StartsProblem(Problem, Protocol):
+    """A problem with the start points of the local solvers (capability ``"starts"``).
+
+    * ``start()``: the no-avoidance point (zero gains / current heading and speed), ``(d,)``.
+    * ``escape(x)``: ``x`` with its heading turned to clear the flagged detection zones on
+      their Eq. (19) side (the symmetry break of the collinear case), clipped into the bounds.
+    * ``brake(x)``: ``x`` with every commanded speed at its lower bound.
+    * ``decision_kind``: what ``x`` is; ``"sequence"`` means pairs ``(psi_j, V_j)``.
+    """
+
+    def start(self) -> FloatArray: ...
+
+    def escape(self, x: FloatArray) -> FloatArray: ...
+
+    def brake(self, x: FloatArray) -> FloatArray: ...
+
+    @property
+    def decision_kind(self) -> str: ...
+
+
+@runtime_checkable
+class SmoothProblem(Problem, Protocol):
+    """A problem with a smoothed variant (capability ``"smooth"``), for gradient solvers."""
+
+    def smooth_variant(self, smooth: bool = True) -> Problem: ...
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -160,6 +160,28 @@ def test_local_start_leaves_other_problems_alone() -> None:
     assert s.x is x0 and s.rows == 0 and s.f is None
 
 
+def test_the_start_rule_follows_the_advertised_capability_not_the_methods() -> None:
+    # The rule is part of the typed contract (toolkit.optim.StartsProblem, capability
+    # "starts"): a problem that has escape/brake/start but does not advertise "starts" keeps
+    # its warm start; the stock problem advertises it and satisfies the protocol.
+    from toolkit.optim import StartsProblem
+
+    p = collinear()
+    assert "starts" in p.capabilities and isinstance(p, StartsProblem)
+    assert p.decision_kind == "potential-field"
+
+    class Unadvertised:
+        capabilities = p.capabilities - {"starts"}
+
+        def __getattr__(self, name: str):
+            return getattr(p, name)
+
+    x0 = p.start()
+    s = local_start(Unadvertised(), x0)  # type: ignore[arg-type]
+    assert s.x is x0 and s.rows == 0
+    assert local_start(p, x0).rows > 0
+
+
 @pytest.mark.parametrize("method", ["gradient", "mpc", "qp"])
 def test_local_solvers_leave_the_symmetric_point(method: str) -> None:
     p = collinear()

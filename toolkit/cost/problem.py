@@ -71,10 +71,13 @@ class AvoidanceProblem:
     Attributes
     ----------
     capabilities : frozenset of str
-        ``{"gradient", "compiled", "composite"}`` (:data:`toolkit.optim.CAPABILITIES`).
+        ``{"gradient", "compiled", "composite", "starts", "smooth"}``
+        (:data:`toolkit.optim.CAPABILITIES`).
     """
 
-    capabilities: frozenset[str] = frozenset({"gradient", "compiled", "composite"})
+    capabilities: frozenset[str] = frozenset(
+        {"gradient", "compiled", "composite", "starts", "smooth"}
+    )
 
     def __init__(self, context: CostContext, cost: CostConfig, decision: DecisionConfig) -> None:
         try:
@@ -148,6 +151,11 @@ class AvoidanceProblem:
         X = np.asarray(x, dtype=float).reshape(1, -1)
         traj = self._param.predict(_COMMANDS, X, self.context)
         return float(np.asarray(traj.psi_c[0])[0]), float(np.asarray(traj.v_c[0])[0])
+
+    @property
+    def decision_kind(self) -> str:
+        """The parameterisation of ``x``: ``"potential-field"``, ``"direct"`` or ``"sequence"``."""
+        return self.decision.kind
 
     def start(self) -> FloatArray:
         """A feasible start point without avoidance (zero gains / current heading and speed)."""
