@@ -66,7 +66,7 @@ def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
     """Sweep tasks of every run the planner claims need, by run label."""
     from studies.factory import validate_planner_params
     from studies.sweep.config import stable_hash
-    from studies.sweep.provenance import git_describe
+    from studies.sweep.provenance import source_hash
     from studies.sweep.tasks import Task, scenario_hash, task_key
     from toolkit.tracking import TrackerConfig
 
@@ -76,8 +76,8 @@ def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
         base = PLANNERS[planner]
         raw = {**base["planner_params"], **reading.planner_params(planner), **extra}
         # Resolved (every default filled in), as the sweep's variants are: a changed default
-        # is a different task. The code version keys it too, so a rerun after a code change
-        # never reuses an episode of the old code.
+        # is a different task. The source's hash keys it too, so a rerun after a code change
+        # (committed or not) never reuses an episode of the old code.
         params = validate_planner_params(planner, raw, "reading").model_dump(mode="json")
         over = reading.scenario_overrides(scenario)
         cfg = {
@@ -88,7 +88,7 @@ def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
             "tracker": tracker,
             "scenario_overrides": over,
             "sim": {},
-            "code": git_describe(),
+            "code": source_hash(),
         }
         h = stable_hash(cfg)
         sha = scenario_hash(scenario)

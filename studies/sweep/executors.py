@@ -197,16 +197,17 @@ def _check_code(client: Any, scheduler: str | None) -> None:
 
     here = code_version()
     for addr, there in client.run(code_version).items():
-        known = here["git_describe"] and there["git_describe"]
-        if there["auvoa"] != here["auvoa"] or (
-            known and there["git_describe"] != here["git_describe"]
-        ):
+        # The source's hash, not git describe: a worker on the same code from another
+        # checkout (or a commit that changed only docs) is the same code.
+        known = here.get("source") and there.get("source")
+        if there["auvoa"] != here["auvoa"] or (known and there["source"] != here["source"]):
             raise ConfigError(
                 "--scheduler",
                 "scheduler",
                 scheduler,
-                f"worker {addr} runs auvoa {there['auvoa']} ({there['git_describe']}), this "
-                f"machine {here['auvoa']} ({here['git_describe']}): install one version everywhere",
+                f"worker {addr} runs auvoa {there['auvoa']} (source {there.get('source')}), "
+                f"this machine {here['auvoa']} (source {here.get('source')}): install one "
+                "version everywhere",
             )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import platform
 import subprocess
 import sys
@@ -50,8 +51,47 @@ def git_describe() -> str | None:
     return out.stdout.strip() or None if out.returncode == 0 else None
 
 
+#: The packages whose source makes the code's identity (:func:`source_hash`).
+SOURCE_PACKAGES = ("toolkit", "solvers", "studies")
+
+
+def source_hash(root: Path | None = None) -> str | None:
+    """SHA-256 (first 16 hex digits) of the Python source of :data:`SOURCE_PACKAGES` under
+    ``root`` (default: where this code runs from): every ``*.py`` file's path relative to
+    ``root`` and its bytes, in sorted order. None when none is found.
+
+    The identity of the code itself: unlike ``git describe --dirty`` it changes with every
+    edit of the source, committed or not, and not with a commit that touches only docs, so a
+    result cache keyed by it never serves an episode of other code, and a page that prints it
+    is the same after a rerun on the same code.
+    """
+    if root is None:
+        return _installed_source_hash()
+    files = sorted(
+        p for pkg in SOURCE_PACKAGES if (root / pkg).is_dir() for p in (root / pkg).rglob("*.py")
+    )
+    if not files:
+        return None
+    h = hashlib.sha256()
+    for p in files:
+        rel = p.relative_to(root).as_posix().encode()
+        data = p.read_bytes()
+        h.update(len(rel).to_bytes(8, "little") + rel + len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()[:16]
+
+
+@cache
+def _installed_source_hash() -> str | None:
+    return source_hash(Path(__file__).resolve().parents[2])
+
+
 def code_version() -> dict[str, Any]:
-    return {"auvoa": _version("auvoa") or "unknown", "git_describe": git_describe()}
+    """``{"auvoa": version, "git_describe": ..., "source": source_hash()}``."""
+    return {
+        "auvoa": _version("auvoa") or "unknown",
+        "git_describe": git_describe(),
+        "source": source_hash(),
+    }
 
 
 def environment() -> dict[str, Any]:

@@ -12,6 +12,7 @@ other partial line is cut away. No complete record is ever dropped.
 from __future__ import annotations
 
 import json
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,28 @@ from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
 
 #: Bytes read from the end at a time when looking for the last newline.
 _CHUNK = 1 << 16
+
+
+class _BrokenLockNotice(logging.Filter):
+    """Drops Optuna's warning that a journal lock older than its grace period was released.
+
+    That is this design working (a worker killed while holding the lock leaves the lock file
+    behind, and the next writer breaks it after ``JOURNAL_LOCK_GRACE_S``): not news for the
+    user, and a second line on stderr after a Ctrl-C, whose contract is one line.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Forcibly releasing the lock file" not in record.getMessage()
+
+
+_NOTICE = _BrokenLockNotice()
+
+
+def quiet_broken_locks() -> None:
+    """Install :class:`_BrokenLockNotice` on the logger of Optuna's journal file (idempotent)."""
+    logger = logging.getLogger("optuna.storages.journal._file")
+    if _NOTICE not in logger.filters:
+        logger.addFilter(_NOTICE)
 
 
 def _tail_start(fh: Any, size: int) -> int:

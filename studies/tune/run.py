@@ -67,7 +67,7 @@ def open_storage(
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileOpenLock
 
-    from studies.tune.journal import RepairingJournalFileBackend
+    from studies.tune.journal import RepairingJournalFileBackend, quiet_broken_locks
     from studies.tune.rdb import rdb_storage
 
     kind, target = parse_storage(url)
@@ -79,6 +79,7 @@ def open_storage(
         # JOURNAL_LOCK_GRACE_S (Optuna's default is 30 s; an append holds it for milliseconds).
         # Every append first repairs a tail torn by a crash (studies.tune.journal).
         lock = JournalFileOpenLock(str(path), grace_period=JOURNAL_LOCK_GRACE_S)
+        quiet_broken_locks()
         return JournalStorage(RepairingJournalFileBackend(str(path), lock_obj=lock))
     try:
         return rdb_storage(
@@ -629,7 +630,8 @@ def export_best(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
         f"# auvoa tune: best trial {t.number} of study {cfg.study!r} "
         f"({redact_storage(cfg.storage)})\n"
         f"# objective {cfg.objective} on suite {cfg.suite!r}: {vals}\n"
-        f"# code auvoa {code['auvoa']}, git {code['git_describe'] or 'unknown'}\n"
+        f"# code auvoa {code['auvoa']}, source {code['source'] or 'unknown'}, "
+        f"git {code['git_describe'] or 'unknown'}\n"
     )
     p = Path(path)
     write_text_atomic(p, header + tomli_w.dumps(doc))

@@ -199,3 +199,8 @@ def test_workers_running_other_code_are_refused():
     _check_code(Client(dict(here)), "tcp://h:8786")  # the same code: accepted
     with pytest.raises(ConfigError, match=r"worker tcp://10\.0\.0\.7:4000 runs auvoa 0\.0\.1"):
         _check_code(Client({**here, "auvoa": "0.0.1"}), "tcp://h:8786")
+    # Other source is other code, whatever git says; the same source from another checkout
+    # or commit (git describe differs) is the same code.
+    with pytest.raises(ConfigError, match=r"source 0123456789abcdef"):
+        _check_code(Client({**here, "source": "0123456789abcdef"}), "tcp://h:8786")
+    _check_code(Client({**here, "git_describe": "abc1234-dirty"}), "tcp://h:8786")

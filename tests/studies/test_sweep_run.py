@@ -65,6 +65,7 @@ def test_run_writes_one_row_per_episode_with_provenance(tmp_path: Path):
     assert prov["seeds"] == [0, 1] and prov["seed_entropy"] is None
     assert prov["environment"]["code"]["auvoa"]
     assert "git_describe" in prov["environment"]["code"]
+    assert len(prov["environment"]["code"]["source"]) == 16
     assert "numpy" in prov["environment"]["packages"]
     assert prov["complete"] and prov["rows"] == 8
     assert prov["study"]["variants"][1]["planner_params"]["k_rep"] == 10.0
@@ -300,3 +301,25 @@ def test_unreachable_scheduler_is_a_config_error(tmp_path: Path, monkeypatch):
     study = _study(tmp_path / "d.parquet", variants=[], scenarios=["paper-s5"], seeds=1)
     with pytest.raises(ConfigError, match="cannot connect"):
         run_study(study, executor="dask", scheduler="tcp://127.0.0.1:9", quiet=True)
+
+
+def test_the_source_hash_follows_the_code_not_the_docs_or_git(tmp_path: Path):
+    # The code's identity in provenance, cache keys and pages: every .py file of the source
+    # packages, by path and bytes; a docs file or a commit changes nothing.
+    from studies.sweep.provenance import source_hash
+
+    assert source_hash(tmp_path) is None
+    (tmp_path / "toolkit").mkdir()
+    (tmp_path / "toolkit" / "a.py").write_text("x = 1\n")
+    (tmp_path / "docs").mkdir()
+    h = source_hash(tmp_path)
+    assert h is not None and len(h) == 16
+    (tmp_path / "docs" / "page.md").write_text("regenerated\n")
+    (tmp_path / "toolkit" / "notes.txt").write_text("not source\n")
+    assert source_hash(tmp_path) == h
+    (tmp_path / "toolkit" / "a.py").write_text("x = 2\n")
+    assert source_hash(tmp_path) != h
+    (tmp_path / "toolkit" / "a.py").write_text("x = 1\n")
+    assert source_hash(tmp_path) == h
+    (tmp_path / "toolkit" / "a.py").rename(tmp_path / "toolkit" / "b.py")  # a moved file
+    assert source_hash(tmp_path) != h

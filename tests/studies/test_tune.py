@@ -280,3 +280,34 @@ def test_list_elements_of_a_setting_can_be_searched(tmp_path: Path):
     assert s["tracker"]["model"] == "imm-igauss"
     assert s["tracker"]["fuzzy"]["output_levels"] == [0.04, 0.07, 0.11, 0.13, 0.16]
     assert s["planner"] == {}  # sections without list elements stay as given
+
+
+def test_a_dead_workers_journal_lock_is_broken_without_a_word(tmp_path: Path, monkeypatch):
+    # A worker killed while holding the journal lock leaves its lock file; the next writer
+    # breaks it after the grace period, and Optuna's warning about that is not printed (a
+    # Ctrl-C's contract is one line on stderr).
+    import studies.tune.run as tr
+
+    import logging
+
+    monkeypatch.setattr(tr, "JOURNAL_LOCK_GRACE_S", 0.2)
+    seen: list[str] = []
+
+    class Seen(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            seen.append(record.getMessage())
+
+    handler = Seen()
+    logger = logging.getLogger("optuna.storages.journal._file")  # Optuna's lock messages
+    logger.addHandler(handler)
+    monkeypatch.setattr(logger, "propagate", False)
+    path = tmp_path / "t.log"
+    lock = Path(f"{path}.lock")
+    lock.write_text("")  # the lock of a dead worker
+    storage = tr.open_storage(str(path))
+    study = optuna.create_study(storage=storage, study_name="s")
+    study.tell(study.ask(), 1.0)
+    assert not lock.exists()
+    logger.removeHandler(handler)
+    assert len(_complete(study)) == 1
+    assert not [m for m in seen if "Forcibly" in m], seen
