@@ -202,10 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     df = read_results(args.results)
     rows = df.astype(object).where(df.notna(), None).to_dict("records")
     prov = read_provenance(args.results)
-    code = prov.get("environment", {}).get("code", {})
-    code = (
-        code.get("git_describe") or code.get("auvoa", "unknown") if isinstance(code, dict) else code
-    )
+    from studies.sweep.provenance import code_label
+
+    code = code_label(prov)
     from studies.sweep import load_study
 
     order = list(dict.fromkeys(_split(v.name)[0] for v in load_study(args.config).variants))

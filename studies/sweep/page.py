@@ -32,16 +32,9 @@ def render(results: str, *, config: str, figure: str | None, out: str | None = N
     rows = df.astype(object).where(df.notna(), None).to_dict("records")
     summary = summarize(rows, baseline=study.baseline)
     prov = read_provenance(results)
-    code = prov.get("environment", {}).get("code", {})
-    if isinstance(code, dict):
-        # The source's hash when the file records it (the same after a rerun on the same code),
-        # else (files written before it was recorded) git describe.
-        src = code.get("source")
-        code = (
-            f"auvoa {code.get('auvoa', 'unknown')}, source {src}"
-            if src
-            else code.get("git_describe") or code.get("auvoa", "unknown")
-        )
+    from studies.sweep.provenance import code_label
+
+    code = code_label(prov)
     cmd = (
         f"auvoa compare --config {config} --executor process --out {Path(results).name} && "
         f"python -m studies.sweep.page {Path(results).name} --config {config}"

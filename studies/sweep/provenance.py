@@ -94,6 +94,19 @@ def code_version() -> dict[str, Any]:
     }
 
 
+def code_label(provenance: dict[str, Any]) -> str:
+    """How a page names the code of a result file's provenance: ``auvoa V, source H`` (the
+    same after a rerun on the same code), or ``git describe`` for files written before the
+    source hash was recorded."""
+    code = provenance.get("environment", {}).get("code", {})
+    if not isinstance(code, dict):
+        return str(code)
+    src = code.get("source")
+    if src:
+        return f"auvoa {code.get('auvoa', 'unknown')}, source {src}"
+    return str(code.get("git_describe") or code.get("auvoa", "unknown"))
+
+
 def environment() -> dict[str, Any]:
     """Code version, package versions, Python and platform."""
     return {

@@ -323,3 +323,13 @@ def test_the_source_hash_follows_the_code_not_the_docs_or_git(tmp_path: Path):
     assert source_hash(tmp_path) == h
     (tmp_path / "toolkit" / "a.py").rename(tmp_path / "toolkit" / "b.py")  # a moved file
     assert source_hash(tmp_path) != h
+
+
+def test_pages_name_the_code_by_its_source_hash():
+    from studies.sweep.provenance import code_label
+
+    env = {"auvoa": "0.1.0", "git_describe": "abc1234-dirty", "source": "0123456789abcdef"}
+    assert code_label({"environment": {"code": env}}) == "auvoa 0.1.0, source 0123456789abcdef"
+    old = {k: v for k, v in env.items() if k != "source"}  # a file from before the hash
+    assert code_label({"environment": {"code": old}}) == "abc1234-dirty"
+    assert code_label({}) == "unknown"

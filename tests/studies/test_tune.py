@@ -286,9 +286,9 @@ def test_a_dead_workers_journal_lock_is_broken_without_a_word(tmp_path: Path, mo
     # A worker killed while holding the journal lock leaves its lock file; the next writer
     # breaks it after the grace period, and Optuna's warning about that is not printed (a
     # Ctrl-C's contract is one line on stderr).
-    import studies.tune.run as tr
-
     import logging
+
+    import studies.tune.run as tr
 
     monkeypatch.setattr(tr, "JOURNAL_LOCK_GRACE_S", 0.2)
     seen: list[str] = []
