@@ -505,9 +505,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from studies.lifeline import WORK_COMMANDS, preload_scipy
     from toolkit.errors import ReportedError
 
     try:
+        if args.command in WORK_COMMANDS:
+            preload_scipy()
         return int(args.func(args) or 0)
     except ReportedError as exc:  # already said on stderr (by a worker)
         return exc.status

@@ -14,11 +14,13 @@ process) closes the race of a parent that died before the signal was armed.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
 
 PR_SET_PDEATHSIG = 1
 #: Seconds between checks of the portable fallback.
@@ -79,3 +81,41 @@ def end_processes(procs: list, timeout: float = 5.0) -> None:
         if p.is_alive():
             p.kill()
             p.join(1.0)
+
+
+@contextlib.contextmanager
+def sigint_deferred() -> Iterator[None]:
+    """Hold a Ctrl-C back until the block ends, then raise it as ``KeyboardInterrupt``.
+
+    Used where an interrupt in the middle does harm: a pool's ``submit`` starting a worker (a
+    half-started one prints a traceback), or :func:`preload_scipy`.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if caught:
+        raise KeyboardInterrupt
+
+
+#: The commands that run episodes or studies (they import scipy anyway).
+WORK_COMMANDS = frozenset({"run", "track", "compare", "tune", "reproduce", "bench"})
+
+
+def preload_scipy() -> None:
+    """Import scipy's array-API layer now, with Ctrl-C held back until it is done.
+
+    Its first import runs ``exec()`` of source strings (``scipy._lib.array_api_compat``). A
+    ``KeyboardInterrupt`` raised inside such code marks the interpreter as interrupted even
+    when the exception is caught later (CPython's ``PyRun_String`` path), and the process
+    then ends by SIGINT (status -2 to ``subprocess``) instead of the 130 ``auvoa`` returns:
+    a Ctrl-C that landed on the lazy ``scipy.stats`` import of ``compare``'s summary did
+    that. ``scipy.linalg`` (~0.25 s) pulls the layer in; later scipy imports reuse it.
+    """
+    with sigint_deferred():
+        import scipy.linalg  # noqa: F401

@@ -29,12 +29,12 @@ race). ``tests/faults`` runs two episodes in threads through it and gets the ser
 
 from __future__ import annotations
 
-import contextlib
 import os
 import threading
 from collections.abc import Iterator, Sequence
 from typing import Any
 
+from studies.lifeline import sigint_deferred as _sigint_deferred
 from studies.sweep.tasks import Task, run_task_safe
 from toolkit.errors import ConfigError
 
@@ -112,25 +112,6 @@ def _start_forkserver_quietly() -> None:
         forkserver.ensure_running()
     finally:
         signal.signal(signal.SIGINT, old)
-
-
-@contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C back until the block ends. ``submit`` may be starting a worker; a
-    KeyboardInterrupt in the middle leaves a half-started one that prints a traceback."""
-    import signal
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-    if caught:
-        raise KeyboardInterrupt
 
 
 def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:

@@ -164,3 +164,40 @@ def test_ctrl_c_and_kill_9_at_random_points(tmp_path: Path, kind: str, point: in
         assert not _none_left(proc.pid)
         proc.communicate()
     (_check_compare_resumes if kind == "compare" else _check_tune_resumes)(tmp_path)
+
+
+def test_an_interrupt_inside_exec_code_still_exits_130(tmp_path: Path):
+    # CPython marks the interpreter as killed by SIGINT when a KeyboardInterrupt escapes code
+    # run by exec() of a string, even if the program catches it afterwards; run with -m (as
+    # `python -m studies.cli`), the process then ends by SIGINT (-2), not with the status it
+    # exits with. scipy's first import runs such code, so auvoa imports it up front with
+    # Ctrl-C held back (studies.lifeline.preload_scipy, the same sigint_deferred as here).
+    import subprocess
+
+    from ._cli import env
+
+    (tmp_path / "exec_probe.py").write_text(
+        "import os, signal, sys\n"
+        "from studies.lifeline import sigint_deferred\n"
+        "def interrupted_exec():\n"
+        "    exec('import os, signal\\nos.kill(os.getpid(), signal.SIGINT)\\n'\n"
+        "         'for _ in range(10**6): pass')\n"
+        "try:\n"
+        "    if sys.argv[1] == 'deferred':\n"
+        "        with sigint_deferred():\n"
+        "            interrupted_exec()\n"
+        "    else:\n"
+        "        interrupted_exec()\n"
+        "except KeyboardInterrupt:\n"
+        "    sys.exit(130)\n"
+    )
+    rcs = {
+        how: subprocess.run(
+            [sys.executable, "-m", "exec_probe", how], env=env(), cwd=tmp_path, check=False
+        ).returncode
+        for how in ("deferred", "plain")
+    }
+    assert rcs["deferred"] == 130, rcs
+    if rcs["plain"] == 130:  # a CPython without the quirk: the guard is then not needed
+        pytest.skip(f"this interpreter exits {rcs['plain']} after a caught interrupt in exec()")
+    assert rcs["plain"] == -signal.SIGINT, rcs
