@@ -8,8 +8,17 @@ from collections.abc import Callable
 from typing import Any
 
 
-def median_ms(fn: Callable[[], Any], *, repeats: int, warmup: int, number: int = 1) -> float:
-    """Median wall time of one call of ``fn``, in milliseconds.
+def median_ms(
+    fn: Callable[[], Any],
+    *,
+    repeats: int,
+    warmup: int,
+    number: int = 1,
+    clock: Callable[[], float] = time.perf_counter,
+) -> float:
+    """Median time of one call of ``fn``, in milliseconds: wall time (``time.perf_counter``) by
+    default, or another ``clock`` (``time.process_time``: this process's CPU time, which other
+    processes' load does not add to, except through shared caches and memory bandwidth).
 
     ``fn`` is called ``warmup`` times untimed, then ``repeats`` samples are taken, each timing
     ``number`` consecutive calls (divided by ``number``).
@@ -23,8 +32,8 @@ def median_ms(fn: Callable[[], Any], *, repeats: int, warmup: int, number: int =
         fn()
     samples = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(number):
             fn()
-        samples.append((time.perf_counter() - t0) / number)
+        samples.append((clock() - t0) / number)
     return 1e3 * statistics.median(samples)

@@ -15,6 +15,7 @@ otherwise do no work); the solver's iterations and evaluations are reported besi
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from functools import cache
 from typing import Any
@@ -108,6 +109,11 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         return step
 
     step_ms = median_ms(fresh(planner, obs), repeats=30 if quick else 200, warmup=5)
+    # The same step in this process's CPU time: the work, without the time the scheduler gave
+    # other processes on this shared machine (their cache and memory traffic still count).
+    step_cpu_ms = median_ms(
+        fresh(planner, obs), repeats=30 if quick else 200, warmup=5, clock=time.process_time
+    )
     cached_ms = median_ms(lambda: planner.plan(obs), repeats=30 if quick else 200, warmup=5)
     problem = planner.last_problem
     x0 = problem.start()
@@ -153,6 +159,7 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
         "planner_step_cached_tracks_ms": cached_ms,
         "planner_step_requirement_ms": 1.0,
         "planner_step_meets_requirement": bool(step_ms <= 1.0),
+        "planner_step_cpu_ms": step_cpu_ms,
         "sa_nfev": int(sa_n),
         "ours_fun_mean": float(np.mean(sa_f)),
         "peer_fun_mean": float(np.mean(da_f)),
