@@ -193,7 +193,7 @@ class SAOptions:
                 f"cooling={self.cooling!r} has {self.n_levels:,} levels, more than {MAX_LEVELS:,}"
             )
 
-    @property
+    @cached_property
     def n_levels(self) -> int:
         """Number of temperature levels ``K``: the first ``k >= 1`` with ``T0 lambda^k <= Tf``."""
         k = math.log(self.Tf / self.T0) / math.log(self.cooling)
@@ -220,12 +220,10 @@ class SAOptions:
         return temps, rel
 
     @cached_property
-    def _completed(self) -> tuple[int, str]:
-        # (evaluations of the full schedule, the message of a completed one), per options object.
+    def _completed_message(self) -> str:
+        # Formatted once per options object (the planner solves with one every step).
         temps = self._schedule[0]
-        return self.schedule_evals, (
-            f"annealing schedule completed: {temps.shape[0]} levels down to T={temps[-1]:.3g}"
-        )
+        return f"annealing schedule completed: {temps.shape[0]} levels down to T={temps[-1]:.3g}"
 
 
 @register(
@@ -418,9 +416,9 @@ def _anneal(
         status, success = STATUS_FAILED, False
         message = f"no finite objective value in {state.nfev} evaluations"
         x_best = x0
-    elif state.nit == K and state.nfev == o._completed[0]:
+    elif state.nit == K and state.nfev == o.schedule_evals:
         status, success = STATUS_OK, True
-        message = o._completed[1]
+        message = o._completed_message
     else:
         status, success = STATUS_BUDGET, True
         evals_bind = budget.max_evals is not None and budget.max_evals // C < k_cap * L

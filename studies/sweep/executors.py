@@ -34,7 +34,7 @@ import threading
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from studies.lifeline import sigint_deferred as _sigint_deferred
+from studies.lifeline import sigint_deferred
 from studies.sweep.tasks import Task, run_task_safe
 from toolkit.errors import ConfigError
 
@@ -145,7 +145,7 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     pending = set()
     try:
         for t in todo:
-            with _sigint_deferred():
+            with sigint_deferred():
                 pending.add(pool.submit(run_task_safe, t))
             if len(pending) >= window:
                 break
@@ -160,7 +160,7 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
                 yield fut.result()
                 nxt = next(todo, None)
                 if nxt is not None:
-                    with _sigint_deferred():
+                    with sigint_deferred():
                         pending.add(pool.submit(run_task_safe, nxt))
     except BaseException:
         # Interrupted (Ctrl-C) or the consumer failed (a full disk): end the episodes still

@@ -181,21 +181,21 @@ class Prediction:
         setattr_(self, "_position_cov", position_cov)
         setattr_(self, "_cov", cov)
 
-    @property
-    def position_cov(self) -> np.ndarray:
-        v = self._position_cov
+    def _resolved(self, slot: str) -> np.ndarray:
+        """The array in ``slot``, computed (once) if it holds a callable."""
+        v = getattr(self, slot)
         if callable(v):
             v = v()
-            object.__setattr__(self, "_position_cov", v)
+            object.__setattr__(self, slot, v)
         return v
 
     @property
+    def position_cov(self) -> np.ndarray:
+        return self._resolved("_position_cov")
+
+    @property
     def cov(self) -> np.ndarray:
-        v = self._cov
-        if callable(v):
-            v = v()
-            object.__setattr__(self, "_cov", v)
-        return v
+        return self._resolved("_cov")
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"Prediction is read-only: cannot set {name!r}")
