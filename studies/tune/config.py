@@ -280,6 +280,30 @@ def _drop_none(obj: Any) -> Any:
     return obj
 
 
+def distributions(cfg: TuneConfig) -> dict[str, Any]:
+    """Optuna distributions of the search space (every worker asks with all of them)."""
+    from optuna.distributions import (
+        CategoricalDistribution,
+        FloatDistribution,
+        IntDistribution,
+    )
+
+    out: dict[str, Any] = {}
+    for p in cfg.space:
+        if p.kind == "categorical":
+            out[p.name] = CategoricalDistribution(p.choices or [])
+        elif p.kind == "int":
+            assert p.low is not None and p.high is not None
+            step = int(p.step) if p.step and not p.log else 1
+            out[p.name] = IntDistribution(int(p.low), int(p.high), log=p.log, step=step)
+        else:
+            assert p.low is not None and p.high is not None
+            out[p.name] = FloatDistribution(
+                p.low, p.high, log=p.log, step=None if p.log else p.step
+            )
+    return out
+
+
 # --------------------------------------------------------------------------- storage URLs
 _USERINFO = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*://)([^/?#@]*)@")
 _QUERY_PASSWORD = re.compile(r"([?&]password=)[^&#]*", re.IGNORECASE)

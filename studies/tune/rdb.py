@@ -219,7 +219,7 @@ def work_rdb(
     import optuna
     from optuna.trial import TrialState
 
-    from studies.tune.run import _distributions
+    from studies.tune.config import distributions as _distributions
 
     dists = _distributions(cfg)
     last_error: list[BaseException] = []

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from studies.tune.config import TuneConfig, parse_storage, redact_storage
+from studies.tune.config import distributions as _distributions
 from toolkit.errors import ConfigError, ReportedError
 
 #: Seconds between heartbeats of a running trial (Optuna's ``heartbeat_interval`` on RDB).
@@ -288,29 +289,6 @@ def _heartbeat(storage: Any, trial_id: int, every: float) -> Iterator[None]:
     finally:
         stop.set()
         th.join()
-
-
-def _distributions(cfg: TuneConfig) -> dict[str, Any]:
-    from optuna.distributions import (
-        CategoricalDistribution,
-        FloatDistribution,
-        IntDistribution,
-    )
-
-    out: dict[str, Any] = {}
-    for p in cfg.space:
-        if p.kind == "categorical":
-            out[p.name] = CategoricalDistribution(p.choices or [])
-        elif p.kind == "int":
-            assert p.low is not None and p.high is not None
-            step = int(p.step) if p.step and not p.log else 1
-            out[p.name] = IntDistribution(int(p.low), int(p.high), log=p.log, step=step)
-        else:
-            assert p.low is not None and p.high is not None
-            out[p.name] = FloatDistribution(
-                p.low, p.high, log=p.log, step=None if p.log else p.step
-            )
-    return out
 
 
 @dataclass

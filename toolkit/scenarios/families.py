@@ -558,7 +558,7 @@ def load_family_raw(text: str) -> tuple[dict[str, Any], str]:
 
 def make_case(name: str, *, seed: int, index: int) -> Any:
     """The validated :class:`~toolkit.scenarios.ScenarioSpec` of one family case."""
-    from toolkit.scenarios.registry import validate
+    from toolkit.scenarios.spec import validate
 
     raw = family_case(name, seed=seed, index=index)
     return validate(raw, source=raw["id"])

@@ -9,17 +9,14 @@ is validated exactly like a value in the file.
 from __future__ import annotations
 
 import copy
-import math
 import tomllib
 from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
-
-from toolkit.errors import ConfigError, from_pydantic
-from toolkit.scenarios.spec import ScenarioSpec
+from toolkit.errors import ConfigError
+from toolkit.scenarios.spec import ScenarioSpec, validate
 
 RawLoader = Callable[[], dict[str, Any]]
 _REGISTRY: dict[str, tuple[RawLoader, str]] = {}
@@ -85,27 +82,6 @@ def set_dotted(raw: dict[str, Any], key: str, value: Any, source: str = "--set")
                 node = node.setdefault(part, {})
         else:
             raise ConfigError(source, key, value, f"{'.'.join(parts[:i])} is not a table")
-
-
-def _check_finite(raw: Any, source: str, path: str = "") -> None:
-    # TOML accepts nan and inf; the schema rejects them too, but naming them here is clearer.
-    if isinstance(raw, float) and not math.isfinite(raw):
-        raise ConfigError(source, path or "<root>", raw, "must be a finite number")
-    if isinstance(raw, dict):
-        for k, v in raw.items():
-            _check_finite(v, source, f"{path}.{k}" if path else str(k))
-    elif isinstance(raw, list):
-        for i, v in enumerate(raw):
-            _check_finite(v, source, f"{path}.{i}")
-
-
-def validate(raw: Mapping[str, Any], *, source: str) -> ScenarioSpec:
-    """Validate a raw dict into a :class:`ScenarioSpec`; errors become :class:`ConfigError`."""
-    _check_finite(dict(raw), source)
-    try:
-        return ScenarioSpec.model_validate(dict(raw))
-    except ValidationError as exc:
-        raise from_pydantic(exc, source) from None
 
 
 def load_raw(name: str) -> tuple[dict[str, Any], str]:

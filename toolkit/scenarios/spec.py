@@ -7,11 +7,21 @@ converted once, by the properties of :class:`AuvSpec`.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
+from toolkit.errors import ConfigError, from_pydantic
 from toolkit.limits import MAX_NOISE_STD, MAX_STEPS
 from toolkit.motion import MovingPoint, Obstacle, Vec2, infer_kind
 from toolkit.plant import CurrentSpec, VehicleModelSpec
@@ -146,3 +156,24 @@ class ScenarioSpec(_Spec):
     @property
     def n_steps(self) -> int:
         return int(np.floor(self.t_max / self.dt + 1e-9))
+
+
+def _check_finite(raw: Any, source: str, path: str = "") -> None:
+    # TOML accepts nan and inf; the schema rejects them too, but naming them here is clearer.
+    if isinstance(raw, float) and not math.isfinite(raw):
+        raise ConfigError(source, path or "<root>", raw, "must be a finite number")
+    if isinstance(raw, dict):
+        for k, v in raw.items():
+            _check_finite(v, source, f"{path}.{k}" if path else str(k))
+    elif isinstance(raw, list):
+        for i, v in enumerate(raw):
+            _check_finite(v, source, f"{path}.{i}")
+
+
+def validate(raw: Mapping[str, Any], *, source: str) -> ScenarioSpec:
+    """Validate a raw dict into a :class:`ScenarioSpec`; errors become :class:`ConfigError`."""
+    _check_finite(dict(raw), source)
+    try:
+        return ScenarioSpec.model_validate(dict(raw))
+    except ValidationError as exc:
+        raise from_pydantic(exc, source) from None
