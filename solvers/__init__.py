@@ -26,6 +26,7 @@ from .registry import (
     make_options,
     minimize,
     register,
+    search_space,
 )
 from .sa import SAOptions
 
@@ -42,4 +43,5 @@ __all__ = [
     "make_options",
     "minimize",
     "register",
+    "search_space",
 ]

@@ -150,6 +150,16 @@ def _rng_keyword() -> str:
     return "rng" if "rng" in inspect.signature(dual_annealing).parameters else "seed"
 
 
+#: ``auvoa tune``'s space for dual annealing: scipy's temperature schedule and its visiting
+#: and acceptance distributions (scipy's bounds: visit in (1, 3], accept in (-1e4, -5]).
+SEARCH_SPACE: tuple[dict[str, Any], ...] = (
+    {"name": "solver.initial_temp", "low": 100.0, "high": 5e4, "log": True},
+    {"name": "solver.restart_temp_ratio", "low": 1e-6, "high": 1e-3, "log": True},
+    {"name": "solver.visit", "low": 1.5, "high": 2.9},
+    {"name": "solver.accept", "low": -1000.0, "high": -5.0},
+)
+
+
 @register(
     "dual-annealing",
     options=DualAnnealingOptions,

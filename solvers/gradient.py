@@ -215,6 +215,13 @@ def _derivatives(problem: Problem, o: GradientOptions) -> tuple[ValueGrad, bool,
     return "problem has neither value_and_grad(x) nor gradient(X) (exact derivatives needed)"
 
 
+#: ``auvoa tune``'s space for the gradient solver: multi-start count and iteration cap.
+SEARCH_SPACE: tuple[dict[str, Any], ...] = (
+    {"name": "solver.n_starts", "type": "int", "low": 0, "high": 8},
+    {"name": "solver.maxiter", "type": "int", "low": 20, "high": 300, "log": True},
+)
+
+
 @register(
     "gradient",
     options=GradientOptions,

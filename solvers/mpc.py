@@ -158,6 +158,13 @@ class MPCOptions:
             )
 
 
+#: ``auvoa tune``'s space for MPC: the SQP's iteration cap and tolerance.
+SEARCH_SPACE: tuple[dict[str, Any], ...] = (
+    {"name": "solver.max_iter", "type": "int", "low": 10, "high": 200, "log": True},
+    {"name": "solver.tol", "low": 1e-8, "high": 1e-4, "log": True},
+)
+
+
 @register(
     "mpc",
     options=MPCOptions,

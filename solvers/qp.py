@@ -604,6 +604,14 @@ def cvxpy_step(
 # --- the solver ---------------------------------------------------------------------------------
 
 
+#: ``auvoa tune``'s space for the sequential QP: outer iterations, proximal weight, trust radius.
+SEARCH_SPACE: tuple[dict[str, Any], ...] = (
+    {"name": "solver.iterations", "type": "int", "low": 1, "high": 8},
+    {"name": "solver.prox", "low": 0.1, "high": 100.0, "log": True},
+    {"name": "solver.trust", "low": 0.05, "high": 1.0, "log": True},
+)
+
+
 @register(
     "qp",
     options=QPOptions,

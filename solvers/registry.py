@@ -139,6 +139,17 @@ def available() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def search_space(method: str) -> tuple[dict[str, Any], ...]:
+    """The tunable space a solver declares: its module's ``SEARCH_SPACE``, a tuple of plain
+    dicts (``{"name": "solver.T0", "low": 0.1, "high": 10.0, "log": True}``, optional
+    ``type`` "float"/"int"); empty if the module declares none. ``auvoa tune`` validates it."""
+    import sys
+
+    spec = get_spec(method)
+    space = getattr(sys.modules[spec.solve.__module__], "SEARCH_SPACE", ())
+    return tuple(dict(p) for p in space)
+
+
 def get_spec(method: str) -> SolverSpec:
     """The :class:`SolverSpec` of ``method``; ``ValueError`` naming it if unknown."""
     try:

@@ -226,6 +226,16 @@ class SAOptions:
         return f"annealing schedule completed: {temps.shape[0]} levels down to T={temps[-1]:.3g}"
 
 
+#: ``auvoa tune``'s space for SA: the paper's Algorithm 2 schedule (initial and final
+#: temperature, cooling factor, evaluations per level).
+SEARCH_SPACE: tuple[dict[str, Any], ...] = (
+    {"name": "solver.T0", "low": 0.1, "high": 10.0, "log": True},
+    {"name": "solver.Tf", "low": 1e-4, "high": 1e-2, "log": True},
+    {"name": "solver.cooling", "low": 0.5, "high": 0.95},
+    {"name": "solver.L", "type": "int", "low": 20, "high": 200, "log": True},
+)
+
+
 @register(
     "sa",
     options=SAOptions,

@@ -9,7 +9,7 @@ import the toolkit; ``tests/faults`` checks that they agree.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 #: ``toolkit.limits.MAX_SEED``.
 MAX_SEED = 2**63 - 1
@@ -31,10 +31,58 @@ def bounded_int(low: int, high: int) -> Callable[[str], int]:
     return parse
 
 
-#: Choices listed in ``--help`` without importing the registries (``auvoa --help`` stays fast);
-#: tests/studies/test_cli_newuser.py checks them against ``studies.factory`` and ``solvers``.
-PLANNER_NAMES = ("scd-sapf", "tapf", "vo", "dwa", "sbmpc")
-SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
+class LazyChoices:
+    """argparse ``choices`` read from a registry when first needed (a value is checked, or
+    the help is printed), so building the parser imports no registry and ``auvoa --help``
+    stays fast. A planner or solver registered later is a valid choice at once."""
+
+    def __init__(self, load: Callable[[], list[str]]) -> None:
+        self._load = load
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._load())
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._load()
+
+    def __len__(self) -> int:
+        return len(self._load())
+
+    def __repr__(self) -> str:
+        return repr(list(self._load()))
+
+
+def _planner_names() -> list[str]:
+    from studies.factory import PLANNERS
+
+    return list(PLANNERS)
+
+
+def _solver_names() -> list[str]:
+    import solvers
+
+    return list(solvers.available())
+
+
+#: The registered planners (``studies.factory``) and solvers (``solvers.available()``).
+PLANNER_NAMES = LazyChoices(_planner_names)
+SOLVER_NAMES = LazyChoices(_solver_names)
+#: Help text naming them, expanded by :class:`RegistryHelp` when the help is printed.
+PLANNER_HELP = "{planners} (default scd-sapf)"
+SOLVER_HELP = "{solvers} (default sa, the paper's simulated annealing)"
+
+
+class RegistryHelp(argparse.HelpFormatter):
+    """Expands ``{planners}`` and ``{solvers}`` in help texts from the registries, only when
+    the help is printed."""
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        text = super()._expand_help(action)
+        if "{planners}" in text:
+            text = text.replace("{planners}", ", ".join(PLANNER_NAMES))
+        if "{solvers}" in text:
+            text = text.replace("{solvers}", ", ".join(SOLVER_NAMES))
+        return text
 
 
 def nonneg_int(text: str) -> int:

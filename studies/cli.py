@@ -14,7 +14,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from studies.argtypes import PLANNER_NAMES, SOLVER_NAMES, family_count, horizon_steps, nonneg_int
+from studies.argtypes import (
+    PLANNER_HELP,
+    PLANNER_NAMES,
+    SOLVER_HELP,
+    SOLVER_NAMES,
+    RegistryHelp,
+    family_count,
+    horizon_steps,
+    nonneg_int,
+)
 
 EXIT_BAD_INPUT = 2
 
@@ -88,8 +97,8 @@ def cmd_track(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
     from studies.reproduce.readings import primary_reading
-    from studies.runconfig import parse_sets
     from studies.section42.study import CONTINUITY, SECTION42_TRACKER
+    from studies.spec import parse_sets
     from studies.track import track_motion
     from toolkit.errors import ConfigError, from_pydantic
     from toolkit.limits import MAX_NOISE_STD
@@ -219,6 +228,7 @@ def _summary(m: dict[str, Any]) -> str:
         f"scenario {m['scenario']}  planner {m['planner']}"
         + (f"  solver {m['solver']}" if m["solver"] else "")
         + f"  seed {m['seed']}",
+        f"  tracker {m['tracker']}  reading {m['reading']}",
         f"  outcome            {outcome}" + ("  (deadlock detected)" if m["deadlock"] else ""),
         f"  tracking time      {f(m['tracking_time_s'], ' s')}",
         f"  min clearance      {f(m['min_clearance_m'], ' m')}",
@@ -244,33 +254,25 @@ def run_one(
     wrap: Any = None,
     reading: str | None = None,
 ) -> tuple[Any, dict[str, Any], str]:
-    """Resolve, build and simulate one episode; returns (episode, metrics dict, config TOML).
+    """Resolve (:func:`studies.spec.resolve`) and run one episode; returns (episode, metrics
+    dict, config TOML).
 
-    ``seed`` None takes the config file's ``seed`` (or 0). ``wrap``: called on the built
-    planner; the episode runs the planner it returns (the animation's prediction recorder)."""
-    from studies.factory import make_planner
-    from studies.runconfig import resolve, resolved_config_toml
-    from toolkit.simulation import run_episode
+    ``seed`` None takes the config file's ``seed`` (or 0); ``reading`` None the file's (or
+    the primary set). ``wrap``: called on the built planner; the episode runs the planner it
+    returns (the animation's prediction recorder)."""
+    from studies.spec import resolve, run, run_config_toml
 
-    rs = None
-    if reading is not None and reading != "none":
-        from studies.reproduce.readings import load_reading, primary_reading
-
-        rs = primary_reading() if reading == "primary" else load_reading(reading)
-    res = resolve(
-        scenario, planner=planner, solver=solver, config_file=config, sets=sets, reading=rs
+    spec = resolve(
+        scenario,
+        planner=planner,
+        solver=solver,
+        reading=reading,
+        config_file=config,
+        sets=sets,
+        seed=seed,
     )
-    pl, cfg, solver_name = make_planner(
-        res.planner, res.planner_params, solver=res.solver, solver_options=res.solver_options
-    )
-    if seed is None:
-        seed = res.seed if res.seed is not None else 0
-    if wrap is not None:
-        pl = wrap(pl)
-    ep = run_episode(res.scenario, pl, tracker_config=res.tracker, seed=seed, sim=res.sim)
-    metrics = ep.metrics.with_solver(solver_name).to_dict()
-    toml = resolved_config_toml(res, cfg, solver_name, seed, {"auvoa_version": _version()})
-    return ep, metrics, toml
+    ep, metrics = run(spec, wrap=wrap)
+    return ep, metrics, run_config_toml(spec, {"auvoa_version": _version()})
 
 
 def _version() -> str:
@@ -357,23 +359,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser(
         "run",
+        formatter_class=RegistryHelp,
         help="simulate one episode and report its metrics",
         description="Simulate one episode of a scenario and print its metrics (--json: one "
         "JSON object); --out DIR also writes the trajectory, the resolved config and a figure.",
     )
     r.add_argument("scenario", help="a registered scenario id or a path to a TOML scenario file")
-    r.add_argument("--planner", choices=PLANNER_NAMES, help="planner (default scd-sapf)")
+    r.add_argument(
+        "--planner", choices=PLANNER_NAMES, metavar="NAME", help=f"planner: {PLANNER_HELP}"
+    )
     r.add_argument(
         "--reading",
-        default="primary",
+        default=None,
         metavar="FILE",
-        help="apply a reading set below --config/--set: a TOML file, 'primary' (the "
-        "reproduction's, default) or 'none'",
+        help="reading set of the paper, applied below --config/--set: 'primary' (the "
+        "reproduction's; default, unless --config names one), 'none' (the scenario file as "
+        "written) or a reading TOML file",
     )
     r.add_argument(
         "--solver",
         choices=SOLVER_NAMES,
-        help="optimiser of an optimising planner (default sa, the paper's simulated annealing)",
+        metavar="NAME",
+        help=f"optimiser of an optimising planner: {SOLVER_HELP}",
     )
     r.add_argument(
         "--seed", type=nonneg_int, default=None, help="episode seed (default: the config's, or 0)"

@@ -1,16 +1,19 @@
-"""Run one episode from plain dicts: the building block of every study."""
+"""Run one episode from plain dicts: :mod:`studies.spec` for studies that fix every setting.
+
+:func:`simulate` builds the same :class:`studies.spec.RunSpec` as every command (one set of
+defaults: tracker imm-igauss, solver sa) and runs it with :func:`studies.spec.run`. Its
+``reading`` defaults to ``"none"``: a study that calls it states its scenario overrides
+itself (the reproduction applies its reading sets so, and the reading's derived AUV speeds
+are computed with it), whereas the commands and :func:`studies.spec.resolve` start from
+the primary reading.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from typing import Any
 
-from pydantic import ValidationError
-
-from studies.factory import make_planner
-from toolkit.errors import from_pydantic
-from toolkit.scenarios import make
-from toolkit.simulation import Episode, SimConfig, run_episode
+from toolkit.simulation import Episode
 
 
 def simulate(
@@ -24,18 +27,21 @@ def simulate(
     scenario_overrides: Mapping[str, Any] | None = None,
     sim: Mapping[str, Any] | None = None,
     seed: int = 0,
+    reading: str = "none",
 ) -> tuple[Episode, dict[str, Any]]:
-    """Simulate one episode; returns the episode and its metrics dict (solver filled in)."""
-    from toolkit.tracking import TrackerConfig
+    """Simulate one episode; returns the episode and its metrics dict (solver, tracker and
+    reading filled in)."""
+    from studies.spec import Where, complete, for_scenario, run
 
-    spec = make(scenario, dict(scenario_overrides or {}))
-    pl, _, solver_name = make_planner(
-        planner, planner_params, solver=solver, solver_options=solver_options, source="study"
+    settings = complete(
+        planner=planner,
+        solver=solver,
+        planner_params=planner_params,
+        solver_options=solver_options,
+        tracker=tracker,
+        sim=sim,
+        reading=reading,
+        scenario_overrides=scenario_overrides,
+        where=Where.under("study", ""),
     )
-    try:
-        tr = TrackerConfig.model_validate(dict(tracker or {}))
-        sm = SimConfig.model_validate(dict(sim or {}))
-    except ValidationError as exc:
-        raise from_pydantic(exc, "study") from None
-    ep = run_episode(spec, pl, tracker_config=tr, seed=seed, sim=sm)
-    return ep, ep.metrics.with_solver(solver_name).to_dict()
+    return run(for_scenario(settings, scenario, seed, source="study"))  # type: ignore[no-any-return]

@@ -1,4 +1,13 @@
-"""Planner registry: names -> (config model, builder). The one place planners meet solvers.
+"""Planner registry: each planner declares itself once; the one place planners meet solvers.
+
+A planner is its module in ``toolkit/planners/`` plus one :func:`register_planner` call
+below (or from a plug-in): name, one-line summary, the config model and planner class, whether
+it takes a solver, and its display data (a label and a colour for pages and figures). Its
+tunable space is the module's ``SEARCH_SPACE``: a tuple of plain dicts
+(``{"name": "planner.k_att", "low": 0.2, "high": 5.0, "log": True}``, optional ``type``
+"float"/"int"), which ``auvoa tune`` validates. The CLI choices, ``tune``'s default space, the
+run spec and the planner contract suite (``tests/planners/test_contract.py``) all read this
+registry.
 
 ``toolkit`` planners never import ``solvers``; an optimising planner is handed a bound
 minimiser (``solvers.get_minimizer``) here.
@@ -6,7 +15,8 @@ minimiser (``solvers.get_minimizer``) here.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import importlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,56 +28,150 @@ from toolkit.planners.base import Planner
 
 @dataclass(frozen=True)
 class PlannerEntry:
-    config_model: Callable[[], type[BaseModel]]
-    build: Callable[[BaseModel, Any], Planner]
+    """What the registry knows about one planner.
+
+    ``module`` is imported only when the planner is used (``auvoa --help`` stays fast);
+    ``config`` and ``planner`` name its pydantic config model and its class there. A planner
+    that optimises (``needs_solver``) is built as ``planner(config, minimizer)``, any other as
+    ``planner(config)``.
+    """
+
+    name: str
+    summary: str
+    module: str
+    config: str
+    planner: str
     needs_solver: bool
+    label: str
+    color: str
+
+    def config_model(self) -> type[BaseModel]:
+        return getattr(importlib.import_module(self.module), self.config)  # type: ignore[no-any-return]
+
+    def build(self, cfg: BaseModel, minimizer: Any) -> Planner:
+        cls = getattr(importlib.import_module(self.module), self.planner)
+        return cls(cfg, minimizer) if self.needs_solver else cls(cfg)  # type: ignore[no-any-return]
+
+    def search_space(self) -> tuple[dict[str, Any], ...]:
+        """The module's ``SEARCH_SPACE`` (plain dicts), or the legacy one of a module that
+        has none yet."""
+        space = getattr(importlib.import_module(self.module), "SEARCH_SPACE", None)
+        if space is None:
+            space = _LEGACY_SPACES.get(self.name, ())
+        return tuple(dict(p) for p in space)
 
 
-def _tapf_model() -> type[BaseModel]:
-    from toolkit.planners.tapf import TapfConfig
-
-    return TapfConfig
+PLANNERS: dict[str, PlannerEntry] = {}
 
 
-def _tapf_build(cfg: BaseModel, minimizer: Any) -> Planner:
-    from toolkit.planners.tapf import TapfPlanner
-
-    del minimizer
-    return TapfPlanner(cfg)  # type: ignore[arg-type]
-
-
-def _scd_model() -> type[BaseModel]:
-    from toolkit.planners.scd_sapf import ScdSapfConfig
-
-    return ScdSapfConfig
-
-
-def _scd_build(cfg: BaseModel, minimizer: Any) -> Planner:
-    from toolkit.planners.scd_sapf import ScdSapfPlanner
-
-    return ScdSapfPlanner(cfg, minimizer)  # type: ignore[arg-type]
-
-
-def _sampling(module: str, config: str, planner: str) -> PlannerEntry:
-    """Entry of a planner without a solver: ``toolkit.planners.<module>.<config>/<planner>``."""
-    import importlib
-
-    def model() -> type[BaseModel]:
-        return getattr(importlib.import_module(f"toolkit.planners.{module}"), config)  # type: ignore[no-any-return]
-
-    def build(cfg: BaseModel, minimizer: Any) -> Planner:
-        del minimizer
-        return getattr(importlib.import_module(f"toolkit.planners.{module}"), planner)(cfg)  # type: ignore[no-any-return]
-
-    return PlannerEntry(model, build, needs_solver=False)
+def register_planner(
+    name: str,
+    *,
+    module: str,
+    config: str,
+    planner: str,
+    needs_solver: bool = False,
+    summary: str = "",
+    label: str | None = None,
+    color: str = "C7",
+) -> PlannerEntry:
+    """Register a planner under ``name`` (which must be new); returns its entry."""
+    if not isinstance(name, str) or not name or name in PLANNERS:
+        raise ValueError(f"register_planner: name {name!r} is empty or already registered")
+    entry = PlannerEntry(
+        name=name,
+        summary=summary,
+        module=module,
+        config=config,
+        planner=planner,
+        needs_solver=needs_solver,
+        label=label or name.upper(),
+        color=color,
+    )
+    PLANNERS[name] = entry
+    return entry
 
 
-PLANNERS: dict[str, PlannerEntry] = {
-    "tapf": PlannerEntry(_tapf_model, _tapf_build, needs_solver=False),
-    "scd-sapf": PlannerEntry(_scd_model, _scd_build, needs_solver=True),
-    "vo": _sampling("vo", "VoConfig", "VoPlanner"),
-    "dwa": _sampling("dwa", "DwaConfig", "DwaPlanner"),
-    "sbmpc": _sampling("sbmpc", "SbmpcConfig", "SbmpcPlanner"),
+def unregister_planner(name: str) -> None:
+    """Remove a registration (a test's toy planner)."""
+    PLANNERS.pop(name, None)
+
+
+register_planner(
+    "tapf",
+    module="toolkit.planners.tapf",
+    config="TapfConfig",
+    planner="TapfPlanner",
+    summary="the traditional artificial potential field of the paper's Section 3.1 (Eq. 4-7)",
+    label="TAPF",
+    color="C0",
+)
+register_planner(
+    "scd-sapf",
+    module="toolkit.planners.scd_sapf",
+    config="ScdSapfConfig",
+    planner="ScdSapfPlanner",
+    needs_solver=True,
+    summary="the paper's method: SCD collision detection, then an annealed potential field "
+    "(Eq. 20-22) minimised by a solver",
+    label="SCD-SAPF",
+    color="C1",
+)
+register_planner(
+    "vo",
+    module="toolkit.planners.vo",
+    config="VoConfig",
+    planner="VoPlanner",
+    summary="velocity obstacles (Fiorini and Shiller 1998) over the tracked obstacles",
+    label="VO",
+    color="C2",
+)
+register_planner(
+    "dwa",
+    module="toolkit.planners.dwa",
+    config="DwaConfig",
+    planner="DwaPlanner",
+    summary="the dynamic window approach (Fox et al. 1997) with predicted obstacles",
+    label="DWA",
+    color="C3",
+)
+register_planner(
+    "sbmpc",
+    module="toolkit.planners.sbmpc",
+    config="SbmpcConfig",
+    planner="SbmpcPlanner",
+    summary="scenario-based MPC (Johansen et al. 2016): a fixed set of course and speed "
+    "offsets scored over the horizon",
+    label="SB-MPC",
+    color="C4",
+)
+
+#: Temporary: the tunable spaces of planners whose module does not declare ``SEARCH_SPACE``
+#: yet (their modules are another change's; the entries go when the modules declare them).
+_LEGACY_SPACES: dict[str, tuple[dict[str, Any], ...]] = {
+    # The baselines of docs/planners.md: horizon, widening and the terms each one weighs.
+    "vo": (
+        {"name": "planner.horizon_s", "low": 2.0, "high": 20.0, "log": True},
+        {"name": "planner.safety.margin", "low": 0.0, "high": 2.0},
+        {"name": "planner.safety.sqrt_scale", "low": 0.0, "high": 4.0},
+    ),
+    "dwa": (
+        {"name": "planner.n_steps", "type": "int", "low": 4, "high": 20},
+        {"name": "planner.weights.heading", "low": 0.1, "high": 5.0, "log": True},
+        {"name": "planner.weights.clearance", "low": 0.05, "high": 5.0, "log": True},
+        {"name": "planner.weights.velocity", "low": 0.05, "high": 5.0, "log": True},
+        {"name": "planner.clearance_cap", "low": 1.0, "high": 8.0},
+        {"name": "planner.safety.margin", "low": 0.0, "high": 2.0},
+    ),
+    "sbmpc": (
+        {"name": "planner.n_steps", "type": "int", "low": 8, "high": 40},
+        {"name": "planner.k_coll", "low": 0.05, "high": 5.0, "log": True},
+        {"name": "planner.close_distance", "low": 1.0, "high": 15.0},
+        {"name": "planner.k_p", "low": 0.5, "high": 10.0, "log": True},
+        {"name": "planner.k_chi_starboard", "low": 0.2, "high": 5.0, "log": True},
+        {"name": "planner.k_chi_port", "low": 0.2, "high": 10.0, "log": True},
+        {"name": "planner.safety.margin", "low": 0.0, "high": 2.0},
+    ),
 }
 
 DEFAULT_SOLVER = "sa"
@@ -77,12 +181,34 @@ def planner_names() -> list[str]:
     return sorted(PLANNERS)
 
 
-def planner_entry(name: str, source: str = "--planner") -> PlannerEntry:
+def planner_entry(name: str, source: str = "--planner", field: str = "planner") -> PlannerEntry:
+    """The entry of planner ``name``; an unknown name is a ConfigError naming ``source``."""
     if name not in PLANNERS:
-        raise ConfigError(
-            source, "planner", name, f"unknown planner (known: {', '.join(PLANNERS)})"
-        )
+        raise ConfigError(source, field, name, f"unknown planner (known: {', '.join(PLANNERS)})")
     return PLANNERS[name]
+
+
+def check_solver(name: str, source: str = "--solver", field: str = "solver") -> str:
+    """``name`` if it is a registered solver; else a ConfigError naming ``source``."""
+    import solvers
+
+    if name not in solvers.available():
+        raise ConfigError(
+            source, field, name, f"unknown solver (known: {', '.join(solvers.available())})"
+        )
+    return name
+
+
+def search_space(planner: str, solver: str | None = None) -> tuple[dict[str, Any], ...]:
+    """``tune``'s default space of a planner (and its solver): the solver's space (when the
+    planner takes one), then the planner's."""
+    entry = planner_entry(planner)
+    out: tuple[dict[str, Any], ...] = ()
+    if entry.needs_solver:
+        import solvers
+
+        out = solvers.search_space(check_solver(solver or DEFAULT_SOLVER))
+    return out + entry.search_space()
 
 
 def validate_planner_params(
@@ -110,14 +236,7 @@ def make_planner(
     if entry.needs_solver:
         import solvers
 
-        solver = solver or DEFAULT_SOLVER
-        if solver not in solvers.available():
-            raise ConfigError(
-                "--solver",
-                "solver",
-                solver,
-                f"unknown solver (known: {', '.join(solvers.available())})",
-            )
+        solver = check_solver(solver or DEFAULT_SOLVER)
         try:
             minimizer = solvers.get_minimizer(solver, dict(solver_options or {}))
         except ConfigError:

@@ -42,6 +42,19 @@ MODE_AVOID = 1  #: risk flagged, solver succeeded
 MODE_FALLBACK = 2  #: risk flagged, solver failed: fallback command
 
 
+#: ``auvoa tune``'s space for SCD-SAPF: the fuzzy lambda's input scales (Table 2; the tracker
+#: the planner predicts with) and the Eq. (20) cost weights. The solver's space is its own.
+SEARCH_SPACE: tuple[dict[str, Any], ...] = (
+    {"name": "tracker.fuzzy.acceleration_scale", "low": 0.2, "high": 5.0, "log": True},
+    {"name": "tracker.fuzzy.innovation_scale", "low": 1.0, "high": 6.0},
+    {"name": "planner.cost.weights.risk", "low": 1.0, "high": 100.0, "log": True},
+    {"name": "planner.cost.weights.heading", "low": 0.01, "high": 10.0, "log": True},
+    {"name": "planner.cost.weights.speed", "low": 0.05, "high": 5.0, "log": True},
+    {"name": "planner.cost.weights.goal", "low": 0.05, "high": 5.0, "log": True},
+    {"name": "planner.cost.weights.approach", "low": 0.0, "high": 30.0},
+)
+
+
 class ScdSapfConfig(BaseModel):
     """Parameters of the SCD-SAPF planner. Defaults: the paper where it says, else documented.
 

@@ -30,12 +30,19 @@ TAPF acts on the tracked estimates it is given (``Observation.target`` / ``.obst
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from toolkit.planners.base import Command, Observation
+
+#: ``auvoa tune``'s space for TAPF: the Eq. (4)-(7) gains and the repulsion's range.
+SEARCH_SPACE: tuple[dict[str, Any], ...] = (
+    {"name": "planner.k_att", "low": 0.2, "high": 5.0, "log": True},
+    {"name": "planner.k_rep", "low": 0.5, "high": 50.0, "log": True},
+    {"name": "planner.rho_0", "low": 1.0, "high": 8.0},
+)
 
 
 class TapfConfig(BaseModel):
