@@ -13,8 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from studies.argtypes import (
-    PLANNER_NAMES,
-    SOLVER_NAMES,
+    RegistryHelp,
     family_count,
     nonneg_int,
     seed_count,
@@ -36,6 +35,7 @@ def build_study(args: argparse.Namespace) -> Any:
         "scenarios": split_list(args.scenarios),
         "seeds": args.seeds,
         "baseline": args.baseline,
+        "reading": args.reading,
     }
     flags = {k: f"--{k}" for k, v in overrides.items() if v is not None}
     with blame_flags(flags):
@@ -54,6 +54,20 @@ def bundled_config(name: str) -> str | Path:
     if name in BUNDLED_STUDIES and not Path(name).exists():
         return Path(__file__).resolve().parents[1] / "configs" / f"{name}.toml"
     return name
+
+
+def variant_lines(study: Any) -> list[dict[str, Any]]:
+    """What each variant ran under: planner, solver, tracker model and reading."""
+    return [
+        {
+            "variant": v.name,
+            "planner": v.planner,
+            "solver": v.solver,
+            "tracker": v.settings.tracker_model,
+            "reading": v.reading,
+        }
+        for v in study.variants
+    ]
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -83,6 +97,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         doc = {
             "study": study.name,
             "out": str(study.out),
+            "variants": variant_lines(study),
             "tasks": {
                 "total": res.total,
                 "ran": res.ran,
@@ -99,6 +114,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
             f"study {study.name}: {res.total} episodes ({res.skipped} already done, "
             f"{res.ran} run, {len(res.errors)} failed) -> {study.out}"
         )
+        for v in variant_lines(study):
+            print(
+                f"  {v['variant']}: planner {v['planner']}"
+                + (f"  solver {v['solver']}" if v["solver"] else "")
+                + f"  tracker {v['tracker']}  reading {v['reading']}"
+            )
         print()
         print(format_summary(summary), end="")
         if plot:
@@ -112,6 +133,7 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``compare`` to an argparse subparsers object."""
     p = subparsers.add_parser(
         "compare",
+        formatter_class=RegistryHelp,
         help="run a study (planners x solvers x scenarios x seeds) and summarise it",
         description="Run or resume a study; finished episodes are never rerun or lost. "
         "Either --config STUDY.toml (flags override its keys) or --planners and --scenarios.",
@@ -122,11 +144,11 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--planners",
-        help="comma-separated planners (" + ", ".join(PLANNER_NAMES) + ") or run-config files",
+        help="comma-separated planners ({planners}) or run-config files (auvoa tune --export)",
     )
     p.add_argument(
         "--solvers",
-        help="comma-separated solvers for optimising planners: " + ", ".join(SOLVER_NAMES),
+        help="comma-separated solvers for optimising planners: {solvers}",
     )
     p.add_argument(
         "--scenarios",
@@ -134,6 +156,12 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
         "(family:NAME/seed=S/index=I, family:NAME/count=N/seed=S)",
     )
     p.add_argument("--seeds", type=seed_count, help="number of episode seeds (0..N-1)")
+    p.add_argument(
+        "--reading",
+        metavar="FILE",
+        help="reading set of the paper for variants that name none: 'primary' (default), "
+        "'none' (the scenario files as written) or a reading TOML file",
+    )
     p.add_argument("--executor", choices=EXECUTOR_NAMES, default="serial", help="default serial")
     p.add_argument("--workers", type=worker_count, help="worker processes (default: CPUs)")
     p.add_argument("--scheduler", help="dask scheduler address (with --executor dask)")

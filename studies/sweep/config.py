@@ -14,6 +14,7 @@ A study config is a TOML file validated into :class:`StudyConfig` (unknown keys 
     ]
     seeds = 2                              # episode seeds 0, 1 (or a list; see seed_entropy)
     baseline = "tapf"                      # paired differences against this variant
+    reading = "primary"                    # reading set of the paper (default; or "none", a file)
     out = "results/smoke.parquet"          # the result store (a path or file:// URL)
 
     [[variants]]                           # named variants (ablations); added to the above
@@ -30,25 +31,27 @@ A study config is a TOML file validated into :class:`StudyConfig` (unknown keys 
     name = "eq2-current"                   # variant "no-imm" becomes "no-imm@eq2-current"
     scenario_overrides = { "vehicle.plant" = "eq2", "current.speed" = 0.5 }
 
-Every variant is resolved at load time: planner parameters, solver options, tracker and
-simulator settings are validated and filled with their defaults, so a variant's
-:attr:`Variant.config_hash` names exactly what ran. Errors are one-line
+Every variant is resolved at load time by the run spec (:func:`studies.spec.complete`, the
+same resolver and defaults as ``auvoa run``): planner parameters, solver options, tracker
+and simulator settings are validated and filled with their defaults, and the reading named
+(a variant's own ``reading``, else its ``config`` file's, else the study's), so a variant's
+:attr:`Variant.config_hash` names exactly what ran. A variant's ``config`` without a planner
+runs the default planner, as ``auvoa run --config`` does. Errors are one-line
 :class:`~toolkit.errors.ConfigError` naming the file, the field and the value.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, is_dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from studies.spec import Settings, stable_hash
 from toolkit.errors import MISSING, ConfigError, from_pydantic
 from toolkit.limits import MAX_FAMILY_COUNT, MAX_SEED, MAX_SEED_COUNT
 
@@ -86,6 +89,7 @@ class VariantSpec(_Model):
     tracker: dict[str, Any] = {}
     scenario_overrides: dict[str, Any] = {}
     sim: dict[str, Any] = {}
+    reading: str | None = None
 
 
 class ConditionSpec(_Model):
@@ -112,40 +116,56 @@ class StudyConfig(_Model):
     out: str | None = None
     tracker: dict[str, Any] = {}
     sim: dict[str, Any] = {}
+    reading: str | None = None
 
 
 @dataclass(frozen=True)
 class Variant:
-    """A resolved variant: everything :func:`studies.episodes.simulate` needs but the scenario.
-
-    ``planner_params``, ``solver_options``, ``tracker`` and ``sim`` are the *validated, complete*
-    settings (defaults filled in), as JSON-compatible dicts.
-    """
+    """A resolved variant: a name and its :class:`studies.spec.Settings` (complete: every
+    default filled in, the reading named), so :attr:`config_hash` names exactly what ran."""
 
     name: str
-    planner: str
-    solver: str | None
-    planner_params: dict[str, Any]
-    solver_options: dict[str, Any]
-    tracker: dict[str, Any]
-    scenario_overrides: dict[str, Any]
-    sim: dict[str, Any]
+    settings: Settings
+
+    @property
+    def planner(self) -> str:
+        return self.settings.planner
+
+    @property
+    def solver(self) -> str | None:
+        return self.settings.solver
+
+    @property
+    def planner_params(self) -> dict[str, Any]:
+        return self.settings.planner_params
+
+    @property
+    def solver_options(self) -> dict[str, Any]:
+        return self.settings.solver_options
+
+    @property
+    def tracker(self) -> dict[str, Any]:
+        return self.settings.tracker
+
+    @property
+    def sim(self) -> dict[str, Any]:
+        return self.settings.sim
+
+    @property
+    def scenario_overrides(self) -> dict[str, Any]:
+        return self.settings.scenario_overrides
+
+    @property
+    def reading(self) -> str:
+        return self.settings.reading
 
     def resolved(self) -> dict[str, Any]:
         """The configuration that determines the results (the name is a label, not part)."""
-        return {
-            "planner": self.planner,
-            "solver": self.solver,
-            "planner_params": self.planner_params,
-            "solver_options": self.solver_options,
-            "tracker": self.tracker,
-            "scenario_overrides": self.scenario_overrides,
-            "sim": self.sim,
-        }
+        return self.settings.to_dict()
 
     @property
     def config_hash(self) -> str:
-        return stable_hash(self.resolved())
+        return self.settings.config_hash
 
 
 @dataclass(frozen=True)
@@ -180,12 +200,6 @@ class Study:
         d = self.to_dict()
         d.pop("source")
         return stable_hash(d)
-
-
-def stable_hash(obj: Any) -> str:
-    """SHA-256 (hex, 16 chars) of the canonical JSON of ``obj``."""
-    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=str)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
 # --------------------------------------------------------------------------- storage URL
@@ -290,92 +304,33 @@ def expand_scenarios(
 
 
 # --------------------------------------------------------------------------- variants
-def _options_dict(options: Any) -> dict[str, Any]:
-    if is_dataclass(options) and not isinstance(options, type):
-        return asdict(options)
-    if isinstance(options, BaseModel):
-        return options.model_dump(mode="json")
-    return dict(options)
-
-
 def _resolve_variant(spec: VariantSpec, study: StudyConfig, source: str, field: str) -> Variant:
-    from studies.factory import DEFAULT_SOLVER, PLANNERS, validate_planner_params
-    from toolkit.simulation import SimConfig
+    from studies.spec import Where, complete
 
     if not _NAME_RE.match(spec.name):
         raise ConfigError(
             source, f"{field}.name", spec.name, "variant names are letters, digits and _.+-"
         )
-    if spec.planner not in PLANNERS:
-        raise ConfigError(
-            source,
-            f"{field}.planner",
-            spec.planner,
-            f"unknown planner (known: {', '.join(PLANNERS)})",
-        )
-    entry = PLANNERS[spec.planner]
-    try:
-        pcfg = validate_planner_params(spec.planner, spec.planner_params, source)
-    except ConfigError as exc:
-        raise ConfigError(source, f"{field}.{exc.field}", exc.value, exc.reason) from None
-    except ImportError as exc:
-        raise ConfigError(
-            source, f"{field}.planner", spec.planner, f"planner not available ({exc})"
-        ) from None
-    solver: str | None = None
-    solver_options: dict[str, Any] = {}
-    if entry.needs_solver:
-        import solvers
-
-        solver = spec.solver or DEFAULT_SOLVER
-        if solver not in solvers.available():
-            raise ConfigError(
-                source,
-                f"{field}.solver",
-                solver,
-                f"unknown solver (known: {', '.join(solvers.available())})",
-            )
-        try:
-            solver_options = _options_dict(solvers.make_options(solver, spec.solver_options))
-        except (ValueError, TypeError) as exc:
-            raise ConfigError(
-                source, f"{field}.solver_options", spec.solver_options, str(exc).splitlines()[0]
-            ) from None
-    elif spec.solver is not None or spec.solver_options:
-        raise ConfigError(
-            source,
-            f"{field}.solver",
-            spec.solver,
-            f"planner {spec.planner!r} takes no solver",
-        )
-    tracker_raw = {**study.tracker, **spec.tracker}
-    sim_raw = {**study.sim, **spec.sim}
-    try:
-        from toolkit.tracking import TrackerConfig
-
-        tracker = TrackerConfig.model_validate(tracker_raw).model_dump(mode="json")
-    except ValidationError as exc:
-        raise from_pydantic(exc, source, prefix=f"{field}.tracker") from None
-    try:
-        sim = SimConfig.model_validate(sim_raw).model_dump(mode="json")
-    except ValidationError as exc:
-        raise from_pydantic(exc, source, prefix=f"{field}.sim") from None
     return Variant(
         name=spec.name,
-        planner=spec.planner,
-        solver=solver,
-        planner_params=pcfg.model_dump(mode="json"),
-        solver_options=solver_options,
-        tracker=tracker,
-        scenario_overrides=dict(spec.scenario_overrides),
-        sim=sim,
+        settings=complete(
+            planner=spec.planner,
+            solver=spec.solver,
+            planner_params=spec.planner_params,
+            solver_options=spec.solver_options,
+            tracker={**study.tracker, **spec.tracker},
+            sim={**study.sim, **spec.sim},
+            reading=spec.reading or study.reading,
+            scenario_overrides=spec.scenario_overrides,
+            where=Where.under(source, f"{field}."),
+        ),
     )
 
 
 def _shorthand_variants(cfg: StudyConfig, source: str) -> list[tuple[VariantSpec, str]]:
     """``planners`` x ``solvers``: named ``PLANNER`` or, with a solver, ``PLANNER+SOLVER``.
     An entry ending in ``.toml`` is a run-config file, a variant named after its stem."""
-    from studies.factory import PLANNERS
+    from studies.factory import planner_entry
 
     out = []
     for i, planner in enumerate(cfg.planners):
@@ -383,11 +338,7 @@ def _shorthand_variants(cfg: StudyConfig, source: str) -> list[tuple[VariantSpec
         if planner.endswith(".toml"):
             out.append((VariantSpec(name=Path(planner).stem, config=planner), field))
             continue
-        if planner not in PLANNERS:
-            raise ConfigError(
-                source, field, planner, f"unknown planner (known: {', '.join(PLANNERS)})"
-            )
-        if PLANNERS[planner].needs_solver and cfg.solvers:
+        if planner_entry(planner, source, field).needs_solver and cfg.solvers:
             out += [
                 (VariantSpec(name=f"{planner}+{s}", planner=planner, solver=s), field)
                 for s in cfg.solvers
@@ -398,25 +349,20 @@ def _shorthand_variants(cfg: StudyConfig, source: str) -> list[tuple[VariantSpec
 
 
 def _from_run_config(spec: VariantSpec, source: str, field: str, base: Path | None) -> VariantSpec:
-    """Fill a variant from its ``config`` file; the variant's own fields take precedence."""
-    from studies.runconfig import SECTIONS
-    from toolkit.scenarios import read_toml
+    """Fill a variant from its ``config`` file (``auvoa tune --export``, or one written by
+    hand); the variant's own fields take precedence."""
+    from studies.spec import SECTIONS, read_run_config
 
     assert spec.config is not None
     path = Path(spec.config)
     if base is not None and not path.is_absolute():
         path = base / path
     try:
-        raw = read_toml(path)
+        raw = read_run_config(str(path), allow=(*SECTIONS, "reading"))
     except ConfigError as exc:
-        raise ConfigError(source, f"{field}.config", spec.config, exc.reason) from None
-    for key, value in raw.items():
-        if key not in SECTIONS:
-            raise ConfigError(
-                str(path), key, value, f"unknown section (known: {', '.join(SECTIONS)})"
-            )
-        if not isinstance(value, dict):
-            raise ConfigError(str(path), key, value, "must be a table")
+        if exc.field in ("<file>", "<toml>"):
+            raise ConfigError(source, f"{field}.config", spec.config, exc.reason) from None
+        raise
     if raw.get("scenario"):
         raise ConfigError(
             source,
@@ -435,12 +381,13 @@ def _from_run_config(spec: VariantSpec, source: str, field: str, base: Path | No
     return spec.model_copy(
         update={
             "config": None,
-            "planner": spec.planner or name or "tapf",
+            "planner": spec.planner or name,
             "solver": spec.solver or solver_name,
             "planner_params": {**planner, **spec.planner_params},
             "solver_options": {**solver, **spec.solver_options},
             "tracker": {**raw.get("tracker", {}), **spec.tracker},
             "sim": {**raw.get("sim", {}), **spec.sim},
+            "reading": spec.reading or raw.get("reading"),
         }
     )
 
@@ -448,17 +395,10 @@ def _from_run_config(spec: VariantSpec, source: str, field: str, base: Path | No
 def _check_solvers(cfg: StudyConfig, source: str) -> None:
     if not cfg.solvers:
         return
-    import solvers
+    from studies.factory import PLANNERS, check_solver
 
     for i, s in enumerate(cfg.solvers):
-        if s not in solvers.available():
-            raise ConfigError(
-                source,
-                f"solvers.{i}",
-                s,
-                f"unknown solver (known: {', '.join(solvers.available())})",
-            )
-    from studies.factory import PLANNERS
+        check_solver(s, source, f"solvers.{i}")
 
     named = [p for p in cfg.planners if p in PLANNERS]
     if named and not any(PLANNERS[p].needs_solver for p in named):
@@ -501,30 +441,22 @@ def _seeds(cfg: StudyConfig, source: str) -> tuple[int, ...]:
 
 
 def _check_scenarios(scenarios: Sequence[str], variants: Sequence[Variant], source: str) -> None:
-    """Every scenario validates under every variant's overrides (errors name the variant)."""
-    import copy
-
-    from toolkit.scenarios import load_raw, set_dotted, validate
+    """Every scenario validates under every variant's reading and overrides (errors name the
+    variant)."""
+    from studies.spec import for_scenario
 
     distinct: dict[str, Variant] = {}
     for v in variants:
-        distinct.setdefault(stable_hash(v.scenario_overrides), v)
+        distinct.setdefault(stable_hash([v.scenario_overrides, v.reading]), v)
     for j, name in enumerate(scenarios):
-        base, src = load_raw(name)
         for v in distinct.values():
-            raw = copy.deepcopy(base)
             field = (
                 f"variants.{v.name}.scenario_overrides"
                 if v.scenario_overrides
                 else f"scenarios.{j}"
             )
-            for key, value in v.scenario_overrides.items():
-                set_dotted(raw, key, value, source)
             try:
-                spec = validate(raw, source=src)
-                why = spec.episode_error()
-                if why:
-                    raise ConfigError(src, "capture_radius", spec.capture_radius, why)
+                for_scenario(v.settings, name, 0, source=source)
             except ConfigError as exc:
                 raise ConfigError(
                     source, f"{field}.{exc.field}", exc.value, f"{exc.reason} (scenario {name})"
@@ -550,7 +482,7 @@ def resolve_study(
     for spec, field in specs:
         if spec.config is not None:
             spec = _from_run_config(spec, source, field, base)
-        if spec.planner is None:
+        elif spec.planner is None:
             raise ConfigError(
                 source, f"{field}.planner", MISSING, "a variant needs planner or config"
             )
@@ -614,7 +546,9 @@ def _apply_conditions(variants: Sequence[Variant], cfg: StudyConfig, source: str
         dataclasses.replace(
             v,
             name=f"{v.name}@{c.name}",
-            scenario_overrides={**v.scenario_overrides, **c.scenario_overrides},
+            settings=dataclasses.replace(
+                v.settings, scenario_overrides={**v.scenario_overrides, **c.scenario_overrides}
+            ),
         )
         for v in variants
         for c in cfg.conditions

@@ -53,6 +53,8 @@ def arrow_schema(columns: Sequence[str]) -> Any:
         "variant": pa.string(),
         "planner": pa.string(),
         "solver": pa.string(),
+        "tracker": pa.string(),
+        "reading": pa.string(),
         "scenario": pa.string(),
         "seed": pa.int64(),
         "scenario_id": pa.string(),

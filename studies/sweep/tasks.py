@@ -14,11 +14,13 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+from studies.spec import Settings
 from studies.sweep.config import Study, Variant, stable_hash
 from toolkit.metrics import EpisodeMetrics
 
 #: Columns of a result row, in order: the task's identity, then every metric.
-ID_COLUMNS = ("task_key", "variant", "planner", "solver", "scenario", "seed")
+#: ``tracker`` (its model) and ``reading`` name what the episode ran under.
+ID_COLUMNS = ("task_key", "variant", "planner", "solver", "tracker", "reading", "scenario", "seed")
 _METRIC_SKIP = {"scenario", "planner", "solver", "seed"}
 METRIC_COLUMNS = tuple(f for f in EpisodeMetrics.__dataclass_fields__ if f not in _METRIC_SKIP)
 EXTRA_COLUMNS = ("scenario_id", "config_hash")
@@ -42,6 +44,20 @@ class Task:
     sim: dict[str, Any]
     scenario: str
     seed: int
+    reading: str = "none"
+
+    def settings(self) -> Settings:
+        """The task's (complete) settings as a :class:`studies.spec.Settings`."""
+        return Settings(
+            planner=self.planner,
+            solver=self.solver,
+            planner_params=self.planner_params,
+            solver_options=self.solver_options,
+            tracker=self.tracker,
+            sim=self.sim,
+            reading=self.reading,
+            scenario_overrides=self.scenario_overrides,
+        )
 
 
 def scenario_hash(name: str) -> str:
@@ -85,29 +101,23 @@ def _task(v: Variant, h: str, scenario: str, sha: str, seed: int, order: int) ->
         sim=v.sim,
         scenario=scenario,
         seed=seed,
+        reading=v.reading,
     )
 
 
 def run_task(task: Task) -> dict[str, Any]:
-    """Simulate the task's episode and return its result row (see :data:`COLUMNS`)."""
-    from studies.episodes import simulate
+    """Simulate the task's episode (:func:`studies.spec.run`) and return its result row (see
+    :data:`COLUMNS`)."""
+    from studies.spec import for_scenario, run
 
-    _, m = simulate(
-        task.scenario,
-        planner=task.planner,
-        planner_params=task.planner_params,
-        solver=task.solver,
-        solver_options=task.solver_options,
-        tracker=task.tracker,
-        scenario_overrides=task.scenario_overrides,
-        sim=task.sim,
-        seed=task.seed,
-    )
+    _, m = run(for_scenario(task.settings(), task.scenario, task.seed))
     row: dict[str, Any] = {
         "task_key": task.task_key,
         "variant": task.variant,
         "planner": task.planner,
         "solver": task.solver,
+        "tracker": m["tracker"],
+        "reading": m["reading"],
         "scenario": task.scenario,
         "seed": task.seed,
     }
