@@ -148,7 +148,7 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--solvers",
-        help="comma-separated solvers for optimising planners: {solvers}",
+        help="comma-separated solvers ({solvers}) for optimising planners",
     )
     p.add_argument(
         "--scenarios",

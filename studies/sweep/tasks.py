@@ -11,6 +11,7 @@ task.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -136,3 +137,50 @@ def run_task_safe(task: Task) -> tuple[str, dict[str, Any] | None, str | None]:
     except Exception as exc:  # a study keeps going; the error is recorded and retried on rerun
         first = str(exc).splitlines()[0] if str(exc) else ""
         return task.task_key, None, f"{type(exc).__name__}: {first}"
+
+
+def settings_tasks(
+    settings: Settings, episodes: Sequence[tuple[str, int]], *, variant: str = "run"
+) -> list[Task]:
+    """Tasks of one :class:`studies.spec.Settings` on ``(scenario, seed)`` episodes (a tuning
+    trial's suite), keyed as a study's tasks are."""
+    h = settings.config_hash
+    shas = {s: scenario_hash(s) for s, _ in episodes}
+    return [
+        Task(
+            task_key=task_key(h, scenario, shas[scenario], seed),
+            order=i,
+            variant=variant,
+            config_hash=h,
+            planner=settings.planner,
+            solver=settings.solver,
+            planner_params=settings.planner_params,
+            solver_options=settings.solver_options,
+            tracker=settings.tracker,
+            scenario_overrides=settings.scenario_overrides,
+            sim=settings.sim,
+            scenario=scenario,
+            seed=seed,
+            reading=settings.reading,
+        )
+        for i, (scenario, seed) in enumerate(episodes)
+    ]
+
+
+def run_rows(
+    tasks: Sequence[Task], *, executor: str = "serial", workers: int | None = None
+) -> list[dict[str, Any]]:
+    """The result rows of ``tasks`` in task order, without a store (a tuning trial); the
+    first task that fails raises (serially: its own exception)."""
+    if executor == "serial":
+        return [run_task(t) for t in tasks]
+    from studies.sweep.executors import iter_results
+
+    rows: dict[str, dict[str, Any]] = {}
+    by_key = {t.task_key: t for t in tasks}
+    for key, row, err in iter_results(tasks, executor=executor, workers=workers):
+        if row is None:
+            t = by_key[key]
+            raise RuntimeError(f"{t.scenario} seed {t.seed}: {err}")
+        rows[key] = row
+    return [rows[t.task_key] for t in tasks]

@@ -15,10 +15,10 @@ from typing import Any
 
 # Attributes load on first use (PEP 562), so that importing the CLI module stays fast.
 _EXPORTS = {
-    "DEFAULT_SPACES": "studies.tune.config",
     "SUITES": "studies.tune.suites",
     "TuneConfig": "studies.tune.config",
     "best_trial": "studies.tune.run",
+    "default_space": "studies.tune.config",
     "export_best": "studies.tune.run",
     "export_config": "studies.tune.run",
     "load_tune": "studies.tune.config",

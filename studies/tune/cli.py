@@ -11,8 +11,11 @@ import json
 from typing import Any
 
 from studies.argtypes import (
+    PLANNER_HELP,
     PLANNER_NAMES,
+    SOLVER_HELP,
     SOLVER_NAMES,
+    RegistryHelp,
     nonneg_int,
     positive_int,
     trial_count,
@@ -36,6 +39,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "planner": args.planner,
         "solver": args.solver,
+        "reading": args.reading,
     }
     with blame_flags({k: f"--{k}" for k, v in overrides.items() if v is not None}):
         cfg = load_tune(args.config, overrides=overrides)
@@ -55,14 +59,24 @@ def cmd_tune(args: argparse.Namespace) -> int:
         **{k: v for k, v in liveness.items() if v is not None},
     )
     best = best_trial(res.study, cfg)
+    settings = cfg.trial_settings(best.params)
     doc: dict[str, Any] = {
         "study": cfg.study,
         "storage": redact_storage(cfg.storage),
+        "planner": settings.planner,
+        "solver": settings.solver,
+        "tracker": settings.tracker_model,
+        "reading": settings.reading,
         "complete": res.complete,
         "failed": res.failed,
         "recovered": res.recovered,
         "attempts": res.attempts,
-        "best": {"number": best.number, "values": list(best.values), "params": best.params},
+        "best": {
+            "number": best.number,
+            "values": list(best.values),
+            "params": best.params,
+            "episodes": best_episodes(cfg, best.params),
+        },
     }
     if args.export:
         doc["export"] = str(export_best(res.study, cfg, args.export))
@@ -77,9 +91,20 @@ def cmd_tune(args: argparse.Namespace) -> int:
         "workers)"
     )
     vals = ", ".join(f"{v:.6g}" for v in best.values)
-    print(f"best trial {best.number}: {cfg.objective} objective {vals}")
+    print(
+        f"best trial {best.number}: {cfg.objective} objective {vals}  (planner "
+        f"{doc['planner']}"
+        + (f", solver {doc['solver']}" if doc["solver"] else "")
+        + f", tracker {doc['tracker']}, reading {doc['reading']})"
+    )
     for k, v in best.params.items():
         print(f"  {k} = {v!r}")
+    for e in doc["best"]["episodes"]:
+        tt = "-" if e["tracking_time_s"] is None else f"{e['tracking_time_s']:.2f} s"
+        print(
+            f"  {e['scenario']} seed {e['seed']}: {'success' if e['success'] else 'failure'}, "
+            f"tracking {tt}, max yaw rate {e['max_yaw_rate_radps']:.4f} rad/s"
+        )
     if args.export:
         print(f"wrote {doc['export']}")
     if args.plot:
@@ -87,10 +112,30 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+#: What the result lists of each of the best trial's episodes.
+EPISODE_KEYS = (
+    "scenario",
+    "seed",
+    "success",
+    "tracking_time_s",
+    "min_clearance_m",
+    "max_yaw_rate_radps",
+)
+
+
+def best_episodes(cfg: Any, params: Any) -> list[dict[str, Any]]:
+    """The best trial's suite episodes, rerun from its settings by the batch runner (the
+    same run spec the trial was scored on and ``--export`` writes; one trial's cost)."""
+    from studies.tune.objective import episode_rows
+
+    return [{k: row[k] for k in EPISODE_KEYS} for row in episode_rows(cfg, params)]
+
+
 def register_tune(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``tune`` to an argparse subparsers object."""
     p = subparsers.add_parser(
         "tune",
+        formatter_class=RegistryHelp,
         help="tune solver, tracker and planner parameters with Optuna",
         description="Tune on an objective suite; a killed run continues with --resume and "
         "ends with exactly --trials COMPLETE trials (see the Tuning page of the docs). A line per finished trial, with the best value so "
@@ -124,9 +169,21 @@ def register_tune(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=nonneg_int, help="sampler seed (each worker derives its own from it)"
     )
-    p.add_argument("--planner", choices=PLANNER_NAMES, help="planner to tune (default scd-sapf)")
     p.add_argument(
-        "--solver", choices=SOLVER_NAMES, help="solver of an optimising planner (default sa)"
+        "--planner", choices=PLANNER_NAMES, metavar="NAME", help=f"planner to tune: {PLANNER_HELP}"
+    )
+    p.add_argument(
+        "--solver",
+        choices=SOLVER_NAMES,
+        metavar="NAME",
+        help=f"solver of an optimising planner: {SOLVER_HELP}; the default space is the "
+        "solver's declared space plus the planner's",
+    )
+    p.add_argument(
+        "--reading",
+        metavar="FILE",
+        help="reading set of the paper the trials run under: 'primary' (default), 'none' "
+        "(the scenario files as written) or a reading TOML file",
     )
     p.add_argument("--plot", metavar="FILE", help="history (weighted) or Pareto front (multi)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")

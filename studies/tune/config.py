@@ -5,6 +5,7 @@ A tuning config is TOML (``auvoa tune --config FILE``; flags override it)::
     study = "sa-paper"
     planner = "scd-sapf"
     solver = "sa"
+    reading = "primary"                   # reading set of the paper (or "none", a file)
     suite = "paper"                       # or { scenarios = [...], seeds = [...] }
     objective = "weighted"                # or "multi" (NSGA-II, three objectives)
     trials = 100                          # COMPLETE trials wanted in total
@@ -37,12 +38,15 @@ A tuning config is TOML (``auvoa tune --config FILE``; flags override it)::
     name = "tracker.model"
     choices = ["igauss", "imm-igauss"]
 
-Without ``[[space]]`` the planner's default space is used (:data:`DEFAULT_SPACES`).
+Without ``[[space]]`` the default space is what the registry declares (:func:`default_space`):
+the solver's ``SEARCH_SPACE`` (when the planner takes one), then the planner's. Every trial is
+a :class:`studies.spec.Settings` built by the run spec's resolver from ``[base]``, the planner,
+solver and ``reading`` (default ``primary``) with the same defaults as ``auvoa run`` (tracker
+imm-igauss), and ``--export`` writes it complete, reading named.
 """
 
 from __future__ import annotations
 
-import copy
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -51,7 +55,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from studies.sweep.config import stable_hash
+from studies.spec import Settings, stable_hash
 from toolkit.errors import ConfigError, from_pydantic
 from toolkit.limits import MAX_SEED, MAX_TRIALS
 
@@ -129,6 +133,7 @@ class TuneFile(_Model):
     study: str | None = None
     planner: str = "scd-sapf"
     solver: str | None = None
+    reading: str | None = None
     suite: str | SuiteSpec = "paper"
     objective: Literal["weighted", "multi"] = "weighted"
     trials: int = Field(default=50, ge=1, le=MAX_TRIALS)
@@ -139,58 +144,31 @@ class TuneFile(_Model):
     space: list[Param] = []
 
 
-#: Default search spaces per planner. SA: the paper's Algorithm 2 schedule; SCD-SAPF: the
-#: Eq. (20) cost weights and the fuzzy lambda's input scales (Table 2); TAPF: Eq. (4)-(7) gains.
-DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
-    "scd-sapf": (
-        Param(name="solver.T0", low=0.1, high=10.0, log=True),
-        Param(name="solver.Tf", low=1e-4, high=1e-2, log=True),
-        Param(name="solver.cooling", low=0.5, high=0.95),
-        Param(name="solver.L", type="int", low=20, high=200, log=True),
-        Param(name="tracker.fuzzy.acceleration_scale", low=0.2, high=5.0, log=True),
-        Param(name="tracker.fuzzy.innovation_scale", low=1.0, high=6.0),
-        Param(name="planner.cost.weights.risk", low=1.0, high=100.0, log=True),
-        Param(name="planner.cost.weights.heading", low=0.01, high=10.0, log=True),
-        Param(name="planner.cost.weights.speed", low=0.05, high=5.0, log=True),
-        Param(name="planner.cost.weights.goal", low=0.05, high=5.0, log=True),
-        Param(name="planner.cost.weights.approach", low=0.0, high=30.0),
-    ),
-    "tapf": (
-        Param(name="planner.k_att", low=0.2, high=5.0, log=True),
-        Param(name="planner.k_rep", low=0.5, high=50.0, log=True),
-        Param(name="planner.rho_0", low=1.0, high=8.0),
-    ),
-    # The baselines of docs/planners.md: horizon, widening and the terms each one weighs.
-    "vo": (
-        Param(name="planner.horizon_s", low=2.0, high=20.0, log=True),
-        Param(name="planner.safety.margin", low=0.0, high=2.0),
-        Param(name="planner.safety.sqrt_scale", low=0.0, high=4.0),
-    ),
-    "dwa": (
-        Param(name="planner.n_steps", type="int", low=4, high=20),
-        Param(name="planner.weights.heading", low=0.1, high=5.0, log=True),
-        Param(name="planner.weights.clearance", low=0.05, high=5.0, log=True),
-        Param(name="planner.weights.velocity", low=0.05, high=5.0, log=True),
-        Param(name="planner.clearance_cap", low=1.0, high=8.0),
-        Param(name="planner.safety.margin", low=0.0, high=2.0),
-    ),
-    "sbmpc": (
-        Param(name="planner.n_steps", type="int", low=8, high=40),
-        Param(name="planner.k_coll", low=0.05, high=5.0, log=True),
-        Param(name="planner.close_distance", low=1.0, high=15.0),
-        Param(name="planner.k_p", low=0.5, high=10.0, log=True),
-        Param(name="planner.k_chi_starboard", low=0.2, high=5.0, log=True),
-        Param(name="planner.k_chi_port", low=0.2, high=10.0, log=True),
-        Param(name="planner.safety.margin", low=0.0, high=2.0),
-    ),
-}
+def default_space(planner: str, solver: str | None) -> tuple[Param, ...]:
+    """``tune``'s default space: what the registry declares for the solver (when the planner
+    takes one) and the planner (``SEARCH_SPACE`` of their modules), validated."""
+    from studies.factory import search_space
+
+    out = []
+    for raw in search_space(planner, solver):
+        try:
+            out.append(Param.model_validate(raw))
+        except ValidationError as exc:
+            raise from_pydantic(exc, f"SEARCH_SPACE of {planner}/{solver}") from None
+    return tuple(out)
+
 
 _STUDY_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
 @dataclass(frozen=True)
 class TuneConfig:
-    """A resolved tuning run (everything but the worker count and ``--resume``)."""
+    """A resolved tuning run (everything but the worker count and ``--resume``).
+
+    ``base_settings`` is the run spec every trial starts from (:func:`studies.spec.complete`
+    over ``[base]``, the planner, solver and reading: the same defaults as ``auvoa run``);
+    a trial is :meth:`trial_settings`, the base with the trial's parameters applied.
+    """
 
     study: str
     planner: str
@@ -204,12 +182,15 @@ class TuneConfig:
     weights: Weights
     base: Base
     space: tuple[Param, ...]
+    reading: str = "primary"
+    base_settings: Settings | None = None
 
     def identity(self) -> dict[str, Any]:
         """What must match when a study is resumed (not trials, seed, storage)."""
         return {
             "planner": self.planner,
             "solver": self.solver,
+            "reading": self.reading,
             "episodes": [list(e) for e in self.episodes],
             "objective": self.objective,
             "weights": self.weights.model_dump(),
@@ -221,6 +202,11 @@ class TuneConfig:
     def identity_hash(self) -> str:
         return stable_hash(self.identity())
 
+    @property
+    def tracker(self) -> str:
+        """The base tracker model (a trial may tune ``tracker.model``)."""
+        return self._base().tracker_model
+
     def to_json(self) -> dict[str, Any]:
         return {
             "study": self.study,
@@ -228,56 +214,61 @@ class TuneConfig:
             "trials": self.trials,
             "seed": self.seed,
             "storage": redact_storage(self.storage),
+            "tracker": self.tracker,
             **self.identity(),
         }
 
+    def _base(self) -> Settings:
+        if self.base_settings is not None:
+            return self.base_settings
+        return base_settings(self.planner, self.solver, self.base, self.reading, "tune")
+
+    def trial_settings(self, params: Mapping[str, Any]) -> Settings:
+        """The run spec of a trial: the base settings with ``params`` applied, validated."""
+        from studies.spec import apply_params
+
+        return apply_params(self._base(), params, "trial")
+
     def settings(self, params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-        """Base settings with trial parameters applied: ``{"planner": {...}, "solver": ...}``."""
-        from toolkit.scenarios import set_dotted
+        """A trial's complete sections: ``{"planner": {...}, "solver": ..., "tracker", "sim"}``."""
+        s = self.trial_settings(params)
+        return {
+            "planner": s.planner_params,
+            "solver": s.solver_options,
+            "tracker": s.tracker,
+            "sim": s.sim,
+        }
 
-        out = {s: copy.deepcopy(getattr(self.base, s)) for s in SECTIONS}
-        # A list element (tracker.fuzzy.output_levels.2) needs the whole list: such sections
-        # start from their complete defaults.
-        for section in {n.split(".", 1)[0] for n in params if _indexed(n)}:
-            out[section] = self.complete(section, out[section])
-        for name, value in params.items():
-            section, _, key = name.partition(".")
-            set_dotted(out[section], key, value, "trial")
-        return out
-
-    def complete(self, section: str, values: Mapping[str, Any]) -> dict[str, Any]:
-        """``values`` of a section with every default filled in (``None`` values dropped)."""
-        from dataclasses import asdict
-
-        if section == "planner":
-            from studies.factory import validate_planner_params
-
-            full = validate_planner_params(self.planner, values, "tune").model_dump(mode="json")
-        elif section == "solver":
-            import solvers
-
-            full = asdict(solvers.make_options(self.solver or "sa", dict(values)))
-        elif section == "tracker":
-            from toolkit.tracking import TrackerConfig
-
-            full = TrackerConfig.model_validate(dict(values)).model_dump(mode="json")
-        else:
-            from toolkit.simulation import SimConfig
-
-            full = SimConfig.model_validate(dict(values)).model_dump(mode="json")
-        return _drop_none(full)
+    def export_doc(self, params: Mapping[str, Any]) -> dict[str, Any]:
+        """A trial as a run config: every setting complete and the reading named, so
+        ``auvoa run --config`` (and a compare variant) replays the trial exactly."""
+        return self.trial_settings(params).run_config()
 
 
-def _indexed(name: str) -> bool:
-    return any(part.isdigit() for part in name.split("."))
+def base_settings(
+    planner: str, solver: str | None, base: Base, reading: str | None, source: str
+) -> Settings:
+    """The run spec of ``[base]`` (the settings a trial's parameters modify)."""
+    from studies.spec import Where, complete
 
-
-def _drop_none(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _drop_none(v) for k, v in obj.items() if v is not None}
-    if isinstance(obj, list | tuple):
-        return [_drop_none(v) for v in obj]
-    return obj
+    return complete(
+        planner=planner,
+        solver=solver,
+        planner_params=base.planner,
+        solver_options=base.solver,
+        tracker=base.tracker,
+        sim=base.sim,
+        reading=reading,
+        where=Where(
+            planner=(source, "planner"),
+            solver=(source, "solver"),
+            planner_params=(source, "base.planner"),
+            solver_options=(source, "base.solver"),
+            tracker=(source, "base.tracker"),
+            sim=(source, "base.sim"),
+            reading=(source, "reading"),
+        ),
+    )
 
 
 def distributions(cfg: TuneConfig) -> dict[str, Any]:
@@ -359,7 +350,10 @@ def default_storage(study: str) -> str:
 
 # --------------------------------------------------------------------------- resolution
 def _check_space(cfg: TuneFile, space: tuple[Param, ...], source: str) -> None:
+    from studies.factory import planner_entry
+
     names = [p.name for p in space]
+    needs_solver = planner_entry(cfg.planner, source).needs_solver
     for i, p in enumerate(space):
         if p.section not in SECTIONS or not p.key:
             raise ConfigError(
@@ -370,24 +364,16 @@ def _check_space(cfg: TuneFile, space: tuple[Param, ...], source: str) -> None:
             )
         if names.index(p.name) != i:
             raise ConfigError(source, f"space.{i}.name", p.name, "parameter listed twice")
-        if p.section == "solver" and cfg.planner != "scd-sapf" and not _needs_solver(cfg.planner):
+        if p.section == "solver" and not needs_solver:
             raise ConfigError(
                 source, f"space.{i}.name", p.name, f"planner {cfg.planner!r} takes no solver"
             )
 
 
-def _needs_solver(planner: str) -> bool:
-    from studies.factory import PLANNERS
-
-    return PLANNERS[planner].needs_solver
-
-
 def _probe(cfg: TuneConfig, source: str) -> None:
     """Build every component at the low end, middle and high end of the space: a bad name or
     an impossible range fails here, not in trial 37."""
-    from studies.factory import make_planner
-    from toolkit.simulation import SimConfig
-    from toolkit.tracking import TrackerConfig
+    from studies.spec import build
 
     def value(p: Param, where: float) -> Any:
         if p.kind == "categorical":
@@ -400,56 +386,24 @@ def _probe(cfg: TuneConfig, source: str) -> None:
     for where in (0.0, 0.5, 1.0):
         params = {p.name: value(p, where) for p in cfg.space}
         try:
-            s = cfg.settings(params)
-        except ConfigError as exc:
-            raise ConfigError(source, "space", exc.field, exc.reason) from None
-        try:
-            make_planner(
-                cfg.planner,
-                s["planner"],
-                solver=cfg.solver,
-                solver_options=s["solver"],
-                source=source,
-            )
+            build(cfg.trial_settings(params))
         except ConfigError as exc:
             raise ConfigError(source, exc.field, exc.value, exc.reason) from None
-        for section, model in (("tracker", TrackerConfig), ("sim", SimConfig)):
-            try:
-                model.model_validate(s[section])
-            except ValidationError as exc:
-                raise from_pydantic(exc, source, prefix=section) from None
 
 
 def resolve_tune(
     raw: Mapping[str, Any], *, source: str, base_dir: Path | None = None
 ) -> TuneConfig:
     """Validate a raw tuning dict (file contents with flag overrides applied)."""
-    from studies.factory import DEFAULT_SOLVER, PLANNERS
     from studies.tune.suites import suite_episodes
 
     try:
         cfg = TuneFile.model_validate(dict(raw))
     except ValidationError as exc:
         raise from_pydantic(exc, source) from None
-    if cfg.planner not in PLANNERS:
-        raise ConfigError(
-            source, "planner", cfg.planner, f"unknown planner (known: {', '.join(PLANNERS)})"
-        )
-    solver = cfg.solver
-    if PLANNERS[cfg.planner].needs_solver:
-        import solvers
-
-        solver = solver or DEFAULT_SOLVER
-        if solver not in solvers.available():
-            raise ConfigError(
-                source,
-                "solver",
-                solver,
-                f"unknown solver (known: {', '.join(solvers.available())})",
-            )
-    elif solver is not None:
-        raise ConfigError(source, "solver", solver, f"planner {cfg.planner!r} takes no solver")
-    space = tuple(cfg.space) or DEFAULT_SPACES.get(cfg.planner, ())
+    base = base_settings(cfg.planner, cfg.solver, cfg.base, cfg.reading, source)
+    solver = base.solver
+    space = tuple(cfg.space) or default_space(cfg.planner, solver)
     if not space:
         raise ConfigError(source, "space", [], f"no default space for {cfg.planner!r}: give one")
     _check_space(cfg, space, source)
@@ -474,6 +428,8 @@ def resolve_tune(
         weights=cfg.weights,
         base=cfg.base,
         space=space,
+        reading=base.reading,
+        base_settings=base,
     )
     _probe(out, source)
     return out

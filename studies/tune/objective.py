@@ -46,25 +46,23 @@ def weighted(terms: Mapping[str, float], w: Weights) -> float:
     return w.failure * terms["failure"] + w.time * terms["time"] + w.yaw * terms["yaw"]
 
 
+def episode_rows(
+    cfg: TuneConfig, params: Mapping[str, Any], *, executor: str = "serial"
+) -> list[dict[str, Any]]:
+    """The suite's episodes of one trial, run by the batch runner: one result row each
+    (``studies.sweep.tasks.COLUMNS``: scenario, seed, tracker, reading and every metric)."""
+    from studies.sweep.tasks import run_rows, settings_tasks
+
+    tasks = settings_tasks(cfg.trial_settings(params), cfg.episodes, variant=cfg.study)
+    return run_rows(tasks, executor=executor)
+
+
 def evaluate(cfg: TuneConfig, params: Mapping[str, Any]) -> dict[str, Any]:
     """Run the suite with ``params`` applied; the mean terms, their weighted sum and timing."""
-    from studies.episodes import simulate
-
-    s = cfg.settings(params)
     sums = {"failure": 0.0, "time": 0.0, "yaw": 0.0}
     t0 = time.perf_counter()
-    for scenario, seed in cfg.episodes:
-        _, m = simulate(
-            scenario,
-            planner=cfg.planner,
-            planner_params=s["planner"],
-            solver=cfg.solver,
-            solver_options=s["solver"],
-            tracker=s["tracker"],
-            sim=s["sim"],
-            seed=seed,
-        )
-        for k, v in episode_terms(m, scenario).items():
+    for row in episode_rows(cfg, params):
+        for k, v in episode_terms(row, row["scenario"]).items():
             sums[k] += v
     n = len(cfg.episodes)
     terms = {k: v / n for k, v in sums.items()}

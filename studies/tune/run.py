@@ -574,23 +574,9 @@ def best_trial(study: Any, cfg: TuneConfig) -> Any:
 
 
 def export_config(study: Any, cfg: TuneConfig) -> dict[str, Any]:
-    """The best trial's settings as a run config (``auvoa run --config`` / compare variants)."""
-    from studies.factory import make_planner
-
-    t = best_trial(study, cfg)
-    s = cfg.settings(t.params)
-    _, pcfg, solver = make_planner(
-        cfg.planner, s["planner"], solver=cfg.solver, solver_options=s["solver"]
-    )
-    doc: dict[str, Any] = {"planner": {"name": cfg.planner, **s["planner"]}}
-    if solver is not None:
-        doc["solver"] = {"name": solver, **s["solver"]}
-    if s["tracker"]:
-        doc["tracker"] = s["tracker"]
-    if s["sim"]:
-        doc["sim"] = s["sim"]
-    del pcfg
-    return doc
+    """The best trial's settings as a run config (``auvoa run --config`` / compare variants):
+    complete, reading named, so it replays the trial exactly (:meth:`TuneConfig.export_doc`)."""
+    return cfg.export_doc(best_trial(study, cfg).params)
 
 
 def export_best(study: Any, cfg: TuneConfig, path: str | Path) -> Path:

@@ -13,7 +13,7 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from studies.runconfig import resolve
+from studies.spec import resolve, run
 from studies.sweep.config import resolve_study
 from studies.tune import (
     best_trial,
@@ -241,9 +241,11 @@ def test_export_is_a_run_config_and_a_compare_variant(tmp_path: Path):
     res = run_tune(cfg)
     best = best_trial(res.study, cfg)
     path = export_best(res.study, cfg, tmp_path / "best.toml")
-    run = resolve("paper-s4", config_file=str(path))
-    assert run.planner == "tapf"
-    assert run.planner_params["k_rep"] == pytest.approx(best.params["planner.k_rep"])
+    spec = resolve("paper-s4", config_file=str(path)).settings
+    assert spec.planner == "tapf"
+    assert spec.planner_params["k_rep"] == pytest.approx(best.params["planner.k_rep"])
+    # The export replays the trial: the same settings, reading and tracker included.
+    assert spec == cfg.trial_settings(best.params)
     study = resolve_study(
         {
             "planners": ["tapf", str(path)],
@@ -279,7 +281,8 @@ def test_list_elements_of_a_setting_can_be_searched(tmp_path: Path):
     s = cfg.settings({"tracker.fuzzy.output_levels.2": 0.11})
     assert s["tracker"]["model"] == "imm-igauss"
     assert s["tracker"]["fuzzy"]["output_levels"] == [0.04, 0.07, 0.11, 0.13, 0.16]
-    assert s["planner"] == {}  # sections without list elements stay as given
+    # Every section is complete (the run spec's defaults filled in), as the export writes it.
+    assert s["planner"] == cfg.base_settings.planner_params
 
 
 def test_a_dead_workers_journal_lock_is_broken_without_a_word(tmp_path: Path, monkeypatch):
