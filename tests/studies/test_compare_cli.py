@@ -114,3 +114,59 @@ def test_cli_module_names_every_executor():
     from studies.sweep.executors import EXECUTORS
 
     assert EXECUTOR_NAMES == EXECUTORS
+
+
+# --------------------------------------------------------------------------- run == compare
+#: The numbers of an episode that ``auvoa run`` and ``auvoa compare`` must agree on.
+SAME = ("success", "tracking_time_s", "min_clearance_m", "max_yaw_rate_radps", "tracker", "reading")
+PAPER = ("paper-s1", "paper-s2", "paper-s3", "paper-s4", "paper-s5")
+FAMILIES = (
+    "family:head-on/seed=0/index=0",
+    "family:crossing-port/seed=0/index=0",
+    "family:overtaking/seed=0/index=0",
+)
+
+
+def _run_vs_compare(tmp_path: Path, planner: str, scenarios: tuple[str, ...], reading):
+    """``auvoa run X --planner P --seed 0 --json`` for each X beside the rows of one
+    ``auvoa compare --planners P --scenarios X,... --seeds 1``."""
+    import io
+    from contextlib import redirect_stdout
+
+    import pandas as pd
+
+    from studies.cli import main as auvoa
+
+    flag = [] if reading is None else ["--reading", reading]
+    out = tmp_path / f"{planner}-{reading}.parquet"
+    argv = ["compare", "--planners", planner, "--scenarios", ",".join(scenarios), "--seeds", "1"]
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert auvoa([*argv, *flag, "--out", str(out), "--quiet", "--json"]) == 0
+    rows = pd.read_parquet(out).set_index("scenario")
+    for x in scenarios:
+        buf = io.StringIO()
+        with redirect_stdout(buf):
+            assert auvoa(["run", x, "--planner", planner, "--seed", "0", "--json", *flag]) == 0
+        ran = json.loads(buf.getvalue())
+        row = rows.loc[x]
+        got = {k: (None if pd.isna(row[k]) else row[k]) for k in SAME}
+        assert {k: ran[k] for k in SAME} == got, (planner, x, reading)
+        assert ran["reading"] == (reading or "primary") and ran["tracker"] == "imm-igauss"
+
+
+@pytest.mark.parametrize(
+    ("planner", "scenarios", "reading"),
+    [("tapf", ("paper-s4",), None), ("tapf", ("paper-s4",), "none")],
+)
+def test_run_equals_the_matching_compare_row(tmp_path: Path, planner, scenarios, reading):
+    # paper-s4 with TAPF is the issue's case: the primary reading and the file as written
+    # give different episodes, and run and compare agree under each.
+    _run_vs_compare(tmp_path, planner, scenarios, reading)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("reading", [None, "none"])
+@pytest.mark.parametrize("planner", ["scd-sapf", "tapf", "sbmpc"])
+def test_run_equals_compare_on_the_paper_and_family_matrix(tmp_path: Path, planner, reading):
+    _run_vs_compare(tmp_path, planner, PAPER + FAMILIES, reading)

@@ -13,7 +13,7 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from studies.spec import resolve, run
+from studies.spec import resolve
 from studies.sweep.config import resolve_study
 from studies.tune import (
     best_trial,
@@ -314,3 +314,69 @@ def test_a_dead_workers_journal_lock_is_broken_without_a_word(tmp_path: Path, mo
     logger.removeHandler(handler)
     assert len(_complete(study)) == 1
     assert not [m for m in seen if "Forcibly" in m], seen
+
+
+def _cli(argv: list[str]) -> dict:
+    import io
+    import json
+    from contextlib import redirect_stdout
+
+    from studies.cli import main
+
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert main(argv) == 0
+    return json.loads(buf.getvalue())
+
+
+def test_the_export_replays_the_best_trials_episodes(tmp_path: Path):
+    """``tune --export`` names tracker and reading and lists the best trial's episodes;
+    ``run --config`` of the export gives the same numbers for each."""
+    best = tmp_path / "best.toml"
+    doc = _cli(
+        [
+            "tune", "--planner", "scd-sapf", "--suite", "smoke", "--trials", "3",
+            "--export", str(best), "--storage", str(tmp_path / "t.log"), "--json",
+        ]
+    )  # fmt: skip
+    assert doc["tracker"] == "imm-igauss" and doc["reading"] == "primary"
+    episodes = doc["best"]["episodes"]
+    assert [(e["scenario"], e["seed"]) for e in episodes] == [("paper-s4", 0)]
+    for e in episodes:
+        ran = _cli(
+            ["run", "--config", str(best), e["scenario"], "--seed", str(e["seed"]), "--json"]
+        )
+        for k in ("success", "tracking_time_s", "max_yaw_rate_radps", "min_clearance_m"):
+            assert ran[k] == e[k], k
+        assert (ran["tracker"], ran["reading"]) == (doc["tracker"], doc["reading"])
+
+
+@pytest.mark.parametrize("solver", ["sa", "dual-annealing", "gradient", "mpc", "qp"])
+def test_every_solver_has_its_own_default_space(tmp_path: Path, solver: str):
+    import solvers
+
+    cfg = _cfg(tmp_path, planner="scd-sapf", solver=solver, space=[])
+    names = [p.name for p in cfg.space]
+    own = [p["name"] for p in solvers.search_space(solver)]
+    assert own and names[: len(own)] == own  # the solver's space, then the planner's
+    assert "planner.cost.weights.risk" in names
+
+
+@pytest.mark.parametrize("planner", ["tapf", "scd-sapf", "vo", "dwa", "sbmpc"])
+def test_every_planner_has_a_default_space(tmp_path: Path, planner: str):
+    cfg = _cfg(tmp_path, planner=planner, space=[])
+    assert cfg.space and cfg.reading == "primary" and cfg.tracker == "imm-igauss"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("flag", "name"),
+    [("--solver", s) for s in ("sa", "dual-annealing", "gradient", "mpc", "qp")]
+    + [("--planner", p) for p in ("tapf", "vo", "dwa", "sbmpc")],
+)
+def test_tune_runs_for_every_solver_and_planner(tmp_path: Path, flag: str, name: str):
+    doc = _cli(
+        ["tune", flag, name, "--trials", "2", "--suite", "smoke", "--json",
+         "--storage", str(tmp_path / "t.log")]
+    )  # fmt: skip
+    assert doc["complete"] == 2 and doc["failed"] == 0
