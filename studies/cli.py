@@ -394,7 +394,9 @@ def build_parser() -> argparse.ArgumentParser:
         "sim.substeps=20, or a scenario field (sensor.noise_std=0.3, obstacles.0.radius=2)",
     )
     r.add_argument(
-        "--config", help="TOML config with [scenario] [planner] [solver] [tracker] [sim]"
+        "--config",
+        help="TOML run config: [scenario] [planner] [solver] [tracker] [sim], seed, reading "
+        "(what --out and tune --export write; it replays its run)",
     )
     r.add_argument(
         "--out", help="directory for metrics.json, trajectory.csv, config.toml, path.png"

@@ -319,9 +319,7 @@ def complete(
     )
 
 
-def apply_params(
-    settings: Settings, params: Mapping[str, Any], source: str = "trial"
-) -> Settings:
+def apply_params(settings: Settings, params: Mapping[str, Any], source: str = "trial") -> Settings:
     """``settings`` with dotted trial parameters (``planner.k_rep``, ``tracker.fuzzy.x``,
     ``solver.L``, ``sim.substeps``) applied on top, validated again."""
     from toolkit.scenarios import set_dotted
@@ -336,7 +334,10 @@ def apply_params(
         section, _, key = name.partition(".")
         if section not in parts or not key:
             raise ConfigError(
-                source, name, value, "must be SECTION.KEY with SECTION planner, solver, tracker or sim"
+                source,
+                name,
+                value,
+                "must be SECTION.KEY with SECTION planner, solver, tracker or sim",
             )
         set_dotted(parts[section], key, value, source)
     return complete(
@@ -425,7 +426,8 @@ def read_run_config(path: str, *, allow: Sequence[str] = CONFIG_KEYS) -> dict[st
                 str(path),
                 key,
                 value,
-                f"unknown section (known: {known}" + (f", and {', '.join(extra)})" if extra else ")"),
+                f"unknown section (known: {known}"
+                + (f", and {', '.join(extra)})" if extra else ")"),
             )
         if key in SECTIONS and not isinstance(value, Mapping):
             raise ConfigError(str(path), key, value, "must be a table")
@@ -473,9 +475,13 @@ def resolve(
     file_planner = pl.pop("name", None)
     file_solver = so.pop("name", None)
     where = {
-        "planner": ("--planner", "planner") if planner or file_planner is None else (src, "planner.name"),
+        "planner": ("--planner", "planner")
+        if planner or file_planner is None
+        else (src, "planner.name"),
         "solver": ("--solver", "solver") if solver or file_solver is None else (src, "solver.name"),
-        "reading": ("--reading", "reading") if reading or "reading" not in cfg else (src, "reading"),
+        "reading": ("--reading", "reading")
+        if reading or "reading" not in cfg
+        else (src, "reading"),
         "planner_params": (src, "planner"),
         "solver_options": (src, "solver"),
         "tracker": (src, "tracker"),
