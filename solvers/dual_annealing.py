@@ -158,6 +158,8 @@ SEARCH_SPACE: tuple[dict[str, Any], ...] = (
     {"name": "solver.visit", "low": 1.5, "high": 2.9},
     {"name": "solver.accept", "low": -1000.0, "high": -5.0},
 )
+#: How pages and figures show the solver.
+DISPLAY: dict[str, str] = {"label": "dual annealing", "color": "C1"}
 
 
 @register(

@@ -220,6 +220,8 @@ SEARCH_SPACE: tuple[dict[str, Any], ...] = (
     {"name": "solver.n_starts", "type": "int", "low": 0, "high": 8},
     {"name": "solver.maxiter", "type": "int", "low": 20, "high": 300, "log": True},
 )
+#: How pages and figures show the solver.
+DISPLAY: dict[str, str] = {"label": "gradient", "color": "C2"}
 
 
 @register(

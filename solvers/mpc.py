@@ -163,6 +163,8 @@ SEARCH_SPACE: tuple[dict[str, Any], ...] = (
     {"name": "solver.max_iter", "type": "int", "low": 10, "high": 200, "log": True},
     {"name": "solver.tol", "low": 1e-8, "high": 1e-4, "log": True},
 )
+#: How pages and figures show the solver.
+DISPLAY: dict[str, str] = {"label": "MPC", "color": "C3"}
 
 
 @register(

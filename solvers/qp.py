@@ -610,6 +610,8 @@ SEARCH_SPACE: tuple[dict[str, Any], ...] = (
     {"name": "solver.prox", "low": 0.1, "high": 100.0, "log": True},
     {"name": "solver.trust", "low": 0.05, "high": 1.0, "log": True},
 )
+#: How pages and figures show the solver.
+DISPLAY: dict[str, str] = {"label": "QP", "color": "C4"}
 
 
 @register(

@@ -150,6 +150,16 @@ def search_space(method: str) -> tuple[dict[str, Any], ...]:
     return tuple(dict(p) for p in space)
 
 
+def display(method: str) -> dict[str, str]:
+    """How pages and figures show a solver: its module's ``DISPLAY`` (``label``, ``color``),
+    else its name and a grey."""
+    import sys
+
+    spec = get_spec(method)
+    shown = getattr(sys.modules[spec.solve.__module__], "DISPLAY", {})
+    return {"label": method, "color": "C7", **dict(shown)}
+
+
 def get_spec(method: str) -> SolverSpec:
     """The :class:`SolverSpec` of ``method``; ``ValueError`` naming it if unknown."""
     try:

@@ -234,6 +234,8 @@ SEARCH_SPACE: tuple[dict[str, Any], ...] = (
     {"name": "solver.cooling", "low": 0.5, "high": 0.95},
     {"name": "solver.L", "type": "int", "low": 20, "high": 200, "log": True},
 )
+#: How pages and figures show the solver.
+DISPLAY: dict[str, str] = {"label": "SA", "color": "C0"}
 
 
 @register(

@@ -220,6 +220,12 @@ def test_a_registered_toy_reaches_the_cli_tune_and_the_contracts(toy_registered,
     cfg = load_tune(None, overrides={"planner": "toy", "suite": "smoke", "study": "toy",
                                      "storage": str(tmp_path / "t.log")})  # fmt: skip
     assert [p.name for p in cfg.space] == ["planner.speed_factor"]
+    # What pages show: the declared summary and display data, or their defaults.
+    import solvers
+
+    assert toy_registered.summary and toy_registered.label == "TOY"
+    assert solvers.display("toy-random") == {"label": "toy-random", "color": "C7"}
+    assert solvers.search_space("toy-random") == ()
     # The planner contract, as for every registered planner.
     check_contract("toy", QUICK[0], QUICK[1])
     # The toy solver behind SCD-SAPF, and in the solver contract's checks.
