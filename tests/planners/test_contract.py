@@ -225,7 +225,7 @@ def test_a_registered_toy_reaches_the_cli_tune_and_the_contracts(toy_registered,
 
     assert toy_registered.summary and toy_registered.label == "TOY"
     assert solvers.display("toy-random") == {"label": "toy-random", "color": "C7"}
-    assert solvers.search_space("toy-random") == ()
+    assert solvers.search_space("toy-random") == SEARCH_SPACE  # its module's declaration
     # The planner contract, as for every registered planner.
     check_contract("toy", QUICK[0], QUICK[1])
     # The toy solver behind SCD-SAPF, and in the solver contract's checks.
