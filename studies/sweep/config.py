@@ -474,6 +474,10 @@ def resolve_study(
     if not _NAME_RE.match(cfg.name):
         raise ConfigError(source, "name", cfg.name, "study names are letters, digits and _.+-")
     _check_solvers(cfg, source)
+    if cfg.reading is not None:
+        from studies.spec import check_reading
+
+        check_reading(cfg.reading, source, "reading")
     specs = _shorthand_variants(cfg, source)
     specs += [(v, f"variants.{i}") for i, v in enumerate(cfg.variants)]
     if not specs:

@@ -109,6 +109,8 @@ BAD = [
     (BASE.replace('["paper-s4"]', '[{family = "nope", count = 2}]'), "scenarios.0", "'nope'"),
     (BASE.replace('["paper-s4"]', '["family:head-on/count=x"]'), "scenarios.0", "count=x"),
     (BASE + 'baseline = "nope"\n', "baseline", "'nope'"),
+    (BASE + 'reading = "nope.toml"\n', "reading", "'nope.toml'"),
+    (BASE + '[[variants]]\nname = "v"\nplanner = "tapf"\nreading = 3\n', "variants.0.reading", "3"),
     (BASE + '[[variants]]\nname = "v"\nplanner = "nope"\n', "variants.0.planner", "'nope'"),
     (
         BASE + '[[variants]]\nname = "v"\nplanner = "tapf"\nplanner_params = {k_rep = -1}\n',
@@ -194,3 +196,27 @@ def test_shipped_study_configs_load():
         "qp",
     }
     assert len(abl.scenarios) == 18 and abl.seeds == (0, 1, 2)
+
+
+def test_the_reading_is_part_of_a_variant_and_its_tasks():
+    # A reading ablation: the same planner under the primary reading and the files as written.
+    raw = {
+        "planners": ["tapf"],
+        "variants": [{"name": "as-written", "planner": "tapf", "reading": "none"}],
+        "scenarios": ["paper-s4"],
+    }
+    study = resolve_study(raw, source="x")
+    v = {x.name: x for x in study.variants}
+    assert v["tapf"].reading == "primary" and v["as-written"].reading == "none"
+    assert v["tapf"].config_hash != v["as-written"].config_hash
+    # The primary reading's TAPF parameters, the defaults under "none".
+    assert v["tapf"].planner_params["attraction"] == "unit"
+    assert v["as-written"].planner_params["attraction"] == "linear"
+    assert {t.variant: t.reading for t in expand_tasks(study)} == {
+        "tapf": "primary",
+        "as-written": "none",
+    }
+    # --reading (the study's key) reaches the variants that name none.
+    one = {**raw, "variants": [{"name": "k9", "planner": "tapf", "planner_params": {"k_rep": 9}}]}
+    study = resolve_study({**one, "reading": "none"}, source="x")
+    assert {x.reading for x in study.variants} == {"none"}
