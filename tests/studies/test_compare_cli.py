@@ -157,7 +157,11 @@ def _run_vs_compare(tmp_path: Path, planner: str, scenarios: tuple[str, ...], re
 
 @pytest.mark.parametrize(
     ("planner", "scenarios", "reading"),
-    [("tapf", ("paper-s4",), None), ("tapf", ("paper-s4",), "none")],
+    [
+        ("tapf", ("paper-s4",), None),
+        ("tapf", ("paper-s4",), "none"),
+        ("sbmpc", ("family:head-on/seed=0/index=0",), None),
+    ],
 )
 def test_run_equals_the_matching_compare_row(tmp_path: Path, planner, scenarios, reading):
     # paper-s4 with TAPF is the case: the primary reading and the file as written
