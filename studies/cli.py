@@ -499,6 +499,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     register_compare(sub)
     register_tune(sub)
+    from studies.optimisers import register as register_optimisers
+
+    register_optimisers(sub)
     return p
 
 

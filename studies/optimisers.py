@@ -2,8 +2,13 @@
 
 Regenerate with::
 
-    python -m studies.optimisers                     # writes docs/generated/optimisers.md
-    python -m studies.optimisers --quick             # 3 noisy seeds, every 3rd replay problem
+    auvoa optimisers --out docs/generated --figure docs/img/optimisers.png
+    auvoa optimisers --quick --out results       # 3 noisy seeds, every 3rd replay problem
+
+``auvoa optimisers`` (:func:`cmd_optimisers`) reports its progress on stderr and writes only
+where it is told: with ``--out DIR`` the page ``DIR/optimisers.md`` and the figure
+``DIR/optimisers.png`` (or ``--figure FILE``); without ``--out`` it prints the page on stdout
+and writes no file. ``python -m studies.optimisers`` takes the same arguments.
 
 Two parts, every solver minimising the **same** cost (``toolkit.cost``, default
 ``CostConfig()``; proven backend by backend in ``tests/cost/test_same_cost.py``):
@@ -41,14 +46,15 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+from studies.progress import note
 
-from studies.atomic import write_bytes_atomic, write_text_atomic
-from studies.episodes import simulate
-from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
+if TYPE_CHECKING:
+    import numpy as np
+
+# numpy, the toolkit and the solvers are imported by the functions that use them, so that
+# registering ``auvoa optimisers`` keeps ``auvoa --help`` fast.
 
 SCENARIOS = ("paper-s1", "paper-s2", "paper-s3", "paper-s4", "paper-s5", "paper-s5-noisy")
 NOISY = frozenset({"paper-s5-noisy"})
@@ -85,6 +91,8 @@ def _planner_params(decision: str) -> dict[str, Any]:
 
 def _solve_stats(infos: list[dict[str, Any]]) -> dict[str, Any]:
     """Cost reached, evaluations and failures over the steps that solved (mode != cruise)."""
+    import numpy as np
+
     solved = [i for i in infos if int(i.get("mode", 0)) != 0]
     js = [float(i["J"]) for i in solved if math.isfinite(float(i["J"]))]
     return {
@@ -94,11 +102,19 @@ def _solve_stats(infos: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def closed_loop(*, seeds: int) -> list[dict[str, Any]]:
-    """Part 1: one row per (scenario, variant) with the episodes' metrics and solve stats."""
+def closed_loop(*, seeds: int, progress: Any = None) -> list[dict[str, Any]]:
+    """Part 1: one row per (scenario, variant) with the episodes' metrics and solve stats.
+
+    ``progress``: a :class:`studies.progress.Progress` with one section per scenario, or None.
+    """
+    from studies.episodes import simulate
+
     rows = []
     for sid in SCENARIOS:
+        if progress is not None:
+            progress.section(f"closed loop, {sid}")
         for v in VARIANTS:
+            note(v.label)
             ms, ss = [], []
             for s in range(seeds if sid in NOISY else 1):
                 ep, m = simulate(
@@ -119,6 +135,8 @@ def record_problems(
     sid: str, solver: str, decision: str, seed: int
 ) -> list[tuple[Any, np.ndarray]]:
     """The (problem, warm start) pairs an episode's planner handed to its solver."""
+    import numpy as np
+
     from studies.factory import make_planner
     from toolkit.scenarios import make
     from toolkit.simulation import run_episode
@@ -138,18 +156,27 @@ def record_problems(
     return seen
 
 
-def same_problems(*, every: int) -> list[dict[str, Any]]:
-    """Part 2: every solver on the recorded problems; one row per (decision, solver)."""
+def same_problems(*, every: int, progress: Any = None) -> list[dict[str, Any]]:
+    """Part 2: every solver on the recorded problems; one row per (decision, solver).
+
+    ``progress``: a :class:`studies.progress.Progress` with one section per decision, or None.
+    """
+    import numpy as np
+
     import solvers
     from toolkit.optim import STATUS_FAILED, Budget
 
     budget = Budget(max_evals=MAX_EVALS)
     out = []
     for decision, ref in (("potential-field", "sa"), ("sequence", "mpc")):
+        if progress is not None:
+            progress.section(f"same problems, {decision} decision")
+        note(f"recording the problems {ref} meets")
         probs = [pp for sid in SCENARIOS for pp in record_problems(sid, ref, decision, 0)][::every]
         mins = {name: solvers.get_minimizer(name) for name in SOLVER_NAMES}
         res: dict[str, list[Any]] = {name: [] for name in SOLVER_NAMES}
         for k, (prob, x0) in enumerate(probs):
+            note(f"problem {k + 1}/{len(probs)}")
             for name, m in mins.items():
                 res[name].append(m(prob, x0, budget=budget, rng=k))  # deterministic given rng
         best = np.array([min(res[n][k].fun for n in SOLVER_NAMES) for k in range(len(probs))])
@@ -174,6 +201,8 @@ def same_problems(*, every: int) -> list[dict[str, Any]]:
 
 
 def _outcome(ms: list[dict[str, Any]]) -> str:
+    from studies.stats import fmt_ci, wilson
+
     n, k = len(ms), sum(bool(m["success"]) for m in ms)
     if n == 1:
         m = ms[0]
@@ -189,6 +218,8 @@ def render(
     every: int,
     command: str,
 ) -> str:
+    from studies.stats import METHODS, bootstrap_ci, fmt_ci, markdown_table, mean_ci
+
     t1 = []
     for r in loop:
         ms, ss = r["metrics"], r["solves"]
@@ -198,11 +229,11 @@ def render(
                 r["scenario"],
                 v.label,
                 _outcome(ms),
-                fmt_ci(*mean_ci([m["tracking_time_s"] for m in ms]), digits=1),
-                fmt_ci(*mean_ci([m["max_yaw_rate_radps"] for m in ms]), digits=3),
+                fmt_ci(*bootstrap_ci([m["tracking_time_s"] for m in ms]), digits=1),
+                fmt_ci(*bootstrap_ci([m["max_yaw_rate_radps"] for m in ms]), digits=3),
                 fmt_ci(*mean_ci([m["min_clearance_m"] for m in ms]), digits=2),
-                fmt_ci(*mean_ci([s["J"] for s in ss]), digits=2),
-                fmt_ci(*mean_ci([s["nfev"] for s in ss]), digits=0),
+                fmt_ci(*bootstrap_ci([s["J"] for s in ss]), digits=2),
+                fmt_ci(*bootstrap_ci([s["nfev"] for s in ss]), digits=0),
                 sum(int(m["solver_failures"]) for m in ms),
             ]
         )
@@ -246,9 +277,12 @@ def render(
         f"<!-- generated by `{command}`; do not edit -->\n\n"
         "Budget per solve: "
         f"`max_evals={MAX_EVALS}` (see the notes on MPC and QP below). Noisy scenario: {seeds} "
-        "seeds (mean and 95 % interval; success rate with Wilson interval); the others are "
-        "deterministic: one run. Cost: `CostConfig()` defaults; tracker and simulator "
-        "defaults.\n\n"
+        "seeds, mean and 95 % interval: tracking time, yaw rate, cost and evaluations (which "
+        f"cannot be negative) with the {METHODS['bootstrap']}, min clearance (negative in a "
+        f"collision) with the {METHODS['t']}, the success rate with the "
+        f"{METHODS['wilson']}; the other scenarios are deterministic: one run. Scenarios as "
+        "their files state them (no reading set applied); tracker: `TrackerConfig()` "
+        "defaults (`igauss`); cost: `CostConfig()` defaults; simulator defaults.\n\n"
         "**Closed loop** (SCD-SAPF planner, `studies.episodes.simulate`). *cost per solve* and "
         "*evaluations per solve* are means over the steps that called the solver (each episode "
         "meets different problems, so costs compare only loosely across rows). No wall times: "
@@ -268,8 +302,12 @@ def _marker(v: Variant) -> str:
     return "o" if v.decision == "potential-field" else "s"
 
 
-def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int = 80) -> bytes:
-    """Cost gap per solver on the same problems, and min clearance per scenario (PNG)."""
+def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int = 110) -> bytes:
+    """Cost gap per solver on the same problems, and min clearance per scenario (PNG).
+
+    Sized to be read at the page's width (1100 x 470 px at the default ``dpi``); the legends
+    sit outside the axes, so no marker or bar is hidden behind one.
+    """
     import io
 
     import matplotlib
@@ -277,68 +315,158 @@ def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int =
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from studies.stats import mean_ci
 
     colors = dict(zip(SOLVER_NAMES, ("C0", "C1", "C2", "C3", "C4"), strict=True))
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9.0, 3.6), dpi=dpi)
+    fig, (a, b) = plt.subplots(
+        1, 2, figsize=(10.0, 4.3), dpi=dpi, gridspec_kw={"width_ratios": (1.0, 1.35)}
+    )
     for j, decision in enumerate(("potential-field", "sequence")):
         for i, name in enumerate(SOLVER_NAMES):
             r = next(x for x in same if x["decision"] == decision and x["solver"] == name)
             a.bar(i + (j - 0.5) * 0.4, max(r["gap_mean"], 1e-9), width=0.38,
                   color=colors[name], hatch="" if j == 0 else "//", edgecolor="k", lw=0.4)  # fmt: skip
     a.set_yscale("log")
-    a.set_xticks(range(len(SOLVER_NAMES)), SOLVER_NAMES, fontsize=7)
+    a.set_xticks(range(len(SOLVER_NAMES)), SOLVER_NAMES, fontsize=9, rotation=20)
     a.set_ylabel("mean relative gap to best")
-    a.set_title("same problems (plain: gains, hatched: sequences)", fontsize=9)
+    a.set_title("same problems", fontsize=10)
+    a.legend(
+        handles=[
+            Patch(facecolor="white", edgecolor="k", label="gains decision"),
+            Patch(facecolor="white", edgecolor="k", hatch="//", label="sequence decision"),
+        ],
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.2),
+        ncol=2,
+        fontsize=8,
+        frameon=False,
+    )
     n = len(VARIANTS)
     for i, sid in enumerate(SCENARIOS):
         for j, v in enumerate(VARIANTS):
             r = next(x for x in loop if x["scenario"] == sid and x["variant"] == v)
             c = mean_ci([m["min_clearance_m"] for m in r["metrics"]])[0]
             b.scatter(i + (j - (n - 1) / 2) * 0.09, c, color=colors[v.solver], marker=_marker(v),
-                      s=14)  # fmt: skip
+                      s=26, edgecolors="k", linewidths=0.3)  # fmt: skip
     b.axhline(0.0, color="k", lw=0.8)
-    b.set_xticks(range(len(SCENARIOS)), [s.replace("paper-", "") for s in SCENARIOS], fontsize=8)
+    b.set_xticks(range(len(SCENARIOS)), [s.replace("paper-", "") for s in SCENARIOS], fontsize=9)
     b.set_ylabel("min clearance (m)")
-    b.set_title("closed loop (< 0: collision)", fontsize=9)
+    b.set_title("closed loop (< 0: collision)", fontsize=10)
     handles = [Line2D([], [], color=colors[s], marker="o", ls="", label=s) for s in SOLVER_NAMES]
     handles += [
         Line2D([], [], color="grey", marker="o", ls="", label="gains"),
         Line2D([], [], color="grey", marker="s", ls="", label="sequence"),
         Line2D([], [], color="grey", marker="^", ls="", label="gains, 4 starts"),
     ]
-    fig.legend(handles=handles, loc="lower center", ncol=8, fontsize=7, frameon=False)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    b.legend(
+        handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False
+    )
+    fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
     return buf.getvalue()
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="3 noisy seeds, every 3rd problem")
-    ap.add_argument("--seeds", type=int, default=None, help="noisy-scenario seeds (default 20)")
-    ap.add_argument("--out", default="docs/generated/optimisers.md")
-    ap.add_argument("--figure", default="docs/img/optimisers.png")
-    args = ap.parse_args(argv)
-    seeds = args.seeds or (3 if args.quick else 20)
-    if seeds < 1:
-        raise SystemExit(f"--seeds: must be >= 1, got {seeds}")
+PAGE = "optimisers.md"
+FIGURE = "optimisers.png"
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The arguments of ``auvoa optimisers`` (and of ``python -m studies.optimisers``)."""
+    from studies.argtypes import bounded_int
+
+    ap.add_argument(
+        "--quick", action="store_true", help="3 noisy seeds, every 3rd replayed problem"
+    )
+    ap.add_argument(
+        "--seeds",
+        type=bounded_int(1, 10_000),
+        default=None,
+        help="noisy-scenario seeds (default 20)",
+    )
+    ap.add_argument(
+        "--out",
+        metavar="DIR",
+        help=f"write the page DIR/{PAGE} and the figure DIR/{FIGURE} (default: print the page "
+        "on stdout and write nothing)",
+    )
+    ap.add_argument(
+        "--figure", metavar="FILE", help=f"write the figure here instead of DIR/{FIGURE}"
+    )
+
+
+def cmd_optimisers(args: argparse.Namespace) -> int:
+    """``auvoa optimisers``: run the comparison with progress on stderr; write the page and
+    the figure only where ``--out``/``--figure`` say (checked before any work)."""
+    import sys
+
+    from studies.atomic import (
+        check_output_dir,
+        check_output_file,
+        write_bytes_atomic,
+        write_text_atomic,
+    )
+    from studies.lifeline import preload_scipy
+    from studies.progress import Progress
+
+    seeds = args.seeds if args.seeds is not None else (3 if args.quick else 20)
+    out = check_output_dir(args.out, "--out") if args.out else None
+    fig_path = (
+        check_output_file(args.figure, "--figure", "figure")
+        if args.figure
+        else (out / FIGURE if out is not None else None)
+    )
+    if out is not None:
+        check_output_file(out / PAGE, "--out")
     every = 3 if args.quick else 1
+    preload_scipy()
     from solvers._threads import blas_threads
 
-    with blas_threads(1):
-        loop = closed_loop(seeds=seeds)
-        same = same_problems(every=every)
-    cmd = "python -m studies.optimisers" + (" --quick" if args.quick else "")
-    if args.seeds:
+    with blas_threads(1), Progress(len(SCENARIOS) + 2, "auvoa optimisers") as progress:
+        loop = closed_loop(seeds=seeds, progress=progress)
+        same = same_problems(every=every, progress=progress)
+    cmd = "auvoa optimisers" + (" --quick" if args.quick else "")
+    if args.seeds is not None:
         cmd += f" --seeds {args.seeds}"
-    text = render(loop, same, seeds=seeds, every=every, command=cmd)
-    write_text_atomic(Path(args.out), text)
+    if out is not None:
+        cmd += f" --out {args.out}"
     if args.figure:
-        write_bytes_atomic(Path(args.figure), figure(same, loop))
-    print(text)
+        cmd += f" --figure {args.figure}"
+    text = render(loop, same, seeds=seeds, every=every, command=cmd)
+    if out is None:
+        sys.stdout.write(text)
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out / PAGE, text)
+        print(f"wrote {out / PAGE}", file=sys.stderr)
+    if fig_path is not None:
+        fig_path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(fig_path, figure(same, loop))
+        print(f"wrote {fig_path}", file=sys.stderr)
     return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``auvoa optimisers`` to the ``auvoa`` subcommands (``studies.cli``)."""
+    p = sub.add_parser(
+        "optimisers",
+        help="compare the optimisers on the paper scenarios (closed loop and same problems)",
+        description="Run the SCD-SAPF planner with every solver on the paper scenarios and "
+        "re-solve the problems it meets with every solver (docs: Optimisers compared). "
+        "Progress on stderr; the page and figure go to --out (default: the page on stdout). "
+        "About 5 min; --quick about 2.5 min.",
+    )
+    add_arguments(p)
+    p.set_defaults(func=cmd_optimisers)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from studies.cli import main as cli_main
+
+    return cli_main(["optimisers", *(argv if argv is not None else __import__("sys").argv[1:])])
 
 
 if __name__ == "__main__":
