@@ -23,6 +23,8 @@ markdown_extensions:
 # tools/mkdocs_katex.py (nothing from a CDN, nothing large committed).
 hooks:
   - tools/mkdocs_katex.py
+  # Every public module in the API reference (tools/mkdocs_api.py).
+  - tools/mkdocs_api.py
 plugins:
   - search
   - mkdocstrings:
@@ -31,6 +33,9 @@ plugins:
         python:
           paths: [.]
           options:
+            # The docstrings' Sphinx roles as cross-references (tools/griffe_sphinx_roles.py).
+            extensions:
+              - tools/griffe_sphinx_roles.py
             docstring_style: numpy
             show_source: false
             show_root_heading: true
@@ -71,4 +76,8 @@ nav:
       - Claims and verdicts: reproduction/claims.md
       - Readings of the paper: reproduction/readings.md
   - Performance: performance.md
-  - API reference: api.md
+  - API reference:
+      - api.md
+      - toolkit: api/toolkit.md
+      - solvers: api/solvers.md
+      - studies: api/studies.md
