@@ -54,6 +54,7 @@ extra_css:
 nav:
   - Home: index.md
   - Quickstart: quickstart.md
+  - Examples: examples.md
   - Scenario files: scenarios.md
   - Metrics: metrics.md
   - Vehicle model: vehicle.md
@@ -67,6 +68,7 @@ nav:
   - Studies: studies.md
   - Tuning: tuning.md
   - Running on a cluster: cluster.md
+  - Gymnasium environment: gym.md
   - Reproduction:
       - reproduction/index.md
       - Section 4.1: reproduction/section-4-1.md
