@@ -3,6 +3,16 @@ site_description: Dynamic obstacle avoidance for AUVs — the SCD-SAPF method, b
 # Generated tables are included into pages by pymdownx.snippets, not built on their own.
 exclude_docs: |
   generated/
+# --strict fails on a link to a missing page or anchor, not only on a missing page.
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
 theme:
   name: material
   # System fonts: the pages load nothing from the network (no Google Fonts).
@@ -14,6 +24,10 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
+      # Headings keep their letters in their anchors (the fuzzy λ: #the-fuzzy-λ-...).
+      slugify: !!python/object/apply:pymdownx.slugs.slugify
+        kwds:
+          case: lower
   - pymdownx.arithmatex:
       generic: true
   - pymdownx.superfences

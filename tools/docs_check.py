@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = ("performance", "reproduction/section-4-1", "tracking")
+PAGES = ("performance", "reproduction/section-4-1", "tracking", "api/toolkit")
 BROWSERS = ("chromium", "chromium-browser", "google-chrome", "chrome")
 WINDOW = (1280, 1600)
 

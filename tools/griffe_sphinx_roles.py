@@ -34,6 +34,7 @@ from typing import Any
 import griffe
 
 PACKAGES = ("toolkit", "solvers", "studies")
+ROOT = Path(__file__).resolve().parents[1]
 ROLE = re.compile(r":(?:py:)?(class|func|meth|attr|mod|data|exc|obj|const):`(~?)([^`]+)`")
 MATH = re.compile(r":math:`([^`]+)`")
 logger = griffe.get_logger("griffe_sphinx_roles")
@@ -64,13 +65,30 @@ def _private(path: str) -> bool:
     return any(p.startswith("_") and p != "__init__" for p in path.split("."))
 
 
-def _rendered(obj: griffe.Object, path: str) -> str:
-    """``path``, or its nearest enclosing object with a docstring when it has none."""
+_OTHERS: dict[str, griffe.Module] = {}
+
+
+def _lookup(obj: griffe.Object, path: str) -> Any:
+    """The object at ``path``: from ``obj``'s collection, or from the other package loaded
+    on its own (a reference from ``solvers`` into ``toolkit`` before toolkit is loaded)."""
     try:
-        t: Any = obj.modules_collection[path]
+        return obj.modules_collection[path]
+    except KeyError:
+        pass
+    head = path.split(".", 1)[0]
+    if head not in _OTHERS:
+        _OTHERS[head] = griffe.load(head, search_paths=[str(ROOT)], resolve_aliases=False)
+    return _OTHERS[head][path.split(".", 1)[1]] if "." in path else _OTHERS[head]
+
+
+def _rendered(obj: griffe.Object, path: str) -> str:
+    """``path`` as rendered: where an alias (a package's re-export) points, and the nearest
+    enclosing object with a docstring when the object has none (mkdocstrings skips it)."""
+    try:
+        t: Any = _lookup(obj, path)
         if t.is_alias:
             t = t.final_target
-    except Exception:  # not loaded (another package) or an unresolvable alias: keep the path
+    except Exception:  # no such object, or an unresolvable alias: keep it (autorefs reports it)
         return path
     while not t.has_docstrings and t.parent is not None and not t.is_module:
         t = t.parent
