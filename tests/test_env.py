@@ -101,3 +101,19 @@ def test_step_after_the_end_and_bad_arguments():
     import threading
 
     assert not [t for t in threading.enumerate() if t.name == "auvoa-env-episode"]
+
+
+def test_the_gym_page_s_code_runs_as_written(capsys):
+    """docs/gym.md's two Python blocks (a random episode, then a planner as a policy)."""
+    import re
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "gym.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", page, re.S)
+    assert len(blocks) == 2
+    ns: dict = {"__name__": "__gym_page__"}
+    for code in blocks:
+        exec(compile(code, "gym.md", "exec"), ns)
+    assert "EpisodeMetrics(" in capsys.readouterr().out
+    assert ns["terminated"] or ns["truncated"]
+    assert ns["info"]["episode"].planner == "gym-policy"
