@@ -91,6 +91,46 @@ def bootstrap_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, f
     return (m, max(lo, float(x.min())), min(hi, float(x.max())))
 
 
+#: Metrics that cannot be negative (``toolkit.metrics.EpisodeMetrics`` fields and the
+#: tracking errors); :func:`metric_ci` gives them :func:`bootstrap_ci`.
+NONNEGATIVE = frozenset(
+    {
+        "tracking_time_s",
+        "final_time_s",
+        "local_minimum_s",
+        "max_yaw_rate_radps",
+        "max_accel_mps2",
+        "path_length_m",
+        "steps",
+        "solver_failures",
+        "solver_max_consecutive_failures",
+        "nfev",
+        "J",
+        "rmse",
+        "rmse_x",
+        "rmse_y",
+        "nees_mean",
+        "nis_mean",
+    }
+)
+
+
+def method_for(metric: str) -> str:
+    """The :data:`METHODS` key of the interval :func:`metric_ci` gives ``metric``."""
+    return "bootstrap" if metric in NONNEGATIVE else "t"
+
+
+def metric_ci(
+    metric: str, values: Sequence[float], level: float = 0.95
+) -> tuple[float, float, float]:
+    """Mean and interval of a named metric: :func:`bootstrap_ci` for one that cannot be
+    negative (:data:`NONNEGATIVE`), :func:`mean_ci` (Student t) for a signed one (a
+    clearance, a difference). The choice depends on the name only, never on the values."""
+    return (
+        bootstrap_ci(values, level) if method_for(metric) == "bootstrap" else mean_ci(values, level)
+    )
+
+
 def wilson(successes: int, n: int, level: float = 0.95) -> tuple[float, float, float]:
     """Success rate and its Wilson score interval (``scipy.stats.binomtest``)."""
     from scipy import stats

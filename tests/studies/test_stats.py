@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from studies.stats import bootstrap_ci, mean_ci, wilson
+from studies.stats import METHODS, bootstrap_ci, mean_ci, method_for, metric_ci, wilson
 
 
 def test_bootstrap_interval_of_two_non_negative_values_is_not_below_zero():
@@ -41,3 +41,12 @@ def test_bootstrap_degenerate_cases():
 def test_wilson_stays_in_the_unit_interval(k, n):
     p, lo, hi = wilson(k, n)
     assert 0.0 <= lo <= p <= hi <= 1.0
+
+
+def test_metric_ci_chooses_by_the_quantity_not_the_values():
+    v = [0.1, 5.0]
+    assert metric_ci("tracking_time_s", v) == bootstrap_ci(v)
+    assert metric_ci("max_yaw_rate_radps", v)[1] >= 0.0
+    assert metric_ci("min_clearance_m", v) == mean_ci(v)  # signed: negative in a collision
+    assert METHODS[method_for("min_clearance_m")] == "Student t interval"
+    assert METHODS[method_for("path_length_m")].startswith("percentile bootstrap")
