@@ -1,15 +1,13 @@
 """The five planners and the protocol they share.
 
-=====================  =====================================================================
-``Planner``            the protocol (:mod:`toolkit.planners.base`): an
-                       :class:`~toolkit.planners.base.Observation` in, a
-                       :class:`~toolkit.planners.base.Command` out
-``ScdSapfPlanner``     SCD-SAPF, the paper's method (:mod:`toolkit.planners.scd_sapf`)
-``TapfPlanner``        the TAPF baseline (:mod:`toolkit.planners.tapf`)
-``VoPlanner``          velocity obstacles (:mod:`toolkit.planners.vo`)
-``DwaPlanner``         the dynamic window approach (:mod:`toolkit.planners.dwa`)
-``SbmpcPlanner``       scenario-based MPC (:mod:`toolkit.planners.sbmpc`)
-=====================  =====================================================================
+* ``Planner``: the protocol (:mod:`toolkit.planners.base`), an
+  :class:`~toolkit.planners.base.Observation` in, a :class:`~toolkit.planners.base.Command`
+  out;
+* ``ScdSapfPlanner``: SCD-SAPF, the paper's method (:mod:`toolkit.planners.scd_sapf`);
+* ``TapfPlanner``: the TAPF baseline (:mod:`toolkit.planners.tapf`);
+* ``VoPlanner``: velocity obstacles (:mod:`toolkit.planners.vo`);
+* ``DwaPlanner``: the dynamic window approach (:mod:`toolkit.planners.dwa`);
+* ``SbmpcPlanner``: scenario-based MPC (:mod:`toolkit.planners.sbmpc`).
 
 Each planner comes with its pydantic config (``ScdSapfConfig``, ...). The names are
 imported on first use (``from toolkit.planners import DwaPlanner`` loads only the DWA
