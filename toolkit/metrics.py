@@ -43,6 +43,8 @@ TIMING_FIELDS = ("step_time_ms_median", "step_time_ms_max", "step_time_ms_p95")
 
 @dataclass(frozen=True, kw_only=True)
 class EpisodeMetrics:
+    """The metrics of one episode; the module docstring defines each field."""
+
     scenario: str
     planner: str
     solver: str | None
