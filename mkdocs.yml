@@ -3,6 +3,16 @@ site_description: Dynamic obstacle avoidance for AUVs — the SCD-SAPF method, b
 # Generated tables are included into pages by pymdownx.snippets, not built on their own.
 exclude_docs: |
   generated/
+# --strict fails on a link to a missing page or anchor, not only on a missing page.
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
 theme:
   name: material
   # System fonts: the pages load nothing from the network (no Google Fonts).
@@ -14,6 +24,10 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
+      # Headings keep their letters in their anchors (the fuzzy λ: #the-fuzzy-λ-...).
+      slugify: !!python/object/apply:pymdownx.slugs.slugify
+        kwds:
+          case: lower
   - pymdownx.arithmatex:
       generic: true
   - pymdownx.superfences
@@ -23,6 +37,8 @@ markdown_extensions:
 # tools/mkdocs_katex.py (nothing from a CDN, nothing large committed).
 hooks:
   - tools/mkdocs_katex.py
+  # Every public module in the API reference (tools/mkdocs_api.py).
+  - tools/mkdocs_api.py
 plugins:
   - search
   - mkdocstrings:
@@ -31,6 +47,9 @@ plugins:
         python:
           paths: [.]
           options:
+            # The docstrings' Sphinx roles as cross-references (tools/griffe_sphinx_roles.py).
+            extensions:
+              - tools/griffe_sphinx_roles.py
             docstring_style: numpy
             show_source: false
             show_root_heading: true
@@ -49,6 +68,7 @@ extra_css:
 nav:
   - Home: index.md
   - Quickstart: quickstart.md
+  - Examples: examples.md
   - Scenario files: scenarios.md
   - Metrics: metrics.md
   - Vehicle model: vehicle.md
@@ -62,6 +82,7 @@ nav:
   - Studies: studies.md
   - Tuning: tuning.md
   - Running on a cluster: cluster.md
+  - Gymnasium environment: gym.md
   - Reproduction:
       - reproduction/index.md
       - Section 4.1: reproduction/section-4-1.md
@@ -71,4 +92,8 @@ nav:
       - Claims and verdicts: reproduction/claims.md
       - Readings of the paper: reproduction/readings.md
   - Performance: performance.md
-  - API reference: api.md
+  - API reference:
+      - api.md
+      - toolkit: api/toolkit.md
+      - solvers: api/solvers.md
+      - studies: api/studies.md
