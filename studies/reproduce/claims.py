@@ -1,35 +1,8 @@
 """The paper's 19 claims (Sections 4.1-4.3) and their strict, machine-readable verdicts.
 
 Every claim is judged from episode metrics (Sections 4.1, 4.3) or prediction-error cells
-(Section 4.2) by the rules below, the same for every reading set:
-
-* **outcome** (one run): ``reproduced`` when our outcome is the paper's; else ``not
-  reproduced``. A "deadlock" (Section 4.1) is the local minimum the paper describes: "the
-  repulsive forces ... are equal in magnitude but opposite in direction to the target
-  attraction force", and its remedy makes "the net force at this point ... not zero". It is
-  reproduced when the run fails and, before it fails, TAPF's net force loses its whole
-  component along the attraction (metric ``local_minimum_s``) or the AUV stops making
-  progress (metric ``deadlock``); ``partly`` when it fails without either. (At the primary's
-  constant speed the AUV cannot "stop moving" there: it turns back and is run over; with
-  ``tapf_speed = projection`` it slows to a stop.)
-* **success over seeds**: ``reproduced`` when at least 95 % of the seeds succeed (19 of 20),
-  ``partly`` when more than half do, else ``not reproduced``; the rate has a Wilson interval.
-* **failure under noise** (Table 14, TAPF): ``reproduced`` when TAPF fails in some noisy seeds
-  *and* significantly more often than SCD-SAPF on the same seeds (one-sided Fisher exact test,
-  p < 0.05); ``partly`` when it fails sometimes, not significantly; ``not reproduced`` when
-  never.
-* **ordering** (A faster / gentler than B): ``not comparable`` when either run failed (a time
-  or yaw rate of a run that collided is not a result); ``reproduced`` when the order is the
-  paper's; ``not reproduced`` when reversed.
-* **numeric** (a relative difference in %): the one tolerance rule, :data:`TOLERANCE_PP`
-  percentage points: ``reproduced`` when our (mean) value lies within it of the paper's;
-  ``partly`` when outside it with the paper's sign; ``not reproduced`` when the sign is
-  reversed; ``not comparable`` when a run it compares failed.
-* **bands** (Section 4.2): ``reproduced`` when the mean over seeds lies in the band in every
-  motion-axis cell and >= 95 % of single runs do; ``partly`` in some cells; else not.
-* **better than** (Section 4.2): per cell, the paired 95 % interval of the RMSE difference;
-  ``not reproduced`` when any comparison is significantly reversed, ``reproduced`` when all
-  are significantly better, ``partly`` when none is reversed but some are ties.
+(Section 4.2) by exactly one pre-registered rule of :mod:`studies.reproduce.rules` (its id and
+the rules' version are in the claim's record), the same for every reading set.
 """
 
 from __future__ import annotations
@@ -41,15 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from studies.stats import mean_ci, wilson
+from studies.reproduce import rules
+from studies.reproduce.rules import RULES_VERSION, SEED_SHARE, TOLERANCE_PP, VERDICTS
+from studies.stats import wilson
 
-#: The tolerance (percentage points) of every numeric claim (all are relative differences).
-TOLERANCE_PP = 5.0
-#: Share of seeds that must succeed for a "succeeds" claim over seeds.
-SUCCESS_RATE = 0.95
-#: Significance of "fails more often than" (one-sided Fisher exact test).
-ALPHA = 0.05
-VERDICTS = ("reproduced", "partly", "not reproduced", "not comparable")
+__all__ = ["ORDER", "RUNS", "TOLERANCE_PP", "VERDICTS", "Claim", "all_claims", "claims_json"]
 
 Metrics = Mapping[str, Sequence[Mapping[str, Any]]]
 
@@ -66,6 +35,8 @@ class Claim:
     verdict: str
     reason: str
     axes: list[str] = field(default_factory=list)
+    rule: str = ""
+    rules_version: int = RULES_VERSION
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -90,7 +61,7 @@ RUNS: dict[str, tuple[str, str, dict[str, Any], bool]] = {
 }
 #: The axes of Sections 4.1/4.3 each planner's runs depend on.
 TAPF_AXES = ["tapf_attraction", "tapf_speed", "auv_speed", "obstacle_radius"]
-SCD_AXES = ["auv_speed", "obstacle_radius"]
+SCD_AXES = ["auv_speed", "obstacle_radius", "scd_cost"]
 NOISE_AXES = ["s5_noise"]
 S42_AXES = ["agauss_b", "sigma2_floor", "table6_ay", "table7_y220"]
 
@@ -106,6 +77,7 @@ def _one(m: Mapping[str, Any]) -> dict[str, Any]:
         "outcome": _fate(m),
         "deadlock": bool(m["deadlock"]),
         "local_minimum_s": m.get("local_minimum_s"),
+        "stopped_s": m.get("stopped_s"),
         "tracking_time_s": m["tracking_time_s"],
         "max_yaw_rate_radps": m["max_yaw_rate_radps"],
         "min_clearance_m": m["min_clearance_m"],
@@ -119,40 +91,34 @@ def _rate(ms: Sequence[Mapping[str, Any]], key: str = "success") -> dict[str, An
 
 
 def _mean(values: Sequence[float]) -> dict[str, Any]:
-    m, lo, hi = mean_ci(values)
+    m, lo, hi = rules.t_interval(values)
     return {"mean": m, "ci95": [lo, hi], "n": len([v for v in values if v is not None])}
 
 
 def _outcome_claim(
     cid: str, sec: str, text: str, paper: str, m: Mapping[str, Any], *, want: str, axes: list[str]
 ) -> Claim:
-    """``want``: "success", "failure" or "deadlock"."""
+    """``want``: "success" or "failure" (R-outcome), or "deadlock" (R-deadlock)."""
     fate = _fate(m)
-    if want == "success":
-        verdict = "reproduced" if m["success"] else "not reproduced"
-        reason = (
-            "succeeds"
-            if m["success"]
-            else f"fails ({fate}, clearance {m['min_clearance_m']:.2f} m)"
+    if want == "deadlock":
+        lm, stop = m.get("local_minimum_s"), m.get("stopped_s")
+        verdict = rules.deadlock(
+            not m["success"], stop is not None, lm is not None or bool(m["deadlock"])
         )
-    elif m["success"]:
-        verdict, reason = (
-            "not reproduced",
-            (f"succeeds (clearance {m['min_clearance_m']:.2f} m, {m['tracking_time_s']:.1f} s)"),
-        )
-    elif want == "deadlock" and not (m["deadlock"] or m.get("local_minimum_s") is not None):
-        verdict, reason = "partly", f"fails by {fate}, without reaching a local minimum"
-    elif want == "deadlock":
-        lm = m.get("local_minimum_s")
-        how = (
-            [f"net force along the attraction reaches zero at {lm:.2f} s"] if lm is not None else []
-        )
-        how += ["stops making progress"] if m["deadlock"] else []
-        verdict, reason = "reproduced", f"local minimum ({' and '.join(how)}), then {fate}"
+        if m["success"]:
+            reason = f"succeeds (clearance {m['min_clearance_m']:.2f} m)"
+        else:
+            how = [f"stops at {stop:.2f} s"] if stop is not None else ["no stop"]
+            how += [f"force balance at {lm:.2f} s"] if lm is not None else []
+            how += ["progress stalls"] if m["deadlock"] else []
+            reason = f"{', '.join(how)}, then {fate}"
+        return Claim(cid, sec, text, paper, _one(m), verdict, reason, axes, "R-deadlock")
+    verdict = rules.outcome("success" if m["success"] else "failure", want)
+    if m["success"]:
+        reason = f"succeeds (clearance {m['min_clearance_m']:.2f} m, {m['tracking_time_s']:.1f} s)"
     else:
-        verdict = "reproduced"
-        reason = f"fails ({fate}{', deadlock' if m['deadlock'] else ''})"
-    return Claim(cid, sec, text, paper, _one(m), verdict, reason, axes)
+        reason = f"fails ({fate}, clearance {m['min_clearance_m']:.2f} m)"
+    return Claim(cid, sec, text, paper, _one(m), verdict, reason, axes, "R-outcome")
 
 
 def _order_claim(
@@ -166,28 +132,38 @@ def _order_claim(
     names: tuple[str, str],
     axes: list[str],
 ) -> Claim:
-    """Claim ``a[key] < b[key]`` (e.g. SCD-SAPF faster than TAPF)."""
+    """Claim ``a[key] < b[key]`` (e.g. SCD-SAPF faster than TAPF), by R-order."""
     ours = {names[0]: a[key], names[1]: b[key]}
-    if not (a["success"] and b["success"]):
+    both = bool(a["success"] and b["success"])
+    if not both:
         failed = [n for n, m in zip(names, (a, b), strict=True) if not m["success"]]
         return Claim(
-            cid, sec, text, paper, ours, "not comparable", f"{' and '.join(failed)} failed", axes
-        )
-    ok = a[key] < b[key]
-    reason = f"{names[0]} {a[key]:.3f} vs {names[1]} {b[key]:.3f}" + ("" if ok else ": reversed")
-    return Claim(
-        cid, sec, text, paper, ours, "reproduced" if ok else "not reproduced", reason, axes
-    )
+            cid, sec, text, paper, ours, "not comparable", f"{' and '.join(failed)} failed",
+            axes, "R-order",
+        )  # fmt: skip
+    verdict = rules.order(a[key], b[key])
+    reason = f"{names[0]} {a[key]:.3f} vs {names[1]} {b[key]:.3f}"
+    if rules.is_tie(a[key], b[key]):
+        reason = f"tie: {reason} (within {rules.TIE_REL:.0%})"
+    elif a[key] > b[key]:
+        reason += ": reversed"
+    return Claim(cid, sec, text, paper, ours, verdict, reason, axes, "R-order")
 
 
-def _numeric(value: float, paper: float) -> tuple[str, str]:
-    if not math.isfinite(value):
-        return "not comparable", "no value"
-    if abs(value - paper) <= TOLERANCE_PP:
-        return "reproduced", f"{value:+.1f} % within {TOLERANCE_PP:g} pp of {paper:+.1f} %"
-    if value * paper > 0:
-        return "partly", f"{value:+.1f} %, outside {TOLERANCE_PP:g} pp of {paper:+.1f} %"
-    return "not reproduced", f"{value:+.1f} %: the sign is reversed (paper {paper:+.1f} %)"
+def _numeric(value: float, paper: float, lo: float | None = None, hi: float | None = None):
+    """R-numeric for a relative difference (%), ``[lo, hi]`` its interval (one run: none)."""
+    lo = value if lo is None else lo
+    hi = value if hi is None else hi
+    band = (paper - TOLERANCE_PP, paper + TOLERANCE_PP)
+    v = rules.numeric(value, lo, hi, band, paper)
+    if v == "not comparable":
+        return v, "no value"
+    where = f"{value:+.1f} %" if lo == hi else f"{value:+.1f} % [{lo:+.1f}, {hi:+.1f}]"
+    if v == "reproduced":
+        return v, f"{where} inside {paper:+.1f} ± {TOLERANCE_PP:g} pp"
+    if v == "partly":
+        return v, f"{where}, not inside {paper:+.1f} ± {TOLERANCE_PP:g} pp"
+    return v, f"{where}: the sign is reversed (paper {paper:+.1f} %)"
 
 
 def planner_claims(runs: Metrics) -> list[Claim]:
@@ -209,17 +185,19 @@ def planner_claims(runs: Metrics) -> list[Claim]:
         ),
     ]  # fmt: skip
     m = one["s2-scd"]
-    side = m["lateral_offset_m"]
+    lat = m["lateral_offset_m"]
+    v = rules.side(not m["success"], lat > 0)
     if not m["success"]:
-        v, r = "not reproduced", f"fails ({_fate(m)})"
-    elif side > 0:
-        v, r = "reproduced", f"passes to the right ({side:+.2f} m to starboard)"
+        r = f"fails ({_fate(m)})"
+    elif lat > 0:
+        r = f"passes to the right ({lat:+.2f} m to starboard)"
     else:
-        v, r = "partly", f"passes, to the left ({side:+.2f} m)"
+        r = f"passes to the left ({lat:+.2f} m): reversed side"
     out.append(
         Claim(
             "s2-scd-right", "4.1", "Scenario 2: SCD-SAPF passes, to the right",
-            "passes to the right (Fig. 10c,d)", {**_one(m), "lateral_offset_m": side}, v, r, sa,
+            "passes to the right (Fig. 10c,d)", {**_one(m), "lateral_offset_m": lat}, v, r, sa,
+            "R-side",
         )
     )  # fmt: skip
     out += [
@@ -238,12 +216,12 @@ def planner_claims(runs: Metrics) -> list[Claim]:
         _order_claim(
             "t10-scd-faster", "4.3", "Table 10: SCD-SAPF tracks faster than TAPF k_rep = 10",
             "101.145 s < 109.264 s", one["s3-scd"], one["s3-tapf-k10"], "tracking_time_s",
-            ("SCD-SAPF", "TAPF k_rep=10"), [*ta, "auv_speed"],
+            ("SCD-SAPF", "TAPF k_rep=10"), [*ta, "scd_cost"],
         ),
         _order_claim(
             "t10-scd-gentler", "4.3", "Table 10: SCD-SAPF turns less than TAPF k_rep = 10",
             "0.451 rad/s < 1.553 rad/s", one["s3-scd"], one["s3-tapf-k10"],
-            "max_yaw_rate_radps", ("SCD-SAPF", "TAPF k_rep=10"), ta,
+            "max_yaw_rate_radps", ("SCD-SAPF", "TAPF k_rep=10"), [*ta, "scd_cost"],
         ),
         _outcome_claim(
             "t12-tapf-succeeds", "4.3", "Table 12: TAPF succeeds in scenario 4",
@@ -265,7 +243,7 @@ def planner_claims(runs: Metrics) -> list[Claim]:
         Claim(
             "t12-time-ratio", "4.3", "Table 12: SCD-SAPF's tracking time is 14.7 % shorter",
             14.7, {"shorter_pct": ours_pct, "TAPF_s": a["tracking_time_s"],
-                   "SCD-SAPF_s": b["tracking_time_s"]}, v, r, ta,
+                   "SCD-SAPF_s": b["tracking_time_s"]}, v, r, [*ta, "scd_cost"], "R-numeric",
         )
     )  # fmt: skip
     out.append(
@@ -278,7 +256,7 @@ def planner_claims(runs: Metrics) -> list[Claim]:
             a,
             "max_yaw_rate_radps",
             ("SCD-SAPF", "TAPF"),
-            ta,
+            [*ta, "scd_cost"],
         )
     )
     out += table14_claims(runs)
@@ -286,41 +264,20 @@ def planner_claims(runs: Metrics) -> list[Claim]:
 
 
 def table14_claims(runs: Metrics) -> list[Claim]:
-    from scipy.stats import fisher_exact
-
     tn, sn = runs["s5n-tapf"], runs["s5n-scd"]
     tc, sc = runs["s5-tapf"][0], runs["s5-scd"][0]
     ax = TAPF_AXES + NOISE_AXES
     fails_t = sum(not m["success"] for m in tn)
-    fails_s = sum(not m["success"] for m in sn)
-    p = float(
-        fisher_exact(
-            [[fails_t, len(tn) - fails_t], [fails_s, len(sn) - fails_s]], alternative="greater"
-        ).pvalue
-    )
     fail_rate = _rate([{"failed": not m["success"]} for m in tn], "failed")
-    if fails_t == 0:
-        v, r = "not reproduced", f"TAPF succeeds in all {len(tn)} noisy seeds"
-    elif p < ALPHA:
-        v, r = (
-            "reproduced",
-            (
-                f"TAPF fails in {fails_t}/{len(tn)} noisy seeds, SCD-SAPF in {fails_s}/{len(sn)} "
-                f"(Fisher p = {p:.3g})"
-            ),
-        )
-    else:
-        v, r = (
-            "partly",
-            (
-                f"TAPF fails in {fails_t}/{len(tn)} noisy seeds, not significantly more than "
-                f"SCD-SAPF's {fails_s}/{len(sn)} (Fisher p = {p:.3g})"
-            ),
-        )
+    v = rules.seeds(fails_t, len(tn))
+    r = (
+        f"TAPF fails in {fails_t}/{len(tn)} noisy seeds "
+        f"(Wilson {fail_rate['ci95'][0]:.0%}-{fail_rate['ci95'][1]:.0%}; needs >= {SEED_SHARE:.0%})"
+    )
     out = [
         Claim(
             "t14-tapf-fails-noisy", "4.3", "Table 14: TAPF fails with noise", "Fail",
-            {"failure": fail_rate, "fisher_p": p}, v, r, ax,
+            {"failure": fail_rate}, v, r, ax, "R-seeds",
         ),
         _outcome_claim(
             "t14-tapf-succeeds-clean", "4.3", "Table 14: TAPF succeeds without noise",
@@ -328,29 +285,24 @@ def table14_claims(runs: Metrics) -> list[Claim]:
         ),
     ]  # fmt: skip
     rate = _rate(sn)
-    if sc["success"] and rate["rate"] >= SUCCESS_RATE:
-        v = "reproduced"
-    elif sc["success"] and rate["rate"] > 0.5:
-        v = "partly"
-    else:
-        v = "not reproduced"
+    v = rules.seeds(rate["count"], rate["n"], noiseless_ok=bool(sc["success"]))
     r = (
         f"noiseless: {_fate(sc)}; noisy: {rate['count']}/{rate['n']} succeed "
-        f"(needs >= {SUCCESS_RATE:.0%})"
+        f"(needs >= {SEED_SHARE:.0%})"
     )
     out.append(
         Claim(
             "t14-scd-succeeds", "4.3", "Table 14: SCD-SAPF succeeds with and without noise",
             "Success / Success", {"noiseless": _one(sc), "noisy_success": rate}, v, r,
-            SCD_AXES + NOISE_AXES,
+            SCD_AXES + NOISE_AXES, "R-seeds",
         )
     )  # fmt: skip
     times = [m["tracking_time_s"] for m in sn if m["success"]]
     if sc["success"] and times:
         pct = [(t / sc["tracking_time_s"] - 1.0) * 100.0 for t in times]
         stat = _mean(pct)
-        v, r = _numeric(stat["mean"], 2.6)
-        r += f" (mean over the {stat['n']} noisy seeds that succeed)"
+        v, r = _numeric(stat["mean"], 2.6, *stat["ci95"])
+        r += f" ({CI_PCT} interval of the mean over the {stat['n']} noisy seeds that succeed)"
     else:
         stat = {"mean": math.nan, "ci95": [math.nan, math.nan], "n": len(times)}
         v, r = (
@@ -361,16 +313,21 @@ def table14_claims(runs: Metrics) -> list[Claim]:
         Claim(
             "t14-slight-difference", "4.3",
             "Table 14: SCD-SAPF's time differs only slightly with noise",
-            2.6, {"noisy_minus_noiseless_pct": stat}, v, r, SCD_AXES + NOISE_AXES,
+            2.6, {"noisy_minus_noiseless_pct": stat}, v, r,
+            SCD_AXES + NOISE_AXES, "R-numeric",
         )
     )  # fmt: skip
     return out
 
 
+CI_PCT = f"{rules.CI_LEVEL:.0%}"
+
+
 # --------------------------------------------------------------------------- Section 4.2
 def section42_claims(cells: Mapping[tuple[str, str], Mapping[str, np.ndarray]]) -> list[Claim]:
-    """Claims 5-7: the paper's I-Gauss (+ IMM) bands and ordering, from per-seed cells."""
-    from studies.section42.page import _band_check, _better_counts
+    """Claims 5-7: the paper's I-Gauss (+ IMM) bands (R-numeric over cells) and ordering
+    (R-order-seeds), from per-seed cells."""
+    from studies.section42.page import _better_counts
     from studies.section42.study import COMPARED, LABELS, ME_BAND, MOTIONS, RMSE_BAND
 
     model = "imm-igauss"
@@ -379,28 +336,31 @@ def section42_claims(cells: Mapping[tuple[str, str], Mapping[str, np.ndarray]]) 
         ("s42-rmse-band", "rmse", RMSE_BAND, "I-Gauss RMSE of x and y within [0, 1]", [0, 1]),
         ("s42-me-band", "me", ME_BAND, "I-Gauss ME of x and y within [-0.1, 0.1]", [-0.1, 0.1]),
     ):
-        k, n, frac, worst = _band_check(cells, model, key, band)  # type: ignore[arg-type]
-        v = "reproduced" if k == n and frac >= 0.95 else "partly" if k > 0 else "not reproduced"
+        per_cell, worst, where = [], -math.inf, ""
+        for mid in MOTIONS:
+            for a, axn in enumerate("xy"):
+                mean, lo, hi = rules.t_interval(list(cells[(mid, model)][key][:, a]))
+                per_cell.append(rules.numeric(mean, lo, hi, tuple(band), 0.0))
+                dev = max(abs(lo), abs(hi)) if key == "me" else hi
+                if dev > worst:
+                    worst, where = dev, f"{mean:.3f} [{lo:.3f}, {hi:.3f}] m in {mid} {axn}"
+        k, n = sum(x == "reproduced" for x in per_cell), len(per_cell)
         vals = [float(np.mean(cells[(mid, model)][key][:, a])) for mid in MOTIONS for a in (0, 1)]
         extreme = max(vals, key=abs) if key == "me" else max(vals)
         out.append(
             Claim(
                 cid, "4.2", text, paper,
-                {"cells_inside": k, "cells": n, "single_runs_inside": frac, "extreme_mean": extreme},
-                v, f"mean inside in {k}/{n} motion-axis cells (extreme {worst}); single runs "
-                f"inside {frac:.0%}", S42_AXES,
+                {"cells_inside": k, "cells": n, "extreme_mean": extreme},
+                rules.cells(per_cell),
+                f"{CI_PCT} interval of the mean inside in {k}/{n} motion-axis cells "
+                f"(widest {where})", S42_AXES, "R-numeric",
             )
         )  # fmt: skip
     counts = {o: _better_counts(cells, model, o) for o in COMPARED}  # type: ignore[arg-type]
     better = sum(c[0] for c in counts.values())
     worse = sum(c[1] for c in counts.values())
     total = sum(sum(c) for c in counts.values())
-    if worse:
-        v = "not reproduced"
-    elif better == total:
-        v = "reproduced"
-    else:
-        v = "partly"
+    v = rules.order_seeds(better, worse, total)
     r = "; ".join(
         f"vs {LABELS[o]}: better {b}, worse {w}, tied {t}" for o, (b, w, t) in counts.items()
     )
@@ -409,7 +369,7 @@ def section42_claims(cells: Mapping[tuple[str, str], Mapping[str, np.ndarray]]) 
             "s42-better", "4.2", "I-Gauss predicts better than CV, CA and adaptive Gauss",
             "better than all three (Fig. 12)",
             {o: {"better": b, "worse": w, "tied": t} for o, (b, w, t) in counts.items()},
-            v, r + f" (of {2 * len(MOTIONS)} cells each)", S42_AXES,
+            v, r + f" (of {2 * len(MOTIONS)} cells each)", S42_AXES, "R-order-seeds",
         )
     )  # fmt: skip
     return out
@@ -434,7 +394,8 @@ def all_claims(
 
 
 def _clean(obj: Any) -> Any:
-    """JSON-safe: NaN becomes null, numpy scalars become Python numbers."""
+    """JSON-safe: NaN becomes null, numpy scalars become Python numbers, floats rounded to
+    :data:`studies.reproduce.rules.JSON_DIGITS` significant digits."""
     if isinstance(obj, dict):
         return {k: _clean(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
@@ -443,7 +404,7 @@ def _clean(obj: Any) -> Any:
         obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
-    return obj
+    return rules.rounded(obj)
 
 
 def claims_json(claims: Sequence[Claim], meta: Mapping[str, Any]) -> dict[str, Any]:
@@ -453,6 +414,8 @@ def claims_json(claims: Sequence[Claim], meta: Mapping[str, Any]) -> dict[str, A
         {
             "format": "auvoa-claims/1",
             **dict(meta),
+            "rules_version": RULES_VERSION,
+            "float_digits": rules.JSON_DIGITS,
             "tolerance_pp": TOLERANCE_PP,
             "counts": counts,
             "claims": [c.to_dict() for c in claims],

@@ -58,9 +58,16 @@ def _run(
             scenario_overrides=over,
             seed=s,
         )
-        ms.append(m)
+        ms.append(with_stop(m, ep))
         first = first or ep
     return Run(label, scenario, planner, params, ms, first)
+
+
+def with_stop(m: dict[str, Any], ep: Any) -> dict[str, Any]:
+    """``m`` with R-deadlock's ``stopped_s`` (:func:`studies.reproduce.rules.stopped_at`)."""
+    from studies.reproduce.rules import stopped_at
+
+    return {**m, "stopped_s": stopped_at(ep.rows["t"], ep.rows["auv_speed"])}
 
 
 def collect_runs(reading: ReadingSet, *, seeds: int) -> dict[str, Run]:

@@ -14,8 +14,11 @@ from studies.reproduce.claims import (
 )
 
 
-def m(success=True, collision=False, deadlock=False, t=50.0, yaw=0.5, lateral=1.0, lm=None):
+def m(
+    success=True, collision=False, deadlock=False, t=50.0, yaw=0.5, lateral=1.0, lm=None, stop=None
+):
     return {
+        "stopped_s": stop,
         "success": success,
         "collision": collision,
         "deadlock": deadlock,
@@ -30,15 +33,15 @@ def m(success=True, collision=False, deadlock=False, t=50.0, yaw=0.5, lateral=1.
 def paper_like() -> dict:
     """Metrics that reproduce every planner claim as the paper states it."""
     runs = {k: [m()] for k in RUNS}
-    runs["s1-tapf"] = [m(success=False, deadlock=True)]
-    runs["s2-tapf"] = [m(success=False, deadlock=True)]
+    runs["s1-tapf"] = [m(success=False, deadlock=True, stop=13.0)]
+    runs["s2-tapf"] = [m(success=False, deadlock=True, stop=13.0)]
     runs["s3-tapf-k1"] = [m(success=False, collision=True)]
     runs["s3-tapf-k10"] = [m(t=109.3, yaw=1.55)]
     runs["s3-scd"] = [m(t=101.1, yaw=0.45)]
     runs["s4-tapf"] = [m(t=50.15, yaw=1.75)]
     runs["s4-scd"] = [m(t=42.76, yaw=0.43)]
     runs["s5-scd"] = [m(t=25.46)]
-    runs["s5n-tapf"] = [m(success=s % 2 == 0, collision=s % 2 == 1) for s in range(20)]
+    runs["s5n-tapf"] = [m(success=False, collision=True) for _ in range(20)]
     runs["s5n-scd"] = [m(t=26.1) for _ in range(20)]
     return runs
 
@@ -55,7 +58,7 @@ def test_paper_like_metrics_reproduce_every_planner_claim():
 
 def test_reversed_ordering_is_not_reproduced():
     runs = paper_like()
-    runs["s3-scd"] = [m(t=110.0, yaw=2.0)]
+    runs["s3-scd"] = [m(t=115.0, yaw=2.0)]
     c = by_id(runs)
     assert c["t10-scd-faster"].verdict == "not reproduced"
     assert c["t10-scd-gentler"].verdict == "not reproduced"
@@ -71,24 +74,20 @@ def test_comparison_with_a_collided_run_is_not_comparable():
     assert c["t12-tapf-succeeds"].verdict == "not reproduced"
 
 
-def test_deadlock_claim_is_partly_when_tapf_fails_by_collision():
+def test_deadlock_claim_needs_a_stop():
+    """R-deadlock: a collision without a balance is not a deadlock; a balance without a stop
+    is partly; a stop before the failure reproduces it; escaping is not reproduced."""
     runs = paper_like()
     runs["s1-tapf"] = [m(success=False, collision=True)]
-    assert by_id(runs)["s1-tapf-deadlock"].verdict == "partly"
-    runs["s1-tapf"] = [m(success=True)]
     assert by_id(runs)["s1-tapf-deadlock"].verdict == "not reproduced"
-
-
-def test_deadlock_claim_holds_when_tapf_reaches_the_force_balance_then_fails():
-    """Section 4.1's deadlock is the point where the net force is zero: a constant-speed TAPF
-    that reaches it and is then run over reproduces it; one that collides first does not."""
-    runs = paper_like()
-    runs["s2-tapf"] = [m(success=False, collision=True, lm=13.5)]
-    c = by_id(runs)["s2-tapf-deadlock"]
-    assert c.verdict == "reproduced"
-    assert "13.50 s" in c.reason and "collision" in c.reason
-    runs["s2-tapf"] = [m(success=True, lm=13.5)]  # escaped it: no deadlock failure
-    assert by_id(runs)["s2-tapf-deadlock"].verdict == "not reproduced"
+    runs["s1-tapf"] = [m(success=False, collision=True, lm=13.5)]
+    c = by_id(runs)["s1-tapf-deadlock"]
+    assert (c.verdict, c.rule) == ("partly", "R-deadlock")
+    assert "13.50 s" in c.reason and "no stop" in c.reason and "collision" in c.reason
+    runs["s1-tapf"] = [m(success=False, collision=True, lm=13.5, stop=14.0)]
+    assert by_id(runs)["s1-tapf-deadlock"].verdict == "reproduced"
+    runs["s1-tapf"] = [m(success=True, lm=13.5, stop=14.0)]  # escaped it
+    assert by_id(runs)["s1-tapf-deadlock"].verdict == "not reproduced"
 
 
 @pytest.mark.parametrize(
@@ -109,13 +108,25 @@ def test_slight_difference_is_a_numeric_claim_over_seeds():
     runs = paper_like()
     runs["s5n-scd"] = [m(t=25.46 * 1.257) for _ in range(20)]  # the +25.7 % of the review
     c = by_id(runs)["t14-slight-difference"]
-    assert c.verdict == "partly"
+    assert (c.verdict, c.rule) == ("partly", "R-numeric")
     assert c.ours["noisy_minus_noiseless_pct"]["mean"] == pytest.approx(25.7)
 
 
-def test_tapf_noise_failure_must_be_significant():
+def test_slight_difference_needs_its_interval_inside_the_band():
+    """The audit's case: a mean inside the band with single seeds from -25 % to +35 %."""
     runs = paper_like()
-    runs["s5n-tapf"] = [m(success=s != 0, collision=s == 0) for s in range(20)]  # 1/20 fails
+    spread = [-24.7, 34.9, 2.4, 2.4] * 5
+    runs["s5n-scd"] = [m(t=25.46 * (1 + d / 100)) for d in spread]
+    c = by_id(runs)["t14-slight-difference"]
+    assert abs(c.ours["noisy_minus_noiseless_pct"]["mean"] - 2.6) < 5
+    assert c.verdict == "partly"
+
+
+def test_tapf_noise_failure_is_a_per_run_outcome_over_seeds():
+    runs = paper_like()
+    runs["s5n-tapf"] = [m(success=s >= 19, collision=s < 19) for s in range(20)]  # 19/20 fail
+    assert by_id(runs)["t14-tapf-fails-noisy"].verdict == "reproduced"
+    runs["s5n-tapf"] = [m(success=s >= 6, collision=s < 6) for s in range(20)]  # 6/20 fail
     assert by_id(runs)["t14-tapf-fails-noisy"].verdict == "partly"
     runs["s5n-tapf"] = [m() for _ in range(20)]
     assert by_id(runs)["t14-tapf-fails-noisy"].verdict == "not reproduced"
@@ -129,10 +140,20 @@ def test_scd_noisy_success_needs_19_of_20():
     assert by_id(runs)["t14-scd-succeeds"].verdict == "reproduced"
 
 
-def test_s2_left_pass_is_partly():
+def test_s2_left_pass_is_not_reproduced():
     runs = paper_like()
     runs["s2-scd"] = [m(lateral=-2.0)]
-    assert by_id(runs)["s2-scd-right"].verdict == "partly"
+    c = by_id(runs)["s2-scd-right"]
+    assert (c.verdict, c.rule) == ("not reproduced", "R-side")
+    assert "reversed" in c.reason
+
+
+def test_every_record_names_its_rule_and_version():
+    from studies.reproduce.rules import RULES, RULES_VERSION
+
+    for c in planner_claims(paper_like()):
+        assert c.rule in RULES, c.id
+        assert c.rules_version == RULES_VERSION
 
 
 def test_claims_json_has_no_nan():
