@@ -69,6 +69,7 @@ nav:
       - Section 4.3: reproduction/section-4-3.md
       - Parameter sets: reproduction/parameters.md
       - Claims and verdicts: reproduction/claims.md
+      - Verdict rules: reproduction/rules.md
       - Readings of the paper: reproduction/readings.md
   - Performance: performance.md
   - API reference: api.md

@@ -9,6 +9,11 @@ One parameter set for every scenario (the paper's Section 4.1: rho_0 = 2 m, k_at
 k_rep = 5; Table 10 varies k_rep to 1 and 10 in scenario 3, as the paper does). Each attraction
 form is run on every scenario; nothing is tuned per scenario. The planner acts on tracked
 estimates (``tracker`` below), as the paper's does.
+
+Every run is under the reproduction's primary reading set (its scenario overrides and TAPF
+speed mode; ``studies/configs/readings/primary.toml``), and every verdict is the reproduction's
+own rule (:mod:`studies.reproduce.rules`), so the row of the primary's attraction form is the
+claims page's verdict: one source, one reading, named on the page.
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ from typing import Any
 
 from studies.atomic import write_text_atomic
 from studies.episodes import simulate
+from studies.reproduce import rules
+from studies.reproduce.readings import ReadingSet, primary_reading
 from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
 
 #: (attraction form, distance measure) pairs: every named TAPF form.
@@ -46,31 +53,66 @@ CASES = (
 )
 
 
-def run(*, seeds: int, tracker: dict[str, Any]) -> list[dict[str, Any]]:
+def _episode(scenario: str, params: dict[str, Any], tracker: dict[str, Any], seed: int,
+             reading: ReadingSet) -> dict[str, Any]:  # fmt: skip
+    ep, m = simulate(
+        scenario,
+        planner="tapf",
+        planner_params=params,
+        tracker=tracker,
+        scenario_overrides=reading.scenario_overrides(scenario),
+        seed=seed,
+    )
+    return {**m, "stopped_s": rules.stopped_at(ep.rows["t"], ep.rows["auv_speed"])}
+
+
+def run(
+    *, seeds: int, tracker: dict[str, Any], reading: ReadingSet | None = None
+) -> list[dict[str, Any]]:
+    reading = reading or primary_reading()
     rows = []
     for case in CASES:
         for form, dist in FORMS:
-            params = {"attraction": form, "distance": dist, **case.params}
+            params = {
+                "attraction": form,
+                "distance": dist,
+                "speed_mode": reading.tapf_speed,
+                **case.params,
+            }
             ms = [
-                simulate(
-                    case.scenario, planner="tapf", planner_params=params, tracker=tracker, seed=s
-                )[1]
+                _episode(case.scenario, params, tracker, s, reading)
                 for s in range(seeds if case.noisy else 1)
             ]
             rows.append({"case": case, "form": f"{form} / {dist}", "params": params, "metrics": ms})
     return rows
 
 
-def _verdict(case: Case, rate: float, ms: list[dict[str, Any]]) -> str:
-    ours = rate >= 0.5
-    if ours != case.paper_success:
-        return "differs"
-    if "deadlock" in case.paper and not any(m["deadlock"] for m in ms):
-        return "agrees (fails, but by collision, not deadlock)"
-    return "agrees"
+def _verdict(case: Case, ms: list[dict[str, Any]]) -> str:
+    """The reproduction's rule for this kind of claim (R-deadlock, R-seeds, R-outcome)."""
+    if case.noisy:
+        k = sum(m["success"] == case.paper_success for m in ms)
+        return f"{rules.seeds(k, len(ms))} (R-seeds)"
+    m = ms[0]
+    if "deadlock" in case.paper:
+        v = rules.deadlock(
+            not m["success"],
+            m["stopped_s"] is not None,
+            m["local_minimum_s"] is not None or bool(m["deadlock"]),
+        )
+        return f"{v} (R-deadlock)"
+    want = "success" if case.paper_success else "failure"
+    return f"{rules.outcome('success' if m['success'] else 'failure', want)} (R-outcome)"
 
 
-def render(rows: list[dict[str, Any]], *, seeds: int, tracker: dict[str, Any], command: str) -> str:
+def render(
+    rows: list[dict[str, Any]],
+    *,
+    seeds: int,
+    tracker: dict[str, Any],
+    command: str,
+    reading: ReadingSet | None = None,
+) -> str:
+    reading = reading or primary_reading()
     table = []
     for r in rows:
         case, ms = r["case"], r["metrics"]
@@ -82,8 +124,10 @@ def render(rows: list[dict[str, Any]], *, seeds: int, tracker: dict[str, Any], c
             outcome = (
                 "success" if m["success"] else ("collision" if m["collision"] else "not captured")
             )
-            if m["deadlock"]:
-                outcome += " (deadlock)"
+            if m["local_minimum_s"] is not None:
+                outcome += f" (force balance at {m['local_minimum_s']:.2f} s)"
+            if m["stopped_s"] is not None:
+                outcome += f" (stops at {m['stopped_s']:.2f} s)"
         else:
             outcome = f"success {k}/{n} ({fmt_ci(rate, lo, hi)})"
         tt = fmt_ci(*mean_ci([m["tracking_time_s"] for m in ms]), digits=1)
@@ -94,13 +138,14 @@ def render(rows: list[dict[str, Any]], *, seeds: int, tracker: dict[str, Any], c
             [
                 case.scenario,
                 kr,
-                r["form"],
+                r["form"]
+                + (" (primary)" if r["form"] == f"{reading.tapf_attraction} / centre" else ""),
                 outcome,
                 tt,
                 yaw,
                 clr,
                 case.paper,
-                _verdict(case, rate, ms),
+                _verdict(case, ms),
             ]
         )
     head = [
@@ -112,12 +157,17 @@ def render(rows: list[dict[str, Any]], *, seeds: int, tracker: dict[str, Any], c
         "max yaw rate (rad/s)",
         "min clearance (m)",
         "paper",
-        "outcome vs paper",
+        f"verdict (rules v{rules.RULES_VERSION})",
     ]
     tr = ", ".join(f"{k}={v}" for k, v in tracker.items()) or "defaults"
     return (
         f"<!-- generated by `{command}`; do not edit -->\n\n"
-        f"Tracker: `{tr}`. Noisy scenario: {seeds} seeds (mean and 95 % interval; success rate "
+        f"Reading set `{reading.name}` (`studies/configs/readings/primary.toml`: AUV speed "
+        f"`{reading.auv_speed}`, obstacle radius {reading.obstacle_radius:g} m, scenario 5 noise "
+        f"`{reading.s5_noise}`, TAPF speed `{reading.tapf_speed}`), the reproduction's; the "
+        "row marked *(primary)* is the primary's TAPF form, the one the [claims page]"
+        "(../reproduction/claims.md) judges. Tracker: "
+        f"`{tr}`. Noisy scenario: {seeds} seeds (mean and 95 % interval; success rate "
         "with Wilson interval). Deterministic scenarios: one run.\n\n" + markdown_table(head, table)
     )
 
@@ -125,13 +175,15 @@ def render(rows: list[dict[str, Any]], *, seeds: int, tracker: dict[str, Any], c
 TRACKERS = ("raw", "cv", "ca", "igauss", "imm-igauss")
 
 
-def tracker_table(*, seeds: int) -> str:
-    """TAPF (default form) on the noisy scenario 5 with each tracker: is the lag the cause?"""
+def tracker_table(*, seeds: int, reading: ReadingSet | None = None) -> str:
+    """TAPF (the primary's form) on the noisy scenario 5 with each tracker: is the lag the
+    cause?"""
+    reading = reading or primary_reading()
+    params = reading.planner_params("tapf")
     rows = []
     for model in TRACKERS:
         ms = [
-            simulate("paper-s5-noisy", planner="tapf", tracker={"model": model}, seed=s)[1]
-            for s in range(seeds)
+            _episode("paper-s5-noisy", params, {"model": model}, s, reading) for s in range(seeds)
         ]
         k = sum(m["success"] for m in ms)
         rows.append(
@@ -139,7 +191,8 @@ def tracker_table(*, seeds: int) -> str:
              f"{min(m['min_clearance_m'] for m in ms):.2f}"]
         )  # fmt: skip
     return (
-        f"\nTAPF (linear / centre) on `paper-s5-noisy` with each tracker, {seeds} seeds:\n\n"
+        f"\nTAPF ({reading.tapf_attraction} / centre) on `paper-s5-noisy` with each tracker, "
+        f"{seeds} seeds:\n\n"
         + markdown_table(
             ["tracker", "successes", "min clearance (m)", "smallest over seeds (m)"], rows
         )
@@ -154,7 +207,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--figure", default="docs/img/paper-s4-tapf.png", help="README figure")
     args = ap.parse_args(argv)
     seeds = args.seeds or (5 if args.quick else 20)
-    tracker: dict[str, Any] = {}
+    from studies.reproduce.runs import TRACKER
+
+    tracker: dict[str, Any] = dict(TRACKER)
     rows = run(seeds=seeds, tracker=tracker)
     cmd = "python -m studies.tapf_outcomes" + (" --quick" if args.quick else "")
     text = render(rows, seeds=seeds, tracker=tracker, command=cmd) + tracker_table(seeds=seeds)
@@ -162,7 +217,15 @@ def main(argv: list[str] | None = None) -> int:
     from studies.atomic import write_bytes_atomic
     from studies.plots import episode_png
 
-    ep, _ = simulate("paper-s4", planner="tapf", tracker=tracker, seed=0)
+    reading = primary_reading()
+    ep, _ = simulate(
+        "paper-s4",
+        planner="tapf",
+        planner_params=reading.planner_params("tapf"),
+        tracker=tracker,
+        scenario_overrides=reading.scenario_overrides("paper-s4"),
+        seed=0,
+    )
     write_bytes_atomic(Path(args.figure), episode_png(ep, dpi=80))
     print(text)
     return 0

@@ -9,7 +9,18 @@ from pathlib import Path
 import pytest
 
 GOLDEN = Path(__file__).parent / "golden" / "claims-primary-quick.json"
-FIELDS = {"id", "section", "claim", "paper", "ours", "verdict", "reason", "axes"}
+FIELDS = {
+    "id",
+    "section",
+    "claim",
+    "paper",
+    "ours",
+    "verdict",
+    "reason",
+    "axes",
+    "rule",
+    "rules_version",
+}
 
 
 def verdict_changes(doc: dict, golden: dict) -> list[str]:
@@ -49,6 +60,47 @@ def test_quick_json_gives_19_strict_records(quick_run):
             assert c["verdict"] == "not reproduced", c
     assert sum(doc["counts"].values()) == 19
     assert json.loads((out / "claims.json").read_text()) == doc
+    from studies.reproduce.rules import RULES, RULES_VERSION
+
+    for c in doc["claims"]:
+        assert c["rule"] in RULES and c["rules_version"] == RULES_VERSION, c["id"]
+    assert doc["rules_version"] == RULES_VERSION
+
+
+def test_document_counts_each_scd_cost_and_the_page_leads_with_the_literal(quick_run):
+    doc, out = quick_run
+    assert list(doc["by_scd_cost"]) == ["literal", "eq20-hinge", "toolkit"]
+    for v in doc["by_scd_cost"].values():
+        assert sum(v["counts"].values()) == 19
+    # The primary reading runs the toolkit's cost: its counts are the document's own.
+    assert doc["by_scd_cost"]["toolkit"]["counts"] == doc["counts"]
+    first = (out / "claims.md").read_text().split("\n\n")[2]
+    n = doc["by_scd_cost"]["literal"]["counts"]["reproduced"]
+    assert first.startswith("With SCD-SAPF's cost as the paper prints it")
+    assert f"**{n} of 19 claims reproduced**" in first.split("eq20-hinge")[0]
+    for term in ("hinge", "approach term", "goal-progress term", "field-of-view term"):
+        assert term in first
+    assert {r["scd_cost"] for r in doc["sensitivity"]} == {"literal", "eq20-hinge", "toolkit"}
+    assert (out / "rules.md").exists()
+
+
+def test_floats_in_claims_json_are_rounded(quick_run):
+    from studies.reproduce.rules import JSON_DIGITS
+
+    doc, _ = quick_run
+
+    def floats(o):
+        if isinstance(o, dict):
+            for v in o.values():
+                yield from floats(v)
+        elif isinstance(o, list):
+            for v in o:
+                yield from floats(v)
+        elif isinstance(o, float):
+            yield o
+
+    for x in floats(doc):
+        assert x == float(f"{x:.{JSON_DIGITS}g}")
 
 
 def test_verdicts_match_the_golden_file(quick_run):
@@ -86,6 +138,21 @@ def test_committed_claims_match_the_golden_pages():
     docs = Path(__file__).parents[1] / "docs" / "reproduction" / "claims.json"
     golden = Path(__file__).parent / "golden" / "claims-primary.json"
     assert verdict_changes(json.loads(docs.read_text()), json.loads(golden.read_text())) == []
+
+
+@pytest.mark.slow
+def test_reading_with_the_literal_cost_runs_and_prints_its_verdicts(tmp_path: Path):
+    r_file = tmp_path / "literal.toml"
+    r_file.write_text('scd_cost = "literal"\ntapf_speed = "projection"\n')
+    r = subprocess.run(
+        [sys.executable, "-m", "studies.cli", "reproduce", "--quick", "--json",
+         "--reading", str(r_file), "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["reading"]["scd_cost"] == "literal" and len(doc["claims"]) == 19
+    assert doc["by_scd_cost"]["literal"]["counts"] == doc["counts"]
 
 
 def test_bad_reading_file_exits_2_with_one_line(tmp_path: Path):

@@ -33,6 +33,19 @@ PAPER_SCENARIOS = ("paper-s1", "paper-s2", "paper-s3", "paper-s4", "paper-s5", "
 #: (the smaller of k_rep = 1 and 10, the run with the least detour), Table 12, Table 14
 #: (noiseless); scenario 5 with noise shares scenario 5's AUV.
 PAPER_TAPF_TIMES = {"paper-s3": 100.841, "paper-s4": 50.154, "paper-s5": 25.183}
+#: SCD-SAPF's cost under each ``scd_cost`` alternative: a :func:`toolkit.cost.cost_preset`.
+SCD_COSTS = {"literal": "paper", "eq20-hinge": "eq20-hinge", "toolkit": "default"}
+#: The terms and settings of each cost alternative that are not in the paper's Eq. 20.
+SCD_COST_NOT_IN_PAPER = {
+    "literal": "none (Eq. 20 as printed: unit weights on sum |R - l|, |psi - psi_0|, "
+    "|V - V_0|, l = d + d1 + d2 of Eq. 21, the Eq. 17 risk radius)",
+    "eq20-hinge": "the hinge max(0, R_zone - d2) on the predicted position's intrusion into "
+    "the detection zone in place of |R - l|; weights chosen once (risk 10, the toolkit's; "
+    "heading 1 and speed 1, Eq. 20's)",
+    "toolkit": "the same hinge; an approach term (weight 10: the closest approach within 5 s "
+    "past the horizon); a goal-progress term (0.5); a field-of-view term (10); tuned weights "
+    "(heading 0.35, speed 0.9)",
+}
 #: Scenario 5's noise: "a variance of 0.1" (Section 4.3), as measurement std or walk rate.
 S5_VARIANCE = 0.1
 #: Table 6 (motion-2) first row's y acceleration: as printed, and as its second row implies
@@ -100,6 +113,15 @@ AXES: dict[str, Axis] = {
             "4.1/4.3",
         ),
         Axis(
+            "scd_cost",
+            ("literal", "eq20-hinge", "toolkit"),
+            "Eq. 20: min sum |R_ij - l_ij| + |psi - psi_0| + |V - V_0| with l = d + d1 + d2 "
+            "(Eq. 21), no weights; the literal form pulls the AUV toward the detection zone "
+            "(docs/scd-sapf.md)",
+            "SCD-SAPF `planner.cost` (`cost_preset`: `paper`, `eq20-hinge`, `default`)",
+            "4.1/4.3",
+        ),
+        Axis(
             "agauss_b",
             ("matched", 0.5, 1.0, 2.0),
             'Eq. 13-14: "b is the adaptive coefficient ... which takes a constant value" (no '
@@ -150,6 +172,7 @@ class ReadingSet(BaseModel):
     auv_speed: Literal["files", "derived"]
     s5_noise: Literal["measurement", "path", "both"]
     obstacle_radius: float = Field(gt=0.0)
+    scd_cost: Literal["literal", "eq20-hinge", "toolkit"]
     agauss_b: Literal["matched"] | float
     sigma2_floor: Literal["envelope"] | float
     table6_ay: Literal["printed", "implied"]
@@ -164,9 +187,14 @@ class ReadingSet(BaseModel):
 
     # ----------------------------------------------------------------- what each axis sets
     def planner_params(self, planner: str) -> dict[str, Any]:
-        """Planner parameters this reading sets (TAPF only; SCD-SAPF reads nothing)."""
+        """Planner parameters this reading sets (TAPF: attraction and speed mode; SCD-SAPF: the
+        cost)."""
         if planner == "tapf":
             return {"attraction": self.tapf_attraction, "speed_mode": self.tapf_speed}
+        if planner == "scd-sapf" and self.scd_cost != "toolkit":  # toolkit: the default cost
+            from toolkit.cost import cost_preset
+
+            return {"cost": cost_preset(SCD_COSTS[self.scd_cost]).model_dump(mode="json")}
         return {}
 
     def scenario_overrides(self, scenario: str) -> dict[str, Any]:

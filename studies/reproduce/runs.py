@@ -39,13 +39,15 @@ def _run(
     *,
     seeds: int = 1,
     reading: ReadingSet | None = None,
+    scenario_extra: dict[str, Any] | None = None,
     **override: Any,
 ) -> Run:
-    """Run ``planner`` on ``scenario`` for seeds ``0 .. seeds-1`` under ``reading``."""
+    """Run ``planner`` on ``scenario`` for seeds ``0 .. seeds-1`` under ``reading``
+    (``scenario_extra``: scenario overrides on top of the reading's)."""
     reading = reading or primary_reading()
     base = PLANNERS[planner]
     params = {**base["planner_params"], **reading.planner_params(planner), **override}
-    over = reading.scenario_overrides(scenario)
+    over = {**reading.scenario_overrides(scenario), **(scenario_extra or {})}
     ms, first = [], None
     for s in range(seeds):
         note(f"{scenario} {label} seed {s}")
@@ -70,16 +72,33 @@ def with_stop(m: dict[str, Any], ep: Any) -> dict[str, Any]:
     return {**m, "stopped_s": stopped_at(ep.rows["t"], ep.rows["auv_speed"])}
 
 
-def collect_runs(reading: ReadingSet, *, seeds: int) -> dict[str, Run]:
-    """Every run the claims need (:data:`studies.reproduce.claims.RUNS`) under ``reading``."""
+def collect_runs(
+    reading: ReadingSet,
+    *,
+    seeds: int,
+    planners: tuple[str, ...] = ("tapf", "scd-sapf"),
+    scenarios: tuple[str, ...] | None = None,
+    scenario_extra: dict[str, dict[str, Any]] | None = None,
+) -> dict[str, Run]:
+    """Every run the claims need (:data:`studies.reproduce.claims.RUNS`) under ``reading``;
+    only those of ``planners`` (and ``scenarios``, default all), with ``scenario_extra``
+    overrides per scenario."""
     from studies.reproduce.claims import RUNS
 
     names = {"tapf": "TAPF", "scd-sapf": "SCD-SAPF"}
     out = {}
     for key, (scenario, planner, extra, noisy) in RUNS.items():
+        if planner not in planners or (scenarios is not None and scenario not in scenarios):
+            continue
         label = names[planner] + (f" k_rep={extra['k_rep']:g}" if "k_rep" in extra else "")
         out[key] = _run(
-            label, scenario, planner, seeds=seeds if noisy else 1, reading=reading, **extra
+            label,
+            scenario,
+            planner,
+            seeds=seeds if noisy else 1,
+            reading=reading,
+            scenario_extra=(scenario_extra or {}).get(scenario),
+            **extra,
         )
     return out
 

@@ -37,9 +37,16 @@ from studies.reproduce.readings import AXES, ReadingSet, primary_reading, with_c
 from studies.reproduce.runs import PLANNERS, TRACKER
 from studies.stats import markdown_table
 
-PLANNER_AXES = ("tapf_attraction", "tapf_speed", "auv_speed", "s5_noise", "obstacle_radius")
+PLANNER_AXES = (
+    "tapf_attraction",
+    "tapf_speed",
+    "auv_speed",
+    "s5_noise",
+    "obstacle_radius",
+    "scd_cost",
+)
 #: Largest group evaluated exhaustively; larger groups are sampled with Optuna.
-MAX_EXHAUSTIVE = 128
+MAX_EXHAUSTIVE = 256
 #: Seeds of the noisy scenario and of the Section 4.2 cells (full / --quick): the full search
 #: runs the noisy scenario on the claim pages' 20 seeds, so that the primary set's row agrees
 #: with them.
@@ -113,6 +120,30 @@ def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
     return out
 
 
+#: The runs judged by R-deadlock, whose stop needs the episode's speed trace (the sweep store
+#: keeps metrics only): re-simulated in this process (TAPF, well under a second each).
+DEADLOCK_RUNS = ("s1-tapf", "s2-tapf")
+
+
+def _stopped_s(t: Any) -> float | None:
+    """R-deadlock's stop of one task's episode (:func:`studies.reproduce.rules.stopped_at`)."""
+    from studies.episodes import simulate
+    from studies.reproduce.rules import stopped_at
+
+    ep, _ = simulate(
+        t.scenario,
+        planner=t.planner,
+        planner_params=t.planner_params,
+        solver=t.solver,
+        solver_options=t.solver_options,
+        tracker=t.tracker,
+        scenario_overrides=t.scenario_overrides,
+        sim=t.sim,
+        seed=t.seed,
+    )
+    return stopped_at(ep.rows["t"], ep.rows["auv_speed"])
+
+
 def _run_tasks(tasks: list[Any], out: Path, executor: str, workers: int | None) -> dict[str, Any]:
     """Run the tasks not yet in the store at ``out``; returns ``task_key -> row``."""
     import dataclasses
@@ -155,14 +186,26 @@ def planner_group(
     def readings(cs: list[dict[str, Any]]) -> list[ReadingSet]:
         return [with_choices(base, c, "search") for c in cs]
 
+    stops: dict[str, float | None] = {}
+
     def evaluate(cs: list[dict[str, Any]]) -> list[list[Claim]]:
         rs = readings(cs)
         plans = [_tasks_for(r, noisy_seeds) for r in rs]
         rows = _run_tasks(
             [t for p in plans for ts in p.values() for t in ts], store, executor, workers
         )
+        for p in plans:
+            for lab in DEADLOCK_RUNS:
+                for t in p[lab]:
+                    if t.task_key not in stops:
+                        stops[t.task_key] = _stopped_s(t)
         return [
-            planner_claims({lab: [rows[t.task_key] for t in ts] for lab, ts in p.items()})
+            planner_claims(
+                {
+                    lab: [{**rows[t.task_key], "stopped_s": stops.get(t.task_key)} for t in ts]
+                    for lab, ts in p.items()
+                }
+            )
             for p in plans
         ]
 
@@ -299,6 +342,9 @@ RULES: dict[str, str] = {
     "speeds were our guess",
     "s5_noise": "path: the literal 'introduced along the obstacle's path'",
     "obstacle_radius": "1.0: not stated anywhere; the files' value, fixed before any run",
+    "scd_cost": "toolkit: Eq. 20 is not ambiguous, so this axis is not a reading of the text but "
+    "our change to it; the pages show the cost that avoids, and claims.md states the count "
+    "under the literal Eq. 20 first and names every term the others add",
     "agauss_b": "matched: Eq. 15 replaces Eq. 14's 1/b² by λ/2; equal gains at the fuzzy "
     "output M compare the two laws under the same conditions",
     "sigma2_floor": "envelope: the Section 4.2 study's rule, stated before any run",
@@ -445,7 +491,18 @@ def main_search(
     ]
     summary = summarise(groups)
     cmd = "auvoa reproduce --search" + (" --quick" if quick else "")
-    doc = {"format": "auvoa-reading-search/1", "command": cmd, "fixed": fixed, **summary}
+    from studies.reproduce.rules import JSON_DIGITS, RULES_VERSION, rounded
+
+    doc = rounded(
+        {
+            "format": "auvoa-reading-search/1",
+            "command": cmd,
+            "rules_version": RULES_VERSION,
+            "float_digits": JSON_DIGITS,
+            "fixed": fixed,
+            **summary,
+        }
+    )
     write_text_atomic(out / "search.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
     write_text_atomic(out / "readings.md", readings_page(summary, cmd, (noisy_seeds, s42_seeds)))
     return doc

@@ -56,7 +56,7 @@ def test_axes_become_scenario_and_planner_parameters():
     assert over["obstacles.0.radius"] == 1.5
     assert "auv.cruise_speed" not in over
     assert r.planner_params("tapf") == {"attraction": "unit", "speed_mode": "constant"}
-    assert r.planner_params("scd-sapf") == {}
+    assert r.planner_params("scd-sapf") == {}  # the primary: the toolkit's default cost
     assert r.scenario_overrides("motion-2")["target.segments.0.acceleration"] == [0.5, 1.0]
     assert r.section42_tracker({})["agauss_b"] == pytest.approx(np.sqrt(2 / 0.1))
 
@@ -72,3 +72,26 @@ def test_derived_speeds_follow_from_the_papers_tapf_times():
     assert derived_speed("paper-s3", PAPER_TAPF_TIMES["paper-s3"]) == pytest.approx(
         1.0 + 99 / 100.841, abs=2e-3
     )
+
+
+@pytest.mark.parametrize(
+    ("alt", "preset"), [("literal", "paper"), ("eq20-hinge", "eq20-hinge"), ("toolkit", "default")]
+)
+def test_scd_cost_axis_sets_the_named_cost_preset(tmp_path, alt, preset):
+    from toolkit.cost import cost_preset
+
+    f = tmp_path / "r.toml"
+    f.write_text(f'scd_cost = "{alt}"\n')
+    r = load_reading(f)
+    want = {} if alt == "toolkit" else {"cost": cost_preset(preset).model_dump(mode="json")}
+    assert r.planner_params("scd-sapf") == want
+    assert r.planner_params("tapf") == primary_reading().planner_params("tapf")
+
+
+def test_eq20_hinge_has_only_eq20_terms():
+    from toolkit.cost import cost_preset
+
+    w = cost_preset("eq20-hinge").weights
+    assert (w.goal, w.fov, w.approach) == (0.0, 0.0, 0.0)
+    assert (w.heading, w.speed) == (1.0, 1.0)
+    assert cost_preset("eq20-hinge").phi == "hinge"

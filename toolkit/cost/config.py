@@ -6,6 +6,10 @@ weights and their variants are configuration, never code. Two presets:
 * ``"paper"``: the literal Eq. (20): unit weights on ``sum |R_ij - l_ij|``, ``|psi - psi_0|``
   and ``|V - V_0|``, with ``l_ij = d + d1 + d2`` (Eq. 21) and the risk radius ``R_ij``; no other
   term, every obstacle in the sum (no masking).
+* ``"eq20-hinge"``: Eq. (20)'s three terms only (risk, heading change, speed change) with the
+  hinge correction of the risk term (the default's ``max(0, R - d2)`` on the zone, in place of
+  ``|R - l|``); weights chosen once, by rule: Eq. (20)'s unit weights on the two change terms
+  and the default's risk weight 10; no goal, FOV or approach term.
 * ``"default"`` (= ``CostConfig()``): a hinge on the intrusion of the AUV's predicted position
   into each detection zone, plus heading/speed change, goal progress and a field-of-view term.
   ``docs/scd-sapf.md`` explains why the literal form does not make the AUV avoid obstacles.
@@ -137,12 +141,16 @@ PRESETS: dict[str, CostConfig] = {
         radius="risk",
         mask="none",
     ),
+    "eq20-hinge": CostConfig(
+        weights=Weights(risk=10.0, heading=1.0, speed=1.0, goal=0.0, fov=0.0, approach=0.0)
+    ),
     "default": CostConfig(),
 }
 
 
 def cost_preset(name: str) -> CostConfig:
-    """A named cost preset: ``"paper"`` (literal Eq. 20) or ``"default"``."""
+    """A named cost preset: ``"paper"`` (literal Eq. 20), ``"eq20-hinge"`` (Eq. 20's terms with
+    the hinge) or ``"default"``."""
     try:
         return PRESETS[name]
     except KeyError:
