@@ -144,6 +144,30 @@ def _stopped_s(t: Any) -> float | None:
     return stopped_at(ep.rows["t"], ep.rows["auv_speed"])
 
 
+def rebuild_if_corrupt(store: Path) -> bool:
+    """Delete the hidden episode cache at ``store`` (Parquet file and journal) when it cannot
+    be read, so that the search rebuilds it instead of failing until a user finds it.
+
+    Returns True when it was deleted (a line on stderr says so)."""
+    import sys
+
+    from studies.sweep.store import ResultStore
+
+    rs = ResultStore(store)
+    try:
+        rs.load()
+    except (OSError, ValueError) as exc:  # pyarrow's ArrowInvalid and decode errors included
+        for p in (rs.path, rs.journal):
+            p.unlink(missing_ok=True)
+        print(
+            f"auvoa reproduce --search: cache {store} unreadable ({type(exc).__name__}); "
+            "rebuilding it",
+            file=sys.stderr,
+        )
+        return True
+    return False
+
+
 def _run_tasks(tasks: list[Any], out: Path, executor: str, workers: int | None) -> dict[str, Any]:
     """Run the tasks not yet in the store at ``out``; returns ``task_key -> row``."""
     import dataclasses
@@ -478,6 +502,7 @@ def main_search(
     # A dot directory: mkdocs skips it, and .gitignore keeps it out of the repository.
     store = out / ".search" / ("quick.parquet" if quick else "episodes.parquet")
     store.parent.mkdir(parents=True, exist_ok=True)
+    rebuild_if_corrupt(store)
     groups = [
         planner_group(
             fixed,

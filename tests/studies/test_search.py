@@ -65,3 +65,26 @@ def test_quick_search_is_journaled_and_resumable(tmp_path):
     assert again == doc
     assert (tmp_path / "readings.md").read_text() == page
     assert json.loads((tmp_path / "search.json").read_text()) == doc
+
+
+@pytest.mark.parametrize("part", ["parquet", "journal"])
+def test_a_corrupt_hidden_cache_is_rebuilt(tmp_path, part, capsys):
+    from studies.reproduce.search import rebuild_if_corrupt
+    from studies.sweep.store import ResultStore
+
+    store = tmp_path / ".search" / "quick.parquet"
+    store.parent.mkdir()
+    rs = ResultStore(store)
+    bad = rs.path if part == "parquet" else rs.journal
+    bad.write_bytes(b"\xff\xfenot a parquet file\n")
+    if part == "journal":
+        try:
+            rs.load()
+        except (OSError, ValueError):
+            pass
+        else:
+            pytest.skip("the store reads this journal line as torn, nothing to rebuild")
+    assert rebuild_if_corrupt(store) is True
+    assert not bad.exists()
+    assert "rebuilding" in capsys.readouterr().err
+    assert rebuild_if_corrupt(store) is False  # an empty cache is a good one
