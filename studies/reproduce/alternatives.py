@@ -72,7 +72,7 @@ def sensitivity(
     choice; ``changed`` lists the claims whose verdict differs from the alternative's own."""
     rows = []
 
-    def row(variant: str, alt: str, claims: list[Claim]) -> None:
+    def row(variant: str, alt: str, claims: list[Claim], show: tuple[str, ...] = ()) -> None:
         base = {c.id: c.verdict for c in by_cost_claims[alt]}
         rows.append(
             {
@@ -82,6 +82,7 @@ def sensitivity(
                 "changed": {
                     c.id: [base[c.id], c.verdict] for c in claims if c.verdict != base[c.id]
                 },
+                "reasons": {c.id: c.reason for c in claims if c.id in show},
             }
         )
 
@@ -120,5 +121,10 @@ def sensitivity(
             r = with_choices(reading, {"scd_cost": alt}, reading.name)
             s3 = collect_runs(r, seeds=seeds, scenarios=("paper-s3",), scenario_extra=extra)
             claims = all_claims(_metrics({**by_cost[alt], **s3}), cells)
-            row(f"scenario 3 speed from TAPF k_rep = 10's 109.264 s ({v:.3f} m/s)", alt, claims)
+            row(
+                f"scenario 3 speed from TAPF k_rep = 10's 109.264 s ({v:.3f} m/s)",
+                alt,
+                claims,
+                ("t10-scd-faster",),
+            )
     return rows

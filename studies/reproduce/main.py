@@ -99,7 +99,9 @@ SHAPED_BY_PAPER = (
     "passes 128 of 128). The weights were tuned on the scenario families, but the family seed "
     "called held out had been consulted before. So the `toolkit` count is not free of the "
     "paper's scenarios; the `literal` and `eq20-hinge` counts are (their weights are Eq. 20's, "
-    "or fixed by rule). The sensitivity table shows the verdicts across the flat optimum of the "
+    "or fixed by rule). `s2-scd-right` is decided by a rule of ours the paper does not state: "
+    "SCD's tie-break for a collinear encounter turns to starboard (`planner.scd.tie_break`; "
+    "`port` passes 2.49 m to the left). The sensitivity table shows the verdicts across the flat optimum of the "
     "tuned weights and across the other TAPF time behind scenario 3's speed."
 )
 
@@ -178,8 +180,11 @@ def claims_page(
                         r["variant"],
                         f"`{r['scd_cost']}`",
                         f"{r['reproduced']} of {len(claims)}",
-                        "; ".join(f"`{k}` {a} -> {b}" for k, (a, b) in r["changed"].items())
-                        or "none",
+                        (
+                            "; ".join(f"`{k}` {a} -> {b}" for k, (a, b) in r["changed"].items())
+                            or "none"
+                        )
+                        + "".join(f" (`{k}`: {t})" for k, t in r.get("reasons", {}).items()),
                     ]
                     for r in sens
                 ],

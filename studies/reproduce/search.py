@@ -442,6 +442,15 @@ def readings_page(summary: Mapping[str, Any], cmd: str, seeds: tuple[int, int]) 
             + [abbrev.get(v["one_axis_changes"].get(c, ""), "") for c in cols]
             + [f"{v['holds_in']}/{v['of']}", changes]
         )
+    claims_v = summary["claims"].values()
+    rows.append(
+        ["**reproduced**", str(sum(v["primary"] == "reproduced" for v in claims_v))]
+        + [
+            str(sum(v["one_axis_changes"].get(c, v["primary"]) == "reproduced" for v in claims_v))
+            for c in cols
+        ]
+        + ["", ""]
+    )
     p.append(markdown_table(["claim", "primary", *cols, "holds in", "nearest"], rows))
     p.append(
         "\nA claim with `–` under *nearest* is short under every reading tried. For the others "
