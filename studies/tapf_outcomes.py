@@ -166,7 +166,7 @@ def render(
         f"`{reading.auv_speed}`, obstacle radius {reading.obstacle_radius:g} m, scenario 5 noise "
         f"`{reading.s5_noise}`, TAPF speed `{reading.tapf_speed}`), the reproduction's; the "
         "row marked *(primary)* is the primary's TAPF form, the one the [claims page]"
-        "(../reproduction/claims.md) judges. Tracker: "
+        "(reproduction/claims.md) judges. Tracker: "
         f"`{tr}`. Noisy scenario: {seeds} seeds (mean and 95 % interval; success rate "
         "with Wilson interval). Deterministic scenarios: one run.\n\n" + markdown_table(head, table)
     )
