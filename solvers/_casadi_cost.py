@@ -11,6 +11,7 @@ module only adds :class:`FastFunction`, the low-overhead way to call them, and
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import numpy as np
@@ -47,26 +48,45 @@ class FastFunction:
     returns copies of the outputs' nonzeros as flat arrays (a sparse output gives its
     nonzeros in CasADi's column-major order). About 10x less overhead than ``Function.__call__``
     (a few microseconds instead of tens), which matters at ~100 calls per planner step.
-    Not re-entrant: one call at a time per instance.
+
+    Re-entrant: every thread gets its own buffers (a ``casadi.FunctionBuffer``, which checks
+    out its own work memory of the function, and its own argument and result arrays), made on
+    the thread's first call. One instance is cached per structure
+    (:meth:`toolkit.cost.CompiledCost.function`) and shared by every solve of the process, so
+    solves in several threads never write into each other's arguments or read each other's
+    results (``tests/solvers/test_reentrant.py``).
     """
 
     def __init__(self, fn: Any) -> None:
         self.function = fn
-        self._buf, self._eval = fn.buffer()
-        self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        for i, a in enumerate(self._args):
-            self._buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
-        for i, r in enumerate(self._res):
-            self._buf.set_res(i, memoryview(r))  # type: ignore[arg-type]
+        self._local = threading.local()
+
+    def _buffers(self) -> tuple[list[FloatArray], Any, list[FloatArray]]:
+        """This thread's ``(argument arrays, evaluate, result arrays)``, made once."""
+        fn = self.function
+        buf, ev = fn.buffer()
+        args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(args):
+            buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
+        for i, r in enumerate(res):
+            buf.set_res(i, memoryview(r))  # type: ignore[arg-type]
+        # The buffer object must outlive its evaluate callable: kept with it.
+        state = (args, ev, res, buf)
+        self._local.state = state
+        return args, ev, res
 
     def __call__(self, *args: Any) -> list[FloatArray]:
         return [r.copy() for r in self.views(*args)]
 
     def views(self, *args: Any) -> list[FloatArray]:
-        """Like calling, but the outputs are the instance's own buffers (no copies): valid
-        only until the next call, for callers that consume them at once."""
-        for buf, a in zip(self._args, args, strict=True):
+        """Like calling, but the outputs are this thread's own buffers (no copies): valid
+        only until this thread's next call, for callers that consume them at once."""
+        try:
+            bufs, ev, res, _ = self._local.state
+        except AttributeError:
+            bufs, ev, res = self._buffers()
+        for buf, a in zip(bufs, args, strict=True):
             buf[:] = a.reshape(-1) if isinstance(a, np.ndarray) else np.ravel(a)
-        self._eval()
-        return self._res
+        ev()
+        return res

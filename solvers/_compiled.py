@@ -869,9 +869,12 @@ def compiled_evaluator(
     k = cp.kernel
     info: dict[str, Any] = {"evaluator": "compiled", "simd_width": k.width}
     if not k.reported:  # the solve that built (or loaded) the kernel says what it cost
-        k.reported = True
-        info["compile_s"] = k.compile_s
-        info["build_s"] = k.build_s
+        with _LOCK:  # once, also when solves in several threads meet the kernel together
+            first = not k.reported
+            k.reported = True
+        if first:
+            info["compile_s"] = k.compile_s
+            info["build_s"] = k.build_s
     return cp.evaluate, info
 
 

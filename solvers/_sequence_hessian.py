@@ -24,6 +24,7 @@ evaluates only the stage quantities and the sparse Hessian of ``Phi`` in its own
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import numpy as np
@@ -64,9 +65,10 @@ class SequenceHessian:
         # Mixed blocks: S^T (hess_su) as (S rows scaled) @ one-hot columns, and its mirror.
         self._su = np.flatnonzero(su), hy_rows[su], np.eye(d)[hy_cols[su] - ns]
         self._us = np.flatnonzero(us), hy_cols[us], np.eye(d)[hy_rows[us] - ns]
-        self._z = np.zeros((n, NS + NU, d))
+        # Templates of the per-thread scratch arrays (:meth:`_scratch`): E_k fixed, S_0 = 0.
+        self._z0 = np.zeros((n, NS + NU, d))
         for k in range(n):
-            self._z[k, NS:, NU * k : NU * k + NU] = np.eye(NU)
+            self._z0[k, NS:, NU * k : NU * k + NU] = np.eye(NU)
         # Fast path, when hess Phi couples states only within a step (the risk and goal terms
         # read each step's position alone) and never states with commands: then
         # S^T (hess_ss) S = sum_j S_j^T H_j S_j, and H_j (j < N) is added to the state block of
@@ -80,9 +82,24 @@ class SequenceHessian:
             # Flat index into the (n + 1, 6, 6) stage blocks of each nonzero of hess_ss.
             self._fold_k = self._ss[0]
             self._fold_at = (step_r + 1) * m * m + (hy_rows[ss] % NS) * m + hy_cols[ss] % NS
-            self._g = np.zeros((n + 1, m, m))
-            self._zf = np.zeros((n + 1, m, d))
-            self._zf[:n] = self._z
+            self._zf0 = np.zeros((n + 1, m, d))
+            self._zf0[:n] = self._z0
+        self._local = threading.local()
+
+    def _scratch(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """This thread's ``(g, zf, z)`` work arrays (made from the templates on its first call):
+        one instance is shared by every solve of the structure, in any thread."""
+        try:
+            return self._local.scratch
+        except AttributeError:
+            pass
+        m = NS + NU
+        if self._folded:
+            got = (np.zeros((self.n + 1, m, m)), self._zf0.copy(), self._z0)
+        else:
+            got = (self._z0, self._z0, self._z0.copy())
+        self._local.scratch = got
+        return got
 
     def __call__(self, x: FloatArray, p: FloatArray) -> tuple[float, FloatArray, FloatArray]:
         """Value, gradient and exact Hessian (symmetric) at ``x``."""
@@ -104,11 +121,11 @@ class SequenceHessian:
     ) -> FloatArray:
         """``S^T hess_ss S + sum_k Z_k^T G_k Z_k`` with hess_ss folded into the stage blocks."""
         n, d = self.n, self.dim
-        g = self._g  # G_0..G_{N-1}, then the state block of step N (not re-entrant)
+        g, zf, _ = self._scratch()  # G_0..G_{N-1}, then the state block of step N
         g[:n] = g_stages
         g[n] = 0.0
         g.reshape(-1)[self._fold_at] += hy_nz[self._fold_k]
-        zf = self._zf  # Z_0..Z_{N-1}, then [S_N; 0]
+        # zf: Z_0..Z_{N-1}, then [S_N; 0]
         zf[1:, :NS] = s3
         t = g @ zf
         h: FloatArray = zf.reshape(-1, d).T @ t.reshape(-1, d)
@@ -128,7 +145,7 @@ class SequenceHessian:
         if k.size:
             h += e.T @ (hy_nz[k][:, None] * s.take(c, 0))
         # Stage blocks: Z_k = [S_k; E_k] with S_0 = 0 (s_0 is given).
-        z = self._z  # E_k fixed, S_0 = 0; rows of S_1..S_{N-1} refreshed (not re-entrant)
+        z = self._scratch()[2]  # E_k fixed, S_0 = 0; rows of S_1..S_{N-1} refreshed
         z[1:, :NS] = s3[:-1]
         t = g_stages @ z
         h += z.reshape(-1, d).T @ t.reshape(-1, d)

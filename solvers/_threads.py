@@ -11,8 +11,9 @@ and restored afterwards; without ``threadpoolctl`` it is a no-op.
 from __future__ import annotations
 
 import contextlib
+import threading
 from functools import cache
-from typing import Any
+from typing import Any, ClassVar
 
 
 @cache
@@ -30,26 +31,42 @@ class _Limit:
     The libraries are threadpoolctl's controllers (found once); entry and exit are a few
     direct ``get/set_num_threads`` calls (~1 us) instead of ``ThreadpoolController.limit``
     (~20 us per entry and exit), which matters around a millisecond-scale solve.
+
+    A BLAS thread count is process-wide, and solves may run in several threads at once: the
+    first solve to enter sets the count, the last to leave restores the count it found (a
+    count of solves inside, under a lock), so one thread's exit never lifts the limit under
+    another's solve. Solves asking for different counts at the same time get the first one's.
     """
+
+    _lock: ClassVar[threading.Lock] = threading.Lock()
+    _inside: ClassVar[int] = 0
+    _restore: ClassVar[list[tuple[Any, int]]] = []
 
     def __init__(self, libs: list[Any], n: int) -> None:
         self.libs = libs
         self.n = n
-        self.restore: list[tuple[Any, int]] = []
 
     def __enter__(self) -> None:
-        restore = []
-        for lc in self.libs:
-            old = lc.get_num_threads()
-            if old != self.n:
-                lc.set_num_threads(self.n)
-                restore.append((lc, old))
-        self.restore = restore
+        cls = _Limit
+        with cls._lock:
+            if cls._inside == 0:
+                restore = []
+                for lc in self.libs:
+                    old = lc.get_num_threads()
+                    if old != self.n:
+                        lc.set_num_threads(self.n)
+                        restore.append((lc, old))
+                cls._restore = restore
+            cls._inside += 1
 
     def __exit__(self, *exc: object) -> None:
-        for lc, old in self.restore:
-            lc.set_num_threads(old)
-        self.restore = []
+        cls = _Limit
+        with cls._lock:
+            cls._inside -= 1
+            if cls._inside == 0:
+                for lc, old in cls._restore:
+                    lc.set_num_threads(old)
+                cls._restore = []
 
 
 @cache

@@ -53,6 +53,7 @@ no evaluation budget in the SA's sense); ``max_time_s`` is checked between itera
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -240,9 +241,10 @@ def solve_mpc(
                 )
             max_viol = None
         else:
-            solver, n_g = _nlp_solver(graph, smooth, options, max_iter, budget.max_time_s)
+            solver, n_g, lock = _nlp_solver(graph, smooth, options, max_iter, budget.max_time_s)
             extra["build_s"] = time.perf_counter() - t_build
-            x, fs, nit, status, msg, n_evals = _run_nlp(solver, n_g, p, x_start, lo_in, hi_in)
+            with lock:  # one solve at a time per nlpsol instance (_nlp_solver)
+                x, fs, nit, status, msg, n_evals = _run_nlp(solver, n_g, p, x_start, lo_in, hi_in)
             max_viol = None
             if options.risk == "constraint" and x is not None:
                 viol = _violation(graph, x, p)
@@ -583,12 +585,18 @@ def _nlp_solver(
     o: MPCOptions,
     max_iter: int,
     max_time_s: float | None,
-) -> tuple[Any, int]:
+) -> tuple[Any, int, threading.Lock]:
+    """The cached ``nlpsol`` of these options, its constraint count and its lock.
+
+    A CasADi ``nlpsol`` keeps the statistics of its last call on the instance (read by
+    :func:`_run_nlp` after the call), and IPOPT's linear solver (MUMPS) is not re-entrant, so
+    solves of one instance from several threads take its lock, one after the other.
+    """
     import casadi as ca
 
     key = ("mpc-nlp", o.method, o.risk, smooth, max_iter, o.tol, max_time_s)
 
-    def build() -> tuple[Any, int]:
+    def build() -> tuple[Any, int, threading.Lock]:
         drop = ("risk",) if o.risk == "constraint" else ()
         J = graph.expr(smooth=smooth, drop=drop)
         nlp: dict[str, Any] = {"x": graph.x, "p": graph.p, "f": J}
@@ -611,7 +619,7 @@ def _nlp_solver(
             }
             if max_time_s is not None:
                 opts["ipopt.max_wall_time"] = float(max_time_s)
-            return ca.nlpsol("mpc_ipopt", "ipopt", nlp, opts), n_g
+            return ca.nlpsol("mpc_ipopt", "ipopt", nlp, opts), n_g, threading.Lock()
         opts = {
             **base,
             "qpsol": "qrqp",
@@ -625,9 +633,9 @@ def _nlp_solver(
             "tol_du": o.tol,
             "tol_pr": o.tol,
         }
-        return ca.nlpsol("mpc_sqpmethod", "sqpmethod", nlp, opts), n_g
+        return ca.nlpsol("mpc_sqpmethod", "sqpmethod", nlp, opts), n_g, threading.Lock()
 
-    solver: tuple[Any, int] = graph.function(key, build)
+    solver: tuple[Any, int, threading.Lock] = graph.function(key, build)
     return solver
 
 

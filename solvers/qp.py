@@ -61,8 +61,9 @@ passed to Clarabel (or OSQP) and checked between QPs.
 from __future__ import annotations
 
 import math
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -193,6 +194,9 @@ class QPLayout:
     lift: Any = None
     cmd_jac: Any = None
     r: int = 0
+    #: Taken around a solve of the cached cvxpy problem (its parameters and solution are the
+    #: problem object's: one solve at a time); the other back ends share nothing mutable.
+    lock: Any = field(default_factory=threading.Lock)
 
 
 _LINEAR, _SQUARE, _HINGE, _ABS, _HINGE_ABS = range(5)
@@ -572,6 +576,11 @@ def cvxpy_step(
     lay: QPLayout, data: QPData, solver: str = "CLARABEL"
 ) -> tuple[FloatArray, str, bool, int]:
     """Solve the same QP with cvxpy (default Clarabel): ``(dx, status, ok, iterations)``."""
+    with lay.lock:  # the cached problem's parameters and solution: one solve at a time
+        return _cvxpy_step(lay, data, solver)
+
+
+def _cvxpy_step(lay: QPLayout, data: QPData, solver: str) -> tuple[FloatArray, str, bool, int]:
     prob, dx, par = cvxpy_problem(lay)
     par["E"].value = data.E
     par["J"].value = data.J
@@ -592,7 +601,10 @@ def cvxpy_step(
     par["du"].value = data.du
     par["sqrt_prox"].value = np.sqrt(data.prox_diag)
     try:
-        prob.solve(solver=solver)
+        # warm_start=False: cvxpy would otherwise keep the last call's solver object and update
+        # it (Clarabel) or start from the last solution (OSQP): a step would then depend on the
+        # calls before it (Clarabel's differs from a fresh solve's in the last bits).
+        prob.solve(solver=solver, warm_start=False)
     except Exception as exc:  # cvxpy.SolverError and friends: a failed step, not a crash
         return np.full(lay.d, np.nan), f"{type(exc).__name__}: {exc}", False, 0
     ok = prob.status in ("optimal", "optimal_inaccurate") and dx.value is not None

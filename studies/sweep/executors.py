@@ -18,13 +18,11 @@ columns do). Results are yielded as they finish; the caller journals them in the
   rescheduled by dask; one that killed too many (``KilledWorker``) is recorded as an error and
   retried by the next run. Imported only when used.
 
-Thread rule: one episode at a time per process. The compiled-cost caches (their preallocated
-argument buffers) and the OSQP solver objects are process-global and not re-entrant, so two
-episodes must not run in threads of one process at once. The serial and process executors
-never do; the ``LocalCluster`` is started with ``threads_per_worker=1``; and on a user's
-cluster, whose workers may run several threads, every task goes through :func:`run_pinned`,
-which holds a process-wide lock while its episode runs (extra threads then wait rather than
-race). ``tests/faults`` runs two episodes in threads through it and gets the serial results.
+Threads: the library is re-entrant (every cached solver object keeps per-thread buffers or
+its own lock, ``tests/solvers/test_reentrant.py``), so episodes may run in threads of one
+process at once, as on a user's dask cluster whose workers run several threads; nothing here
+takes a lock around an episode. ``tests/faults`` runs two episodes in threads and gets the
+serial results.
 """
 
 from __future__ import annotations
@@ -39,7 +37,6 @@ from studies.sweep.tasks import Task, run_task_safe
 from toolkit.errors import ConfigError
 
 EXECUTORS = ("serial", "process", "dask")
-_EPISODE_LOCK = threading.Lock()
 #: Seconds to wait for a ``--scheduler`` to answer.
 CONNECT_TIMEOUT_S = 10.0
 Result = tuple[str, "dict | None", "str | None"]
@@ -77,9 +74,8 @@ def iter_results(
 
 
 def run_pinned(task: Task) -> Result:
-    """:func:`run_task_safe` under this process's episode lock (the thread rule above)."""
-    with _EPISODE_LOCK:
-        return run_task_safe(task)
+    """:func:`run_task_safe` as a dask task (episodes may share a worker's threads: above)."""
+    return run_task_safe(task)
 
 
 #: Modules a forkserver imports once, before forking the workers.

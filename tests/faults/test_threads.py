@@ -1,8 +1,7 @@
-"""The thread rule (``studies.sweep.executors``): one episode at a time per process.
+"""Episodes in threads of one process (``studies.sweep.executors``: the library is re-entrant).
 
-The compiled-cost caches and the OSQP solver objects are process-global and not re-entrant;
-a user's dask workers may run several threads. Every dask task therefore goes through
-``run_pinned``; two episodes started in threads through it give the serial results.
+A user's dask workers may run several threads; every dask task goes through ``run_pinned``,
+which takes no lock. Two episodes started in threads through it give the serial results.
 """
 
 from __future__ import annotations
