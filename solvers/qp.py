@@ -90,6 +90,8 @@ from .registry import register
 ALPHAS = (1.0, 0.5, 0.25)
 #: OSQP's "no time limit" (it requires a positive value), s.
 _NO_TIME_LIMIT = 1e10
+#: OSQP's ``adaptive_rho_interval`` (iterations between step-size updates).
+OSQP_ADAPTIVE_RHO_INTERVAL = 25
 #: A QP step this small (fraction of the bound widths) counts as convergence.
 _STEP_TOL = 1e-9
 
@@ -351,30 +353,59 @@ def reduce_qp(lay: QPLayout, data: QPData) -> ReducedQP:
     k = sl.size
     ks = code[sl]
     Js = J[sl]
-    rows_a = np.ones(k, dtype=bool)  # t - J dx >= E - off  (every slack)
     rows_b = (ks == _ABS) | (ks == _HINGE_ABS)  # t + J dx >= -E - off
     rows_c = (ks == _HINGE) | (ks == _HINGE_ABS)  # t >= 0
-    eye_k = np.eye(k)
-    blocks = [np.hstack([np.eye(d), np.zeros((d, k))])]
-    lo = [data.dl]
-    blocks.append(np.hstack([-Js, eye_k])[rows_a])
-    lo.append((E[sl] - off[sl])[rows_a])
-    blocks.append(np.hstack([Js, eye_k])[rows_b])
-    lo.append((-E[sl] - off[sl])[rows_b])
-    blocks.append(np.hstack([np.zeros((k, d)), eye_k])[rows_c])
-    lo.append(np.zeros(int(rows_c.sum())))
-    A = sp.csc_matrix(np.vstack(blocks))
-    lo_all = np.concatenate(lo)
+    A = _constraint_matrix(d, Js, rows_b, rows_c)
+    lo_all = np.concatenate(
+        [data.dl, E[sl] - off[sl], (-E[sl] - off[sl])[rows_b], np.zeros(int(rows_c.sum()))]
+    )
     hi_all = np.full(lo_all.size, np.inf)
     hi_all[:d] = data.du
     n = d + k
-    P = np.zeros((n, n))
-    P[:d, :d] = Pd
+    P = sp.csc_matrix(np.triu(Pd))
+    P.resize((n, n))
     q = np.concatenate([g, W[sl]])
     e0, o0 = E[sl], off[sl]
     t0 = np.where(ks == _HINGE, np.maximum(e0, 0.0), np.abs(e0))
     t0 = np.where(ks == _HINGE_ABS, np.maximum(np.abs(e0) - o0, 0.0), t0)
-    return ReducedQP(sp.csc_matrix(np.triu(P)), q, A, lo_all, hi_all, sl, t0)
+    return ReducedQP(P, q, A, lo_all, hi_all, sl, t0)
+
+
+def _constraint_matrix(d: int, Js: FloatArray, rows_b: np.ndarray, rows_c: np.ndarray) -> Any:
+    """``A`` of :func:`reduce_qp` over ``z = (dx, t)`` (CSC), built from its nonzeros.
+
+    Rows: ``dx`` itself (the box), ``t - J dx`` (every slack), ``t + J dx`` (the slacks of
+    ``|.|`` and hinge-abs entries), ``t`` (hinges and hinge-abs). The matrix is the one
+    ``scipy.sparse.csc_matrix`` makes of the dense blocks (the same pattern: the nonzeros of
+    ``J``, and the same values), without forming them.
+    """
+    import scipy.sparse as sp
+
+    k = Js.shape[0]
+    i_j, j_j = np.nonzero(Js)
+    v_j = Js[i_j, j_j]
+    ib = np.flatnonzero(rows_b)
+    ic = np.flatnonzero(rows_c)
+    pos_b = np.cumsum(rows_b) - 1  # row of entry i in the t + J dx block
+    in_b = rows_b[i_j]
+    a0, b0 = d, d + k
+    c0 = b0 + ib.size
+    ar_d, ar_k = np.arange(d), np.arange(k)
+    rows = np.concatenate(
+        [
+            ar_d,
+            a0 + i_j,
+            b0 + pos_b[i_j[in_b]],
+            a0 + ar_k,
+            b0 + np.arange(ib.size),
+            c0 + np.arange(ic.size),
+        ]
+    )
+    cols = np.concatenate([ar_d, j_j, j_j[in_b], d + ar_k, d + ib, d + ic])
+    vals = np.concatenate([np.ones(d), -v_j, v_j[in_b], np.ones(k + ib.size + ic.size)])
+    A = sp.csc_matrix((vals, (rows, cols)), shape=(c0 + ic.size, d + k))
+    A.sort_indices()
+    return A
 
 
 def model_value(lay: QPLayout, data: QPData, dx: FloatArray) -> float:
@@ -491,7 +522,8 @@ def _osqp_solve(qp_: ReducedQP, d: int, o: QPOptions, time_limit: float | None) 
     tl = _NO_TIME_LIMIT if time_limit is None else float(time_limit)
     s.setup(
         P=qp_.P, q=qp_.q, A=qp_.A, l=qp_.lo, u=qp_.hi, verbose=False, eps_abs=o.eps,
-        eps_rel=o.eps, polishing=o.polish, max_iter=o.max_qp_iter, adaptive_rho_interval=25,
+        eps_rel=o.eps, polishing=o.polish, max_iter=o.max_qp_iter,
+        adaptive_rho_interval=OSQP_ADAPTIVE_RHO_INTERVAL,
         warm_starting=o.warm_start, time_limit=tl,
     )  # fmt: skip
     if o.warm_start:  # from the zero step with its slacks: a feasible primal point
@@ -573,14 +605,19 @@ def cvxpy_problem(lay: QPLayout) -> Any:
 
 
 def cvxpy_step(
-    lay: QPLayout, data: QPData, solver: str = "CLARABEL"
+    lay: QPLayout, data: QPData, solver: str = "CLARABEL", **solver_opts: Any
 ) -> tuple[FloatArray, str, bool, int]:
-    """Solve the same QP with cvxpy (default Clarabel): ``(dx, status, ok, iterations)``."""
+    """Solve the same QP with cvxpy (default Clarabel): ``(dx, status, ok, iterations)``.
+
+    ``solver_opts`` go to the solver through ``Problem.solve`` (e.g. OSQP's ``eps_abs``).
+    """
     with lay.lock:  # the cached problem's parameters and solution: one solve at a time
-        return _cvxpy_step(lay, data, solver)
+        return _cvxpy_step(lay, data, solver, solver_opts)
 
 
-def _cvxpy_step(lay: QPLayout, data: QPData, solver: str) -> tuple[FloatArray, str, bool, int]:
+def _cvxpy_step(
+    lay: QPLayout, data: QPData, solver: str, solver_opts: dict[str, Any]
+) -> tuple[FloatArray, str, bool, int]:
     prob, dx, par = cvxpy_problem(lay)
     par["E"].value = data.E
     par["J"].value = data.J
@@ -604,7 +641,7 @@ def _cvxpy_step(lay: QPLayout, data: QPData, solver: str) -> tuple[FloatArray, s
         # warm_start=False: cvxpy would otherwise keep the last call's solver object and update
         # it (Clarabel) or start from the last solution (OSQP): a step would then depend on the
         # calls before it (Clarabel's differs from a fresh solve's in the last bits).
-        prob.solve(solver=solver, warm_start=False)
+        prob.solve(solver=solver, warm_start=False, **solver_opts)
     except Exception as exc:  # cvxpy.SolverError and friends: a failed step, not a crash
         return np.full(lay.d, np.nan), f"{type(exc).__name__}: {exc}", False, 0
     ok = prob.status in ("optimal", "optimal_inaccurate") and dx.value is not None

@@ -13,9 +13,16 @@
   first step is cold (``problem.start()``, no previous plan): it dominates the p95; the
   others are warm-started from the shifted previous plan.
 * ``qp-osqp-vs-cvxpy``: one QP of the ``qp`` solver (the convex model at the warm start of
-  the same problems) through OSQP directly (``update`` + ``solve``) against the same QP stated
-  in cvxpy (parameters assigned, DPP, solved with OSQP at the same tolerance). No target;
-  requirement: OSQP median <= 0.3 ms. Also reported at the planner's ``N = 5``, and the
+  the same problems) through OSQP directly (:func:`solvers.qp.osqp_step`: the reduced QP
+  built, set up and solved) against the same QP stated in cvxpy (parameters assigned, DPP,
+  solved with OSQP with the same settings: tolerance, iteration cap, polishing, adaptive rho).
+  Both set each QP up afresh, as the solver does (each of its QPs is a new linearisation).
+  Target speedup 1 (the direct path must not lose to the modelling layer over the same
+  solver); requirement: OSQP median <= 0.3 ms. Beside it, ``peer_resolve_ms``: cvxpy's
+  default ``warm_start=True`` solving the *same* QP again, which keeps OSQP's factorisation
+  and starts it from its own previous solution (a handful of iterations): that is what the
+  peer used to be timed with, and what made the direct path look 2x slower; it measures no QP
+  the solver meets. Also reported at the planner's ``N = 5``, and the
   default back end (Clarabel on the structured QP) on the same QPs and on one crowded QP (the
   scaling benchmark's M = 50, N = 20 reference situation from its start point, cold) beside
   OSQP at its default 4000-iteration cap and Clarabel given every slack (no working set).
@@ -47,6 +54,8 @@ REQ_REL_COST = 1e-3
 REQ_MPC_MS = 2.0
 REQ_P95_RATIO = 3.0
 REQ_OSQP_MS = 0.3
+#: Our OSQP path over cvxpy + OSQP on the same QP (issue 28): the direct path must not lose.
+TARGET_QP_SPEEDUP = 1.0
 REQ_GRADIENT_MS = 2.0
 
 
@@ -193,30 +202,61 @@ def _qp_data(problem: Any, x0: np.ndarray) -> tuple[Any, Any, Any]:
     return lay, qp.linearise(lay, x0, p, dl, du, o.prox / width**2), o
 
 
-def _qp_times(probs: Any, reps: int) -> tuple[list[float], list[float], list[float], list[int]]:
+def _cvxpy_osqp_options(o: Any) -> dict[str, Any]:
+    """The OSQP settings of :func:`solvers.qp.osqp_step` as cvxpy ``solver_opts``."""
+    from solvers.qp import OSQP_ADAPTIVE_RHO_INTERVAL
+
+    return {
+        "eps_abs": o.eps, "eps_rel": o.eps, "polishing": o.polish, "max_iter": o.max_qp_iter,
+        "adaptive_rho_interval": OSQP_ADAPTIVE_RHO_INTERVAL,
+    }  # fmt: skip
+
+
+def _qp_case(lay: Any, data: Any, o: Any, reps: int, out: dict[str, list[float]]) -> None:
+    """Time one QP: ours, the cold peer, cvxpy's warm re-solve; append to ``out``."""
     from solvers import qp
 
-    ours, peer, diff, iters = [], [], [], []
-    for p, x0 in probs:
-        lay, data, o = _qp_data(p, x0)
-        ours.append(
-            median_ms(
-                lambda lay=lay, data=data, o=o: qp.osqp_step(lay, data, o), repeats=reps, warmup=3
-            )
-        )
+    opts = _cvxpy_osqp_options(o)
+    # Alternated, repeat by repeat: the machine's load falls on both alike.
+    ours, peer = [], []
+    for _ in range(3):
+        qp.osqp_step(lay, data, o)
+        qp.cvxpy_step(lay, data, "OSQP", **opts)
+    for _ in range(max(3, reps // 3)):
+        ours.append(median_ms(lambda: qp.osqp_step(lay, data, o), repeats=3, warmup=0))
         peer.append(
-            median_ms(
-                lambda lay=lay, data=data: qp.cvxpy_step(lay, data, "OSQP"),
-                repeats=max(3, reps // 5),
-                warmup=1,
-            )
+            median_ms(lambda: qp.cvxpy_step(lay, data, "OSQP", **opts), repeats=1, warmup=0)
         )
-        d1, _, _, it = qp.osqp_step(lay, data, o)
-        d2, _, _, _ = qp.cvxpy_step(lay, data, "CLARABEL")
-        m1, m2 = qp.model_value(lay, data, d1), qp.model_value(lay, data, d2)
-        diff.append(abs(m1 - m2) / max(1.0, abs(m2)))
-        iters.append(it)
-    return ours, peer, diff, iters
+    out["ours"].append(statistics.median(ours))
+    out["peer"].append(statistics.median(peer))
+    d1, _, _, it = qp.osqp_step(lay, data, o)
+    _, _, _, it_peer = qp.cvxpy_step(lay, data, "OSQP", **opts)
+    out["iters"].append(it)
+    out["peer_iters"].append(it_peer)
+    # cvxpy's default: the same QP again, OSQP kept and warm-started at its own solution.
+    prob, _, _ = qp.cvxpy_problem(lay)
+    with lay.lock:
+        prob.solve(solver="OSQP", **opts)
+        out["resolve"].append(
+            median_ms(lambda: prob.solve(solver="OSQP", **opts), repeats=5, warmup=1)
+        )
+        out["resolve_iters"].append(int(prob.solver_stats.num_iters or 0))
+    d2, _, _, _ = qp.cvxpy_step(lay, data, "CLARABEL")
+    m1, m2 = qp.model_value(lay, data, d1), qp.model_value(lay, data, d2)
+    out["diff"].append(abs(m1 - m2) / max(1.0, abs(m2)))
+
+
+def _qp_times(probs: Any, reps: int) -> dict[str, list[float]]:
+    import warnings
+
+    out: dict[str, list[float]] = {
+        k: [] for k in ("ours", "peer", "resolve", "diff", "iters", "peer_iters", "resolve_iters")
+    }
+    with warnings.catch_warnings():  # cvxpy's "may be inaccurate" at OSQP's iteration cap
+        warnings.simplefilter("ignore", UserWarning)
+        for p, x0 in probs:
+            _qp_case(*_qp_data(p, x0), reps, out)
+    return out
 
 
 def _clarabel_times(probs: Any, reps: int) -> list[float]:
@@ -285,27 +325,35 @@ def bench_qp_osqp_vs_cvxpy(quick: bool) -> dict[str, Any]:
         )
     )
     with blas_threads(1):
-        ours, peer, diff, iters = _qp_times(probs, reps)
-        ours5, peer5, diff5, iters5 = _qp_times(small, reps)
+        t20 = _qp_times(probs, reps)
+        t5 = _qp_times(small, reps)
         clarabel = _clarabel_times(probs, reps)
         clarabel5 = _clarabel_times(small, reps)
         crowded = _crowded_qp(quick)
-    ours_ms, peer_ms = statistics.median(ours), statistics.median(peer)
+    ours_ms, peer_ms = statistics.median(t20["ours"]), statistics.median(t20["peer"])
+    n5_ours, n5_peer = statistics.median(t5["ours"]), statistics.median(t5["peer"])
     return {
         "ours_ms": ours_ms,
-        "peer": "cvxpy (DPP parameters) + OSQP, same QP and tolerance",
+        "peer": "cvxpy (DPP parameters) + OSQP, same QP and OSQP settings, each QP set up "
+        "afresh (warm_start=False) as the solver does",
         "peer_ms": peer_ms,
         "speedup": peer_ms / ours_ms,
-        "target": None,
-        "requirement": f"OSQP median <= {REQ_OSQP_MS} ms",
+        "target": TARGET_QP_SPEEDUP,
+        "meets_target": peer_ms / ours_ms >= TARGET_QP_SPEEDUP,
+        "requirement": f"speedup >= {TARGET_QP_SPEEDUP:g}; OSQP median <= {REQ_OSQP_MS} ms",
         "meets_abs_ms": ours_ms <= REQ_OSQP_MS,
-        "osqp_iterations_median": float(np.median(iters)),
-        "model_value_rel_diff_vs_clarabel_max": max(diff),
-        "n5_ours_ms": statistics.median(ours5),
-        "n5_peer_ms": statistics.median(peer5),
-        "n5_osqp_iterations_median": float(np.median(iters5)),
-        "n5_meets_abs_ms": statistics.median(ours5) <= REQ_OSQP_MS,
-        "n5_model_value_rel_diff_max": max(diff5),
+        "osqp_iterations_median": float(np.median(t20["iters"])),
+        "peer_osqp_iterations_median": float(np.median(t20["peer_iters"])),
+        "peer_resolve_ms": statistics.median(t20["resolve"]),
+        "peer_resolve_iterations_median": float(np.median(t20["resolve_iters"])),
+        "model_value_rel_diff_vs_clarabel_max": max(t20["diff"]),
+        "n5_ours_ms": n5_ours,
+        "n5_peer_ms": n5_peer,
+        "n5_speedup": n5_peer / n5_ours,
+        "n5_osqp_iterations_median": float(np.median(t5["iters"])),
+        "n5_peer_resolve_ms": statistics.median(t5["resolve"]),
+        "n5_meets_abs_ms": n5_ours <= REQ_OSQP_MS,
+        "n5_model_value_rel_diff_max": max(t5["diff"]),
         "clarabel_ms": statistics.median(clarabel),
         "n5_clarabel_ms": statistics.median(clarabel5),
         **crowded,

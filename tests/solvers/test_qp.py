@@ -366,3 +366,55 @@ def test_bad_options_name_the_option() -> None:
         solvers.get_minimizer("qp", {"qp_max_iter": 0})
     with pytest.raises(ValueError, match="qp_tol"):
         solvers.get_minimizer("qp", {"qp_tol": 0.0})
+
+
+def _dense_reduced_qp(lay, data, r) -> tuple[np.ndarray, np.ndarray]:
+    """``(P, A)`` of :func:`solvers.qp.reduce_qp` written densely, block by block."""
+    d, sl = lay.d, r.slack
+    k, ks, Js = sl.size, lay.code[sl], data.J[sl]
+    rows_b = (ks == qp._ABS) | (ks == qp._HINGE_ABS)
+    rows_c = (ks == qp._HINGE) | (ks == qp._HINGE_ABS)
+    A = np.vstack([
+        np.hstack([np.eye(d), np.zeros((d, k))]),
+        np.hstack([-Js, np.eye(k)]),
+        np.hstack([Js, np.eye(k)])[rows_b],
+        np.hstack([np.zeros((k, d)), np.eye(k)])[rows_c],
+    ])  # fmt: skip
+    Pd = np.diag(data.prox_diag)
+    if lay.square_rows.size:
+        Jq, wq = data.J[lay.square_rows], data.W[lay.square_rows]
+        Pd = Pd + 2.0 * (Jq.T * wq) @ Jq
+    P = np.zeros((d + k, d + k))
+    P[:d, :d] = np.triu(Pd)
+    return P, A
+
+
+@pytest.mark.parametrize("changes", ["l1", "quadratic"])
+@pytest.mark.parametrize(("sid", "t"), CASES)
+def test_reduced_qp_matrices_are_the_dense_blocks(sid: str, t: float, changes: str) -> None:
+    """The CSC matrices built from their nonzeros equal the dense blocks (the same values and
+    the same pattern as ``scipy.sparse.csc_matrix`` of them, so OSQP sees the same QP)."""
+    import scipy.sparse as sp
+
+    for kind in ("sequence", "potential-field"):
+        prob = scenario_problem(sid, t=t, n_steps=5, kind=kind)
+        for x in [prob.start(), *random_points(prob, 2, np.random.default_rng(1))]:
+            lay, data, _ = linearisation(prob, x, changes=changes)
+            r = qp.reduce_qp(lay, data)
+            for got, want in zip((r.P, r.A), _dense_reduced_qp(lay, data, r), strict=True):
+                ref = sp.csc_matrix(want)
+                assert got.shape == ref.shape
+                assert np.array_equal(got.indptr, ref.indptr)
+                assert np.array_equal(got.indices, ref.indices)
+                assert np.array_equal(got.data, ref.data)
+
+
+def test_cvxpy_step_does_not_depend_on_earlier_calls() -> None:
+    """Each cvxpy solve is set up afresh (no solver object kept by cvxpy's warm start)."""
+    prob = scenario_problem("paper-s4", t=5.0, n_steps=5, kind="potential-field")
+    lay, data, _ = linearisation(prob, prob.start())
+    lay.solvers.pop("cvxpy", None)
+    first = [qp.cvxpy_step(lay, data, s)[0] for s in ("CLARABEL", "OSQP")]
+    again = [qp.cvxpy_step(lay, data, s)[0] for s in ("CLARABEL", "OSQP")]
+    for a, b in zip(first, again, strict=True):
+        assert a.tobytes() == b.tobytes()
