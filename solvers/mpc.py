@@ -22,8 +22,10 @@ solution shifted by one command (``ScdSapfConfig.warm_start``).
 **Methods** (``method``):
 
 ``"sqp"`` (default, the fast option)
-    A box-constrained trust-region SQP in this module: exact Hessian of the smooth cost (one
-    CasADi call returning value, gradient and Hessian), eigenvalue-reflected to be positive
+    A box-constrained trust-region SQP in this module: exact Hessian of the smooth cost
+    (through the rollout's stages for a sequence, through the two held commands for the
+    potential-field gains: :class:`_LiftedHessian`, O(M N) instead of O(M^2 N) at M
+    obstacles; else ``casadi.hessian`` of the cost), eigenvalue-reflected to be positive
     definite, the QP over the bounds and a scaled trust-region box solved by a dense primal
     active-set method (:mod:`solvers._boxqp`). Penalty mode only.
 ``"rti"``
@@ -305,7 +307,9 @@ class _SqpFunctions:
     fg: cc.FastFunction  # (x, p) -> [J, grad (d,)]
     f: cc.FastFunction  # (x, p) -> [J]
     dim: int
-    hessian_form: str  # "direct" (casadi.hessian of J) or "sequence" (solvers._sequence_hessian)
+    #: "direct" (casadi.hessian of J), "sequence" (solvers._sequence_hessian) or "lifted"
+    #: (through the held commands, _LiftedHessian)
+    hessian_form: str
 
 
 class _DirectHessian:
@@ -323,6 +327,70 @@ class _DirectHessian:
         return float(fv[0]), g, 0.5 * (h + h.T)
 
 
+class _LiftedHessian:
+    """The exact Hessian of a cost of *held commands*, through the commands.
+
+    For the potential-field decision ``x = (k_1..k_M, V_c)`` every term reads ``x`` only
+    through the two held commands ``c(x) = (psi_c, V_c)`` (the trajectory is their rollout,
+    :mod:`toolkit.cost.parameterisation`), so ``J(x) = Phi(c(x))`` with ``Phi`` the same cost
+    over the commands, and (chain rule)::
+
+        grad J = B^T grad Phi,    H = B^T (hess Phi) B + sum_i (dPhi/dc_i) hess c_i,
+
+    ``B = dc/dx`` (2 x d). ``casadi.hessian`` of the whole ``J`` differentiates the rollout and
+    every obstacle-step term once per decision variable, O(M^2 N) work at M obstacles; here
+    CasADi evaluates ``Phi`` with its 2 x 2 Hessian (O(M N)) and the command map's own
+    curvature (O(M^2) with no factor N), and numpy forms ``H``. The same matrix to rounding
+    (``tests/solvers/test_mpc_internals.py``). The lifting the ``qp`` solver uses for its
+    Jacobian (:func:`solvers.qp.linearise`).
+    """
+
+    def __init__(self, cmd: cc.FastFunction, phi: cc.FastFunction, curv: cc.FastFunction,
+                 dim: int, r: int) -> None:  # fmt: skip
+        self.cmd, self.phi, self.curv = cmd, phi, curv
+        self.dim, self.r = dim, r
+        self.n_instructions = sum(int(f.function.n_instructions()) for f in (cmd, phi, curv))
+
+    def __call__(self, x: FloatArray, p: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+        d, r = self.dim, self.r
+        c, b_nz = self.cmd(x, p)
+        B = b_nz.reshape(d, r).T  # CasADi's column-major nonzeros of the (r, d) matrix
+        fv, gu, hu = self.phi(c, p)
+        (hc,) = self.curv(x, p, gu)
+        h = B.T @ (hu.reshape(r, r, order="F") @ B) + hc.reshape(d, d, order="F")
+        return float(fv[0]), B.T @ gu, 0.5 * (h + h.T)
+
+
+def _lifted_hessian(graph: CompiledCost, smooth: bool) -> _LiftedHessian | None:
+    """:class:`_LiftedHessian` of ``graph`` when its decision holds two commands and has more
+    variables than that (the potential-field gains), else ``None``."""
+    import casadi as ca
+
+    from toolkit.cost.parameterisation import PARAMETERISATIONS
+
+    traj = graph.traj
+    if len(traj.psi_c) != 1 or len(traj.v_c) != 1 or graph.dim <= 2:
+        return None
+    cmds = ca.vertcat(traj.psi_c[0], traj.v_c[0])
+    u = ca.SX.sym("u", 2)
+    # The same cost over free held commands: the "direct" decision's trajectory of u.
+    phi = graph.expr(
+        smooth=smooth, traj=PARAMETERISATIONS["direct"].predict(graph.bk, u.T, graph.ctx)
+    )
+    g = ca.SX.sym("g", 2)
+    cmd = ca.Function("mpc_cmd", [graph.x, graph.p], [cmds, ca.densify(ca.jacobian(cmds, graph.x))])
+    phi_fn = ca.Function(
+        "mpc_phi", [u, graph.p],
+        [phi, ca.densify(ca.gradient(phi, u)), ca.densify(ca.hessian(phi, u)[0])],
+    )  # fmt: skip
+    curv = ca.Function(
+        "mpc_cmd_curv", [graph.x, graph.p, g], [ca.densify(ca.hessian(ca.dot(g, cmds), graph.x)[0])]
+    )
+    return _LiftedHessian(
+        cc.FastFunction(cmd), cc.FastFunction(phi_fn), cc.FastFunction(curv), graph.dim, 2
+    )
+
+
 def _sqp_functions(graph: CompiledCost, smooth: bool) -> _SqpFunctions:
     """Value, value-gradient and exact-Hessian functions of the (smooth) cost, built once.
 
@@ -338,8 +406,11 @@ def _sqp_functions(graph: CompiledCost, smooth: bool) -> _SqpFunctions:
         fg = ca.Function("mpc_fg", [graph.x, graph.p], [J, grad])
         f = ca.Function("mpc_f", [graph.x, graph.p], [J])
         hess: Any
+        lifted = None if graph.kind == "sequence" else _lifted_hessian(graph, smooth)
         if graph.kind == "sequence":
             hess, form = sequence_hessian(graph, smooth), "sequence"
+        elif lifted is not None:
+            hess, form = lifted, "lifted"
         else:
             H = ca.densify(ca.hessian(J, graph.x)[0])
             fgh = ca.Function("mpc_fgh", [graph.x, graph.p], [J, grad, H])

@@ -175,7 +175,37 @@ def test_sqp_uses_the_sequence_hessian_for_sequences_only():
     seq = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="sequence")
     pf = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="potential-field")
     assert M._sqp_functions(seq.compile(), True).hessian_form == "sequence"
-    assert M._sqp_functions(pf.compile(), True).hessian_form == "direct"
+    direct = scenario_problem("paper-s1", t=12.0, n_steps=5, kind="direct")
+    assert M._sqp_functions(pf.compile(), True).hessian_form == "lifted"
+    assert M._sqp_functions(direct.compile(), True).hessian_form == "direct"
+
+
+@pytest.mark.parametrize("smooth", [True, False])
+@pytest.mark.parametrize(("sid", "t", "n"), [("paper-s1", 12.0, 5), ("paper-s3", 8.0, 20)])
+def test_lifted_hessian_is_casadis_hessian_of_the_cost(sid, t, n, smooth):
+    """Through the held commands (potential-field gains): the value, gradient and Hessian of
+    ``casadi.hessian`` of the whole cost, to rounding."""
+    import casadi as ca
+
+    prob = scenario_problem(sid, t=t, n_steps=n, kind="potential-field")
+    graph, p = prob.compile(), prob.parameters()
+    lifted = M._lifted_hessian(graph, smooth)
+    assert lifted is not None
+    J = graph.expr(smooth=smooth)
+    ref = ca.Function(
+        "ref", [graph.x, graph.p],
+        [J, ca.densify(ca.gradient(J, graph.x)), ca.densify(ca.hessian(J, graph.x)[0])],
+    )  # fmt: skip
+    lo, hi = prob.bounds
+    rng = np.random.default_rng(3)
+    for x in [prob.start(), *(lo + rng.random((3, lo.size)) * (hi - lo))]:
+        f, g, h = lifted(x, p)
+        fr, gr, hr = (np.asarray(v, dtype=float) for v in ref(x, p))
+        assert np.array_equal(h, h.T)
+        scale = max(1.0, np.abs(hr).max())
+        np.testing.assert_allclose(f, fr.item(), rtol=1e-14, atol=0)
+        np.testing.assert_allclose(g, gr.ravel(), rtol=0, atol=1e-12 * max(1.0, np.abs(gr).max()))
+        np.testing.assert_allclose(h, 0.5 * (hr + hr.T), rtol=0, atol=1e-12 * scale)
 
 
 @pytest.mark.parametrize("hessian", ["exact", "bfgs"])
