@@ -325,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     if seeds < 1:
         raise SystemExit(f"--seeds: must be >= 1, got {seeds}")
     every = 3 if args.quick else 1
-    from solvers._threads import blas_threads
+    from solvers.parts import blas_threads
 
     with blas_threads(1):
         loop = closed_loop(seeds=seeds)

@@ -140,8 +140,8 @@ def bench_kernel_vs_codegen(quick: bool) -> dict[str, Any]:
 
     import casadi as ca
 
-    from solvers import _casadi_cost as cc
-    from solvers._compiled import CompileUnavailable, compiled_problem, cost_function, toolchain
+    from solvers import parts as cc
+    from solvers.kernels import CompileUnavailable, compiled_problem, cost_function, toolchain
 
     prob = _build(_step(SCENARIO_PARAMS), "default")
     lo, hi = prob.bounds

@@ -4,7 +4,7 @@
   plain ``casadi.Opti`` + IPOPT on the same problems: ``N = 20`` commanded (heading, speed)
   pairs, ``M = 3`` obstacles (``family:multi/seed=0/index=0``), a closed-loop sequence of
   planner steps each warm-started from the shifted previous plan
-  (:func:`solvers._cases.receding_horizon`). The Opti problem is built once with parameters
+  (:func:`solvers.testing.receding_horizon`). The Opti problem is built once with parameters
   from the same term code on MX symbols, IPOPT with the options ``mpc`` uses (``tol = 1e-8``,
   ``bound_relax_factor = 0``, 50 iterations). Target speedup 5; requirements: the true cost
   ours reaches at most 1e-3 (relative) above the peer's (one-sided: a peer stopped by its
@@ -31,7 +31,7 @@
   2-point finite differences of ``evaluate`` (the usual way without exact derivatives).
   Requirement: median <= 2 ms.
 
-BLAS runs on one thread (``solvers._threads``). The machine is shared: compare ratios.
+BLAS runs on one thread (``solvers.parts.blas_threads``). The machine is shared: compare ratios.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ REQ_GRADIENT_MS = 2.0
 def _mpc_problems(count: int) -> tuple[tuple[Any, np.ndarray], ...]:
     """``count`` consecutive warm-started N=20, M=3 steps (driven by the mpc IPOPT solution)."""
     import solvers
-    from solvers._cases import receding_horizon
+    from solvers.testing import receding_horizon
 
     ip = solvers.get_minimizer("mpc", {"method": "ipopt"})
     seq = receding_horizon(
@@ -128,8 +128,7 @@ class OptiPeer:
 def bench_mpc_fast_vs_opti(quick: bool) -> dict[str, Any]:
     """``mpc`` (own SQP) vs ``casadi.Opti`` + IPOPT on warm-started N=20, M=3 steps."""
     import solvers
-    from solvers._start import local_start
-    from solvers._threads import blas_threads
+    from solvers.parts import blas_threads, local_start
 
     count, reps = (4, 5) if quick else (10, 15)
     probs = _mpc_problems(count)
@@ -312,8 +311,8 @@ def _crowded_qp(quick: bool) -> dict[str, Any]:
 def bench_qp_osqp_vs_cvxpy(quick: bool) -> dict[str, Any]:
     """One QP of the ``qp`` solver: OSQP directly vs the same QP through cvxpy."""
     import solvers
-    from solvers._cases import receding_horizon
-    from solvers._threads import blas_threads
+    from solvers.parts import blas_threads
+    from solvers.testing import receding_horizon
 
     count, reps = (4, 20) if quick else (10, 60)
     probs = _mpc_problems(count)
@@ -368,7 +367,7 @@ def bench_gradient_step(quick: bool) -> dict[str, Any]:
     from scipy.optimize import Bounds, minimize
 
     import solvers
-    from solvers._threads import blas_threads
+    from solvers.parts import blas_threads
     from studies.optimisers import record_problems
     from toolkit.optim import Budget
 

@@ -177,7 +177,7 @@ def bench_planner_step(quick: bool) -> dict[str, Any]:
 
 def _evaluate_us(problem: Any, quick: bool) -> dict[str, Any]:
     """One SA level, ``evaluate`` of (135, d) in the SA's layout: numpy and compiled, in us."""
-    from solvers._compiled import CompileUnavailable, compiled_problem
+    from solvers.kernels import CompileUnavailable, compiled_problem
 
     lo, hi = problem.bounds
     P = lo[:, None] + (hi - lo)[:, None] * np.random.default_rng(0).random((problem.dim, 135))
@@ -367,7 +367,7 @@ def _risky(m: int, n: int) -> Any:
 def _kernel_build(problem: Any) -> dict[str, Any]:
     """The SA's compiled kernel of this structure: width, seconds in the compiler in this run
     (0.0 when it came from the disk cache) and from problem to loaded kernel."""
-    from solvers._compiled import CompileUnavailable, kernel_for
+    from solvers.kernels import CompileUnavailable, kernel_for
 
     if problem is None:
         return {"compiled": False, "why": "no risk flagged"}

@@ -16,7 +16,7 @@
   ``overhead_fraction = overhead / trial time``, target < 5 % (``speedup`` target
   19 = 0.95 / 0.05). Beside it, the **builds per trial**: cost graphs built and C kernels
   loaded during each trial (``solvers.build_counts()``; where that counter is absent, the
-  kernel libraries loaded, ``solvers._compiled``), so a trial that recompiles because its
+  kernel libraries loaded, ``solvers.kernels``), so a trial that recompiles because its
   weights changed shows up as builds after the first trial.
 """
 
@@ -144,9 +144,9 @@ def build_count() -> tuple[int, str]:
         return int(c.get("cost_graphs", 0)) + int(c.get("kernels_loaded", 0)), (
             "cost graphs built + C kernels loaded (solvers.build_counts)"
         )
-    from solvers import _compiled
+    from solvers.kernels import kernel_info
 
-    return len(_compiled._LIBS), "C kernel libraries loaded (solvers._compiled)"
+    return kernel_info()["libraries_loaded"], "C kernel libraries loaded (solvers.kernels)"
 
 
 @contextlib.contextmanager

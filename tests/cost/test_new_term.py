@@ -14,7 +14,7 @@ import pytest
 import solvers
 from solvers import _casadi_cost as cc
 from solvers import _compiled, mpc, qp
-from solvers._cases import random_points, scenario_problem
+from solvers.testing import random_points, scenario_problem
 from toolkit.cost import TERMS, AvoidanceProblem, CostConfig, Term, Weights
 
 WEIGHT = 50.0

@@ -6,7 +6,7 @@ and data as parameters), its AD path ``value_and_grad``, the ``gradient`` solver
 MPC's functions of it (value/gradient, and the MPC's own Hessian function), the QP's
 convex-outer/smooth-inner pieces evaluated at the reference point, and the SA's C kernel. Problems are real
 planner steps of each paper scenario (constant-velocity obstacle predictions from the
-scenario files, ``solvers._cases``), at >= 100 random points each; agreement to 1e-9 relative.
+scenario files, ``solvers.testing``), at >= 100 random points each; agreement to 1e-9 relative.
 Derivatives: exact gradients against central finite differences of ``evaluate``.
 """
 
@@ -20,7 +20,7 @@ import pytest
 
 from solvers import _casadi_cost as cc
 from solvers import _compiled, mpc, qp
-from solvers._cases import random_points, scenario_problem
+from solvers.testing import random_points, scenario_problem
 from toolkit.cost import AvoidanceProblem, CostConfig, Weights, build_count, cost_preset
 
 SCENARIOS = ["paper-s1", "paper-s2", "paper-s3", "paper-s4", "paper-s5", "paper-s5-noisy"]

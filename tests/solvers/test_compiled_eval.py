@@ -31,7 +31,7 @@ import pytest
 from problems import Himmelblau
 
 import solvers
-from solvers import _compiled
+from solvers import _compiled, _kernel_cache, _toolchain
 from solvers._codegen import UnsupportedOp, kernel_source
 from solvers._compiled import (
     CompiledProblem,
@@ -486,7 +486,7 @@ def test_a_failing_compiler_is_tried_once_and_reported(
     why = first.extra["evaluator_fallback"]
     assert first.extra["evaluator"] == "numpy" and "fakecc failed" in why and "error: no" in why
     assert second.extra["evaluator_fallback"] == why and first.success
-    width = _compiled._native_width()
+    width = _toolchain._native_width()
     assert len(log.read_text().split()) == (1 if width == 1 else 2)  # vector, then scalar C
 
 
@@ -594,7 +594,7 @@ def test_the_compiler_runs_once_per_structure(
             calls.append(cmd)
         return real(cmd, *a, **kw)
 
-    monkeypatch.setattr(_compiled.subprocess, "run", counting)
+    monkeypatch.setattr(_kernel_cache.subprocess, "run", counting)
     try:
         problems = paper_problems["paper-s2"]
         ks = [kernel_for(p) for p in problems]  # three steps of one episode: one structure
@@ -612,7 +612,7 @@ def test_the_compiler_runs_once_per_structure(
 def test_non_finite_step_data_is_evaluated_by_numpy(paper_problems: dict, toolchain_or_skip: Any):
     # The kernel's fmin/fmax would turn a NaN radius into a finite value; numpy propagates it,
     # so a step with non-finite data runs on problem.evaluate and the solve fails, as it should.
-    from solvers._cases import with_nan_data
+    from solvers.testing import with_nan_data
 
     problem = with_nan_data(paper_problems["paper-s4"][0], "radius")
     res = _sa(problem, "compiled", 0)

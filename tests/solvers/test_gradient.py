@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers._cases import CountingProblem, scenario_problem, with_nan_data
+from solvers.testing import CountingProblem, scenario_problem, with_nan_data
 from toolkit.optim import STATUS_BUDGET, STATUS_FAILED, STATUS_OK, Budget
 
 CASES = [("paper-s1", 12.0, "potential-field"), ("paper-s4", 5.0, "direct"),

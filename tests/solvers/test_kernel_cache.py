@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers import _compiled
-from solvers._cases import scenario_problem
+from solvers import _compiled, _kernel_cache
 from solvers._compiled import CompileUnavailable, cache_dir, compiled_evaluator, kernel_for
+from solvers.testing import scenario_problem
 
 
 @pytest.fixture
@@ -83,7 +83,7 @@ def test_a_directory_of_another_user_is_refused(
 ) -> None:
     cache.mkdir(mode=0o700)
     me = os.geteuid()
-    monkeypatch.setattr(_compiled, "_uid", lambda: me + 1)
+    monkeypatch.setattr(_kernel_cache, "_uid", lambda: me + 1)
     with pytest.raises(CompileUnavailable, match=rf"owned by uid {me}, not by this user"):
         cache_dir()
 
@@ -158,7 +158,7 @@ def test_a_kernel_writable_by_others_or_an_open_key_is_refused(
     _compiled.load_kernel(k.path)  # restored: loads
     (cache / "signing.key").chmod(0o644)
     _compiled.clear_cache()
-    _compiled._KEYS.clear()
+    _kernel_cache._KEYS.clear()
     with pytest.raises(CompileUnavailable, match=r"signing.key has mode 0644.*refused"):
         _compiled.load_kernel(k.path)
 
@@ -170,7 +170,7 @@ def test_the_cache_is_capped_least_recently_used_first(
     dead = cache / ".cost-x.so.abc.tmp"  # a build that died an hour ago
     dead.write_bytes(b"partial")
     os.utime(dead, (0, 0))
-    monkeypatch.setattr(_compiled, "CACHE_MAX_BYTES", old.path.stat().st_size + 1)
+    monkeypatch.setattr(_kernel_cache, "CACHE_MAX_BYTES", old.path.stat().st_size + 1)
     new = kernel_for(_problem("paper-s1", 9.0))  # another structure: a second kernel
     assert new.path != old.path and new.path.exists() and new.path.with_suffix(".so.mac").exists()
     assert not old.path.exists() and not old.path.with_name(old.path.name + ".mac").exists()

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers._cases import CountingProblem, scenario_problem, with_nan_data
 from solvers._start import local_start
+from solvers.testing import CountingProblem, scenario_problem, with_nan_data
 from toolkit.cost import AvoidanceProblem
 from toolkit.optim import STATUS_BUDGET, STATUS_FAILED, STATUS_OK, Budget
 
@@ -203,7 +203,7 @@ def bench_steps():
     """The ``mpc-fast-vs-opti`` benchmark's problems (studies/bench/optimisers.py): ten
     closed-loop N = 20 steps of family:multi/seed=0/index=0 from t = 2 s, driven by IPOPT; the
     first is cold (x0 = the no-avoidance start), the others warm (the shifted plan)."""
-    from solvers._cases import receding_horizon
+    from solvers.testing import receding_horizon
 
     ip = solvers.get_minimizer("mpc", {"method": "ipopt"})
     seq = receding_horizon(

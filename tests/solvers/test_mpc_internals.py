@@ -17,8 +17,8 @@ import solvers
 from solvers import _casadi_cost as cc
 from solvers import mpc as M
 from solvers._boxqp import solve_box_qp, solve_box_qp_pdas, solve_box_qp_primal
-from solvers._cases import scenario_problem
 from solvers._sequence_hessian import sequence_hessian
+from solvers.testing import scenario_problem
 from toolkit.optim import STATUS_OK
 
 

@@ -15,7 +15,7 @@ import pytest
 
 import solvers
 from solvers import qp
-from solvers._cases import CountingProblem, random_points, scenario_problem, with_nan_data
+from solvers.testing import CountingProblem, random_points, scenario_problem, with_nan_data
 from toolkit.cost import CostConfig, cost_preset
 from toolkit.optim import STATUS_BUDGET, STATUS_FAILED, STATUS_OK, Budget
 

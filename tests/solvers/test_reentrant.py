@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers._cases import scenario_problem
+from solvers.testing import scenario_problem
 from toolkit.optim import Budget
 
 N_THREADS = 4

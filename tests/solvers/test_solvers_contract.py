@@ -286,7 +286,7 @@ AVOIDANCE_BUDGET = Budget(max_evals=300)
 
 
 def _avoidance(case: tuple[str, float, str]):
-    from solvers._cases import scenario_problem
+    from solvers.testing import scenario_problem
 
     sid, t, kind = case
     return scenario_problem(sid, t=t, n_steps=5, kind=kind)
@@ -305,7 +305,7 @@ def test_every_solver_can_run_every_avoidance_problem() -> None:
 
 
 def test_avoidance_result_is_typed_true_cost_in_bounds_and_counted(method: str, avoidance) -> None:
-    from solvers._cases import CountingProblem
+    from solvers.testing import CountingProblem
 
     problem = CountingProblem(avoidance)
     x0 = avoidance.start()
@@ -331,7 +331,7 @@ def test_avoidance_solves_are_deterministic_per_seed(method: str, avoidance) -> 
 
 
 def test_avoidance_nan_data_is_a_reported_failure(method: str) -> None:
-    from solvers._cases import with_nan_data
+    from solvers.testing import with_nan_data
 
     problem = with_nan_data(_avoidance(AVOIDANCE[0]), "radius")
     res = solvers.minimize(problem, problem.start(), method=method, budget=AVOIDANCE_BUDGET)

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers._cases import scenario_problem
 from solvers._start import CANDIDATES, local_start
+from solvers.testing import scenario_problem
 from studies.episodes import simulate
 from toolkit.cost.parameterisation import ESCAPE_MAX_TURN, escape_gains
 from toolkit.optim import Budget
@@ -195,7 +195,7 @@ def test_local_solvers_leave_the_symmetric_point(method: str) -> None:
 @pytest.mark.parametrize("method", ["gradient", "mpc", "qp"])
 @pytest.mark.parametrize("max_evals", [1, 2, 3, 4, 6, 9])
 def test_start_rows_stay_inside_the_evaluation_budget(method: str, max_evals: int) -> None:
-    from solvers._cases import CountingProblem
+    from solvers.testing import CountingProblem
 
     p = CountingProblem(collinear())
     res = solvers.minimize(p, p.start(), method=method, budget=Budget(max_evals=max_evals))

@@ -1,4 +1,4 @@
-"""Realistic avoidance problems from the scenario files, for tests, benchmarks and studies.
+"""Realistic avoidance problems from the scenario files, for tests, benchmarks and studies (public).
 
 One planner step of a scenario is rebuilt without running the simulator: at time ``t`` the
 AUV is placed on its initial straight course (initial position, heading and speed held), the
