@@ -12,11 +12,11 @@ module only adds :class:`FastFunction`, the low-overhead way to call them, and
 from __future__ import annotations
 
 import threading
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
-from toolkit.optim import FloatArray, Problem, capabilities_of
+from toolkit.optim import CompiledForm, FloatArray, Problem, StructuredProblem, capabilities_of
 
 __all__ = ["FastFunction", "NotCompiled", "compiled_of"]
 
@@ -25,7 +25,7 @@ class NotCompiled(ValueError):
     """The problem does not advertise the ``"compiled"`` capability."""
 
 
-def compiled_of(problem: Problem) -> tuple[Any, FloatArray]:
+def compiled_of(problem: Problem) -> tuple[CompiledForm, FloatArray]:
     """``(problem.compile(), problem.parameters())``.
 
     Raises
@@ -38,7 +38,8 @@ def compiled_of(problem: Problem) -> tuple[Any, FloatArray]:
             f"problem: {type(problem).__name__} does not advertise the 'compiled' capability "
             "(structure_key, compile(), parameters(); e.g. a toolkit.cost.AvoidanceProblem)"
         )
-    return problem.compile(), problem.parameters()  # type: ignore[attr-defined]
+    sp = cast(StructuredProblem, problem)  # the capability says so
+    return sp.compile(), sp.parameters()
 
 
 class FastFunction:

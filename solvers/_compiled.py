@@ -51,11 +51,11 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
-from toolkit.optim import FloatArray, Problem
+from toolkit.optim import FloatArray, Problem, StructuredProblem
 
 from . import _toolchain
 from ._codegen import UnsupportedOp, kernel_source
@@ -134,7 +134,7 @@ class Kernel:
     @staticmethod
     def pack(problem: Problem) -> FloatArray:
         """The kernel's parameter vector of ``problem``: ``problem.parameters()``."""
-        return problem.parameters()  # type: ignore[attr-defined]
+        return cast(StructuredProblem, problem).parameters()
 
     def __call__(self, X: FloatArray, p: FloatArray) -> FloatArray:
         """``J`` at each row of ``X`` (B, d), parameters ``p`` (n_p,) float64 contiguous."""
@@ -199,7 +199,7 @@ def kernel_for(problem: Problem) -> Kernel:
     if why:
         raise CompileUnavailable(why)
     tc = toolchain()
-    key = (problem.structure_key, tc)  # type: ignore[attr-defined]
+    key = (cast(StructuredProblem, problem).structure_key, tc)  # an AvoidanceProblem (above)
     k = _KERNELS.get(key)
     if k is not None:
         return k
@@ -227,7 +227,7 @@ def cost_function(problem: Problem) -> tuple[Any, int]:
     evaluation and code generation of the same cost (``studies.bench.cost``)."""
     import casadi as ca
 
-    graph = problem.compile()  # type: ignore[attr-defined]
+    graph = cast(StructuredProblem, problem).compile()
     # Terms rebuild some subexpressions (e.g. the wrapped first heading change of the rollout
     # and of the heading term); CSE merges them: ~13 % fewer statements, the same values.
     fn = ca.Function("J", [graph.x, graph.p], [ca.cse(graph.expr())])
@@ -240,7 +240,7 @@ def _build(problem: Problem, tc: Toolchain) -> Kernel:
         import casadi  # noqa: F401
     except ImportError as exc:  # pragma: no cover - casadi is a hard dependency
         raise CompileUnavailable(f"casadi is not importable: {exc}") from exc
-    graph = problem.compile()  # type: ignore[attr-defined]
+    graph = cast(StructuredProblem, problem).compile()
     s = graph.key
     fn, dim = cost_function(problem)
     cache_dir()  # a refused cache directory is the reason, not a broken vector ISA

@@ -62,12 +62,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-from toolkit.cost import CompiledCost
 from toolkit.optim import (
     STATUS_BUDGET,
     STATUS_FAILED,
     STATUS_OK,
     Budget,
+    CompiledForm,
     FloatArray,
     OptimizeResult,
     Problem,
@@ -342,7 +342,7 @@ class _LiftedHessian:
         return float(fv[0]), B.T @ gu, 0.5 * (h + h.T)
 
 
-def _lifted_hessian(graph: CompiledCost, smooth: bool) -> _LiftedHessian | None:
+def _lifted_hessian(graph: CompiledForm, smooth: bool) -> _LiftedHessian | None:
     """:class:`_LiftedHessian` of ``graph`` when its decision holds two commands and has more
     variables than that (the potential-field gains), else ``None``."""
     import casadi as ca
@@ -372,7 +372,7 @@ def _lifted_hessian(graph: CompiledCost, smooth: bool) -> _LiftedHessian | None:
     )
 
 
-def _sqp_functions(graph: CompiledCost, smooth: bool) -> _SqpFunctions:
+def _sqp_functions(graph: CompiledForm, smooth: bool) -> _SqpFunctions:
     """Value, value-gradient and exact-Hessian functions of the (smooth) cost, built once.
 
     The Hessian of a sequence decision is assembled from the rollout's stage structure
@@ -406,7 +406,7 @@ def _sqp_functions(graph: CompiledCost, smooth: bool) -> _SqpFunctions:
 
 
 def _nlp_solver(
-    graph: CompiledCost,
+    graph: CompiledForm,
     smooth: bool,
     o: MPCOptions,
     max_iter: int,
@@ -502,7 +502,7 @@ def _run_nlp(
     return x, f, nit, status, rs, n_evals
 
 
-def _violation(graph: CompiledCost, x: FloatArray, p: FloatArray) -> float:
+def _violation(graph: CompiledForm, x: FloatArray, p: FloatArray) -> float:
     """Largest ``mask * (R_ij - l_ij)`` at ``x`` (m; <= 0 when every constraint holds)."""
     import casadi as ca
 

@@ -68,12 +68,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from toolkit.cost import CompiledCost, outer_value
+from toolkit.cost import outer_value
 from toolkit.optim import (
     STATUS_BUDGET,
     STATUS_FAILED,
     STATUS_OK,
     Budget,
+    CompiledForm,
     FloatArray,
     OptimizeResult,
     Problem,
@@ -206,7 +207,7 @@ _CODE = {"linear": _LINEAR, "square": _SQUARE, "hinge": _HINGE, "abs": _ABS,
          "hinge-abs": _HINGE_ABS}  # fmt: skip
 
 
-def _layout(graph: CompiledCost, changes: str) -> QPLayout:
+def _layout(graph: CompiledForm, changes: str) -> QPLayout:
     import casadi as ca
 
     def build() -> QPLayout:

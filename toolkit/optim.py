@@ -11,6 +11,7 @@ The shape follows ``scipy.optimize``: one result type for every method, with the
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -78,6 +79,46 @@ def capabilities_of(problem: object) -> frozenset[str]:
 
 
 @runtime_checkable
+class CompiledForm(Protocol):
+    """What the solvers use of a problem's compiled cost (:class:`toolkit.cost.CompiledCost`).
+
+    * ``key``, ``kind``, ``dim``, ``smooth``: the structure key, the decision's
+      parameterisation, its dimension ``d`` and whether the configuration is the smooth
+      variant.
+    * ``x`` (d, 1), ``p`` (n_p, 1): the CasADi decision and parameter symbols; ``ctx``, ``bk``,
+      ``traj``: the context over ``p``, the CasADi backend and the trajectory of ``x``.
+    * ``expr()``, ``margin()``, ``pieces()``: ``J(x, p)`` (Eq. 20), the risk margins and the
+      terms' convex pieces, as expressions; ``function(name, build)``: an object the solvers
+      build once per structure and keep here; ``value_function()`` and
+      ``value_grad_function()``: ``J`` and ``(J, dJ/dx)`` as CasADi functions of ``(x, p)``.
+    """
+
+    key: Any
+    kind: str
+    dim: int
+    smooth: bool
+    x: Any
+    p: Any
+    ctx: Any
+    bk: Any
+    traj: Any
+
+    def expr(
+        self, *, smooth: bool = False, drop: tuple[str, ...] = (), traj: Any = None
+    ) -> Any: ...
+
+    def margin(self, *, smooth: bool = False) -> Any: ...
+
+    def pieces(self) -> list[Any]: ...
+
+    def function(self, name: Hashable, build: Callable[[], Any]) -> Any: ...
+
+    def value_function(self, smooth: bool = False) -> Any: ...
+
+    def value_grad_function(self, smooth: bool = False) -> Any: ...
+
+
+@runtime_checkable
 class StructuredProblem(Problem, Protocol):
     """A problem with a compiled cost (capabilities ``"compiled"``, usually ``"gradient"`` too).
 
@@ -85,7 +126,7 @@ class StructuredProblem(Problem, Protocol):
     * ``structure_key``: hashable; two problems with equal keys share one compiled cost
       (shapes and term choices only, never data or weights).
     * ``compile()``: the compiled cost of the structure (built once per key, then cached);
-      see :class:`toolkit.cost.CompiledCost`.
+      a :class:`CompiledForm` (:class:`toolkit.cost.CompiledCost`).
     * ``parameters()``: this problem's parameter vector ``p`` for that compiled cost, shape
       ``(n_p,)``, so that ``compile().value(x, p)`` equals ``evaluate(x[None])[0]``.
     """
@@ -96,7 +137,7 @@ class StructuredProblem(Problem, Protocol):
     @property
     def structure_key(self) -> Any: ...
 
-    def compile(self) -> Any: ...
+    def compile(self) -> CompiledForm: ...
 
     def parameters(self) -> FloatArray: ...
 

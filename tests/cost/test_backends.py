@@ -215,3 +215,13 @@ def test_parameters_are_the_raveled_fields_weights_and_numbers(name):
         got = lay.pack(ctx, cost)
         assert got.dtype == np.float64 and got.shape == (lay.n_p,)
         assert got.tobytes() == want.tobytes()
+
+
+def test_the_compiled_cost_is_the_solvers_compiled_form():
+    """``toolkit.optim.CompiledForm`` (what solvers use; mypy checks it statically too)."""
+    from solvers.testing import scenario_problem
+    from toolkit.optim import CompiledForm, StructuredProblem
+
+    prob = scenario_problem("paper-s1", t=12.0, n_steps=5)
+    assert isinstance(prob, StructuredProblem)
+    assert isinstance(prob.compile(), CompiledForm)

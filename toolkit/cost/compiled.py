@@ -30,7 +30,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from toolkit.cost.config import CostConfig
 from toolkit.cost.context import CostContext
 from toolkit.cost.parameterisation import PARAMETERISATIONS, Trajectory
 from toolkit.cost.terms import Settings, Term, convex_outer, total_cost
+
+if TYPE_CHECKING:
+    from toolkit.optim import CompiledForm
 
 __all__ = [
     "CompiledCost",
@@ -361,3 +364,9 @@ def clear_cache() -> None:
     """Forget every compiled cost of this process (tests use it to count builds)."""
     with _LOCK:
         _COSTS.clear()
+
+
+if TYPE_CHECKING:  # a CompiledCost is what the solvers use: mypy checks it here
+
+    def _is_compiled_form(c: CompiledCost) -> CompiledForm:
+        return c
