@@ -11,11 +11,12 @@ module only adds :class:`FastFunction`, the low-overhead way to call them, and
 
 from __future__ import annotations
 
-from typing import Any
+import threading
+from typing import Any, cast
 
 import numpy as np
 
-from toolkit.optim import FloatArray, Problem, capabilities_of
+from toolkit.optim import CompiledForm, FloatArray, Problem, StructuredProblem, capabilities_of
 
 __all__ = ["FastFunction", "NotCompiled", "compiled_of"]
 
@@ -24,7 +25,7 @@ class NotCompiled(ValueError):
     """The problem does not advertise the ``"compiled"`` capability."""
 
 
-def compiled_of(problem: Problem) -> tuple[Any, FloatArray]:
+def compiled_of(problem: Problem) -> tuple[CompiledForm, FloatArray]:
     """``(problem.compile(), problem.parameters())``.
 
     Raises
@@ -37,7 +38,8 @@ def compiled_of(problem: Problem) -> tuple[Any, FloatArray]:
             f"problem: {type(problem).__name__} does not advertise the 'compiled' capability "
             "(structure_key, compile(), parameters(); e.g. a toolkit.cost.AvoidanceProblem)"
         )
-    return problem.compile(), problem.parameters()  # type: ignore[attr-defined]
+    sp = cast(StructuredProblem, problem)  # the capability says so
+    return sp.compile(), sp.parameters()
 
 
 class FastFunction:
@@ -47,26 +49,45 @@ class FastFunction:
     returns copies of the outputs' nonzeros as flat arrays (a sparse output gives its
     nonzeros in CasADi's column-major order). About 10x less overhead than ``Function.__call__``
     (a few microseconds instead of tens), which matters at ~100 calls per planner step.
-    Not re-entrant: one call at a time per instance.
+
+    Re-entrant: every thread gets its own buffers (a ``casadi.FunctionBuffer``, which checks
+    out its own work memory of the function, and its own argument and result arrays), made on
+    the thread's first call. One instance is cached per structure
+    (:meth:`toolkit.cost.CompiledCost.function`) and shared by every solve of the process, so
+    solves in several threads never write into each other's arguments or read each other's
+    results (``tests/solvers/test_reentrant.py``).
     """
 
     def __init__(self, fn: Any) -> None:
         self.function = fn
-        self._buf, self._eval = fn.buffer()
-        self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        for i, a in enumerate(self._args):
-            self._buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
-        for i, r in enumerate(self._res):
-            self._buf.set_res(i, memoryview(r))  # type: ignore[arg-type]
+        self._local = threading.local()
+
+    def _buffers(self) -> tuple[list[FloatArray], Any, list[FloatArray]]:
+        """This thread's ``(argument arrays, evaluate, result arrays)``, made once."""
+        fn = self.function
+        buf, ev = fn.buffer()
+        args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(args):
+            buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
+        for i, r in enumerate(res):
+            buf.set_res(i, memoryview(r))  # type: ignore[arg-type]
+        # The buffer object must outlive its evaluate callable: kept with it.
+        state = (args, ev, res, buf)
+        self._local.state = state
+        return args, ev, res
 
     def __call__(self, *args: Any) -> list[FloatArray]:
         return [r.copy() for r in self.views(*args)]
 
     def views(self, *args: Any) -> list[FloatArray]:
-        """Like calling, but the outputs are the instance's own buffers (no copies): valid
-        only until the next call, for callers that consume them at once."""
-        for buf, a in zip(self._args, args, strict=True):
+        """Like calling, but the outputs are this thread's own buffers (no copies): valid
+        only until this thread's next call, for callers that consume them at once."""
+        try:
+            bufs, ev, res, _ = self._local.state
+        except AttributeError:
+            bufs, ev, res = self._buffers()
+        for buf, a in zip(bufs, args, strict=True):
             buf[:] = a.reshape(-1) if isinstance(a, np.ndarray) else np.ravel(a)
-        self._eval()
-        return self._res
+        ev()
+        return res

@@ -36,9 +36,9 @@ Equal budget: the planner's ``max_evals = 1760`` for every solver. SA uses all o
 annealing stops at it, gradient counts every value-and-gradient call and usually converges
 well before it. MPC and QP evaluate the cost through their own CasADi graphs (value,
 gradient, Hessian, Jacobians), which are not ``evaluate`` rows; they use 2 (MPC) or at most
-10 (QP, 3 QPs) rows of the budget besides the start rule's candidates (``solvers._start``);
+10 (QP, 3 QPs) rows of the budget besides the start rule's candidates (``solvers.parts.local_start``);
 their iterations are reported beside the evaluations, and their time in ``auvoa bench``.
-BLAS runs on one thread throughout (``solvers._threads``), the same for every solver.
+BLAS runs on one thread throughout (``solvers.parts.blas_threads``), the same for every solver.
 """
 
 from __future__ import annotations
@@ -423,7 +423,7 @@ def cmd_optimisers(args: argparse.Namespace) -> int:
         check_output_file(out / PAGE, "--out")
     every = 3 if args.quick else 1
     preload_scipy()
-    from solvers._threads import blas_threads
+    from solvers.parts import blas_threads
 
     with blas_threads(1), Progress(len(SCENARIOS) + 2, "auvoa optimisers") as progress:
         loop = closed_loop(seeds=seeds, progress=progress)
