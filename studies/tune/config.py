@@ -51,6 +51,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from studies.redact import redact_url as redact_storage  # the one redaction (studies.redact)
 from studies.sweep.config import stable_hash
 from toolkit.errors import ConfigError, from_pydantic
 from toolkit.limits import MAX_SEED, MAX_TRIALS
@@ -281,20 +282,6 @@ def _drop_none(obj: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- storage URLs
-_USERINFO = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*://)([^/?#@]*)@")
-_QUERY_PASSWORD = re.compile(r"([?&]password=)[^&#]*", re.IGNORECASE)
-
-
-def redact_storage(url: str) -> str:
-    """``url`` with its password replaced by ``***`` (in the user info or a ``password=`` query
-    parameter), for messages, logs and files: ``postgresql://u:***@host/db``. A journal path or
-    a URL without a password is returned unchanged."""
-    text = str(url)
-    m = _USERINFO.match(text)
-    if m and ":" in m.group(2):
-        user = m.group(2).split(":", 1)[0]
-        text = f"{m.group(1)}{user}:***@{text[m.end() :]}"
-    return _QUERY_PASSWORD.sub(r"\1***", text)
 
 
 def parse_storage(url: str, source: str = "--storage") -> tuple[str, str]:
@@ -316,10 +303,10 @@ def parse_storage(url: str, source: str = "--storage") -> tuple[str, str]:
         if not rest.startswith("/"):
             raise ConfigError(source, "storage", text, "a file:// URL needs an absolute path")
         return "journal", rest
-    if scheme == "sqlite":
-        return "rdb", text
-    if scheme == "postgresql" or scheme.startswith("postgresql+"):
-        return "rdb", text
+    if scheme == "sqlite" or scheme == "postgresql" or scheme.startswith("postgresql+"):
+        from studies.tune.rdb import check_rdb_url
+
+        return "rdb", check_rdb_url(text, source)
     raise ConfigError(
         source,
         "storage",

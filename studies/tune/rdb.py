@@ -57,6 +57,52 @@ PENDING_RETRY_S = 60.0
 SCHEMA_ATTEMPTS = 5
 
 
+def check_rdb_url(url: str, source: str = "--storage") -> str:
+    """``url`` if SQLAlchemy can read it as a storage several workers can share; else a
+    :class:`~toolkit.errors.ConfigError` naming ``source`` and the redacted URL (never the
+    password): a port that is not a number, a password holding an unencoded ``@`` (SQLAlchemy
+    would take its tail for the host), an in-memory SQLite database (each process, and each
+    of Optuna's connections, would see its own empty database)."""
+    from sqlalchemy.engine import make_url
+
+    from studies.redact import redact_text, redact_url
+    from toolkit.errors import ConfigError
+
+    shown = redact_url(url)
+    tail = url.split("://", 1)[1] if "://" in url else url
+    host_part = tail.rsplit("@", 1)[-1].split("/", 1)[0].split("?", 1)[0]
+    port = host_part.rsplit("]", 1)[-1].rpartition(":")[2] if ":" in host_part else ""
+    if port and not port.isdigit():
+        raise ConfigError(source, "storage", shown, f"port {port!r} is not a number")
+    try:
+        u = make_url(url)
+    except Exception as exc:  # sqlalchemy.exc.ArgumentError, ValueError
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError(
+            source, "storage", shown, f"not a database URL: {redact_text(reason, url)}"
+        ) from None
+    if u.host and "@" in u.host:
+        raise ConfigError(
+            source,
+            "storage",
+            shown,
+            "the user info holds more than one '@': percent-encode an '@' of the password as %40",
+        )
+    if u.get_backend_name() == "sqlite" and u.database in (None, "", ":memory:"):
+        raise ConfigError(
+            source,
+            "storage",
+            shown,
+            "an in-memory SQLite database cannot hold a study (it vanishes with its "
+            "connection): name a file, sqlite:///tune.db",
+        )
+    if u.get_backend_name() == "sqlite" and "mode=memory" in str(u.query.get("mode", "")):
+        raise ConfigError(
+            source, "storage", shown, "an in-memory SQLite database cannot hold a study"
+        )
+    return url
+
+
 def rdb_storage(url: str, *, heartbeat_s: int, grace_s: int) -> Any:
     """``RDBStorage`` with Optuna's heartbeat and retry of stale trials."""
     import optuna

@@ -36,7 +36,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from studies.tune.config import TuneConfig, parse_storage, redact_storage
+from studies.redact import redact_text
+from studies.redact import redact_url as redact_storage
+from studies.tune.config import TuneConfig, parse_storage
 from toolkit.errors import ConfigError, ReportedError
 
 #: Seconds between heartbeats of a running trial (Optuna's ``heartbeat_interval`` on RDB).
@@ -92,13 +94,13 @@ def open_storage(
             "--storage",
             "storage",
             redact_storage(url),
-            f"needs a database driver that is not installed ({exc})",
+            redact_text(f"needs a database driver that is not installed ({exc})", url),
         ) from None
     except Exception as exc:  # sqlalchemy's OperationalError, ArgumentError: bad URL or server
         if type(exc).__module__.split(".")[0] != "sqlalchemy":
             raise
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        reason = reason.replace(url, redact_storage(url))  # sqlalchemy may quote the URL
+        reason = redact_text(reason, url)  # the URL, and the password as the driver prints it
         raise ConfigError(
             "--storage", "storage", redact_storage(url), f"cannot open: {reason}"
         ) from None
