@@ -300,22 +300,25 @@ def cmd_run(args: argparse.Namespace) -> int:
             recorders.append(PredictionRecorder(planner))
             return recorders[-1]
 
-    ep, metrics, toml = run_one(
-        args.scenario,
-        planner=args.planner,
-        solver=args.solver,
-        config=args.config,
-        sets=args.set,
-        seed=args.seed,
-        wrap=wrap,
-        reading=args.reading,
-    )
-    if args.out:
-        write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
-    if args.animate:
-        from studies.animate import write_animation
+    from studies.animate import AnimationProgress
 
-        write_animation(ep, recorders[0], args.animate)
+    with AnimationProgress(args.animate, enabled=bool(args.animate and not args.json)) as prog:
+        ep, metrics, toml = run_one(
+            args.scenario,
+            planner=args.planner,
+            solver=args.solver,
+            config=args.config,
+            sets=args.set,
+            seed=args.seed,
+            wrap=wrap,
+            reading=args.reading,
+        )
+        if args.out:
+            write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
+        if args.animate:
+            from studies.animate import write_animation
+
+            write_animation(ep, recorders[0], args.animate, progress=prog)
     if args.json:
         print(json.dumps(metrics, allow_nan=False))
     else:
