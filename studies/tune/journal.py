@@ -65,11 +65,11 @@ def repair_tail(path: str | Path) -> int:
     A last line that parses as a JSON object (only its newline was lost) is kept and
     completed; a partial line is truncated. The caller holds the journal lock.
     """
-    p = Path(path)
     try:
-        fh = p.open("r+b")
+        fd = os.open(path, os.O_RDWR | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         return 0
+    fh = os.fdopen(fd, "r+b")
     with fh:
         size = os.fstat(fh.fileno()).st_size
         if size == 0:
@@ -96,13 +96,52 @@ def repair_tail(path: str | Path) -> int:
     return dropped
 
 
+def _open_append(path: str | Path) -> int:
+    """A descriptor appending to ``path``, created 0666 & ~umask if missing; a symlink at
+    ``path`` is refused (``O_NOFOLLOW``: ``OSError(ELOOP)`` naming it)."""
+    flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0)
+    try:
+        return os.open(path, flags | getattr(os, "O_NOFOLLOW", 0), 0o666)
+    except OSError as exc:
+        if exc.errno == 40:  # ELOOP
+            raise OSError(
+                exc.errno, "is a symbolic link: refusing to follow it", str(path)
+            ) from None
+        raise
+
+
+def _close(fd: int) -> None:
+    os.close(fd)
+
+
 class RepairingJournalFileBackend(JournalFileBackend):
     """``JournalFileBackend`` whose appends repair a torn tail first (module docstring)."""
 
     def __init__(self, file_path: str, lock_obj: JournalFileOpenLock) -> None:
+        # Created (or opened) without following a symlink: a link planted at the journal's
+        # name in a shared directory cannot turn the appends onto another file.
+        _close(_open_append(file_path))
         super().__init__(file_path, lock_obj=lock_obj)
         self._path = file_path
         self._journal_lock = lock_obj
+
+    def read_logs(self, log_number_from: int) -> Any:
+        """Optuna's reader; a journal that is not one (bytes that are not UTF-8 JSON, a
+        line glued to a torn one) is a :class:`ValueError` naming the file."""
+        try:
+            yield from super().read_logs(log_number_from)
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(
+                f"{self._path}: not an Optuna journal, or corrupt ({exc}); "
+                "move it aside or name another --storage"
+            ) from None
+        except ValueError as exc:
+            if "Invalid log format" not in str(exc):
+                raise
+            raise ValueError(
+                f"{self._path}: corrupt Optuna journal (a line without its end before the "
+                "last); move it aside or name another --storage"
+            ) from None
 
     def append_logs(self, logs: list[dict[str, Any]]) -> None:
         # Optuna's own append, with the repair inside the same lock.
@@ -110,7 +149,7 @@ class RepairingJournalFileBackend(JournalFileBackend):
         self._journal_lock.acquire()
         try:
             repair_tail(self._path)
-            with open(self._path, "ab") as f:
+            with os.fdopen(_open_append(self._path), "ab") as f:
                 f.write(text.encode("utf-8"))
                 f.flush()
                 os.fsync(f.fileno())

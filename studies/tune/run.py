@@ -106,16 +106,25 @@ def open_storage(
         ) from None
 
 
-def _sampler(cfg: TuneConfig, worker: int, n_existing: int = 0) -> Any:
-    """The worker's sampler, seeded from (seed, worker, trials already in the study): a
-    resumed run does not replay the random start-up points of the run it continues."""
-    import numpy as np
+def _sampler(cfg: TuneConfig, worker: int = 0, n_existing: int = 0) -> Any:
+    """The study's sampler: TPE (multivariate) or NSGA-II, seeded per trial from
+    ``(cfg.seed, trial number)`` (:class:`studies.tune.sampler.TrialSeededSampler`), so that no two trials draw
+    alike, whichever worker or process asks, and a rerun draws the same. ``worker`` and
+    ``n_existing`` are kept for callers; the trial number already tells them apart."""
     import optuna
 
-    seed = int(np.random.SeedSequence([cfg.seed, worker, n_existing]).generate_state(1)[0])
+    from studies.tune.sampler import TrialSeededSampler
+
     if cfg.objective == "multi":
-        return optuna.samplers.NSGAIISampler(seed=seed)
-    return optuna.samplers.TPESampler(seed=seed, multivariate=True)
+
+        def make(seed: int) -> Any:
+            return optuna.samplers.NSGAIISampler(seed=seed)
+    else:
+
+        def make(seed: int) -> Any:
+            return optuna.samplers.TPESampler(seed=seed, multivariate=True)
+
+    return TrialSeededSampler(make, cfg.seed)
 
 
 def _directions(cfg: TuneConfig) -> list[Any]:
@@ -323,12 +332,59 @@ class WorkerStats:
     recovered: int = 0
 
 
-def _counts(study: Any) -> tuple[int, list[Any]]:
+#: Seconds a trial failed as "worker died" holds its slot while its retry is not enqueued yet
+#: (the recoverer fails it, then enqueues its copy; it could die in between).
+PENDING_RETRY_S = 60.0
+
+
+def _root(t: Any, by_number: Mapping[int, Any]) -> int:
+    """The first trial of the retry chain ``t`` belongs to (``retry_of`` links): the slot key."""
+    seen = set()
+    while "retry_of" in t.user_attrs and t.number not in seen:
+        seen.add(t.number)
+        prev = by_number.get(int(t.user_attrs["retry_of"]))
+        if prev is None:
+            return int(t.user_attrs["retry_of"])
+        t = prev
+    return int(t.number)
+
+
+def _counts(study: Any, *, now: float | None = None) -> tuple[int, list[tuple[int, Any]]]:
+    """``(complete, held)`` on a journal storage: the RDB slot rule (:func:`studies.tune.rdb.slots`).
+
+    ``held``: ``(key, trial)`` of every trial holding one of the remaining slots: RUNNING and
+    WAITING trials, and a trial failed as "worker died" whose retry is not in the study yet
+    (for :data:`PENDING_RETRY_S` at most), which closes the window between the recoverer's
+    FAIL and its ``enqueue_trial``. ``key``: the first trial of its retry chain, so a retry
+    keeps the place of the trial it redoes (a lower key goes first).
+    """
+    from datetime import datetime
+
     from optuna.trial import TrialState
 
-    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
+    trials = study.get_trials(deepcopy=False)
+    by_number = {t.number: t for t in trials}
+    now_dt = datetime.fromtimestamp(time.time() if now is None else now)
     complete = sum(t.state == TrialState.COMPLETE for t in trials)
-    return complete, [t for t in trials if t.state == TrialState.RUNNING]
+    retried = {int(t.user_attrs["retry_of"]) for t in trials if "retry_of" in t.user_attrs}
+    held = []
+    for t in trials:
+        if t.state in (TrialState.RUNNING, TrialState.WAITING) or (
+            t.state == TrialState.FAIL
+            and t.user_attrs.get("failed_reason") == "worker died"
+            and t.params
+            and t.number not in retried
+            and t.datetime_complete is not None
+            and (now_dt - t.datetime_complete).total_seconds() < PENDING_RETRY_S
+        ):
+            held.append((_root(t, by_number), t))
+    return complete, held
+
+
+def _ahead(held: list[tuple[int, Any]], key: int, number: int) -> int:
+    """Slots held before the trial of slot key ``key`` (trial ``number``): a lower key, or the
+    same key and a lower trial number."""
+    return sum((k, t.number) < (key, number) for k, t in held if t.number != number)
 
 
 def work(
@@ -373,19 +429,27 @@ def work(
             poll_s=POLL_S,
             evaluate=run,
         )
+    from optuna.trial import TrialState as _TS
+
     dists = _distributions(cfg)
     while True:
         stats.recovered += len(recover_stale(study, storage, stale_after=stale_after))
-        complete, running = _counts(study)
+        complete, held = _counts(study)
         if complete >= cfg.trials:
             return stats
-        if complete + len(running) >= cfg.trials:
+        waiting = [(k, t) for k, t in held if t.state == _TS.WAITING]
+        if waiting:  # ask takes the oldest WAITING trial: would it have a slot?
+            k0, t0 = min(waiting, key=lambda kt: kt[1].number)
+            free = complete + _ahead(held, k0, t0.number) < cfg.trials
+        else:
+            free = complete + len(held) < cfg.trials
+        if not free:
             time.sleep(POLL_S)  # the last trials run elsewhere; wait (they may still fail)
             continue
         trial = study.ask(fixed_distributions=dists)
-        complete, running = _counts(study)
-        ahead = sum(t.number < trial.number for t in running)
-        if complete + ahead >= cfg.trials:
+        complete, held = _counts(study)
+        key = next((k for k, t in held if t.number == trial.number), trial.number)
+        if complete + _ahead(held, key, trial.number) >= cfg.trials:
             if "retry_of" in trial.user_attrs:  # a dead worker's point: give it back
                 study.enqueue_trial(dict(trial.params), user_attrs=dict(trial.user_attrs))
             trial.set_user_attr("surplus", True)

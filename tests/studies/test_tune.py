@@ -265,7 +265,7 @@ def test_multi_objective_uses_nsga2_and_plots_a_pareto_front(tmp_path: Path):
     cfg = _cfg(tmp_path, trials=4, objective="multi", study="m")
     res = run_tune(cfg)
     assert res.complete == 4
-    assert isinstance(res.study.sampler, optuna.samplers.NSGAIISampler)
+    assert isinstance(res.study.sampler.inner, optuna.samplers.NSGAIISampler)
     assert all(len(t.values) == 3 for t in _complete(res.study))
     best = best_trial(res.study, cfg)
     assert best.number in {t.number for t in res.study.best_trials}
