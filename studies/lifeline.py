@@ -119,3 +119,61 @@ def preload_scipy() -> None:
     """
     with sigint_deferred():
         import scipy.linalg  # noqa: F401
+
+
+# --------------------------------------------------------------------------- worker counts
+#: Worker processes per CPU at most: more only queue for the same cores (and each one holds
+#: its own copy of the episode code).
+WORKERS_PER_CPU = 4
+#: Memory one worker process needs, estimated (the episode code imported and an episode run
+#: measure about 100 MiB resident; the estimate leaves room for the larger planners' grids).
+WORKER_MEMORY_BYTES = 400 * 2**20
+
+
+def machine_cpus() -> int:
+    """CPUs this process may run on (its affinity mask, else the machine's count)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+def machine_memory() -> int | None:
+    """Physical memory of the machine in bytes (None where it cannot be read)."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def max_workers() -> tuple[int, str]:
+    """``(n, why)``: the most worker processes this machine runs usefully, and the bound that
+    sets it (:data:`WORKERS_PER_CPU` per CPU; the memory over :data:`WORKER_MEMORY_BYTES`)."""
+    cpus = machine_cpus()
+    n, why = WORKERS_PER_CPU * cpus, f"{WORKERS_PER_CPU} per CPU, {cpus} CPUs"
+    mem = machine_memory()
+    if mem is not None:
+        by_mem = max(1, mem // WORKER_MEMORY_BYTES)
+        if by_mem < n:
+            gib = mem / 2**30
+            n, why = (
+                by_mem,
+                (f"{gib:.1f} GiB of memory at ~{WORKER_MEMORY_BYTES // 2**20} MiB per worker"),
+            )
+    return int(n), why
+
+
+def check_workers(workers: int | None, source: str = "--workers") -> int | None:
+    """``workers`` if this machine can run that many worker processes, else a ConfigError
+    naming ``source``, the bound and why (:func:`max_workers`). None passes (the default)."""
+    from toolkit.errors import ConfigError
+
+    if workers is None:
+        return None
+    if isinstance(workers, bool) or not isinstance(workers, int):
+        raise ConfigError(source, "workers", workers, "must be an integer")
+    if workers < 1:
+        raise ConfigError(source, "workers", workers, "must be >= 1")
+    n, why = max_workers()
+    if workers > n:
+        raise ConfigError(source, "workers", workers, f"at most {n} on this machine ({why})")
+    return workers

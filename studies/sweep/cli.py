@@ -59,9 +59,12 @@ def bundled_config(name: str) -> str | Path:
 def cmd_compare(args: argparse.Namespace) -> int:
     """Run (or resume) a study and print its summary; exit 1 if some episodes failed."""
     from studies.atomic import check_output_file
+    from studies.lifeline import check_workers
     from studies.sweep.run import run_study
     from studies.sweep.summary import format_summary, plot_summary, summarize
 
+    if args.scheduler is None:  # a remote cluster's workers are not this machine's
+        check_workers(args.workers, "--workers")
     study = build_study(args)
     # Before any episode runs: the result file (and the figure beside it) can be written.
     check_output_file(study.out, "--out" if args.out else study.source)

@@ -23,11 +23,13 @@ from studies.argtypes import (
 def cmd_tune(args: argparse.Namespace) -> int:
     """Run or resume a tuning study; print its best trial; export and plot on request."""
     from studies.atomic import check_output_file
+    from studies.lifeline import check_workers
     from studies.redact import redact_url as redact_storage
     from studies.tune.config import load_tune, parse_storage
     from studies.tune.run import best_trial, export_best, plot_study, run_tune
     from toolkit.errors import blame_flags
 
+    check_workers(args.workers, "--workers")
     overrides = {
         "study": args.study,
         "storage": args.storage,

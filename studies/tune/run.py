@@ -555,10 +555,10 @@ def run_tune(
     per finished trial on stderr (:class:`studies.tune.progress.TrialProgress`)."""
     import multiprocessing
 
+    from studies.lifeline import check_workers
     from studies.tune.progress import TrialProgress
 
-    if workers < 1:
-        raise ConfigError("--workers", "workers", workers, "must be >= 1")
+    check_workers(workers, "--workers")
     for flag, v in (("--heartbeat", heartbeat_s), ("--grace", stale_after)):
         if not v > 0:
             raise ConfigError(flag, flag[2:], v, "must be > 0 seconds")

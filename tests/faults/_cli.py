@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -41,6 +42,14 @@ def env() -> dict[str, str]:
     return e
 
 
+def default_sigint() -> None:
+    """``preexec_fn`` of every child: SIGINT back to its default disposition. A child inherits
+    an *ignored* SIGINT (pytest started in the background by a shell, under ``nohup`` in some
+    shells), and a Python started with SIGINT ignored never raises KeyboardInterrupt: the
+    Ctrl-C tests would then test nothing, or fail."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def spawn(args: Sequence[str], cwd: Path, **kw) -> subprocess.Popen:
     """``auvoa ARGS`` as a subprocess in its own session (its process group is its tree)."""
     return subprocess.Popen(
@@ -51,6 +60,7 @@ def spawn(args: Sequence[str], cwd: Path, **kw) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=default_sigint,
         **kw,
     )
 
@@ -63,6 +73,7 @@ def run(args: Sequence[str], cwd: Path, timeout: float = 300) -> Outcome:
         capture_output=True,
         text=True,
         timeout=timeout,
+        preexec_fn=default_sigint,
     )
     return Outcome(r.returncode, r.stdout, r.stderr)
 

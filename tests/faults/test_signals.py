@@ -174,7 +174,7 @@ def test_an_interrupt_inside_exec_code_still_exits_130(tmp_path: Path):
     # Ctrl-C held back (studies.lifeline.preload_scipy, the same sigint_deferred as here).
     import subprocess
 
-    from ._cli import env
+    from ._cli import default_sigint, env
 
     (tmp_path / "exec_probe.py").write_text(
         "import os, signal, sys\n"
@@ -193,7 +193,11 @@ def test_an_interrupt_inside_exec_code_still_exits_130(tmp_path: Path):
     )
     rcs = {
         how: subprocess.run(
-            [sys.executable, "-m", "exec_probe", how], env=env(), cwd=tmp_path, check=False
+            [sys.executable, "-m", "exec_probe", how],
+            env=env(),
+            cwd=tmp_path,
+            check=False,
+            preexec_fn=default_sigint,
         ).returncode
         for how in ("deferred", "plain")
     }

@@ -22,7 +22,7 @@ optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 
 def _tune(
-    url: str, study: str, seed: int, trials: int, *extra: str, join: bool = True
+    url: str, study: str, seed: int | None, trials: int, *extra: str, join: bool = True
 ) -> subprocess.Popen:
     """``auvoa tune`` on one machine: the first creates the study, the others join it
     (``--resume``)."""
@@ -42,8 +42,7 @@ def _tune(
             "--trials",
             str(trials),
             *(["--resume"] if join else []),
-            "--seed",
-            str(seed),
+            *(["--seed", str(seed)] if seed is not None else []),
             "--heartbeat",
             "1",
             "--grace",
@@ -69,15 +68,45 @@ def _load(url: str, study: str):
     return optuna.load_study(study_name=study, storage=url)
 
 
-def _machines(url: str, study: str, trials: int, *extra: str) -> list[subprocess.Popen]:
-    """Three machines: the first creates the study, the two others join once it exists."""
-    first = _tune(url, study, 1, trials, *extra, join=False)
+def _machines(
+    url: str, study: str, trials: int, *extra: str, seeds: tuple = (1, 2, 3)
+) -> list[subprocess.Popen]:
+    """Three machines: the first creates the study, the two others join once it exists.
+    ``seeds``: each machine's ``--seed`` (None: the default seed)."""
+    first = _tune(url, study, seeds[0], trials, *extra, join=False)
     deadline = time.monotonic() + 120
     while study not in {s.study_name for s in optuna.get_all_study_summaries(url)}:
         assert first.poll() is None, first.communicate()
         assert time.monotonic() < deadline, "the first machine never created the study"
         time.sleep(0.1)
-    return [first, *(_tune(url, study, seed, trials, *extra) for seed in (2, 3))]
+    return [first, *(_tune(url, study, seed, trials, *extra) for seed in seeds[1:])]
+
+
+def _kill_mid_trial(url: str, study: str, victim: subprocess.Popen):
+    """``kill -9`` the victim while it runs a trial whose parameters are stored; the trial.
+
+    The victim is stopped (SIGSTOP) while the study is read, so that the trial seen RUNNING
+    cannot finish between the read and the kill (a race that made this test fail under load);
+    if it runs none, it is continued and looked at again."""
+    deadline = time.monotonic() + 180
+    while True:
+        assert victim.poll() is None, "the victim ended before it could be killed"
+        assert time.monotonic() < deadline, "the victim never ran a trial"
+        time.sleep(0.1)
+        os.kill(victim.pid, signal.SIGSTOP)
+        try:
+            try:
+                trials = _load(url, study).get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+            except KeyError:
+                trials = []  # not created yet
+            for t in trials:
+                w = t.user_attrs.get("worker") or {}
+                if w.get("pid") == victim.pid and w.get("trial") == t.number and t.params:
+                    os.kill(victim.pid, signal.SIGKILL)  # mid-trial: its episodes are running
+                    return t
+        finally:
+            if victim.poll() is None:
+                os.kill(victim.pid, signal.SIGCONT)
 
 
 def _complete(study) -> list:
@@ -124,23 +153,8 @@ def test_kill_9_of_one_process_is_failed_by_optunas_heartbeat_and_retried(postgr
     # joining machine could find every trial taken before it started (it then ends normally,
     # which made this test flaky under load).
     victim = procs[0]
-    killed = None
     try:
-        deadline = time.monotonic() + 120
-        while killed is None:
-            assert victim.poll() is None, "the victim ended before it could be killed"
-            assert time.monotonic() < deadline, "the victim never ran a trial"
-            time.sleep(0.1)
-            try:
-                study = _load(url, "k")
-            except KeyError:
-                continue  # not created yet
-            for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-                w = t.user_attrs.get("worker") or {}
-                if w.get("pid") == victim.pid and w.get("trial") == t.number and t.params:
-                    os.kill(victim.pid, signal.SIGKILL)  # mid-trial: its episodes are running
-                    killed = t
-                    break
+        killed = _kill_mid_trial(url, "k", victim)
         victim.wait(timeout=30)
         docs = [_finish(p) for p in procs if p is not victim]
     finally:
@@ -170,6 +184,41 @@ def test_kill_9_of_one_process_is_failed_by_optunas_heartbeat_and_retried(postgr
     failed = by_number[killed.number]
     assert failed.params and failed.params.items() <= retries[0].params.items()
     assert retries[0].user_attrs["worker"]["pid"] != victim.pid
+
+
+@pytest.mark.slow
+def test_three_processes_with_the_same_seed_and_a_kill_9_run_each_point_once(postgres, tmp_path):
+    """Issue 27: three machines with the default ``--seed``, one killed with -9 mid-trial:
+    exactly the asked COMPLETE count and no parameter set twice."""
+    url = postgres.new_database("same")
+    cfg = tmp_path / "tune.toml"
+    cfg.write_text(SLOW_SUITE)
+    trials = 8
+    procs = _machines(url, "d", trials, "--config", str(cfg), seeds=(None, None, None))
+    victim = procs[0]
+    try:
+        killed = _kill_mid_trial(url, "d", victim)
+        victim.wait(timeout=30)
+        docs = [_finish(p, timeout=600) for p in procs if p is not victim]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert victim.returncode == -signal.SIGKILL
+    assert all(d["complete"] == trials for d in docs)
+    study = _load(url, "d")
+    done = _complete(study)
+    assert len(done) == trials
+    assert _distinct_params(done)
+    # Only the killed trial's point was drawn twice (its retry); every fresh draw differs.
+    fresh = [
+        t
+        for t in study.get_trials(deepcopy=False)
+        if t.params and not t.user_attrs.get("surplus") and t.number != killed.number
+    ]
+    assert _distinct_params(fresh)
+    assert not study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
 
 
 @pytest.mark.parametrize("flag", ["--heartbeat", "--grace"])
