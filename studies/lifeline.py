@@ -103,6 +103,44 @@ def sigint_deferred() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+@contextlib.contextmanager
+def sigint_blocked() -> Iterator[None]:
+    """SIGINT blocked (``pthread_sigmask``) in this thread while the block runs; a Ctrl-C that
+    arrives meanwhile is delivered when it ends (as ``KeyboardInterrupt``), not lost.
+
+    Threads started inside the block inherit the mask, and so do processes they start (the
+    mask survives ``fork`` and ``exec``): a worker started there never receives SIGINT, so
+    only this process answers a Ctrl-C that a terminal sends to the whole process group.
+    Where ``pthread_sigmask`` is missing, a no-op."""
+    if not hasattr(signal, "pthread_sigmask") or (
+        threading.current_thread() is not threading.main_thread()
+    ):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while the block runs (main thread only; elsewhere a no-op). Processes
+    started inside it, from any thread, start with SIGINT ignored and keep it (Python installs
+    its Ctrl-C handler only over the default disposition), so that only this process answers
+    a Ctrl-C that a terminal sends to the whole process group. A Ctrl-C during the block
+    itself is lost (keep the block short: the start of the workers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 #: The commands that run episodes or studies (they import scipy anyway).
 WORK_COMMANDS = frozenset({"run", "track", "compare", "tune", "reproduce", "bench"})
 

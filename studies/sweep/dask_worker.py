@@ -41,9 +41,19 @@ class PreloadEpisodeCode(WorkerPlugin):
     name = "auvoa-preload-episode-code"
 
     def setup(self, worker: Any) -> None:
+        quiet_cleanup()
         preload("plugin")
 
 
 def dask_setup(worker: Any) -> None:
     """The hook ``dask worker --preload studies.sweep.dask_worker`` calls."""
     preload("preload")
+
+
+def quiet_cleanup() -> None:
+    """No error lines from dask's removal of a worker's scratch directory at exit: the local
+    executor removes its private scratch directory whole when the cluster closes, and a
+    worker still shutting down would log one error per missing file."""
+    import logging
+
+    logging.getLogger("distributed.diskutils").setLevel(logging.CRITICAL + 1)

@@ -29,6 +29,7 @@ race). ``tests/faults`` runs two episodes in threads through it and gets the ser
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 from collections.abc import Iterator, Sequence
@@ -201,15 +202,49 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
         ) from None
 
     cluster = None
+    scratch: str | None = None
     if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=min(workers, len(tasks)),
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=40,  # logging.ERROR
-        )
-        client = Client(cluster)
+        import shutil
+        import tempfile
+
+        import dask
+
+        from studies.lifeline import sigint_blocked
+
+        # Spilled data and worker files in a private directory (mkdtemp: 0700, a name no
+        # other user can predict), not the shared $TMPDIR/dask-scratch-space.
+        scratch = tempfile.mkdtemp(prefix="auvoa-dask-")
+        # This directory is removed here, whole; dask's own clean-up at exit would find its
+        # parts gone and log an error for each.
+        import logging
+
+        logging.getLogger("distributed.diskutils").setLevel(logging.CRITICAL + 1)
+        try:
+            # The cluster's threads and worker processes start with SIGINT blocked and keep
+            # it: a Ctrl-C, which a terminal sends to the whole process group, is answered by
+            # this process alone (one line, exit 130), which then shuts the cluster down.
+            # (multiprocessing's resource tracker, started on the first spawn, unblocks
+            # SIGINT in the thread that starts it: it is started before the block.)
+            from multiprocessing import resource_tracker
+
+            resource_tracker.ensure_running()
+            with sigint_blocked(), dask.config.set({"temporary-directory": scratch}):
+                cluster = LocalCluster(
+                    n_workers=min(workers, len(tasks)),
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    # Workers log nothing: an episode's error is in its result row, and a
+                    # cluster shut down by Ctrl-C has nothing to tell beyond one line.
+                    silence_logs=50,  # logging.CRITICAL
+                    local_directory=scratch,
+                )
+            client = Client(cluster)
+        except BaseException:
+            if cluster is not None:
+                _close_quietly(cluster)
+            shutil.rmtree(scratch, ignore_errors=True)
+            raise
     else:
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
@@ -240,6 +275,27 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
                 yield fut.result()
             fut.release()
     finally:
-        client.close()
+        _close_quietly(client)
         if cluster is not None:
-            cluster.close()
+            _close_quietly(cluster)
+        if scratch is not None:
+            import shutil
+
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _close_quietly(obj: Any) -> None:
+    """Close a dask ``Client`` or ``LocalCluster`` without its shutdown chatter (a cluster
+    closed while tasks run logs cancelled-task errors; the user was told what happened)."""
+    import logging
+
+    quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    levels = [lg.level for lg in quiet]
+    for lg in quiet:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        with contextlib.suppress(Exception):
+            obj.close()
+    finally:
+        for lg, lv in zip(quiet, levels, strict=True):
+            lg.setLevel(lv)

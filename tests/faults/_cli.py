@@ -50,12 +50,14 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def spawn(args: Sequence[str], cwd: Path, **kw) -> subprocess.Popen:
+def spawn(
+    args: Sequence[str], cwd: Path, *, extra_env: dict[str, str] | None = None, **kw
+) -> subprocess.Popen:
     """``auvoa ARGS`` as a subprocess in its own session (its process group is its tree)."""
     return subprocess.Popen(
         [sys.executable, "-m", "studies.cli", *args],
         cwd=cwd,
-        env=env(),
+        env={**env(), **(extra_env or {})},
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -85,25 +85,39 @@ def _machines(
 def _kill_mid_trial(url: str, study: str, victim: subprocess.Popen):
     """``kill -9`` the victim while it runs a trial whose parameters are stored; the trial.
 
-    The victim is stopped (SIGSTOP) while the study is read, so that the trial seen RUNNING
-    cannot finish between the read and the kill (a race that made this test fail under load);
-    if it runs none, it is continued and looked at again."""
+    A candidate trial is looked for without disturbing the victim; once one is seen, the
+    victim is stopped (SIGSTOP) and the trial read again: still RUNNING, the victim is killed
+    while stopped, so the trial cannot finish between the read and the kill (the race that
+    made this test fail under load); else it is continued and looked at again."""
+    storage = optuna.storages.RDBStorage(url)
     deadline = time.monotonic() + 180
+
+    def candidate():
+        try:
+            sid = storage.get_study_id_from_name(study)
+        except KeyError:
+            return None  # not created yet
+        for t in storage.get_all_trials(sid, deepcopy=False, states=(TrialState.RUNNING,)):
+            w = t.user_attrs.get("worker") or {}
+            if w.get("pid") == victim.pid and w.get("trial") == t.number and t.params:
+                return t
+        return None
+
     while True:
-        assert victim.poll() is None, "the victim ended before it could be killed"
+        if victim.poll() is not None:
+            raise AssertionError(
+                f"the victim ended before it could be killed: {victim.communicate()}"
+            )
         assert time.monotonic() < deadline, "the victim never ran a trial"
-        time.sleep(0.1)
+        if candidate() is None:
+            time.sleep(0.05)
+            continue
         os.kill(victim.pid, signal.SIGSTOP)
         try:
-            try:
-                trials = _load(url, study).get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-            except KeyError:
-                trials = []  # not created yet
-            for t in trials:
-                w = t.user_attrs.get("worker") or {}
-                if w.get("pid") == victim.pid and w.get("trial") == t.number and t.params:
-                    os.kill(victim.pid, signal.SIGKILL)  # mid-trial: its episodes are running
-                    return t
+            t = candidate()  # read again, the victim stopped
+            if t is not None:
+                os.kill(victim.pid, signal.SIGKILL)  # mid-trial: its episodes are running
+                return t
         finally:
             if victim.poll() is None:
                 os.kill(victim.pid, signal.SIGCONT)
