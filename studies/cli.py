@@ -198,7 +198,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if not args.only and (missing := missing_modules("bench")):
         # Fail before minutes of benchmarks, not at the first peer import.
         raise ModuleNotFoundError(f"No module named {missing[0]!r}", name=missing[0])
-    only = [o for item in args.only for o in item.split(",") if o] or None
+    for item in args.only:  # an empty name is a prefix of every benchmark: refused
+        if not any(o.strip() for o in item.split(",")):
+            from studies.bench.runner import collect
+            from toolkit.errors import ConfigError
+
+            known = ", ".join(collect())
+            raise ConfigError("--only", "only", item, f"names no benchmark (known: {known})")
+    only = [o.strip() for item in args.only for o in item.split(",") if o.strip()] or None
     results = run(quick=args.quick, only=only)
     if args.json:
         print(json.dumps(results, allow_nan=False, default=float))

@@ -209,17 +209,24 @@ def resolve(
         if "." in k:
             set_dotted(raw, k, v, src)
     scenario_sets: set[str] = set()
+    file_pl = dict(pl)  # before --set: a bad value here is the config file's (issue 27)
     for key, value in parse_sets(sets):
         head, _, rest = key.partition(".")
         if head in ("planner", "solver", "tracker", "sim") and rest:
             target = {"planner": pl, "solver": so, "tracker": tr, "sim": sm}[head]
             set_dotted(target, rest, value, "--set")
+            if head == "planner":
+                file_pl.pop(rest.split(".", 1)[0], None)
             if head == "solver":
                 options_from = "--set"
         else:
             set_dotted(raw, key, value, "--set")
             scenario_sets.add(key)
     check_planner_solver(pwhere, swhere, so, options_from)
+    if config_file and file_pl:
+        from studies.factory import validate_planner_params
+
+        validate_planner_params(pwhere[0], file_pl, src)
     spec_source = (
         scen_source
         if not sets and not sc and not from_reading

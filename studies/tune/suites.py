@@ -62,6 +62,8 @@ def suite_episodes(suite: Any, source: str) -> tuple[str, tuple[tuple[str, int],
                 source, "suite", suite, f"unknown suite (known: {', '.join(suite_names())})"
             )
         return suite, SUITES[suite]
+    if not suite.seeds:
+        raise ConfigError(source, "suite.seeds", [], "a suite needs at least one seed")
     episodes = []
     for i, name in enumerate(suite.scenarios):
         try:
@@ -73,8 +75,9 @@ def suite_episodes(suite: Any, source: str) -> tuple[str, tuple[tuple[str, int],
         try:
             why = make(name).episode_error()  # the rule of run and compare
         except ConfigError as exc:
-            field = f"suite.scenarios.{i}.{exc.field}"
-            raise ConfigError(source, field, exc.value, exc.reason) from None
+            # The nested file is named first: the field is that file's (issue 27).
+            where = f"{exc.source or name} (suite.scenarios.{i} of {source})"
+            raise ConfigError(where, exc.field, exc.value, exc.reason) from None
         if why:
             raise ConfigError(source, f"suite.scenarios.{i}", name, why)
         for j, seed in enumerate(suite.seeds):
