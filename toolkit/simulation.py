@@ -138,6 +138,25 @@ def run_episode(
     """
     from toolkit.tracking import TrackerConfig, make_tracker
 
+    if not isinstance(scenario, ScenarioSpec):
+        raise TypeError(
+            "run_episode: scenario must be a ScenarioSpec (toolkit.scenarios.make(...)), "
+            f"got {type(scenario).__name__}"
+        )
+    if not (callable(getattr(planner, "plan", None)) and callable(getattr(planner, "reset", None))):
+        raise TypeError(
+            "run_episode: planner must have reset(rng=...) and plan(obs) "
+            f"(toolkit.planners), got {type(planner).__name__}"
+        )
+    if sim is not None and not isinstance(sim, SimConfig):
+        raise TypeError(
+            f"run_episode: sim must be a SimConfig (SimConfig(**{{...}})), got {type(sim).__name__}"
+        )
+    if tracker_config is not None and not isinstance(tracker_config, TrackerConfig):
+        raise TypeError(
+            "run_episode: tracker_config must be a TrackerConfig, "
+            f"got {type(tracker_config).__name__}"
+        )
     if not (isinstance(seed, int | np.integer) and seed >= 0):
         raise ValueError(f"run_episode: seed must be a non-negative integer, got {seed!r}")
     why = scenario.episode_error()

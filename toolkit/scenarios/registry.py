@@ -133,6 +133,12 @@ def make(name: str, overrides: Mapping[str, Any] | None = None, **kw: Any) -> Sc
     ``make("paper-s5", {"sensor.noise_std": 0.3})`` and ``make("paper-s5", sensor={"noise_std":
     0.3})`` are equivalent; keyword overrides replace whole top-level entries.
     """
+    if not isinstance(name, str | Path):
+        raise TypeError(f"make: name must be a scenario id or a TOML path, got {name!r}")
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise TypeError(
+            f"make: overrides must be a mapping of dotted keys, got {type(overrides).__name__}"
+        )
     raw, source = load_raw(name)
     raw.update(kw)
     for key, value in (overrides or {}).items():

@@ -39,7 +39,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from toolkit.limits import MAX_NOISE_STD, MAX_RATE, MAX_TRACKER_VARIANCE
+from toolkit.limits import MAX_HORIZON, MAX_NOISE_STD, MAX_RATE, MAX_TRACKER_VARIANCE
 from toolkit.tracking import kalman as K
 from toolkit.tracking import models as M
 from toolkit.tracking.adaptive import variance_adaptive_gauss, variance_igauss
@@ -374,6 +374,8 @@ class TrackerBank(ABC):
     def _check_n(n: Any) -> int:
         if not isinstance(n, int | np.integer) or isinstance(n, bool) or n < 0:
             raise ValueError(f"n must be an int >= 0, got {n!r}")
+        if n > MAX_HORIZON:  # the CLI's bound, here too: 10**7 steps ran for minutes
+            raise ValueError(f"n must be at most {MAX_HORIZON} steps, got {n!r}")
         return int(n)
 
     @abstractmethod
