@@ -133,11 +133,34 @@ def _run_tasks(tasks: list[Any], out: Path, executor: str, workers: int | None) 
         out=out,
         source="auvoa reproduce --search",
     )
+    _drop_if_corrupt(out)
     res = run_study(study, executor=executor, workers=workers, tasks=ordered, prune=True)
     if res.errors:
         first = next(iter(res.errors.values()))
         raise RuntimeError(f"{len(res.errors)} search episodes failed, e.g. {first}")
     return {r["task_key"]: r for r in res.rows}
+
+
+def _drop_if_corrupt(path: Path) -> bool:
+    """The hidden episode cache verifies itself: a file that cannot be read back whole (cut,
+    overwritten, not an auvoa result file) is removed, with its journal, and rebuilt by the
+    run, instead of wedging every later ``--search``. True if it was removed."""
+    import sys
+
+    from studies.sweep.store import ResultStore
+
+    store = ResultStore(path)
+    if not (store.path.exists() or store.journal.exists()):
+        return False
+    try:
+        store.load()
+        return False
+    except Exception as exc:  # pyarrow's ArrowInvalid, OSError, a ConfigError, bad JSON
+        reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        for f in (store.path, store.journal):
+            f.unlink(missing_ok=True)
+        sys.stderr.write(f"auvoa reproduce: {path} was unreadable ({reason}); rebuilding it\n")
+        return True
 
 
 def planner_group(
