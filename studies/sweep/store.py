@@ -61,6 +61,10 @@ def arrow_schema(columns: Sequence[str]) -> Any:
     return pa.schema([(c, fixed[c] if c in fixed else _arrow_type(ann[c])) for c in columns])
 
 
+#: Opens that refuse a symlink at the name (issue 27: no writer follows a planted link).
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+
+
 def _fsync_dir(path: Path) -> None:
     with contextlib.suppress(OSError):  # not every filesystem lets a directory be opened
         fd = os.open(path, os.O_RDONLY)
@@ -99,7 +103,8 @@ class ResultStore:
         created = [d for d in (self.path.parent, *self.path.parent.parents) if not d.exists()]
         self.path.parent.mkdir(parents=True, exist_ok=True)
         while True:
-            fd = os.open(self.lockfile, os.O_RDWR | os.O_CREAT, 0o644)
+            # O_NOFOLLOW: a symlink planted at the lock's name is refused, never followed.
+            fd = os.open(self.lockfile, os.O_RDWR | os.O_CREAT | _NOFOLLOW, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -174,7 +179,8 @@ class ResultStore:
                     with self.journal.open("r+b") as fh:
                         fh.truncate(cut)
                         os.fsync(fh.fileno())
-            self._fh = self.journal.open("ab")
+            flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | _NOFOLLOW
+            self._fh = os.fdopen(os.open(self.journal, flags, 0o666), "ab")
             _fsync_dir(self.journal.parent)
         return self._fh
 
