@@ -205,3 +205,28 @@ def test_an_interrupt_inside_exec_code_still_exits_130(tmp_path: Path):
     if rcs["plain"] == 130:  # a CPython without the quirk: the guard is then not needed
         pytest.skip(f"this interpreter exits {rcs['plain']} after a caught interrupt in exec()")
     assert rcs["plain"] == -signal.SIGINT, rcs
+
+
+def test_children_get_the_default_sigint_even_when_pytest_ignores_it(tmp_path: Path):
+    # pytest started in the background by a shell (or under some nohup) inherits an ignored
+    # SIGINT, and so would every child: the Ctrl-C tests would then pass without testing
+    # anything (a run that ignores the signal finishes with status 0).
+    import subprocess
+
+    from ._cli import default_sigint, env
+
+    probe = "import signal; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", probe],
+            env=env(),
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            check=True,
+            preexec_fn=default_sigint,
+        ).stdout
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert out.strip() == "True"
