@@ -107,9 +107,11 @@ def _interrupt(kind: str, tmp_path: Path, delay: float) -> tuple[int, str]:
             os.kill(pid, signal.SIGKILL)
 
 
-def _check_interrupted(rc: int, err: str) -> None:
+def _check_interrupted(rc: int, err: str, *, strict: bool = False) -> None:
+    """``strict``: the signal came early enough that the run must have been interrupted (a
+    run that finishes anyway has ignored the signal: an inherited SIG_IGN, issue 29)."""
     lines = [line for line in err.splitlines() if line.strip()]
-    if rc == 0:  # the run finished before the signal: nothing to say
+    if rc == 0 and not strict:  # the run finished before the signal: nothing to say
         return
     assert rc == 130, (rc, err)
     assert lines == ["auvoa: interrupted"], err
@@ -138,13 +140,13 @@ def _check_tune_resumes(tmp_path: Path) -> None:
 
 def test_ctrl_c_of_compare_is_one_line_and_loses_nothing(tmp_path: Path):
     delay = float(np.random.default_rng(1).uniform(0.0, 2.0))
-    _check_interrupted(*_interrupt("compare", tmp_path, delay))
+    _check_interrupted(*_interrupt("compare", tmp_path, delay), strict=True)
     _check_compare_resumes(tmp_path)
 
 
 def test_ctrl_c_of_tune_is_one_line_and_loses_nothing(tmp_path: Path):
     delay = float(np.random.default_rng(2).uniform(0.0, 2.0))
-    _check_interrupted(*_interrupt("tune", tmp_path, delay))
+    _check_interrupted(*_interrupt("tune", tmp_path, delay), strict=True)
     _check_tune_resumes(tmp_path)
 
 
