@@ -207,7 +207,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if not args.only and (missing := missing_modules("bench")):
         # Fail before minutes of benchmarks, not at the first peer import.
         raise ModuleNotFoundError(f"No module named {missing[0]!r}", name=missing[0])
-    only = [o for item in args.only for o in item.split(",") if o] or None
+    for item in args.only:  # an empty name is a prefix of every benchmark: refused
+        if not any(o.strip() for o in item.split(",")):
+            from studies.bench.runner import collect
+            from toolkit.errors import ConfigError
+
+            known = ", ".join(collect())
+            raise ConfigError("--only", "only", item, f"names no benchmark (known: {known})")
+    only = [o.strip() for item in args.only for o in item.split(",") if o.strip()] or None
     results = run(quick=args.quick, only=only)
     if args.json:
         print(json.dumps(results, allow_nan=False, default=float))
@@ -302,22 +309,25 @@ def cmd_run(args: argparse.Namespace) -> int:
             recorders.append(PredictionRecorder(planner))
             return recorders[-1]
 
-    ep, metrics, toml = run_one(
-        args.scenario,
-        planner=args.planner,
-        solver=args.solver,
-        config=args.config,
-        sets=args.set,
-        seed=args.seed,
-        wrap=wrap,
-        reading=args.reading,
-    )
-    if args.out:
-        write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
-    if args.animate:
-        from studies.animate import write_animation
+    from studies.animate import AnimationProgress
 
-        write_animation(ep, recorders[0], args.animate)
+    with AnimationProgress(args.animate, enabled=bool(args.animate and not args.json)) as prog:
+        ep, metrics, toml = run_one(
+            args.scenario,
+            planner=args.planner,
+            solver=args.solver,
+            config=args.config,
+            sets=args.set,
+            seed=args.seed,
+            wrap=wrap,
+            reading=args.reading,
+        )
+        if args.out:
+            write_episode(ep, Path(args.out), metrics=metrics, config_toml=toml)
+        if args.animate:
+            from studies.animate import write_animation
+
+            write_animation(ep, recorders[0], args.animate, progress=prog)
     if args.json:
         print(json.dumps(metrics, allow_nan=False))
     else:

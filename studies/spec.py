@@ -489,6 +489,7 @@ def resolve(
     }
     scenario_sets: set[str] = set()
     scen = _flatten(sc)
+    file_pl = dict(pl)  # the file's own planner values: a bad one is the file's, not --set's
     for key, value in parse_sets(sets):
         head, _, rest = key.partition(".")
         if head in ("planner", "solver", "tracker", "sim") and rest:
@@ -496,6 +497,8 @@ def resolve(
             from toolkit.scenarios import set_dotted
 
             set_dotted(target, rest, value, "--set")
+            if head == "planner":
+                file_pl.pop(rest.split(".", 1)[0], None)
             where[{"planner": "planner_params", "solver": "solver_options"}.get(head, head)] = (
                 "--set",
                 head,
@@ -503,6 +506,12 @@ def resolve(
         else:
             scen[key] = value
             scenario_sets.add(key)
+    if config_file and file_pl and where["planner_params"][0] == "--set":
+        from studies.factory import planner_entry, validate_planner_params
+
+        name = planner or file_planner or DEFAULT_PLANNER
+        planner_entry(name, *where["planner"])  # an unknown name is named as written
+        validate_planner_params(name, file_pl, src)
     settings = complete(
         planner=planner or file_planner,
         solver=solver or file_solver,

@@ -107,9 +107,11 @@ def _interrupt(kind: str, tmp_path: Path, delay: float) -> tuple[int, str]:
             os.kill(pid, signal.SIGKILL)
 
 
-def _check_interrupted(rc: int, err: str) -> None:
+def _check_interrupted(rc: int, err: str, *, strict: bool = False) -> None:
+    """``strict``: the signal came early enough that the run must have been interrupted (a
+    run that finishes anyway has ignored the signal: an inherited SIG_IGN, issue 29)."""
     lines = [line for line in err.splitlines() if line.strip()]
-    if rc == 0:  # the run finished before the signal: nothing to say
+    if rc == 0 and not strict:  # the run finished before the signal: nothing to say
         return
     assert rc == 130, (rc, err)
     assert lines == ["auvoa: interrupted"], err
@@ -138,13 +140,13 @@ def _check_tune_resumes(tmp_path: Path) -> None:
 
 def test_ctrl_c_of_compare_is_one_line_and_loses_nothing(tmp_path: Path):
     delay = float(np.random.default_rng(1).uniform(0.0, 2.0))
-    _check_interrupted(*_interrupt("compare", tmp_path, delay))
+    _check_interrupted(*_interrupt("compare", tmp_path, delay), strict=True)
     _check_compare_resumes(tmp_path)
 
 
 def test_ctrl_c_of_tune_is_one_line_and_loses_nothing(tmp_path: Path):
     delay = float(np.random.default_rng(2).uniform(0.0, 2.0))
-    _check_interrupted(*_interrupt("tune", tmp_path, delay))
+    _check_interrupted(*_interrupt("tune", tmp_path, delay), strict=True)
     _check_tune_resumes(tmp_path)
 
 
@@ -174,7 +176,7 @@ def test_an_interrupt_inside_exec_code_still_exits_130(tmp_path: Path):
     # Ctrl-C held back (studies.lifeline.preload_scipy, the same sigint_deferred as here).
     import subprocess
 
-    from ._cli import env
+    from ._cli import default_sigint, env
 
     (tmp_path / "exec_probe.py").write_text(
         "import os, signal, sys\n"
@@ -193,7 +195,11 @@ def test_an_interrupt_inside_exec_code_still_exits_130(tmp_path: Path):
     )
     rcs = {
         how: subprocess.run(
-            [sys.executable, "-m", "exec_probe", how], env=env(), cwd=tmp_path, check=False
+            [sys.executable, "-m", "exec_probe", how],
+            env=env(),
+            cwd=tmp_path,
+            check=False,
+            preexec_fn=default_sigint,
         ).returncode
         for how in ("deferred", "plain")
     }
@@ -201,3 +207,28 @@ def test_an_interrupt_inside_exec_code_still_exits_130(tmp_path: Path):
     if rcs["plain"] == 130:  # a CPython without the quirk: the guard is then not needed
         pytest.skip(f"this interpreter exits {rcs['plain']} after a caught interrupt in exec()")
     assert rcs["plain"] == -signal.SIGINT, rcs
+
+
+def test_children_get_the_default_sigint_even_when_pytest_ignores_it(tmp_path: Path):
+    # pytest started in the background by a shell (or under some nohup) inherits an ignored
+    # SIGINT, and so would every child: the Ctrl-C tests would then pass without testing
+    # anything (a run that ignores the signal finishes with status 0).
+    import subprocess
+
+    from ._cli import default_sigint, env
+
+    probe = "import signal; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", probe],
+            env=env(),
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            check=True,
+            preexec_fn=default_sigint,
+        ).stdout
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert out.strip() == "True"
