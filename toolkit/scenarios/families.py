@@ -422,9 +422,19 @@ _DRAWS: dict[str, Callable[[np.random.Generator], dict[str, Any]]] = {
 }
 
 
+def _indexed_families() -> dict[str, Callable[[int, int], dict[str, Any]]]:
+    """Families whose cases are chosen by ``(seed, index)`` rather than drawn from one
+    generator: ``imazu`` (index = situation, :mod:`toolkit.scenarios.imazu`) and
+    ``static-field`` (:mod:`toolkit.scenarios.static_field`)."""
+    from toolkit.scenarios.imazu import situation_raw
+    from toolkit.scenarios.static_field import field_raw
+
+    return {"imazu": situation_raw, "static-field": field_raw}
+
+
 def family_names() -> list[str]:
     """The family names (without the ``family:`` prefix), in documentation order."""
-    return list(_DRAWS)
+    return [*_DRAWS, *_indexed_families()]
 
 
 # --------------------------------------------------------------------------- solvability
@@ -468,7 +478,7 @@ def check_solvable(raw: dict[str, Any]) -> str | None:
 
 # --------------------------------------------------------------------------- public API
 def _check_family(name: str, source: str = "family") -> None:
-    if name not in _DRAWS:
+    if name not in _DRAWS and name not in _indexed_families():
         raise ConfigError(
             source, "family", name, f"unknown family (known: {', '.join(family_names())})"
         )
@@ -546,6 +556,9 @@ def family_case(name: str, *, seed: int, index: int) -> dict[str, Any]:
 @functools.lru_cache(maxsize=4096)
 def _cached_case(name: str, seed: int, index: int, cid: str) -> dict[str, Any]:
     # A study resolves each case several times (validation, task keys, runs): draw it once.
+    indexed = _indexed_families()
+    if name in indexed:
+        return {"id": cid, **indexed[name](seed, index)}
     return {"id": cid, **generate(name, family_rng(name, seed, index))}
 
 
