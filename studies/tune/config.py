@@ -175,12 +175,12 @@ DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
         Param(name="planner.safety.margin", low=0.0, high=2.0),
     ),
     "sbmpc": (
-        Param(name="planner.n_steps", type="int", low=8, high=40),
-        Param(name="planner.k_coll", low=0.05, high=5.0, log=True),
-        Param(name="planner.close_distance", low=1.0, high=15.0),
+        Param(name="planner.n_steps", type="int", low=40, high=160),
+        Param(name="planner.k_coll", low=2.0, high=200.0, log=True),
+        Param(name="planner.kappa", low=0.3, high=30.0, log=True),
+        Param(name="planner.close_distance", low=2.0, high=20.0),
         Param(name="planner.k_p", low=0.5, high=10.0, log=True),
-        Param(name="planner.k_chi_starboard", low=0.2, high=5.0, log=True),
-        Param(name="planner.k_chi_port", low=0.2, high=10.0, log=True),
+        Param(name="planner.k_chi", low=0.2, high=5.0, log=True),
         Param(name="planner.safety.margin", low=0.0, high=2.0),
     ),
 }

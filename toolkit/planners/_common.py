@@ -29,9 +29,11 @@ class SafetyRadiusConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    margin: float = Field(default=1.0, ge=0.0, description="added to the safety radius, m")
+    margin: float = Field(
+        default=1.0, ge=0.0, le=1e4, description="added to the safety radius, m (<= 10 km)"
+    )
     uncertainty: Literal["none", "sqrt"] = "sqrt"
-    sqrt_scale: float = Field(default=2.0, ge=0.0, description="c of 'sqrt', -")
+    sqrt_scale: float = Field(default=2.0, ge=0.0, le=1e3, description="c of 'sqrt', -")
 
     def radius(self, radii: np.ndarray, position_cov: np.ndarray) -> np.ndarray:
         """Widened radii.
@@ -97,3 +99,30 @@ def signed_offset(angle: np.ndarray, reference: float) -> np.ndarray:
     """``angle - reference`` wrapped to (-pi, pi]; negative is clockwise (to starboard)."""
     d = np.asarray(angle, dtype=float) - reference
     return np.arctan2(np.sin(d), np.cos(d))
+
+
+#: Upper bound on the rollout samples of one planning step (candidates x steps x substeps):
+#: each sample holds about a dozen float64 intermediates, so this is about 200 MB of memory
+#: and a fraction of a second per step on one core. The shipped defaults use 0.5-3 % of it.
+MAX_ROLLOUT_SAMPLES = 2_000_000
+#: Upper bound on a cost weight or scale: beyond it a sum of terms overflows float64 long before
+#: it changes a choice (weights here are 0.1-100).
+MAX_WEIGHT = 1e6
+#: Upper bound on a distance the user sets (margins, caps), m: a 10 km margin already makes
+#: every obstacle in every scenario fill the plane.
+MAX_DISTANCE_M = 1e4
+
+
+def rollout_size_error(name: str, candidates: int, steps: int, substeps: int) -> str | None:
+    """Why ``candidates x steps x substeps`` rollout samples are too many (``None``: fine).
+
+    The message starts ``@name=value``, the form :func:`toolkit.errors.from_pydantic` turns into
+    a one-line error naming the field.
+    """
+    total = int(candidates) * int(steps) * int(substeps)
+    if total <= MAX_ROLLOUT_SAMPLES:
+        return None
+    return (
+        f"@{name}={candidates} candidates x {steps} steps x {substeps} substeps = {total} "
+        f"rollout samples a step exceeds the limit {MAX_ROLLOUT_SAMPLES} (about 200 MB)"
+    )
