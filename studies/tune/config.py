@@ -167,11 +167,12 @@ DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
         Param(name="planner.safety.sqrt_scale", low=0.0, high=4.0),
     ),
     "dwa": (
-        Param(name="planner.n_steps", type="int", low=4, high=20),
+        Param(name="planner.n_steps", type="int", low=6, high=30),
         Param(name="planner.weights.heading", low=0.1, high=5.0, log=True),
         Param(name="planner.weights.clearance", low=0.05, high=5.0, log=True),
         Param(name="planner.weights.velocity", low=0.05, high=5.0, log=True),
         Param(name="planner.clearance_cap", low=1.0, high=8.0),
+        Param(name="planner.yaw_rate_cap", low=0.2, high=1.5),
         Param(name="planner.safety.margin", low=0.0, high=2.0),
     ),
     "sbmpc": (

@@ -194,7 +194,7 @@ def test_costs_match_the_reference_cost_loop(case):
     own_v = np.stack([speed * np.cos(heading), speed * np.sin(heading)], -1)[:, None].repeat(n, 1)
     own_xy = own_v * t[None, :, None]
     m = 2
-    start = rng.uniform(-15, 15, (m, 2)) + [0.0, 12.0]
+    start = rng.uniform(-15, 15, (m, 2)) + np.array([0.0, 12.0])
     ov = rng.uniform(-1.2, 1.2, (m, 2))
     obs_xy = start[:, None] + ov[:, None] * t[None, :, None]
     obs_v = np.repeat(ov[:, None], n, axis=1)
@@ -234,7 +234,7 @@ def test_transition_term_penalises_crossing_the_bow():
     vel0 = np.array([[-1.0, 0.0]])
     n, dt = 60, 0.5
     t = dt * np.arange(1, n + 1)
-    obs = (rel0[:, None] + vel0[:, None] * t[None, :, None])
+    obs = rel0[:, None] + vel0[:, None] * t[None, :, None]
     # behaviour 0: full speed ahead (reaches the crossing point first: ahead of the bow);
     # behaviour 1: half speed (passes astern).
     auv = np.stack([np.zeros((2, n)), np.array([1.3, 0.4])[:, None] * t[None]], -1)

@@ -356,9 +356,10 @@ def behaviour_costs(
         )
         term = term + c.kappa * (flags["mu"] & (d <= d_close))
         if current is not None and c.lambda_ > 0.0:
-            term = term + c.lambda_ * _transition(c, current, rel, d, d_close, obstacle_vel)[
-                :, :, None
-            ]
+            term = (
+                term
+                + c.lambda_ * _transition(c, current, rel, d, d_close, obstacle_vel)[:, :, None]
+            )
         risk = np.nan_to_num(term.max(axis=(1, 2)), nan=np.inf, posinf=np.inf)
     else:
         risk = np.zeros(b)
