@@ -133,8 +133,10 @@ def test_candidates_respect_the_one_step_window():
 
 
 @pytest.mark.parametrize(
-    "field,value", [("horizon_s", 0.0), ("n_headings", 2), ("tie_tol", -1.0), ("nope", 1)]
-)
+    "field,value",
+    [("horizon_s", 0.0), ("n_headings", 2), ("tie_tol", -1.0), ("nope", 1), ("n_headings", True),
+     ("n_speeds", 2.5), ("safety", {"margin": 1e9})],
+)  # fmt: skip
 def test_config_is_validated(field, value):
     with pytest.raises(ValidationError):
         VoConfig.model_validate({field: value})
@@ -144,3 +146,46 @@ def test_a_partial_safety_setting_keeps_the_other_documented_defaults():
     cfg = VoConfig.model_validate({"safety": {"uncertainty": "none"}})
     assert cfg.safety.margin == VoConfig().safety.margin
     assert cfg.safety.uncertainty == "none"
+
+
+def _in_vo(d, w, radius, tau):
+    """Fiorini and Shiller's truncated velocity obstacle, by its definition: the relative
+    motion ``d - w t`` comes within ``radius`` for some ``t`` in ``[0, tau]`` (closest approach
+    of the segment, written out)."""
+    ww = float(w @ w)
+    t_star = 0.0 if ww == 0.0 else min(max(float(d @ w) / ww, 0.0), tau)
+    return float(np.hypot(*(d - w * t_star))) < radius
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_choice_matches_the_velocity_obstacle_by_definition(case):
+    # Random encounters: the planner's command is, among its own candidates, the one nearest
+    # the preferred velocity outside every truncated cone as the definition gives them.
+    rng = np.random.default_rng(case)
+    m = 3
+    pos = rng.uniform([-8, 2], [8, 14], (m, 2))
+    vel = rng.uniform(-1.0, 1.0, (m, 2))
+    cfg = VoConfig(safety=NO_WIDEN)
+    p = VoPlanner(cfg)
+    p.reset(rng=np.random.default_rng(0))
+    obs = observation(target=(0.0, 30.0), obstacles=pos, velocities=vel)
+    cmd = p.plan(obs)
+    psi_pref = math.atan2(30.0, 0.0)
+    cand = p.candidates(obs, psi_pref, 1.0)
+    pref = np.array([math.cos(psi_pref), math.sin(psi_pref)])
+    free, dist = [], []
+    for h, v in cand:
+        u = v * np.array([math.cos(h), math.sin(h)])
+        free.append(not any(_in_vo(pos[i], u - vel[i], 1.0, cfg.horizon_s) for i in range(m)))
+        dist.append(float(np.hypot(*(u - pref))))
+    free, dist = np.array(free), np.array(dist)
+    if not free.any():
+        assert cmd.info["mode"] == MODE_BLOCKED
+        return
+    best = dist[free].min()
+    chosen = np.flatnonzero(free & (dist <= best + cfg.tie_tol))
+    got = [(h, v) for h, v in cand[chosen]]
+    assert any(
+        math.isclose(cmd.psi_c, h, abs_tol=1e-12) and math.isclose(cmd.v_c, v, abs_tol=1e-12)
+        for h, v in got
+    )

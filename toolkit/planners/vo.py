@@ -22,8 +22,10 @@ Obstacles move with their tracked velocity (linear extrapolation of
 ``obs.obstacles.estimate()``), as in Fiorini and Shiller's linear VO.
 
 The command is the admissible velocity closest (Euclidean, m/s) to the preferred one, the
-cruise speed towards the tracked target. Admissible (reachable within one step): heading
-within ``max_yaw_rate * dt`` of the current heading, speed in ``[0, max_speed]``; sampled on a
+cruise speed towards the tracked target. Admissible: heading within ``max_yaw_rate * dt`` of
+the current heading (what the yaw-rate limit turns through in one step), commanded speed in
+``[0, max_speed]`` (a speed *command*: the speed lag follows it, so the speed window is not
+narrowed to the one-step reach as DWA's is); sampled on a
 polar grid of ``n_headings`` x ``n_speeds`` plus the preferred velocity projected into that
 window. Ties (candidates within ``tie_tol`` of the best distance) go to the most starboard
 (clockwise) heading, as COLREG rule 14 asks of a head-on encounter and the paper's AUV does
@@ -37,12 +39,33 @@ import math
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictInt
 
-from toolkit.planners._common import SafetyRadiusConfig, bearing, cruise_speed, signed_offset
+from toolkit.planners._common import (
+    MAX_DISTANCE_M,
+    SafetyRadiusConfig,
+    bearing,
+    cruise_speed,
+    signed_offset,
+)
 from toolkit.planners.base import Command, Observation
 
-__all__ = ["MODE_BLOCKED", "MODE_DEFLECT", "MODE_FREE", "VoConfig", "VoPlanner", "collision_time"]
+__all__ = [
+    "MODE_BLOCKED",
+    "MODE_DEFLECT",
+    "MODE_FREE",
+    "SEARCH_SPACE",
+    "VoConfig",
+    "VoPlanner",
+    "collision_time",
+]
+
+#: The tuning space of ``auvoa tune --planner vo`` (plain dicts; ``studies.tune``).
+SEARCH_SPACE: tuple[dict[str, Any], ...] = (
+    {"name": "planner.horizon_s", "low": 2.0, "high": 20.0, "log": True},
+    {"name": "planner.safety.margin", "low": 0.0, "high": 2.0},
+    {"name": "planner.safety.sqrt_scale", "low": 0.0, "high": 4.0},
+)
 
 #: ``Command.info["mode"]`` values.
 MODE_FREE = 0  #: the preferred velocity is outside every cone
@@ -54,8 +77,10 @@ class VoSafety(SafetyRadiusConfig):
     """The widening of VO's cones; defaults of the documented set (a partial ``--set
     planner.safety.X`` keeps the others)."""
 
-    margin: float = Field(default=0.65, ge=0.0, description="added to the safety radius, m")
-    sqrt_scale: float = Field(default=0.5, ge=0.0, description="c of 'sqrt', -")
+    margin: float = Field(
+        default=0.65, ge=0.0, le=MAX_DISTANCE_M, description="added to the safety radius, m"
+    )
+    sqrt_scale: float = Field(default=0.5, ge=0.0, le=1e3, description="c of 'sqrt', -")
 
 
 class VoConfig(BaseModel):
@@ -83,10 +108,10 @@ class VoConfig(BaseModel):
 
     horizon_s: float = Field(default=5.6, gt=0.0, le=600.0)
     safety: VoSafety = Field(default_factory=lambda: VoSafety())
-    n_headings: int = Field(default=41, ge=3, le=721)
-    n_speeds: int = Field(default=6, ge=1, le=101)
-    tie_tol: float = Field(default=1e-6, ge=0.0)
-    cruise_speed: float | None = Field(default=None, ge=0.0)
+    n_headings: StrictInt = Field(default=41, ge=3, le=721)
+    n_speeds: StrictInt = Field(default=6, ge=1, le=101)
+    tie_tol: float = Field(default=1e-6, ge=0.0, le=1e3)
+    cruise_speed: float | None = Field(default=None, ge=0.0, le=1e3)
 
 
 def collision_time(d: np.ndarray, w: np.ndarray, radius: np.ndarray) -> np.ndarray:
