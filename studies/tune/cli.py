@@ -24,7 +24,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
     """Run or resume a tuning study; print its best trial; export and plot on request."""
     from studies.atomic import check_output_file
     from studies.tune.config import load_tune, parse_storage, redact_storage
-    from studies.tune.run import best_trial, export_best, plot_study, run_tune
+    from studies.tune.run import (
+        best_trial,
+        default_summary_line,
+        default_vs_best,
+        export_best,
+        plot_study,
+        run_tune,
+    )
     from toolkit.errors import blame_flags
 
     overrides = {
@@ -63,6 +70,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         "recovered": res.recovered,
         "attempts": res.attempts,
         "best": {"number": best.number, "values": list(best.values), "params": best.params},
+        "versus_default": default_vs_best(res.study, cfg),
     }
     if args.export:
         doc["export"] = str(export_best(res.study, cfg, args.export))
@@ -80,6 +88,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     print(f"best trial {best.number}: {cfg.objective} objective {vals}")
     for k, v in best.params.items():
         print(f"  {k} = {v!r}")
+    print(default_summary_line(doc["versus_default"]))
     if args.export:
         print(f"wrote {doc['export']}")
     if args.plot:

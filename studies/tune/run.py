@@ -514,6 +514,7 @@ def run_tune(
             )
     # Creates the study, or checks the configuration.
     study = open_study(cfg, resume=resume, storage=storage)
+    enqueue_default(study, cfg)  # trial 0: the default settings (only in an empty study)
     if resume and journal:
         recover_stale(study, storage, stale_after=stale_after)
     if workers == 1:
@@ -639,8 +640,10 @@ def export_best(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
 
 
 def plot_study(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
-    """Weighted: the objective per trial and its running best. Multi: the Pareto front
-    (failure rate vs normalised tracking time, colour = normalised yaw rate)."""
+    """Two panels. Left, weighted: the objective per trial, its running best and the default
+    trial (trial 0, a star); multi: the Pareto front (failure rate vs normalised tracking
+    time, colour = normalised yaw rate). Right: the parameter importances
+    (:func:`importances`, ``optuna.importance``)."""
     import io
 
     import matplotlib
@@ -652,7 +655,7 @@ def plot_study(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
     from studies.atomic import write_bytes_atomic
 
     trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, (ax, ax_imp) = plt.subplots(1, 2, figsize=(10, 4), gridspec_kw={"width_ratios": [3, 2]})
     if cfg.objective == "multi":
         front = {t.number for t in study.best_trials}
         xs = [t.values[1] for t in trials]
@@ -668,7 +671,7 @@ def plot_study(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
                 color="tab:red",
                 label="Pareto front",
             )
-            ax.legend()
+            ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.15), ncol=2, frameon=False)
         fig.colorbar(sc, ax=ax, label="yaw (normalised)")
         ax.set_xlabel("tracking time (normalised)")
         ax.set_ylabel("failure rate")
@@ -678,10 +681,25 @@ def plot_study(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
         best = [min(vals[: i + 1]) for i in range(len(vals))]
         ax.plot(nums, vals, ".", color="grey", label="trial")
         ax.plot(nums, best, "-", color="tab:red", label="best so far")
+        d = default_trial(study)
+        if d is not None:
+            ax.plot([d.number], [d.values[0]], "*", color="tab:blue", ms=12, label="default")
         ax.set_xlabel("trial")
         ax.set_ylabel("weighted objective")
-        ax.legend()
+        ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.15), ncol=3, frameon=False)
     ax.set_title(f"{cfg.study} ({len(trials)} trials)")
+    imp = importances(study, cfg)
+    if imp:
+        names = list(imp)[::-1]
+        ax_imp.barh(names, [imp[n] for n in names], color="tab:blue")
+        ax_imp.set_xlabel("importance (PED-ANOVA, normalised)")
+        ax_imp.tick_params(axis="y", labelsize=8)
+    else:
+        ax_imp.text(0.5, 0.5, "importances need 3 or more\ndistinct complete trials",
+                    ha="center", va="center", transform=ax_imp.transAxes)  # fmt: skip
+        ax_imp.set_xticks([])
+        ax_imp.set_yticks([])
+    ax_imp.set_title("parameter importance")
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
@@ -689,3 +707,171 @@ def plot_study(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
     p = Path(path)
     write_bytes_atomic(p, buf.getvalue())
     return p
+
+
+# --------------------------------------------------------------------------- the default trial
+#: User attribute of the trial that evaluates the planner's default settings.
+DEFAULT_ATTR = "default"
+
+
+def default_params(cfg: TuneConfig) -> dict[str, Any]:
+    """The value of every searched parameter under the base settings (the defaults of the
+    planner, solver, tracker and simulator with ``[base]`` applied): the point of trial 0.
+
+    A default outside its search range is clipped into it (an int rounded); the clipped names
+    are listed by :func:`default_outside`.
+    """
+    out: dict[str, Any] = {}
+    for p in cfg.space:
+        value: Any = _lookup(cfg.complete(p.section, getattr(cfg.base, p.section)), p.key)
+        if p.kind == "categorical":
+            out[p.name] = value if value in (p.choices or []) else (p.choices or [None])[0]
+            continue
+        assert p.low is not None and p.high is not None
+        v = float(p.low if value is None else value)
+        v = min(max(v, p.low), p.high)
+        out[p.name] = round(v) if p.kind == "int" else v
+    return out
+
+
+def default_outside(cfg: TuneConfig) -> list[str]:
+    """Searched parameters whose default lies outside the search range (clipped in trial 0)."""
+    names = []
+    for p in cfg.space:
+        value = _lookup(cfg.complete(p.section, getattr(cfg.base, p.section)), p.key)
+        if p.kind == "categorical":
+            if value not in (p.choices or []):
+                names.append(p.name)
+        elif value is None or not (p.low <= float(value) <= p.high):  # type: ignore[operator]
+            names.append(p.name)
+    return names
+
+
+def _lookup(values: Mapping[str, Any], key: str) -> Any:
+    cur: Any = values
+    for part in key.split("."):
+        if isinstance(cur, Mapping) and part in cur:
+            cur = cur[part]
+        elif isinstance(cur, list) and part.isdigit() and int(part) < len(cur):
+            cur = cur[int(part)]
+        else:
+            return None
+    return cur
+
+
+def enqueue_default(study: Any, cfg: TuneConfig) -> bool:
+    """Enqueue the default settings as the study's first trial (``Study.enqueue_trial``, user
+    attribute ``default``); nothing if the study already has trials. True if enqueued."""
+    if study.get_trials(deepcopy=False):
+        return False
+    study.enqueue_trial(
+        default_params(cfg),
+        user_attrs={DEFAULT_ATTR: True, "default_outside": default_outside(cfg)},
+        skip_if_exists=True,
+    )
+    return True
+
+
+def default_trial(study: Any) -> Any:
+    """The COMPLETE trial of the default settings, or None."""
+    from optuna.trial import TrialState
+
+    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        if t.user_attrs.get(DEFAULT_ATTR):
+            return t
+    return None
+
+
+def default_vs_best(study: Any, cfg: TuneConfig) -> dict[str, Any]:
+    """How much the best trial beat the default one, on the suite's episodes.
+
+    Returns ``{"default": {number, weighted, failure, time, yaw} or None, "best": {...},
+    "improvement": default - best weighted objective, "relative": that over the default's,
+    "episodes": [[scenario, seed], ...], "seeds": sorted distinct seeds}``. For a
+    multi-objective study ``weighted`` is the weighted sum of its three values.
+    """
+    from studies.tune.objective import weighted
+
+    def row(t: Any) -> dict[str, Any]:
+        if cfg.objective == "multi":
+            parts = dict(zip(("failure", "time", "yaw"), t.values, strict=True))
+            w = weighted(parts, cfg.weights)
+        else:
+            parts = {k: t.user_attrs.get(k) for k in ("failure", "time", "yaw")}
+            w = t.values[0]
+        return {"number": t.number, "weighted": float(w), **parts}
+
+    best = row(best_trial(study, cfg))
+    d = default_trial(study)
+    out: dict[str, Any] = {
+        "default": None if d is None else row(d),
+        "best": best,
+        "improvement": None,
+        "relative": None,
+        "episodes": [list(e) for e in cfg.episodes],
+        "seeds": sorted({int(s) for _, s in cfg.episodes}),
+    }
+    if d is not None:
+        base = out["default"]["weighted"]
+        out["improvement"] = base - best["weighted"]
+        out["relative"] = (base - best["weighted"]) / base if base > 0 else None
+    return out
+
+
+def default_summary_line(cmp: Mapping[str, Any]) -> str:
+    """One line: the default's objective, the best's, the gain, and the seeds."""
+    n = len(cmp["episodes"])
+    seeds = ", ".join(str(s) for s in cmp["seeds"])
+    b = cmp["best"]
+    if cmp["default"] is None:
+        return (
+            f"no default trial in this study (created before trial 0 was the default); best "
+            f"{b['weighted']:.4g} on {n} episodes, seeds {seeds}"
+        )
+    d = cmp["default"]
+    rel = "" if cmp["relative"] is None else f" ({100 * cmp['relative']:.1f} % lower)"
+    if b["number"] == d["number"]:
+        return (
+            f"the default settings (trial {d['number']}) stayed best: {d['weighted']:.4g} "
+            f"on {n} episodes, seeds {seeds}"
+        )
+    return (
+        f"default (trial {d['number']}) {d['weighted']:.4g} -> best (trial {b['number']}) "
+        f"{b['weighted']:.4g}: {cmp['improvement']:.4g} better{rel}, on {n} episodes, "
+        f"seeds {seeds}"
+    )
+
+
+def importances(study: Any, cfg: TuneConfig) -> dict[str, float]:
+    """Parameter importances of the weighted objective (``optuna.importance``, PED-ANOVA, which
+    needs no scikit-learn); empty with fewer than 3 complete trials or constant values."""
+    import optuna
+    from optuna.trial import TrialState
+
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    if len(trials) < 3:
+        return {}
+    target = None
+    if cfg.objective == "multi":
+        from studies.tune.objective import weighted
+
+        def target(t: Any) -> float:
+            return weighted(
+                dict(zip(("failure", "time", "yaw"), t.values, strict=True)), cfg.weights
+            )
+
+    values = [target(t) if target else t.values[0] for t in trials]
+    if max(values) == min(values):
+        return {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            got = optuna.importance.get_param_importances(
+                study,
+                evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
+                target=target,
+                normalize=True,
+            )
+        except (RuntimeError, ValueError):
+            return {}
+    return {k: float(v) for k, v in got.items()}
