@@ -176,7 +176,7 @@ DEFAULT_SPACES: dict[str, tuple[Param, ...]] = {
         Param(name="planner.safety.margin", low=0.0, high=2.0),
     ),
     "sbmpc": (
-        Param(name="planner.n_steps", type="int", low=40, high=160),
+        Param(name="planner.n_steps", type="int", low=40, high=100),
         Param(name="planner.k_coll", low=2.0, high=200.0, log=True),
         Param(name="planner.kappa", low=0.3, high=30.0, log=True),
         Param(name="planner.close_distance", low=2.0, high=20.0),

@@ -34,8 +34,9 @@ reference's ``K_coll = 0.5 s^2/m^2`` times its squared ship speed, ``0.5 x 7^2 ~
 ship scale it is about 50 times too weak at 1 m/s. Distances: ``d_safe`` is the AUV's widened
 radius (the reference's 40 m is four ship lengths), ``d_close - d_safe`` five times a radius
 (the reference's 200 m against 40 m). Horizon: the reference looks 300 s ahead of a
-CPA about 180 s away (1.7 times); here ``n_steps = 100`` steps of 0.5 s, 50 s, twice the 25 s
-to the CPA of the standard encounters (:mod:`toolkit.scenarios.imazu`).
+CPA about 180 s away (1.7 times); here ``n_steps = 60`` steps of 0.5 s, 30 s, 1.2 times the
+25 s to the CPA of the standard encounters (:mod:`toolkit.scenarios.imazu`): it sees past the
+CPA; 50 s passes the same standard and paper cases at 1.7 times the computing time.
 
 COLREG term (``kappa mu``), classified geometrically at each prediction step, in the
 reference's terms (own velocity ``v_s`` of behaviour ``k``, obstacle velocity ``v_o``, line of
@@ -90,7 +91,7 @@ MAX_BEHAVIOURS = 10_000
 
 #: The tuning space of ``auvoa tune --planner sbmpc`` (plain dicts; ``studies.tune``).
 SEARCH_SPACE: tuple[dict[str, Any], ...] = (
-    {"name": "planner.n_steps", "type": "int", "low": 40, "high": 160},
+    {"name": "planner.n_steps", "type": "int", "low": 40, "high": 100},
     {"name": "planner.k_coll", "low": 2.0, "high": 200.0, "log": True},
     {"name": "planner.kappa", "low": 0.3, "high": 30.0, "log": True},
     {"name": "planner.close_distance", "low": 2.0, "high": 20.0},
@@ -105,7 +106,7 @@ class SbmpcSafety(SafetyRadiusConfig):
 
     ``covariance = "estimate"`` widens by the track's present position covariance, held over
     the horizon; ``"prediction"`` by the predicted covariance of each step, which over SB-MPC's
-    50 s horizon grows to hundreds of metres under the IMM's motion models (306 m at 50 s for a
+    30-50 s horizon grows to hundreds of metres under the IMM's motion models (306 m at 50 s for a
     still disc) and makes every behaviour but a stop collide. The reference widens by nothing.
     """
 
@@ -125,7 +126,7 @@ class SbmpcConfig(BaseModel):
     ======================  ==========  ======================================================
     parameter               default     provenance
     ======================  ==========  ======================================================
-    ``n_steps`` x dt        100 x 0.5s  scaled: horizon twice the 25 s to the CPA (ref. 300 s)
+    ``n_steps`` x dt        60 x 0.5 s  scaled: 1.2 x the 25 s to the CPA (ref. 300 s, 1.7 x)
     course offsets          -90..90/15  reference (13 offsets)
     speed factors           0, 0.5, 1   reference
     ``p``, ``q``            1, 4        reference (Johansen et al.)
@@ -175,7 +176,7 @@ class SbmpcConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    n_steps: StrictInt = Field(default=100, ge=1, le=1000)
+    n_steps: StrictInt = Field(default=60, ge=1, le=1000)
     substeps: StrictInt = Field(default=1, ge=1, le=20)
     course_offsets_deg: list[float] = Field(
         default_factory=lambda: list(_OFFSETS_DEG), max_length=MAX_BEHAVIOURS
