@@ -328,3 +328,207 @@ def plot_summary(
     p = Path(path)
     write_bytes_atomic(p, buf.getvalue())
     return p
+
+
+# --------------------------------------------------------------------------- compact layout
+def scenario_group(scenario: str) -> str:
+    """The group a scenario is pooled in by the compact layout: ``Imazu`` (the standard
+    situations, ``family:imazu/seed=0``), ``Imazu perturbed`` (other seeds), ``paper`` (``paper-s1`` .. ``paper-s5``), ``static``
+    (``static-*`` files and the ``static-field`` family), else ``other``."""
+    if scenario.startswith("family:imazu/seed=0/"):
+        return "Imazu"
+    if scenario.startswith("family:imazu/"):
+        return "Imazu perturbed"
+    if scenario in {f"paper-s{k}" for k in range(1, 6)}:
+        return "paper"
+    if scenario.startswith(("static-", "family:static-field/")):
+        return "static"
+    return "other"
+
+
+COMPACT_GROUPS = ("Imazu", "Imazu perturbed", "paper", "static", "other")
+
+
+def _group_counts(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[str, int]]]:
+    """``{variant: {group: {"k": successes, "n": distinct episodes}}}``."""
+    out: dict[str, dict[str, dict[str, int]]] = {}
+    for r in distinct(rows):
+        g = out.setdefault(r["variant"], {}).setdefault(
+            scenario_group(r["scenario"]), {"k": 0, "n": 0}
+        )
+        g["n"] += 1
+        g["k"] += int(bool(r["success"]))
+    return out
+
+
+def _worst(rows: Sequence[Mapping[str, Any]], col: str) -> dict[str, float | None]:
+    vals: dict[str, list[float]] = {}
+    for r in distinct(rows):
+        v = r.get(col)
+        if v is not None and math.isfinite(float(v)):
+            vals.setdefault(r["variant"], []).append(float(v))
+    return {k: min(v) for k, v in vals.items()}
+
+
+def format_compact(summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> str:
+    """The compact layout: one row per variant (success over all scenarios with its Wilson
+    interval, successes per scenario group, tracking time, clearance, yaw rate), then the
+    per-scenario table and the paired differences folded (HTML ``<details>``)."""
+    counts = _group_counts(rows)
+    groups = [g for g in COMPACT_GROUPS if any(g in c for c in counts.values())]
+    worst = _worst(rows, "min_clearance_m")
+    header = ["variant", "success [95% Wilson]", *(f"{g} (k/n)" for g in groups), "collisions",
+              "tracking time (s)", "min clearance (m): worst, mean", "max yaw rate (rad/s)"]  # fmt: skip
+    body = []
+    for v in summary["variants"]:
+        c = counts.get(v["variant"], {})
+        w = worst.get(v["variant"])
+        body.append(
+            [f"`{v['variant']}`", _rate(v["success"])]
+            + [f"{c[g]['k']}/{c[g]['n']}" if g in c else "–" for g in groups]
+            + [v["collisions"], _fmt(v["tracking_time_s"])]
+            + [("–" if w is None else f"{w:.2f}") + ", " + _fmt(v["min_clearance_m"])]
+            + [_fmt(v["max_yaw_rate_radps"])]
+        )
+    text = [
+        "Pooled over every scenario, per variant (groups: `Imazu` the 22 standard situations, "
+        "`Imazu perturbed` the same perturbed by another seed, `paper` the paper's five scenarios, `static` the static-disc fields, `other` the rest; "
+        "k/n: successes of distinct episodes):\n",
+        markdown_table(header, body),
+    ]
+    rest = format_summary({**summary, "variants": summary["variants"]})
+    text.append(
+        "\n<details><summary>Per-scenario tables and paired differences</summary>\n\n"
+        + _html_tables(rest)
+        + "\n</details>\n"
+    )
+    return "\n".join(text)
+
+
+def _html_tables(markdown: str) -> str:
+    """Markdown tables (and the paragraphs between them) as HTML, so that they render inside
+    a ``<details>`` block without a Markdown extension."""
+    import html
+
+    out: list[str] = []
+    table: list[list[str]] = []
+
+    def flush() -> None:
+        if not table:
+            return
+        head, *rest = table
+        out.append("<table>\n<thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head)
+                   + "</tr></thead>\n<tbody>")  # fmt: skip
+        for row in rest:
+            out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>")
+        out.append("</tbody>\n</table>")
+        table.clear()
+
+    for line in markdown.splitlines():
+        s = line.strip()
+        if s.startswith("|"):
+            cells = [c.strip() for c in s.strip("|").split("|")]
+            if all(set(c) <= {"-", ":"} and c for c in cells):
+                continue  # the separator row
+            table.append(cells)
+            continue
+        flush()
+        if s:
+            out.append(f"<p>{html.escape(s)}</p>")
+    flush()
+    return "\n".join(out)
+
+
+def _robust_limits(values: Sequence[float]) -> tuple[float, float] | None:
+    """Axis limits from the 5th-95th percentile range widened by half its width each way
+    (and to include 0 when near), so one outlier does not flatten the rest."""
+    import numpy as np
+
+    v = np.asarray([x for x in values if math.isfinite(x)], dtype=float)
+    if not v.size:
+        return None
+    lo, hi = np.percentile(v, [5, 95])
+    span = max(hi - lo, 1e-6 + 0.1 * abs(hi))
+    lo, hi = lo - 0.5 * span, hi + 0.5 * span
+    return float(max(lo, v.min())), float(min(hi, v.max()) + 0.05 * span)
+
+
+def plot_compact(
+    summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], path: str | Path
+) -> Path:
+    """The compact figure: success rate per variant (Wilson bars), then tracking time, minimum
+    clearance and maximum yaw rate (a point per distinct episode, mean and 95 % interval) on
+    axes limited to the bulk of the points; points beyond an axis are drawn on its edge as
+    triangles and counted in the panel's title."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from studies.atomic import write_bytes_atomic
+
+    metrics = [m for m in MEAN_METRICS if m[0] != "max_accel_mps2"]
+    names = [v["variant"] for v in summary["variants"]]
+    y = np.arange(len(names))[::-1]  # first variant on top
+    groups = _groups(distinct(rows), "variant")
+    fig, axes = plt.subplots(
+        1, 1 + len(metrics), figsize=(3.0 + 3.0 * (1 + len(metrics)), 0.9 + 0.42 * len(names)),
+        sharey=True,
+    )  # fmt: skip
+    ax = axes[0]
+    for yi, v in zip(y, summary["variants"], strict=True):
+        s = v["success"]
+        r = s["rate"] or 0.0
+        ax.barh(yi, r, color="tab:blue", alpha=0.7)
+        if s["lo"] is not None:
+            ax.errorbar(r, yi, xerr=[[max(0.0, r - s["lo"])], [max(0.0, s["hi"] - r)]],
+                        color="black", capsize=3, lw=1)  # fmt: skip
+        ax.text(0.02, yi, f"{s['k']}/{v['distinct']}", va="center", fontsize=7, color="white")
+    ax.set_xlim(0, 1.02)
+    ax.set_title("success (95% Wilson)", fontsize=9)
+    ax.set_yticks(y, names, fontsize=8)
+    for ax, (col, label, unit) in zip(axes[1:], metrics, strict=True):
+        every = [float(r[col]) for g in groups.values() for r in g if r.get(col) is not None]
+        lim = _robust_limits(every)
+        rng = np.random.default_rng(0)  # fixed jitter: the figure is reproducible
+        beyond = 0
+        for yi, v in zip(y, summary["variants"], strict=True):
+            vals = np.array(
+                [r[col] for r in groups.get(v["variant"], []) if r.get(col) is not None],
+                dtype=float,
+            )
+            jit = yi + rng.uniform(-0.18, 0.18, vals.size)
+            if lim is not None and vals.size:
+                lo, hi = lim
+                inside = (vals >= lo) & (vals <= hi)
+                ax.plot(vals[inside], jit[inside], ".", alpha=0.35, color="grey", ms=4)
+                beyond += int((~inside).sum())
+                ax.plot(
+                    np.full((vals > hi).sum(), hi), jit[vals > hi], ">", color="tab:orange", ms=4
+                )
+                ax.plot(
+                    np.full((vals < lo).sum(), lo), jit[vals < lo], "<", color="tab:orange", ms=4
+                )
+            c = v[col]
+            if c["mean"] is not None:
+                xerr = None
+                if c["lo"] is not None and c["hi"] is not None:
+                    xerr = [[max(0.0, c["mean"] - c["lo"])], [max(0.0, c["hi"] - c["mean"])]]
+                ax.errorbar(c["mean"], yi, xerr=xerr, fmt="o", color="tab:red", capsize=3, ms=4)
+        if lim is not None:
+            ax.set_xlim(*lim)
+        if col == "min_clearance_m":
+            ax.axvline(0.0, color="black", lw=0.8, ls=":")
+        extra = f"; {beyond} beyond the axis" if beyond else ""
+        ax.set_title(f"{label} ({unit}){extra}", fontsize=9)
+        ax.tick_params(axis="x", labelsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    p = Path(path)
+    write_bytes_atomic(p, buf.getvalue())
+    return p
