@@ -679,14 +679,25 @@ def plot_study(study: Any, cfg: TuneConfig, path: str | Path) -> Path:
         nums = [t.number for t in trials]
         vals = [t.values[0] for t in trials]
         best = [min(vals[: i + 1]) for i in range(len(vals))]
-        ax.plot(nums, vals, ".", color="grey", label="trial")
+        # Axis on the bulk of the trials: one very bad random draw must not flatten the rest.
+        q1, q3 = (sorted(vals)[int(f * (len(vals) - 1))] for f in (0.25, 0.75))
+        top = max(best[0], q3 + 3.0 * max(q3 - q1, 1e-9 + 0.05 * abs(q3)))
+        over = [(n, v) for n, v in zip(nums, vals, strict=True) if v > top]
+        ax.plot(
+            [n for n, v in zip(nums, vals, strict=True) if v <= top],
+            [v for v in vals if v <= top], ".", color="grey", label="trial",
+        )  # fmt: skip
+        if over:
+            ax.plot([n for n, _ in over], [top] * len(over), "^", color="tab:orange",
+                    label=f"{len(over)} above the axis")  # fmt: skip
+            ax.set_ylim(top=top * 1.02 if top > 0 else top + 0.02 * abs(top))
         ax.plot(nums, best, "-", color="tab:red", label="best so far")
         d = default_trial(study)
         if d is not None:
             ax.plot([d.number], [d.values[0]], "*", color="tab:blue", ms=12, label="default")
         ax.set_xlabel("trial")
         ax.set_ylabel("weighted objective")
-        ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.15), ncol=3, frameon=False)
+        ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.15), ncol=4, frameon=False)
     ax.set_title(f"{cfg.study} ({len(trials)} trials)")
     imp = importances(study, cfg)
     if imp:
