@@ -23,11 +23,16 @@ from toolkit.scenarios.families import (
     write_family,
 )
 
-FAMILIES = family_names()
+#: Families chosen by (seed, index) rather than drawn: the Imazu situations and the static
+#: fields (tests/test_scenarios_imazu.py); the properties below are those of the drawn ones.
+INDEXED = ("imazu", "static-field")
+FAMILIES = [n for n in family_names() if n not in INDEXED]
 
 
 def test_every_family_is_registered_by_id():
     known = ids()
+    assert family_names() == [*FAMILIES, *INDEXED]
+    assert all(f"family:{name}" in known for name in INDEXED)
     assert set(FAMILIES) == {
         "head-on",
         "crossing-port",
