@@ -53,11 +53,8 @@ class PlannerEntry:
         return cls(cfg, minimizer) if self.needs_solver else cls(cfg)  # type: ignore[no-any-return]
 
     def search_space(self) -> tuple[dict[str, Any], ...]:
-        """The module's ``SEARCH_SPACE`` (plain dicts), or the legacy one of a module that
-        has none yet."""
-        space = getattr(importlib.import_module(self.module), "SEARCH_SPACE", None)
-        if space is None:
-            space = _LEGACY_SPACES.get(self.name, ())
+        """The module's ``SEARCH_SPACE`` (plain dicts; empty for a planner that declares none)."""
+        space = getattr(importlib.import_module(self.module), "SEARCH_SPACE", ())
         return tuple(dict(p) for p in space)
 
 
@@ -145,34 +142,6 @@ register_planner(
     label="SB-MPC",
     color="C4",
 )
-
-#: Temporary: the tunable spaces of planners whose module does not declare ``SEARCH_SPACE``
-#: yet (their modules are another change's; the entries go when the modules declare them).
-_LEGACY_SPACES: dict[str, tuple[dict[str, Any], ...]] = {
-    # The baselines of docs/planners.md: horizon, widening and the terms each one weighs.
-    "vo": (
-        {"name": "planner.horizon_s", "low": 2.0, "high": 20.0, "log": True},
-        {"name": "planner.safety.margin", "low": 0.0, "high": 2.0},
-        {"name": "planner.safety.sqrt_scale", "low": 0.0, "high": 4.0},
-    ),
-    "dwa": (
-        {"name": "planner.n_steps", "type": "int", "low": 4, "high": 20},
-        {"name": "planner.weights.heading", "low": 0.1, "high": 5.0, "log": True},
-        {"name": "planner.weights.clearance", "low": 0.05, "high": 5.0, "log": True},
-        {"name": "planner.weights.velocity", "low": 0.05, "high": 5.0, "log": True},
-        {"name": "planner.clearance_cap", "low": 1.0, "high": 8.0},
-        {"name": "planner.safety.margin", "low": 0.0, "high": 2.0},
-    ),
-    "sbmpc": (
-        {"name": "planner.n_steps", "type": "int", "low": 8, "high": 40},
-        {"name": "planner.k_coll", "low": 0.05, "high": 5.0, "log": True},
-        {"name": "planner.close_distance", "low": 1.0, "high": 15.0},
-        {"name": "planner.k_p", "low": 0.5, "high": 10.0, "log": True},
-        {"name": "planner.k_chi_starboard", "low": 0.2, "high": 5.0, "log": True},
-        {"name": "planner.k_chi_port", "low": 0.2, "high": 10.0, "log": True},
-        {"name": "planner.safety.margin", "low": 0.0, "high": 2.0},
-    ),
-}
 
 DEFAULT_SOLVER = "sa"
 

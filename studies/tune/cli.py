@@ -29,7 +29,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from studies.lifeline import check_workers
     from studies.redact import redact_url as redact_storage
     from studies.tune.config import load_tune, parse_storage
-    from studies.tune.run import best_trial, export_best, plot_study, run_tune
+    from studies.tune.run import (
+        best_trial,
+        default_summary_line,
+        default_vs_best,
+        export_best,
+        plot_study,
+        run_tune,
+    )
     from toolkit.errors import blame_flags
 
     check_workers(args.workers, "--workers")
@@ -80,6 +87,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
             "params": best.params,
             "episodes": best_episodes(cfg, best.params),
         },
+        "versus_default": default_vs_best(res.study, cfg),
     }
     if args.export:
         doc["export"] = str(export_best(res.study, cfg, args.export))
@@ -108,6 +116,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
             f"  {e['scenario']} seed {e['seed']}: {'success' if e['success'] else 'failure'}, "
             f"tracking {tt}, max yaw rate {e['max_yaw_rate_radps']:.4f} rad/s"
         )
+    print(default_summary_line(doc["versus_default"]))
     if args.export:
         print(f"wrote {doc['export']}")
     if args.plot:
