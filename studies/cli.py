@@ -215,6 +215,8 @@ def _summary(m: dict[str, Any]) -> str:
         return "-" if v is None else f"{v:{fmt}}{unit}"
 
     outcome = "SUCCESS" if m["success"] else ("COLLISION" if m["collision"] else "NOT CAPTURED")
+    if m.get("diverged"):
+        outcome = "DIVERGED (the Eq. 2 plant's integration left every physical bound)"
     lines = [
         f"scenario {m['scenario']}  planner {m['planner']}"
         + (f"  solver {m['solver']}" if m["solver"] else "")

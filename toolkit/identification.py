@@ -21,17 +21,14 @@ closed-form Eq. (1) responses (:func:`toolkit.vehicle.heading_error`) in log-par
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from toolkit.ops import NUMPY
+from toolkit.plant import Eq2Plant, VehicleModelSpec, top_speed
 from toolkit.vehicle import VehicleParams, VehicleState, heading_error
-
-if TYPE_CHECKING:
-    from toolkit.plant import VehicleModelSpec
 
 #: Sampling (controller) interval of the experiments, s, and their length, s.
 SAMPLE_DT = 0.05
@@ -70,9 +67,12 @@ class Eq1Fit:
         return r.command - e
 
 
-def _experiment(spec: VehicleModelSpec, params: VehicleParams, kind: str, value: float) -> Response:
-    from toolkit.plant import Eq2Plant
+#: The fastest speed step commands this fraction of the hull's top speed at most: at the top
+#: speed itself the thrust saturates and the approach is no longer a first-order lag.
+TOP_SPEED_MARGIN = 0.95
 
+
+def _experiment(spec: VehicleModelSpec, params: VehicleParams, kind: str, value: float) -> Response:
     plant = Eq2Plant(params, spec)
     u0 = params.cruise_speed if params.cruise_speed > 0 else 1.0
     plant.reset(VehicleState(x=0.0, y=0.0, psi=0.0, v=u0))
@@ -92,10 +92,21 @@ def _experiment(spec: VehicleModelSpec, params: VehicleParams, kind: str, value:
     return Response(kind=kind, command=value, initial=initial, t=t, y=y)
 
 
+def reachable_speed(spec: VehicleModelSpec, params: VehicleParams) -> float:
+    """The fastest speed the Eq. (2) vehicle can hold: ``max_speed``, or less where the hull's
+    thrust limit tops it out first (Prestero's REMUS 100 at 10 N: 2.484 m/s)."""
+    plant = Eq2Plant(params, spec)
+    return min(params.max_speed, top_speed(plant.hull, plant.max_thrust))
+
+
 def step_responses(spec: VehicleModelSpec, params: VehicleParams) -> tuple[Response, ...]:
     """The identification experiments (speed steps, then heading steps)."""
     u0 = params.cruise_speed if params.cruise_speed > 0 else 1.0
-    out = [_experiment(spec, params, "speed", min(f * u0, params.max_speed)) for f in SPEED_FACTORS]
+    reach = reachable_speed(spec, params)
+    out = [
+        _experiment(spec, params, "speed", min(f * u0, TOP_SPEED_MARGIN * reach))
+        for f in SPEED_FACTORS
+    ]
     out += [_experiment(spec, params, "heading", math.radians(d)) for d in HEADING_STEPS_DEG]
     return tuple(out)
 
@@ -149,3 +160,25 @@ def fit_eq1(responses: tuple[Response, ...], cruise_speed: float) -> Eq1Fit:
 def identify_eq1(spec: VehicleModelSpec, params: VehicleParams) -> Eq1Fit:
     """Eq. (1) fitted to the Eq. (2) plant's step responses (cached per spec and parameters)."""
     return fit_eq1(step_responses(spec, params), params.cruise_speed)
+
+
+def planner_params(spec: VehicleModelSpec, params: VehicleParams) -> VehicleParams:
+    """The Eq. (1) parameters the planners predict with under ``spec`` (see
+    ``VehicleModelSpec.planner_model``).
+
+    For the Eq. (2) plant with ``planner_model = "identified"``: the lags and turn rate of
+    :func:`identify_eq1` (cached there), and ``max_speed`` (and a ``cruise_speed`` above it)
+    lowered to :func:`reachable_speed`, so no planner plans with a speed the thrust cannot make.
+    """
+    if spec.plant != "eq2" or spec.planner_model == "scenario":
+        return params
+    fit = identify_eq1(spec, params)
+    top = reachable_speed(spec, params)
+    return replace(
+        params,
+        tau_v=fit.tau_v,
+        tau_psi=fit.tau_psi,
+        max_yaw_rate=fit.max_yaw_rate,
+        max_speed=min(params.max_speed, top),
+        cruise_speed=min(params.cruise_speed, top),
+    )

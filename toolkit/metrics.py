@@ -4,6 +4,10 @@ Definitions (``docs/metrics.md`` has the full table):
 
 * ``captured``: the AUV came within ``capture_radius`` of the true target before ``t_max``;
   ``tracking_time_s`` is the first such sub-sample time (``null`` if never).
+* ``diverged``: the Eq. (2) plant's integration left every physical bound
+  (:class:`toolkit.plant.PlantDiverged`); the episode ends there, as its own outcome (neither a
+  capture nor a collision; ``success`` is false), and every metric is computed on the finite
+  sub-samples before it.
 * ``collision``: at some sub-sample the AUV's distance to an obstacle's true centre was below
   that obstacle's safety radius. ``success = captured and not collision``.
 * ``min_clearance_m``: minimum over sub-samples and obstacles of centre distance minus radius
@@ -65,6 +69,7 @@ class EpisodeMetrics:
     step_time_ms_median: float
     step_time_ms_p95: float
     step_time_ms_max: float
+    diverged: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -140,6 +145,7 @@ def compute_metrics(
     accels: np.ndarray,
     step_ms: np.ndarray,
     steps: int,
+    diverged: str | None = None,
     solver_failures: int = 0,
     max_consecutive_solver_failures: int = 0,
     solver: str | None = None,
@@ -149,8 +155,8 @@ def compute_metrics(
     """Metrics of one episode from its sub-sampled series (shapes: ``(n,)``, ``(n, 2)``,
     ``(n,)``, ``(n, M)``) and per-step rates (``(steps,)``); ``force_share`` and ``step_t``:
     the planner's ``f_share`` and the time of each step (``(steps,)``; NaN where not
-    reported)."""
-    captured = captured_at is not None
+    reported); ``diverged``: why the plant diverged (None if it did not)."""
+    captured = captured_at is not None and diverged is None
     seg = np.diff(sub_xy, axis=0)
     path = float(np.hypot(seg[:, 0], seg[:, 1]).sum()) if len(seg) else 0.0
     clear = float(sub_clearance.min()) if sub_clearance.size else None
@@ -172,7 +178,7 @@ def compute_metrics(
         planner=planner,
         solver=solver,
         seed=seed,
-        success=bool(captured and not collided),
+        success=bool(captured and not collided and diverged is None),
         captured=captured,
         collision=bool(collided),
         deadlock=dl,
@@ -190,4 +196,5 @@ def compute_metrics(
         step_time_ms_median=float(np.median(step_ms)) if step_ms.size else 0.0,
         step_time_ms_p95=float(np.percentile(step_ms, 95)) if step_ms.size else 0.0,
         step_time_ms_max=float(np.max(step_ms)) if step_ms.size else 0.0,
+        diverged=diverged is not None,
     )

@@ -51,7 +51,7 @@ tolerances) over 60 s and against the model's steady turn.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from functools import cache
 from typing import Any, Literal
 
@@ -68,6 +68,7 @@ __all__ = [
     "Eq1Plant",
     "Eq2Plant",
     "HullCoefficients",
+    "PlantDiverged",
     "PlantStep",
     "VehicleModelSpec",
     "make_plant",
@@ -105,6 +106,30 @@ class HullCoefficients:
     N_uv: float  # kg, body and fin lift and Munk moment
     N_uudr: float  # kg / rad, rudder lift moment
     max_rudder: float  # rad, rudder deflection limit
+    max_thrust_n: float = 10.0  # N, propeller thrust limit (Prestero: an assumption, ~2.5 m/s)
+
+    def __post_init__(self) -> None:
+        bad = [f.name for f in fields(self) if f.name not in ("name", "source")
+               and not math.isfinite(getattr(self, f.name))]  # fmt: skip
+        if bad:
+            raise ValueError(f"HullCoefficients {self.name!r}: {bad[0]} must be finite, "
+                             f"got {getattr(self, bad[0])!r}")  # fmt: skip
+        for name in ("m", "Iz", "max_rudder", "max_thrust_n"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(
+                    f"HullCoefficients {self.name!r}: {name} must be > 0, got {getattr(self, name)!r}"
+                )
+        if self.N_uudr == 0.0:
+            raise ValueError(
+                f"HullCoefficients {self.name!r}: N_uudr must be non-zero (the heading "
+                "controller turns its commanded moment into a rudder angle through it)"
+            )
+        if np.any(np.linalg.eigvalsh(0.5 * (self.mass_matrix + self.mass_matrix.T)) <= 0.0):
+            raise ValueError(
+                f"HullCoefficients {self.name!r}: the rigid-body plus added mass matrix must be "
+                f"positive definite (m - X_ud, m - Y_vd, Iz - N_rd and the cross terms), got "
+                f"{self.mass_matrix.tolist()}"
+            )
 
     @property
     def mass_matrix(self) -> np.ndarray:
@@ -124,10 +149,12 @@ class HullCoefficients:
 #: a 1.1 m steady turn at any rudder angle (its linearised sway-yaw dynamics are unstable and
 #: the weak cross-flow damping cannot bound them), which contradicts the REMUS's known
 #: straight-line behaviour; the thesis values kept here give a 6 m turn at full rudder
-#: (``tests/test_plant.py``, ``docs/vehicle.md``).
+#: (``tests/test_plant.py``, ``docs/vehicle.md``). With zero rudder this hull, too, settles
+#: into a steady turn (about 13 m radius at 1 m/s): it is yaw-unstable open loop and only its
+#: heading controller keeps it straight.
 REMUS100 = HullCoefficients(
     name="remus100",
-    source="Prestero (2001), MIT/WHOI thesis, REMUS 100 coefficients",
+    source="Prestero (2001), MIT/WHOI thesis, REMUS 100 combined coefficients (Chapter 4)",
     m=30.48,
     Iz=3.45,
     X_ud=-0.93,
@@ -151,7 +178,96 @@ REMUS100 = HullCoefficients(
     max_rudder=math.radians(13.6),
 )
 
-HULLS = {"remus100": REMUS100}
+#: Water density of Fossen's REMUS 100 model, kg/m^3.
+RHO_FOSSEN = 1026.0
+#: Hoerner's 2-D cross-flow drag coefficient of a circular section (B / 2T = 0.5), from the
+#: digitised curve of Fossen's MSS ``Hoerner.m`` (Leite et al. 1998), linearly interpolated.
+CD_CROSSFLOW_CIRCLE = 1.2108 + (0.5 - 0.4933) / (0.5585 - 0.4933) * (1.0836 - 1.2108)
+
+
+def strip_crossflow(length: float, diameter: float, cd: float, rho: float = RHO_FOSSEN,
+                    n: int = 20) -> tuple[float, float]:  # fmt: skip
+    """``(Y_vv, N_rr)`` of the cross-flow drag integrals by strip theory.
+
+    Fossen's ``crossFlowDrag`` (MSS, and ``gnc.crossFlowDrag`` of his Python toolbox) sums
+    ``-1/2 rho T C_d |v + x r| (v + x r) dx`` over the ``n + 1`` strip points ``x = -L/2,
+    -L/2 + dx, ..., L/2`` with ``dx = L / n``; for pure sway and pure yaw that is ``Y_vv v|v|``
+    and ``N_rr r|r|`` with the coefficients returned here (``Y_rr`` and ``N_vv`` vanish by
+    symmetry).
+    """
+    dx = length / n
+    x = -0.5 * length + dx * np.arange(n + 1)
+    k = -0.5 * rho * diameter * cd * dx
+    return float(k * (n + 1)), float(k * np.sum(x * x * np.abs(x)))
+
+
+def _strip_set() -> HullCoefficients:
+    yvv, nrr = strip_crossflow(1.6, 0.19, CD_CROSSFLOW_CIRCLE)
+    return replace(
+        REMUS100,
+        name="remus100-strip",
+        source=(
+            "Prestero (2001) with the cross-flow drag Y_vv, N_rr of strip theory (Fossen's "
+            "crossFlowDrag: L = 1.6 m, d = 0.19 m, Hoerner C_d = 1.198, rho = 1026 kg/m^3)"
+        ),
+        Y_vv=yvv,
+        N_rr=nrr,
+    )
+
+
+def _fossen_set() -> HullCoefficients:
+    """Fossen's REMUS 100 (PythonVehicleSimulator ``vehicles/remus100.py``; Fossen 2021,
+    Section 8.4.2), reduced to the horizontal plane (``w = p = q = 0``).
+
+    Rigid body: a prolate spheroid of ``a = L/2 = 0.8 m``, ``b = d/2 = 0.095 m`` in water
+    (``m = 4/3 pi rho a b^2``, ``I_z = m (a^2 + b^2) / 5``). Added mass: Lamb's k-factors
+    (``X_ud = -k1 m``, ``Y_vd = -k2 m``, ``N_rd = -k' I_z``). Coriolis of the added mass with
+    the Munk moment removed, as Fossen does (``X_vr = -Y_vd``, ``Y_ur = X_ud``,
+    ``N_uv = N_ur = 0``). Axial drag ``X_uu = -1/2 rho C_d pi b^2`` with Allen et al.'s
+    ``C_d = 0.42``; cross-flow drag by strip theory (:func:`strip_crossflow`); no hull lift in
+    the horizontal plane (Fossen's lift acts on the angle of attack only); rudder lift
+    ``Y_uudr = 1/2 rho A_r C_L`` (``A_r = 0.005 m^2``, ``C_L = 0.5``) at ``x_r = -L/2``,
+    signed as Prestero's (Fossen's rudder angle has the opposite sign) and limited at 30 deg.
+    Dropped: the low-speed linear damping (it decays as ``exp(-3 U)``: 5 % of its value at
+    1 m/s), the rudder's own drag and the propeller model; the thrust limit is the drag at
+    Fossen's stated 2.5 m/s top speed.
+    """
+    rho, L, d = RHO_FOSSEN, 1.6, 0.19
+    a, b = L / 2, d / 2
+    m = 4.0 / 3.0 * math.pi * rho * a * b * b
+    iz = m * (a * a + b * b) / 5.0
+    e = math.sqrt(1.0 - (b / a) ** 2)
+    log = math.log((1.0 + e) / (1.0 - e))
+    alpha0 = 2.0 * (1.0 - e * e) / e**3 * (0.5 * log - e)
+    beta0 = 1.0 / (e * e) - (1.0 - e * e) / (2.0 * e**3) * log
+    k1 = alpha0 / (2.0 - alpha0)
+    k2 = beta0 / (2.0 - beta0)
+    kp = (
+        e**4 * (beta0 - alpha0) / ((2.0 - e * e) * (2.0 * e * e - (2.0 - e * e) * (beta0 - alpha0)))
+    )
+    yvv, nrr = strip_crossflow(L, d, CD_CROSSFLOW_CIRCLE)
+    x_uu = -0.5 * rho * 0.42 * math.pi * b * b
+    y_d = 0.5 * rho * 0.10 * 0.05 * 0.5
+    return HullCoefficients(
+        name="remus100-fossen",
+        source=(
+            "Fossen (2021), Handbook, Section 8.4.2, and his PythonVehicleSimulator "
+            "remus100.py (geometry-based: spheroid, Lamb's k-factors, strip-theory cross-flow, "
+            "no Munk moment), horizontal plane"
+        ),
+        m=m, Iz=iz, X_ud=-k1 * m, Y_vd=-k2 * m, Y_rd=0.0, N_vd=0.0, N_rd=-kp * iz,
+        X_uu=x_uu, X_vr=k2 * m, X_rr=0.0, Y_vv=yvv, Y_rr=0.0, Y_ur=-k1 * m, Y_uv=0.0,
+        Y_uudr=y_d, N_vv=0.0, N_rr=nrr, N_ur=0.0, N_uv=0.0, N_uudr=-a * y_d,
+        max_rudder=math.radians(30.0), max_thrust_n=-x_uu * 2.5**2,
+    )  # fmt: skip
+
+
+REMUS100_STRIP = _strip_set()
+REMUS100_FOSSEN = _fossen_set()
+
+#: The coefficient sets ``[vehicle] hull`` names.
+HULLS = {h.name: h for h in (REMUS100, REMUS100_STRIP, REMUS100_FOSSEN)}
+HullName = Literal["remus100", "remus100-strip", "remus100-fossen"]
 
 
 class _Spec(BaseModel):
@@ -177,7 +293,9 @@ class ControllerSpec(_Spec):
     heading_kp: float = Field(default=12.0, ge=0.0, le=1e4, description="N m per rad at 1 m/s")
     heading_ki: float = Field(default=1.0, ge=0.0, le=1e4, description="N m per rad s at 1 m/s")
     heading_kd: float = Field(default=16.0, ge=0.0, le=1e4, description="N m s per rad at 1 m/s")
-    max_thrust_n: float = Field(default=10.0, gt=0.0, le=1e4)
+    max_thrust_n: float | None = Field(
+        default=None, gt=0.0, le=1e4, description="N; None: the hull's (10 N for Prestero's)"
+    )
     min_thrust_n: float = Field(default=-5.0, le=0.0, ge=-1e4)
     min_rudder_speed: float = Field(
         default=0.3, gt=0.0, le=5.0, description="m/s floor of u in the rudder's u^2 gain"
@@ -254,7 +372,7 @@ class VehicleModelSpec(_Spec):
     """
 
     plant: Literal["eq1", "eq2"] = "eq1"
-    hull: Literal["remus100"] = "remus100"
+    hull: HullName = "remus100"
     rk4_steps: int = Field(default=4, ge=1, le=100)
     planner_model: Literal["scenario", "identified"] = "identified"
     controller: ControllerSpec = ControllerSpec()
@@ -333,12 +451,17 @@ class Eq2Plant:
         params: VehicleParams,
         spec: VehicleModelSpec | None = None,
         current: CurrentSpec | None = None,
+        *,
+        hull: HullCoefficients | None = None,
     ) -> None:
         self.params = params
         self.spec = spec or VehicleModelSpec(plant="eq2")
-        self.hull = HULLS[self.spec.hull]
+        self.hull = HULLS[self.spec.hull] if hull is None else hull
         self.ctl = self.spec.controller
         self.current = current if current is not None and current.active else None
+        self.max_thrust = float(
+            self.hull.max_thrust_n if self.ctl.max_thrust_n is None else self.ctl.max_thrust_n
+        )
         mi = np.linalg.inv(self.hull.mass_matrix)
         self._mi = (float(mi[0, 0]), float(mi[1, 1]), float(mi[1, 2]), float(mi[2, 1]),
                     float(mi[2, 2]))  # fmt: skip
@@ -406,7 +529,7 @@ class Eq2Plant:
         ev = v_c - u
         ff = -hull.X_uu * v_c * v_c  # drag at the commanded speed
         raw = ff + g.speed_kp * ev + g.speed_ki * self._iv
-        thrust = min(max(raw, g.min_thrust_n), g.max_thrust_n)
+        thrust = min(max(raw, g.min_thrust_n), self.max_thrust)
         if thrust == raw or (raw > thrust) != (ev > 0):  # integrate unless it deepens saturation
             self._iv += ev * h
         e = float(wrap_angle(NUMPY, psi_c - psi))
@@ -431,7 +554,29 @@ class Eq2Plant:
         self._ipsi = 0.0
         self._du = 0.0
 
-    def advance(self, psi_c: float, v_c: float, t: float, dt: float, substeps: int) -> PlantStep:
+    def advance(
+        self,
+        psi_c: float,
+        v_c: float,
+        t: float,
+        dt: float,
+        substeps: int,
+        actuators: tuple[float, float] | None = None,
+    ) -> PlantStep:
+        """Integrate one planner step of ``dt`` on ``substeps`` controller sub-steps.
+
+        ``actuators`` (thrust N, rudder rad), if given, are applied directly and held over the
+        step (clipped to the actuator limits; the controller and its integrators rest): the
+        decision of a planner that commands the actuators itself (:mod:`toolkit.planners.nmpc_eq2`).
+
+        Raises
+        ------
+        PlantDiverged
+            When the state stops being finite or leaves :data:`DIVERGED_SPEED` /
+            :data:`DIVERGED_YAW_RATE` (an integration step too coarse for the hull, or
+            coefficients that make it unstable); the plant's state is left at the last
+            finite sub-step.
+        """
         K, m = substeps, self.spec.rk4_steps
         hc = dt / K
         h = hc / m
@@ -441,20 +586,33 @@ class Eq2Plant:
         max_r = abs(s[5])
         max_a = 0.0
         thrust0 = rudder0 = 0.0
+        if actuators is not None:
+            held = (
+                min(max(float(actuators[0]), self.ctl.min_thrust_n), self.max_thrust),
+                min(max(float(actuators[1]), -self.hull.max_rudder), self.hull.max_rudder),
+            )
         for j in range(K):
-            thrust, rudder = self.control(s, psi_c, v_c, hc)
+            thrust, rudder = held if actuators is not None else self.control(s, psi_c, v_c, hc)
             if j == 0:
                 thrust0, rudder0 = thrust, rudder
                 max_a = abs(self.derivatives(s, thrust, rudder, t)[3])
             tj = t + j * hc
             for i in range(m):
-                s = self.rk4(s, thrust, rudder, tj + i * h, h)
+                try:
+                    nxt = self.rk4(s, thrust, rudder, tj + i * h, h)
+                except (OverflowError, ZeroDivisionError) as exc:
+                    raise PlantDiverged(tj + i * h, s, f"{type(exc).__name__}: {exc}") from None
+                why = _divergence(nxt)
+                if why:
+                    self._s = s
+                    raise PlantDiverged(tj + (i + 1) * h, nxt, why)
+                s = nxt
                 max_r = max(max_r, abs(s[5]))
             # |du/dt| at the sub-step's end, under the actuators just applied (the sampled
             # acceleration; within a sub-step it changes smoothly)
             max_a = max(max_a, abs(self.derivatives(s, thrust, rudder, tj + hc)[3]))
             xy[j] = (s[0], s[1])
-        self._s = s
+            self._s = s
         end = VehicleState(x=s[0], y=s[1], psi=float(wrap_angle(NUMPY, s[2])), v=s[3])
         extra = {
             "auv_surge": start[3],
@@ -469,6 +627,175 @@ class Eq2Plant:
         return PlantStep(xy=xy, state=end, max_yaw_rate=max_r, max_accel=max_a, extra=extra)
 
 
+#: A through-the-water speed (m/s) and a yaw rate (rad/s) no AUV of this size reaches: the
+#: integration diverged (ten times the REMUS 100's top speed; about 570 deg/s).
+DIVERGED_SPEED = 25.0
+DIVERGED_YAW_RATE = 10.0
+#: A position (m) beyond which the episode is meaningless (the paper's areas are ~100 m).
+DIVERGED_POSITION = 1e6
+
+
+class PlantDiverged(RuntimeError):
+    """The Eq. (2) integration left every physical bound (``t`` s, ``state``, ``reason``)."""
+
+    def __init__(self, t: float, state: tuple, reason: str) -> None:
+        self.t = float(t)
+        self.state = state
+        self.reason = reason
+        super().__init__(f"the Eq. (2) plant diverged at t = {t:.3g} s ({reason})")
+
+
+def _divergence(s: tuple) -> str | None:
+    x, y, _, u, v, r = s
+    if not all(math.isfinite(c) for c in s):
+        return "the state is not finite"
+    if math.hypot(u, v) > DIVERGED_SPEED:
+        return f"speed through the water {math.hypot(u, v):.3g} m/s > {DIVERGED_SPEED:g} m/s"
+    if abs(r) > DIVERGED_YAW_RATE:
+        return f"yaw rate {abs(r):.3g} rad/s > {DIVERGED_YAW_RATE:g} rad/s"
+    if max(abs(x), abs(y)) > DIVERGED_POSITION:
+        return f"position beyond {DIVERGED_POSITION:g} m"
+    return None
+
+
+def top_speed(hull: HullCoefficients, max_thrust: float) -> float:
+    """Straight-line speed at full thrust, m/s: ``X_uu u^2 + T_max = 0``."""
+    return math.sqrt(max_thrust / -hull.X_uu) if hull.X_uu < 0.0 else math.inf
+
+
+def _closed_loop_radius(plant: Eq2Plant, speed: float, hc: float) -> float:
+    """Spectral radius of one controller sub-step of length ``hc`` (with the spec's RK4 steps),
+    linearised by central differences about the straight run at ``speed``: the state
+    ``(psi, u, v, r)`` and the two integrators (position does not feed back)."""
+    m = plant.spec.rk4_steps
+    h = hc / m
+
+    def step(z: np.ndarray) -> np.ndarray:
+        plant._iv, plant._ipsi = float(z[4]), float(z[5])
+        s = (0.0, 0.0, float(z[0]), float(z[1]), float(z[2]), float(z[3]))
+        thrust, rudder = plant.control(s, 0.0, speed, hc)
+        try:
+            for i in range(m):
+                s = plant.rk4(s, thrust, rudder, i * h, h)
+        except OverflowError:
+            return np.full(6, np.inf)
+        return np.array([s[2], s[3], s[4], s[5], plant._iv, plant._ipsi])
+
+    z0 = np.array([0.0, speed, 0.0, 0.0, 0.0, 0.0])
+    eps = 1e-6
+    jac = np.empty((6, 6))
+    for k in range(6):
+        dz = np.zeros(6)
+        dz[k] = eps
+        jac[:, k] = (step(z0 + dz) - step(z0 - dz)) / (2 * eps)
+    if not np.all(np.isfinite(jac)):
+        return math.inf
+    return float(np.max(np.abs(np.linalg.eigvals(jac))))
+
+
+def _rk4_limit(lam: complex) -> float:
+    """Largest ``h`` with ``|R(h lam)| <= 1`` for classical RK4 (``R(z) = 1 + z + z^2/2 +
+    z^3/6 + z^4/24``), by bisection along the ray of ``lam``; ``inf`` if ``Re lam >= 0``."""
+    if lam.real >= 0.0:
+        return math.inf
+
+    def amp(h: float) -> float:
+        z = h * lam
+        return abs(1 + z + z * z / 2 + z**3 / 6 + z**4 / 24)
+
+    lo, hi = 0.0, 3.0 / abs(lam)
+    while amp(hi) <= 1.0:
+        hi *= 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if amp(mid) <= 1.0 else (lo, mid)
+    return lo
+
+
+def _turn_limit(plant: Eq2Plant, speed: float) -> float:
+    """Largest stable RK4 step (s) of the open-loop hull in its steady turn at full rudder,
+    thrust trimmed for ``speed``: the sideslip and yaw rate of the turn make the quadratic
+    cross-flow damping (``2 Y_vv |v|``, ``2 N_rr |r|``) the stiffest mode the controller can
+    drive the hull into, which a linearisation about the straight run does not see."""
+    hull = plant.hull
+    thrust = min(-hull.X_uu * speed * speed, plant.max_thrust)
+    s = (0.0, 0.0, 0.0, speed, 0.0, 0.0)
+    for _ in range(3000):  # 60 s at 20 ms: the turn settles within a few time constants
+        s = plant.rk4(s, thrust, hull.max_rudder, 0.0, 0.02)
+    if _divergence(s):
+        return 0.0
+    eps = 1e-7
+    jac = np.empty((3, 3))
+    for k in range(3):
+        d = [0.0, 0.0, 0.0]
+        d[k] = eps
+        up = plant.derivatives(
+            (0, 0, 0, s[3] + d[0], s[4] + d[1], s[5] + d[2]), thrust, hull.max_rudder, 0
+        )
+        dn = plant.derivatives(
+            (0, 0, 0, s[3] - d[0], s[4] - d[1], s[5] - d[2]), thrust, hull.max_rudder, 0
+        )
+        jac[:, k] = (np.array(up[3:]) - np.array(dn[3:])) / (2 * eps)
+    return min(_rk4_limit(complex(lam)) for lam in np.linalg.eigvals(jac))
+
+
+@cache
+def stable_step(spec: VehicleModelSpec, params: VehicleParams) -> tuple[float, float]:
+    """The largest stable controller interval ``dt / substeps`` (s) of the Eq. (2) plant with
+    ``spec.rk4_steps`` RK4 steps per interval, and the speed (m/s) that sets it.
+
+    Two bounds, the smaller wins, at speeds from the rudder's speed floor to the top speed
+    (the fastest modes scale with the speed): the closed loop (hull, held actuators, digital
+    controller) linearised about the straight run, the interval bisected for a spectral radius
+    of at most one; and RK4's stability region on the open-loop hull's eigenvalues in its
+    steady full-rudder turn (:func:`_turn_limit`), times ``rk4_steps``. Other nonlinear
+    transients can need a smaller step still; :class:`PlantDiverged` ends such an episode.
+    """
+    plant = Eq2Plant(params, spec)
+    u_top = min(params.max_speed, top_speed(plant.hull, plant.max_thrust))
+    speeds = np.linspace(spec.controller.min_rudder_speed, max(u_top, 0.31), 6)
+    best, at = math.inf, float(speeds[-1])
+    for u in speeds:
+        lo, hi = 1e-4, 1e-4
+        while hi < 60.0 and _closed_loop_radius(plant, float(u), hi) <= 1.0 + 1e-7:
+            lo, hi = hi, hi * 2.0
+        if hi < 60.0:
+            for _ in range(40):
+                mid = math.sqrt(lo * hi)
+                if _closed_loop_radius(plant, float(u), mid) <= 1.0 + 1e-7:
+                    lo = mid
+                else:
+                    hi = mid
+        else:
+            lo = math.inf
+        lo = min(lo, spec.rk4_steps * _turn_limit(plant, float(u)))
+        if lo < best:
+            best, at = lo, float(u)
+    return best, at
+
+
+def step_error(
+    spec: VehicleModelSpec, params: VehicleParams, dt: float, substeps: int
+) -> str | None:
+    """Why ``dt`` on ``substeps`` sub-steps is too coarse for the Eq. (2) plant (None if not).
+
+    One line naming the fields and the largest stable step (:func:`stable_step`).
+    """
+    if spec.plant != "eq2":
+        return None
+    limit, speed = stable_step(spec, params)
+    hc = dt / substeps
+    if hc <= limit:
+        return None
+    need = math.ceil(dt / limit)
+    return (
+        f"dt / sim.substeps = {dt:g} s / {substeps} = {hc:.3g} s is too coarse for the Eq. (2) "
+        f"hull {spec.hull!r} with vehicle.rk4_steps = {spec.rk4_steps}: the largest stable "
+        f"step is {limit:.3g} s (from the hull's fastest mode, at {speed:.2f} m/s); set "
+        f"sim.substeps >= {need} or lower dt"
+    )
+
+
 def make_plant(
     spec: VehicleModelSpec, params: VehicleParams, current: CurrentSpec | None = None
 ) -> Eq1Plant | Eq2Plant:
@@ -476,19 +803,6 @@ def make_plant(
     if spec.plant == "eq2":
         return Eq2Plant(params, spec, current)
     return Eq1Plant(params, current)
-
-
-@cache
-def planner_params(spec: VehicleModelSpec, params: VehicleParams) -> VehicleParams:
-    """The Eq. (1) parameters the planners predict with under ``spec`` (see ``planner_model``)."""
-    if spec.plant != "eq2" or spec.planner_model == "scenario":
-        return params
-    from toolkit.identification import identify_eq1
-
-    fit = identify_eq1(spec, params)
-    from dataclasses import replace
-
-    return replace(params, tau_v=fit.tau_v, tau_psi=fit.tau_psi, max_yaw_rate=fit.max_yaw_rate)
 
 
 def crab_command(

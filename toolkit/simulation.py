@@ -20,6 +20,7 @@ sensor's ``noise_std`` is the other.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,13 +28,15 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from toolkit.identification import planner_params
 from toolkit.limits import MAX_SUBSTEPS
 from toolkit.metrics import EpisodeMetrics, compute_metrics
 from toolkit.ops import NUMPY, wrap_angle
 from toolkit.planners.base import Command, Observation, Planner
-from toolkit.plant import crab_command, make_plant, planner_params
+from toolkit.plant import Eq2Plant, PlantDiverged, crab_command, make_plant, step_error
 from toolkit.scenarios.spec import ScenarioSpec
 from toolkit.sensor import measure
+from toolkit.vehicle import VehicleState
 
 
 class SimConfig(BaseModel):
@@ -80,6 +83,8 @@ class Episode:
     rows: dict[str, list[float]]
     infos: list[dict[str, Any]]
     metrics: EpisodeMetrics
+    #: Why the Eq. (2) plant diverged (``metrics.diverged``), or None.
+    diverged: str | None = None
 
 
 def _true_positions(
@@ -109,6 +114,29 @@ def _true_positions(
     frac = (s - i)[:, None, None]
     w = walk[i] + (walk[j] - walk[i]) * frac  # (len(t), M, 2)
     return pos + w.transpose(1, 0, 2)
+
+
+def over_ground(auv: VehicleState, body: tuple | None, current: np.ndarray | None) -> VehicleState:
+    """The AUV state a planner is shown (:class:`toolkit.planners.base.Observation`).
+
+    Without a known current: the plant's state as it is (heading and surge speed through the
+    water). With a known current ``c`` (``current.estimate = "true-mean"``): the course and
+    speed over ground the AUV computes from its water-relative velocity and ``c``
+    (``R(psi) [u, v] + c``; ``v = 0`` for the Eq. 1 plant), the frame in which the simulator
+    then reads the planner's command (:func:`toolkit.plant.crab_command`).
+    """
+    if current is None:
+        return auv
+    if body is not None:
+        _, _, psi, u, v, _ = body
+        c, s = math.cos(psi), math.sin(psi)
+        gx, gy = u * c - v * s + float(current[0]), u * s + v * c + float(current[1])
+    else:
+        gx = auv.v * math.cos(auv.psi) + float(current[0])
+        gy = auv.v * math.sin(auv.psi) + float(current[1])
+    speed = math.hypot(gx, gy)
+    course = math.atan2(gy, gx) if speed > 0.0 else auv.psi
+    return VehicleState(x=auv.x, y=auv.y, psi=course, v=speed)
 
 
 def run_episode(
@@ -144,6 +172,12 @@ def run_episode(
     if why:
         raise ValueError(f"run_episode: scenario {scenario.id!r}: {why}")
     sim = sim or SimConfig()
+    if not isinstance(sim, SimConfig):
+        raise ValueError(f"run_episode: sim must be a SimConfig, got {type(sim).__name__}")
+    # A step too coarse for the hull is refused before the run (toolkit.plant.stable_step).
+    too_coarse = step_error(scenario.vehicle, scenario.auv.params, scenario.dt, sim.substeps)
+    if too_coarse:
+        raise ValueError(f"scenario {scenario.id!r}: {too_coarse}")
     tracker_config = tracker_config or TrackerConfig()
     stop_on_collision = (
         scenario.stop_on_collision if sim.stop_on_collision is None else sim.stop_on_collision
@@ -156,6 +190,10 @@ def run_episode(
     current = scenario.current if scenario.current.active else None
     plant = make_plant(scenario.vehicle, true_params, current)
     current_est = current.estimate_vector() if current is not None else None
+    if current_est is not None and not current_est.any():
+        current_est = None
+    # The plant the planners may predict with (an Eq. 2 planner needs its hull and limits).
+    plant_spec = scenario.vehicle if scenario.vehicle.plant == "eq2" else None
     drift = current if current is not None and current.drifts_obstacles else None
     obstacles = [o.motion for o in scenario.obstacles]
     radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
@@ -209,27 +247,35 @@ def run_episode(
     obs_track.step(z_obs)
     captured_at: float | None = None
     collided = False
+    diverged: str | None = None
     steps = 0
     for k in range(n_steps):
+        body = plant.body_state if isinstance(plant, Eq2Plant) else None
         obs = Observation(
             t=t,
             dt=dt,
-            auv=auv,
+            auv=over_ground(auv, body, current_est),
             vehicle=params,
             target=target_track,
             obstacles=obs_track,
             obstacle_radii=radii,
+            current=current_est,
+            body=body,
+            plant=plant_spec,
         )
         t0 = time.perf_counter()
         cmd: Command = planner.plan(obs)
         step_ms.append((time.perf_counter() - t0) * 1e3)
         psi_c, v_c = float(cmd.psi_c), float(cmd.v_c)
+        actuators = getattr(cmd, "actuators", None)
+        if actuators is not None and not all(np.isfinite(a) for a in actuators):
+            actuators = None
         if not (np.isfinite(psi_c) and np.isfinite(v_c)):
             # A planner that returns NaN must not crash the episode: hold heading and speed.
             psi_c, v_c = auv.psi, auv.v
-        elif current_est is not None and current_est.any():
-            # The planner's command is read as a velocity over ground; with a current estimate
-            # the AUV steers through the water to make it good (crab angle).
+        elif current_est is not None:
+            # The planner commands in the frame it is shown (`obs.auv`: over ground when the
+            # current is known); the AUV steers through the water to make it good (crab angle).
             psi_c, v_c = crab_command(psi_c, v_c, current_est, true_params.max_speed)
         info = dict(cmd.info)
         # Optimising planners report `solver_failures` (cumulative) and
@@ -268,7 +314,16 @@ def run_episode(
             add(f"obs{i}_est_y", est_o.position[i, 1])
 
         # True vehicle over the step, sampled at K sub-times.
-        ps_step = plant.advance(psi_c, v_c, t, dt, K)
+        try:
+            if actuators is not None and isinstance(plant, Eq2Plant):
+                ps_step = plant.advance(psi_c, v_c, t, dt, K, actuators=actuators)
+            else:
+                ps_step = plant.advance(psi_c, v_c, t, dt, K)
+        except PlantDiverged as exc:
+            # Its own outcome: not a collision, and no non-finite number reaches a metric.
+            diverged = str(exc)
+            steps = k + 1
+            break
         for name, value in ps_step.extra.items():
             add(name, value)
         yaw_rates.append(ps_step.max_yaw_rate)
@@ -317,6 +372,7 @@ def run_episode(
         accels=np.asarray(accels),
         step_ms=np.asarray(step_ms),
         steps=steps,
+        diverged=diverged,
         solver_failures=solver_failures,
         max_consecutive_solver_failures=max_consecutive_failures,
         # Optional on the Planner protocol: an optimising planner names its solver.
@@ -331,4 +387,5 @@ def run_episode(
         rows=rows,
         infos=infos,
         metrics=metrics,
+        diverged=diverged,
     )
