@@ -33,7 +33,7 @@ def bounded_int(low: int, high: int) -> Callable[[str], int]:
 
 #: Choices listed in ``--help`` without importing the registries (``auvoa --help`` stays fast);
 #: tests/studies/test_cli_newuser.py checks them against ``studies.factory`` and ``solvers``.
-PLANNER_NAMES = ("scd-sapf", "tapf", "vo", "dwa", "sbmpc")
+PLANNER_NAMES = ("scd-sapf", "tapf", "vo", "dwa", "sbmpc", "nmpc-eq2")
 SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
 
 

@@ -68,6 +68,7 @@ PLANNERS: dict[str, PlannerEntry] = {
     "vo": _sampling("vo", "VoConfig", "VoPlanner"),
     "dwa": _sampling("dwa", "DwaConfig", "DwaPlanner"),
     "sbmpc": _sampling("sbmpc", "SbmpcConfig", "SbmpcPlanner"),
+    "nmpc-eq2": _sampling("nmpc_eq2", "NmpcEq2Config", "NmpcEq2Planner"),
 }
 
 DEFAULT_SOLVER = "sa"

@@ -26,6 +26,7 @@ MODULES = (
     "studies.bench.optimisers",
     "studies.bench.studies",
     "studies.bench.plant",
+    "studies.bench.nmpc",
 )
 
 REQUIRED = ("ours_ms", "peer", "peer_ms", "speedup", "target")
