@@ -30,8 +30,27 @@ _UNITS = {
     "N_rd": "kg m²/rad", "X_uu": "kg/m", "X_vr": "kg/rad", "X_rr": "kg m/rad", "Y_vv": "kg/m",
     "Y_rr": "kg m/rad²", "Y_ur": "kg/rad", "Y_uv": "kg/m", "Y_uudr": "kg/(m rad)", "N_vv": "kg",
     "N_rr": "kg m²/rad²", "N_ur": "kg m/rad", "N_uv": "kg", "N_uudr": "kg/rad",
-    "max_rudder": "deg",
+    "max_rudder": "deg", "max_thrust_n": "N",
 }  # fmt: skip
+
+#: Cruise speeds of the per-speed table (m/s): each scenario's vehicle gets the fit at its own
+#: cruise speed (``identify_eq1`` is keyed by the scenario's parameters).
+SPEEDS = (0.5, 1.0, 1.5, 2.0)
+
+
+def per_speed_rows() -> list[list[str]]:
+    """The Eq. (1) fit of every coefficient set at every cruise speed of :data:`SPEEDS`."""
+    rows = []
+    for name in HULLS:
+        spec = VehicleModelSpec(plant="eq2", hull=name)  # type: ignore[arg-type]
+        for u in SPEEDS:
+            fit = identify_eq1(spec, VehicleParams(cruise_speed=u, max_speed=max(2.0, u)))
+            rows.append([
+                f"`{name}`", f"{u:g}", f"{fit.tau_v:.3f}", f"{fit.tau_psi:.3f}",
+                f"{math.degrees(fit.max_yaw_rate):.2f}",
+                f"{max(fit.rms[:2]):.3f}", f"{math.degrees(max(fit.rms[2:])):.2f}",
+            ])  # fmt: skip
+    return rows
 
 
 def render(fit: Eq1Fit, spec: VehicleModelSpec, params: VehicleParams) -> str:
@@ -45,7 +64,7 @@ def render(fit: Eq1Fit, spec: VehicleModelSpec, params: VehicleParams) -> str:
             v = math.degrees(v)
         coef_rows.append([f"`{f.name}`", f"{v:.4g}", _UNITS[f.name]])
     ctl = spec.controller.model_dump()
-    ctl_rows = [[f"`{k}`", f"{v:g}"] for k, v in ctl.items()]
+    ctl_rows = [[f"`{k}`", "the hull's" if v is None else f"{v:g}"] for k, v in ctl.items()]
     exp_rows = []
     for r, rms in zip(fit.responses, fit.rms):
         if r.kind == "speed":
@@ -75,6 +94,21 @@ def render(fit: Eq1Fit, spec: VehicleModelSpec, params: VehicleParams) -> str:
         + markdown_table(["parameter", "fitted", "Eq. (1) default"], fit_rows)
         + "\n\nResidual (RMS of plant minus fitted Eq. (1)) per experiment:\n\n"
         + markdown_table(["experiment", "RMS residual"], exp_rows)
+        + "\n\nThe fit per coefficient set and cruise speed (each scenario's planners get the fit "
+        "at its own vehicle's cruise speed; the fastest speed step is capped at 95 % of the "
+        "speed the thrust limit can hold):\n\n"
+        + markdown_table(
+            [
+                "hull",
+                "cruise (m/s)",
+                "tau_v (s)",
+                "tau_psi (s)",
+                "r_max (deg/s)",
+                "worst speed RMS (m/s)",
+                "worst heading RMS (deg)",
+            ],
+            per_speed_rows(),
+        )
         + "\n"
     )
 

@@ -1,19 +1,28 @@
-"""The robustness page: every planner and solver under each plant and current condition.
+"""The robustness page: every planner under each plant, hull and current condition.
 
-    auvoa compare --config studies/configs/robustness.toml --executor process --out robustness.parquet
-    python -m studies.robustness robustness.parquet --config studies/configs/robustness.toml
+One command runs (or resumes) the study and writes the page::
 
-writes ``docs/generated/robustness.md`` (the tables) and ``docs/img/robustness.png`` (success
-rates as a heat map). Variants are named ``PLANNER[+SOLVER]@CONDITION`` by the study config's
+    nice -n 10 python -m studies.robustness --config studies/configs/robustness.toml \
+        --executor process --workers 2
+
+runs every episode of the config not yet in ``--results`` (default: the config's ``out``,
+``robustness.parquet``; finished episodes are never rerun) and writes
+``docs/generated/robustness.md`` (the tables) and ``docs/img/robustness.png`` (success rates as
+a heat map). ``--quick`` runs a small slice of it (two scenarios, two planners, three
+conditions) for tests. Variants are named ``PLANNER[+SOLVER]@CONDITION`` by the study config's
 ``[[conditions]]``. Rates count *distinct* episodes: where the seeds of a scenario gave
 identical episodes (a deterministic planner in a noiseless scenario), they are one sample,
-not several, so the Wilson intervals are not narrowed by copies.
+not several, so the Wilson intervals are not narrowed by copies. Paired comparisons count,
+per planner, the encounters that succeed under a condition and fail under the reference
+condition (``eq2``) and the reverse, with the two-sided exact sign test on those discordant
+pairs.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,7 +35,7 @@ from studies.stats import markdown_table, mean_ci, wilson
 
 #: Columns that identify an episode's outcome (timings excluded: they vary between reruns).
 OUTCOME = (
-    "success", "captured", "collision", "tracking_time_s", "min_clearance_m",
+    "success", "captured", "collision", "diverged", "tracking_time_s", "min_clearance_m",
     "max_yaw_rate_radps", "max_accel_mps2", "path_length_m",
 )  # fmt: skip
 
@@ -76,7 +85,65 @@ def tabulate(
         cl = [r["min_clearance_m"] for r in g if r.get("min_clearance_m") is not None]
         cell["clearance"] = mean_ci(cl)
         cell["failed"] = sorted({r["scenario"] for r in g if not r["success"]})
+        cell["diverged"] = sum(bool(r.get("diverged")) for r in g)
+        cell["collisions"] = sum(bool(r["collision"]) for r in g)
     return {"planners": planners, "conditions": list(conditions), "cells": cells}
+
+
+def paired(
+    rows: Sequence[Mapping[str, Any]], conditions: Sequence[str], reference: str,
+    planners: Sequence[str],
+) -> list[list[str]]:  # fmt: skip
+    """Per planner and condition: ``b / c`` discordant encounters against ``reference`` (``b``:
+    succeeds here, fails there) and the exact two-sided sign-test p-value of ``b`` among
+    ``b + c``; encounters are matched by (scenario, seed)."""
+    from scipy.stats import binomtest
+
+    won: dict[tuple[str, str], dict[tuple[str, int], bool]] = {}
+    for r in rows:
+        p, c = _split(r["variant"])
+        won.setdefault((p, c), {})[(r["scenario"], int(r["seed"]))] = bool(r["success"])
+    out = []
+    for p in planners:
+        ref = won.get((p, reference))
+        if ref is None:
+            continue
+        line = [f"`{p}`"]
+        for c in conditions:
+            if c == reference:
+                continue
+            here = won.get((p, c), {})
+            keys = sorted(set(ref) & set(here))
+            b = sum(here[k] and not ref[k] for k in keys)
+            d = sum(ref[k] and not here[k] for k in keys)
+            pv = binomtest(b, b + d).pvalue if b + d else 1.0
+            line.append(f"+{b} / -{d} (p {pv:.2f})")
+        out.append(line)
+    return out
+
+
+def hull_table() -> list[list[str]]:
+    """Each coefficient set: its source, cross-flow damping, steady turn at full rudder and
+    zero rudder (1 m/s), and the Eq. (1) fit at 1 m/s (:func:`toolkit.identification.identify_eq1`)."""
+    from studies.manoeuvres import steady_turn
+    from toolkit.identification import identify_eq1
+    from toolkit.plant import HULLS, VehicleModelSpec
+    from toolkit.vehicle import VehicleParams
+
+    params = VehicleParams(cruise_speed=1.0, max_speed=2.0)
+    out = []
+    for name, h in HULLS.items():
+        spec = VehicleModelSpec(plant="eq2", hull=name)  # type: ignore[arg-type]
+        fit = identify_eq1(spec, params)
+        full = steady_turn(name, 1.0, h.max_rudder)
+        zero = steady_turn(name, 1.0, 0.0)
+        zero_s = "straight" if not math.isfinite(zero[1]) else f"{zero[1]:.1f} m"
+        out.append([
+            f"`{name}`", h.source, f"{h.Y_vv:.0f} / {h.N_rr:.1f}",
+            f"{math.degrees(h.max_rudder):.1f}", f"{full[1]:.1f} m, {full[0]:.1f} deg/s", zero_s,
+            f"{fit.tau_v:.2f} / {fit.tau_psi:.2f} / {math.degrees(fit.max_yaw_rate):.2f}",
+        ])  # fmt: skip
+    return out
 
 
 def _cell(c: Mapping[str, Any] | None) -> str:
@@ -117,7 +184,9 @@ def breaks_first(tab: Mapping[str, Any]) -> list[str]:
             )
         else:
             c, cell = worse
-            failed = ", ".join(f"`{s}`" for s in cell["failed"]) or "–"
+            failed = ", ".join(f"`{s}`" for s in cell["failed"][:6]) or "–"
+            if len(cell["failed"]) > 6:
+                failed += f" and {len(cell['failed']) - 6} more"
             lines.append(
                 f"- `{p}`: first drops under `{c}` ({cell['k']}/{cell['n']}, from "
                 f"{ref['k']}/{ref['n']} under `{conds[0]}`); failed there: {failed}{tail}."
@@ -126,8 +195,10 @@ def breaks_first(tab: Mapping[str, Any]) -> list[str]:
 
 
 def render(
-    tab: Mapping[str, Any], *, n_rows: int, code: str, command: str, descriptions: Mapping[str, str]
-) -> str:
+    tab: Mapping[str, Any], *, n_rows: int, code: str, command: str,
+    descriptions: Mapping[str, str], pairs: Sequence[Sequence[str]] = (), reference: str = "",
+    hulls: Sequence[Sequence[str]] = (),
+) -> str:  # fmt: skip
     conds = tab["conditions"]
     succ = [[f"`{p}`"] + [_cell(tab["cells"].get((p, c))) for c in conds] for p in tab["planners"]]
     clear = []
@@ -139,6 +210,41 @@ def render(
             row.append(f"{m:.2f}" if math.isfinite(m) else "–")
         clear.append(row)
     cond_rows = [[f"`{c}`", descriptions.get(c, "")] for c in conds]
+    coll = [
+        [f"`{p}`"] + [
+            (lambda cell: "–" if cell is None else f"{cell['collisions']} / {cell['diverged']}")(
+                tab["cells"].get((p, c))
+            )
+            for c in conds
+        ]
+        for p in tab["planners"]
+    ]  # fmt: skip
+    extra: list[str] = []
+    if hulls:
+        extra += [
+            "Coefficient sets (Y_vv kg/m, N_rr kg m^2; steady turns at 1 m/s; the Eq. (1) fit at "
+            "1 m/s: tau_v s / tau_psi s / r_max deg/s, which the Eq. (1) planners predict with):\n",
+            markdown_table(
+                [
+                    "hull",
+                    "source",
+                    "Y_vv / N_rr",
+                    "rudder limit (deg)",
+                    "full-rudder turn",
+                    "zero-rudder turn",
+                    "Eq. 1 fit",
+                ],
+                hulls,
+            ),
+        ]
+    if pairs:
+        others = [c for c in conds if c != reference]
+        extra += [
+            f"Paired against `{reference}` (same encounters): +encounters that succeed here and "
+            f"fail under `{reference}` / -the reverse (exact sign-test p on the discordant "
+            "pairs):\n",
+            markdown_table(["planner"] + [f"`{c}`" for c in others], [list(r) for r in pairs]),
+        ]
     return "\n".join(
         [
             f"<!-- generated by `{command}`; do not edit -->\n",
@@ -150,6 +256,10 @@ def render(
             markdown_table(["planner"] + [f"`{c}`" for c in conds], succ),
             "Mean minimum clearance (m; negative: a collision), over distinct episodes:\n",
             markdown_table(["planner"] + [f"`{c}`" for c in conds], clear),
+            "Collisions / diverged integrations (the rest of the failures: target not captured "
+            "in time):\n",
+            markdown_table(["planner"] + [f"`{c}`" for c in conds], coll),
+            *extra,
             "What breaks first (conditions in the order above):\n",
             "\n".join(breaks_first(tab)) + "\n",
         ]
@@ -186,34 +296,63 @@ def figure(tab: Mapping[str, Any], *, dpi: int = 90) -> bytes:
     return data
 
 
+#: ``--quick``: a small slice of the study, for tests (the same code path).
+QUICK = {
+    "scenarios": ["paper-s4"],
+    "planners": ["tapf", "vo"],
+    "solvers": [],
+    "baseline": None,
+}
+QUICK_CONDITIONS = ("eq1", "eq2", "eq2-c0.5-cross")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("results", help="the study's .parquet result file")
-    ap.add_argument("--config", required=True, help="the study config that produced it")
+    ap.add_argument("--config", required=True, help="the study config (robustness.toml)")
+    ap.add_argument("--results", help="the study's .parquet result file (default: its out)")
+    ap.add_argument("--executor", default="serial", choices=["serial", "process"])
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--quick", action="store_true", help="a small slice of the study (tests)")
     ap.add_argument("--out", default="docs/generated/robustness.md")
     ap.add_argument("--figure", default="docs/img/robustness.png")
     args = ap.parse_args(argv)
-    from studies.sweep import read_provenance, read_results
+    from studies.atomic import check_output_file
+    from studies.sweep import read_provenance, run_study
+    from studies.sweep.config import resolve_study
+    from studies.sweep.provenance import code_label
     from toolkit.scenarios import read_toml
 
     raw = read_toml(args.config)
+    if args.quick:
+        raw.update(QUICK)
+        raw["conditions"] = [c for c in raw.get("conditions", []) if c["name"] in QUICK_CONDITIONS]
+    study = resolve_study(raw, source=args.config, base=Path(args.config).parent,
+                          out=args.results)  # fmt: skip
+    for path, flag in ((study.out, "--results"), (Path(args.out), "--out"),
+                       (Path(args.figure), "--figure")):  # fmt: skip
+        check_output_file(path, flag)
+    res = run_study(study, executor=args.executor, workers=args.workers, quiet=True)
+    if res.errors:
+        for key, err in res.errors.items():
+            sys.stderr.write(f"studies.robustness: task {key} failed: {err}\n")
+        return 1
     conditions = [c["name"] for c in raw.get("conditions", [])]
     descriptions = {c["name"]: c.get("description", "") for c in raw.get("conditions", [])}
-    df = read_results(args.results)
-    rows = df.astype(object).where(df.notna(), None).to_dict("records")
-    prov = read_provenance(args.results)
-    from studies.sweep.provenance import code_label
-
-    code = code_label(prov)
-    from studies.sweep import load_study
-
-    order = list(dict.fromkeys(_split(v.name)[0] for v in load_study(args.config).variants))
+    rows = [dict(r) for r in res.rows]
+    code = code_label(read_provenance(study.out))
+    order = list(dict.fromkeys(_split(v.name)[0] for v in study.variants))
     tab = tabulate(rows, conditions, order)
+    reference = "eq2" if "eq2" in conditions else conditions[0]
     command = (
-        f"auvoa compare --config {args.config} --executor process --out {Path(args.results).name}"
-        f" && python -m studies.robustness {Path(args.results).name} --config {args.config}"
+        f"nice -n 10 python -m studies.robustness --config {args.config}"
+        + (" --quick" if args.quick else "")
+        + " --executor process --workers 2"
     )
-    text = render(tab, n_rows=len(rows), code=str(code), command=command, descriptions=descriptions)
+    text = render(
+        tab, n_rows=len(rows), code=str(code), command=command, descriptions=descriptions,
+        pairs=paired(rows, conditions, reference, tab["planners"]), reference=reference,
+        hulls=hull_table(),
+    )  # fmt: skip
     write_text_atomic(Path(args.out), text)
     write_bytes_atomic(Path(args.figure), figure(tab))
     print(text)

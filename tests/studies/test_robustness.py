@@ -16,16 +16,20 @@ CONFIG = Path(__file__).resolve().parents[2] / "studies" / "configs" / "robustne
 def test_shipped_config_crosses_every_variant_with_every_condition() -> None:
     study = load_study(CONFIG)
     names = [v.name for v in study.variants]
-    assert len(names) == 9 * 7  # tapf, vo, dwa, sbmpc + scd-sapf x 5 solvers; 7 conditions
-    assert "scd-sapf+qp@eq2-c0.5-cross-unknown" in names
-    v = next(v for v in study.variants if v.name == "tapf@eq2-c0.5-head")
+    assert len(names) == 6 * 7  # tapf, vo, dwa, sbmpc, scd-sapf+sa, nmpc-eq2; 7 conditions
+    assert "nmpc-eq2@eq2-c0.5-cross-unknown" in names
+    v = next(v for v in study.variants if v.name == "tapf@eq2-c0.5-follow")
     assert v.scenario_overrides == {
         "vehicle.plant": "eq2",
         "current.speed": 0.5,
-        "current.direction_deg": 270.0,
+        "current.direction_deg": 90.0,
         "current.estimate": "true-mean",
     }
+    hulls = {v.scenario_overrides.get("vehicle.hull") for v in study.variants}
+    assert hulls == {None, "remus100-strip", "remus100-fossen"}
     assert study.baseline == "scd-sapf+sa@eq1"
+    # >= 20 encounters per cell, the same in every cell (paired).
+    assert len(study.scenarios) * len(study.seeds) >= 20
 
 
 def _raw(**extra):
@@ -71,3 +75,20 @@ def test_breaks_first_names_the_first_worse_condition() -> None:
     ]  # fmt: skip
     (line,) = breaks_first(tabulate(rows, ["eq1", "eq2", "cur"]))
     assert "first drops under `cur`" in line and "`s1`" in line and "under `cur` (0.35 m)" in line
+
+
+def test_one_command_writes_the_page_quick(tmp_path: Path) -> None:
+    """``python -m studies.robustness --quick``: runs the slice and writes page and figure;
+    a second run reruns nothing and changes no byte."""
+    from studies import robustness
+
+    out, fig, res = tmp_path / "r.md", tmp_path / "r.png", tmp_path / "r.parquet"
+    argv = ["--config", str(CONFIG), "--quick", "--results", str(res), "--out", str(out),
+            "--figure", str(fig)]  # fmt: skip
+    assert robustness.main(argv) == 0
+    text = out.read_text()
+    assert "`vo`" in text and "`eq2-c0.5-cross`" in text and "Paired against `eq2`" in text
+    assert "remus100-fossen" in text and "nan" not in text.lower()
+    first = (out.read_bytes(), fig.read_bytes())
+    assert robustness.main(argv) == 0
+    assert (out.read_bytes(), fig.read_bytes()) == first
