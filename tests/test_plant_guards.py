@@ -141,3 +141,14 @@ def test_huge_max_speed_identifies_finitely() -> None:
     spec = make("paper-s1", {"vehicle.plant": "eq2", "auv.max_speed": 1e6})
     p = planner_params(spec.vehicle, spec.auv.params)
     assert all(math.isfinite(v) for v in (p.tau_v, p.tau_psi, p.max_yaw_rate, p.max_speed))
+
+
+def test_run_episode_validates_its_arguments() -> None:
+    spec = make("paper-s4")
+    pl, _, _ = make_planner("tapf")
+    with pytest.raises(TypeError, match="planner"):
+        run_episode(spec, None)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="scenario"):
+        run_episode(None, pl)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="sim"):
+        run_episode(spec, pl, sim={"substeps": 2})  # type: ignore[arg-type]

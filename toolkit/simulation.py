@@ -168,12 +168,18 @@ def run_episode(
 
     if not (isinstance(seed, int | np.integer) and seed >= 0):
         raise ValueError(f"run_episode: seed must be a non-negative integer, got {seed!r}")
+    if not isinstance(scenario, ScenarioSpec):
+        raise TypeError(f"run_episode: scenario must be a ScenarioSpec, got {scenario!r}")
     why = scenario.episode_error()
     if why:
         raise ValueError(f"run_episode: scenario {scenario.id!r}: {why}")
+    if not (callable(getattr(planner, "plan", None)) and callable(getattr(planner, "reset", None))):
+        raise TypeError(
+            f"run_episode: planner must have reset(rng=...) and plan(obs), got {planner!r}"
+        )
     sim = sim or SimConfig()
     if not isinstance(sim, SimConfig):
-        raise ValueError(f"run_episode: sim must be a SimConfig, got {type(sim).__name__}")
+        raise TypeError(f"run_episode: sim must be a SimConfig, got {type(sim).__name__}")
     # A step too coarse for the hull is refused before the run (toolkit.plant.stable_step).
     too_coarse = step_error(scenario.vehicle, scenario.auv.params, scenario.dt, sim.substeps)
     if too_coarse:
