@@ -72,3 +72,17 @@ def test_over_ground_and_crab_command_are_inverse() -> None:
     assert g.psi == pytest.approx(1.0) and g.v == pytest.approx(1.2)
     same = VehicleState(x=1.0, y=2.0, psi=0.4, v=1.0)
     assert over_ground(same, None, None) is same
+
+
+@pytest.mark.parametrize("planner", ["dwa", "vo"])
+def test_dwa_and_vo_capture_in_s4_under_eq2_with_a_known_cross_current(planner: str) -> None:
+    """Issue 26's new-user run: both failed to capture with the current known (they captured
+    with it unknown); shown the course over ground they capture with it known too."""
+    for est in ("none", "true-mean"):
+        spec = make(
+            "paper-s4",
+            {"vehicle.plant": "eq2", "current.speed": 0.5, "current.direction_deg": 0.0,
+             "current.estimate": est},
+        )  # fmt: skip
+        pl, _, _ = make_planner(planner)
+        assert run_episode(spec, pl, seed=0).metrics.captured, (planner, est)
