@@ -142,6 +142,16 @@ register_planner(
     label="SB-MPC",
     color="C4",
 )
+register_planner(
+    "nmpc-eq2",
+    module="toolkit.planners.nmpc_eq2",
+    config="NmpcEq2Config",
+    planner="NmpcEq2Planner",
+    summary="a nonlinear MPC on the Eq. 2 surge-sway-yaw dynamics (CasADi, IPOPT): thrust and "
+    "rudder as decisions, the Eq. 20 cost along its own trajectory",
+    label="NMPC (Eq. 2)",
+    color="C5",
+)
 
 DEFAULT_SOLVER = "sa"
 

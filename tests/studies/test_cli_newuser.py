@@ -59,7 +59,10 @@ def test_listed_choices_are_the_registries():
     models = typing.get_args(TrackerConfig.model_fields["model"].annotation)
     assert sorted(cli.TRACK_MODELS) == sorted(models)
     subs = _subparsers(cli.build_parser())
-    run_help = subs["run"].format_help()
+    def flat(text: str) -> str:  # argparse wraps lines, also after a name's hyphen
+        return " ".join(text.split()).replace("- ", "-")
+
+    run_help = flat(subs["run"].format_help())
     for name in (*cli.PLANNER_NAMES, *cli.SOLVER_NAMES):
         assert name in run_help
     bench_help = " ".join(subs["bench"].format_help().split())
@@ -68,10 +71,10 @@ def test_listed_choices_are_the_registries():
     assert all(m in subs["track"].format_help() for m in cli.TRACK_MODELS)
     from studies.tune.suites import suite_names
 
-    tune_help = subs["tune"].format_help()
+    tune_help = flat(subs["tune"].format_help())
     for name in (*suite_names(), *cli.PLANNER_NAMES, *cli.SOLVER_NAMES):
         assert name in tune_help, name
-    compare_help = subs["compare"].format_help()
+    compare_help = flat(subs["compare"].format_help())
     assert all(name in compare_help for name in (*cli.PLANNER_NAMES, *cli.SOLVER_NAMES))
 
 
