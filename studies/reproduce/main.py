@@ -11,7 +11,7 @@ from studies.atomic import write_text_atomic
 from studies.progress import Progress
 from studies.reproduce.claims import VERDICTS, Claim, claims_json
 from studies.reproduce.readings import ReadingSet, primary_reading
-from studies.reproduce.runs import PLANNERS, TRACKER, collect_runs
+from studies.reproduce.runs import PLANNERS, collect_runs, settings_for
 from studies.reproduce.sections import claims_table, section_4_1, section_4_3
 from studies.stats import markdown_table
 
@@ -26,38 +26,26 @@ HEADER = """# Reproducing Section {sec}
 
 def parameters_page(reading: ReadingSet | None = None) -> str:
     """The one parameter set per planner under ``reading`` (default the primary set), every
-    default resolved, as TOML."""
+    default resolved (:func:`studies.reproduce.runs.settings_for`, the run spec's settings
+    its episodes run), as TOML."""
     import tomli_w
 
-    from studies.factory import make_planner
-    from studies.runconfig import _drop_none
-    from toolkit.tracking import TrackerConfig
+    from studies.spec import drop_none
 
     reading = reading or primary_reading()
     parts = []
-    for name, base in PLANNERS.items():
-        params = {**base["planner_params"], **reading.planner_params(base["planner"])}
-        _, cfg, solver = make_planner(
-            base["planner"], params, solver=base["solver"], source="reproduce"
-        )
-        doc: dict[str, Any] = {"planner": {"name": base["planner"], **cfg.model_dump(mode="json")}}
-        if solver:
-            import solvers
-
-            opts = solvers.make_options(solver, {})
-            doc["solver"] = {"name": solver, **_options_dict(opts)}
-        parts.append(f"## {name}\n\n```toml\n{tomli_w.dumps(_drop_none(doc))}```\n")
-    tr = TrackerConfig.model_validate(TRACKER).model_dump(mode="json")
+    tracker: dict[str, Any] = {}
+    for name in PLANNERS:
+        st = settings_for(name, reading)
+        doc: dict[str, Any] = {"planner": {"name": st.planner, **st.planner_params}}
+        if st.solver:
+            doc["solver"] = {"name": st.solver, **st.solver_options}
+        parts.append(f"## {name}\n\n```toml\n{tomli_w.dumps(drop_none(doc))}```\n")
+        tracker = st.tracker
     parts.append(
-        f"## tracker (both planners)\n\n```toml\n{tomli_w.dumps(_drop_none({'tracker': tr}))}```\n"
+        f"## tracker (both planners)\n\n```toml\n{tomli_w.dumps(drop_none({'tracker': tracker}))}```\n"
     )
     return "\n".join(parts)
-
-
-def _options_dict(opts: Any) -> dict[str, Any]:
-    import dataclasses
-
-    return dataclasses.asdict(opts) if dataclasses.is_dataclass(opts) else dict(opts)
 
 
 @dataclass

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from studies.episodes import simulate
 from studies.progress import note
 from studies.reproduce.readings import ReadingSet, primary_reading
-from studies.runconfig import DEFAULT_TRACKER
+from studies.spec import DEFAULT_TRACKER, Settings, Where, apply_params, complete, for_scenario, run
 from studies.stats import fmt_ci, mean_ci, wilson
 
 #: The one parameter set per planner used on every page (planner params, solver, tracker).
@@ -32,6 +32,41 @@ class Run:
     episode: Any
 
 
+def settings_for(
+    planner: str,
+    reading: ReadingSet,
+    scenario: str | None = None,
+    *,
+    scenario_extra: Mapping[str, Any] | None = None,
+    tracker: Mapping[str, Any] | None = None,
+    **override: Any,
+) -> Settings:
+    """The run spec's settings of ``planner`` (a key of :data:`PLANNERS`) under ``reading``.
+
+    The reading's planner parameters go below the run's own ``override`` (``k_rep``, a cost),
+    which :func:`studies.spec.apply_params` applies as a trial's parameters; on ``scenario``,
+    the reading's scenario overrides with ``scenario_extra`` on top. The reading is spelled
+    out in these parameters and overrides, so the settings' reading label is ``none`` (a
+    reading set of the search need not be a file).
+    """
+    base = PLANNERS[planner]
+    over = {**reading.scenario_overrides(scenario), **(scenario_extra or {})} if scenario else {}
+    settings = complete(
+        planner=base["planner"],
+        solver=base["solver"],
+        planner_params={**base["planner_params"], **reading.planner_params(base["planner"])},
+        tracker=TRACKER if tracker is None else tracker,
+        reading="none",
+        scenario_overrides=over,
+        where=Where.under("reproduce", ""),
+    )
+    if override:
+        settings = apply_params(
+            settings, {f"planner.{k}": v for k, v in override.items()}, "reproduce"
+        )
+    return settings
+
+
 def _run(
     label: str,
     scenario: str,
@@ -43,23 +78,15 @@ def _run(
     **override: Any,
 ) -> Run:
     """Run ``planner`` on ``scenario`` for seeds ``0 .. seeds-1`` under ``reading``
-    (``scenario_extra``: scenario overrides on top of the reading's)."""
+    (``scenario_extra``: scenario overrides on top of the reading's): one
+    :class:`studies.spec.RunSpec` per seed, run by :func:`studies.spec.run`."""
     reading = reading or primary_reading()
-    base = PLANNERS[planner]
-    params = {**base["planner_params"], **reading.planner_params(planner), **override}
-    over = {**reading.scenario_overrides(scenario), **(scenario_extra or {})}
+    settings = settings_for(planner, reading, scenario, scenario_extra=scenario_extra, **override)
+    params = {**PLANNERS[planner]["planner_params"], **reading.planner_params(planner), **override}
     ms, first = [], None
     for s in range(seeds):
         note(f"{scenario} {label} seed {s}")
-        ep, m = simulate(
-            scenario,
-            planner=base["planner"],
-            planner_params=params,
-            solver=base["solver"],
-            tracker=TRACKER,
-            scenario_overrides=over,
-            seed=s,
-        )
+        ep, m = run(for_scenario(settings, scenario, s, source="reproduce"))
         ms.append(with_stop(m, ep))
         first = first or ep
     return Run(label, scenario, planner, params, ms, first)

@@ -34,7 +34,7 @@ from studies.reproduce.claims import (
     section42_claims,
 )
 from studies.reproduce.readings import AXES, ReadingSet, primary_reading, with_choices
-from studies.reproduce.runs import PLANNERS, TRACKER
+from studies.reproduce.runs import settings_for
 from studies.stats import markdown_table
 
 PLANNER_AXES = (
@@ -70,34 +70,20 @@ def _combos(axes: Sequence[str], fixed: Mapping[str, Any]) -> list[dict[str, Any
 
 # --------------------------------------------------------------------------- planner group
 def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
-    """Sweep tasks of every run the planner claims need, by run label."""
-    from studies.factory import validate_planner_params
+    """Sweep tasks of every run the planner claims need, by run label: the run spec's settings
+    of each run (:func:`studies.reproduce.runs.settings_for`, what ``auvoa reproduce`` runs)
+    on its seeds."""
     from studies.sweep.config import stable_hash
     from studies.sweep.provenance import source_hash
     from studies.sweep.tasks import Task, scenario_hash, task_key
-    from toolkit.tracking import TrackerConfig
 
     out: dict[str, list[Any]] = {}
-    tracker = TrackerConfig.model_validate(TRACKER).model_dump(mode="json")
     for label, (scenario, planner, extra, noisy) in RUNS.items():
-        base = PLANNERS[planner]
-        raw = {**base["planner_params"], **reading.planner_params(planner), **extra}
+        st = settings_for(planner, reading, scenario, **extra)
         # Resolved (every default filled in), as the sweep's variants are: a changed default
         # is a different task. The source's hash keys it too, so a rerun after a code change
         # (committed or not) never reuses an episode of the old code.
-        params = validate_planner_params(planner, raw, "reading").model_dump(mode="json")
-        over = reading.scenario_overrides(scenario)
-        cfg = {
-            "planner": base["planner"],
-            "solver": base["solver"],
-            "planner_params": params,
-            "solver_options": {},
-            "tracker": tracker,
-            "scenario_overrides": over,
-            "sim": {},
-            "code": source_hash(),
-        }
-        h = stable_hash(cfg)
+        h = stable_hash({**st.to_dict(), "code": source_hash()})
         sha = scenario_hash(scenario)
         out[label] = [
             Task(
@@ -105,15 +91,16 @@ def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
                 order=0,
                 variant=f"{label}-{h[:8]}",
                 config_hash=h,
-                planner=base["planner"],
-                solver=base["solver"],
-                planner_params=params,
-                solver_options={},
-                tracker=tracker,
-                scenario_overrides=over,
-                sim={},
+                planner=st.planner,
+                solver=st.solver,
+                planner_params=st.planner_params,
+                solver_options=st.solver_options,
+                tracker=st.tracker,
+                scenario_overrides=st.scenario_overrides,
+                sim=st.sim,
                 scenario=scenario,
                 seed=seed,
+                reading=st.reading,
             )
             for seed in range(noisy_seeds if noisy else 1)
         ]
@@ -127,20 +114,10 @@ DEADLOCK_RUNS = ("s1-tapf", "s2-tapf")
 
 def _stopped_s(t: Any) -> float | None:
     """R-deadlock's stop of one task's episode (:func:`studies.reproduce.rules.stopped_at`)."""
-    from studies.episodes import simulate
     from studies.reproduce.rules import stopped_at
+    from studies.spec import for_scenario, run
 
-    ep, _ = simulate(
-        t.scenario,
-        planner=t.planner,
-        planner_params=t.planner_params,
-        solver=t.solver,
-        solver_options=t.solver_options,
-        tracker=t.tracker,
-        scenario_overrides=t.scenario_overrides,
-        sim=t.sim,
-        seed=t.seed,
-    )
+    ep, _ = run(for_scenario(t.settings(), t.scenario, t.seed, source="reproduce"))
     return stopped_at(ep.rows["t"], ep.rows["auv_speed"])
 
 
