@@ -15,7 +15,7 @@ Two parts, every solver minimising the **same** cost (``toolkit.cost``, default
 
 1. **Closed loop.** The SCD-SAPF planner with each solver on the five paper scenarios (the
    noisy scenario 5 over ``seeds`` seeds, the others once: they are deterministic),
-   through :func:`studies.episodes.simulate`: success, tracking time, max yaw rate, min
+   as run specs run by :func:`studies.spec.run`: success, tracking time, max yaw rate, min
    clearance, the cost reached and the evaluations per solve (from the planner's per-step
    info) and solver failures.
    Each solver runs with its natural decision: SA, dual annealing and gradient on the paper's
@@ -60,7 +60,8 @@ SCENARIOS = ("paper-s1", "paper-s2", "paper-s3", "paper-s4", "paper-s5", "paper-
 NOISY = frozenset({"paper-s5-noisy"})
 #: The planner's default per-step budget (ScdSapfConfig.max_evals), shared by every solver.
 MAX_EVALS = 1760
-SOLVER_NAMES = ("sa", "dual-annealing", "gradient", "mpc", "qp")
+#: The paper's solver (its Algorithm 2), shown first; the other registered solvers follow.
+FIRST = "sa"
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,9 @@ class Variant:
     options: dict[str, Any] = field(default_factory=dict)
 
 
-VARIANTS = (
+#: The configured closed-loop variants; a registered solver without one runs on the
+#: potential-field decision with its default options (:func:`variants`).
+CONFIGURED = (
     Variant("sa", "sa", "potential-field"),
     Variant("dual-annealing", "dual-annealing", "potential-field"),
     Variant("gradient", "gradient", "potential-field"),
@@ -83,6 +86,41 @@ VARIANTS = (
     Variant("mpc (potential-field)", "mpc", "potential-field"),
     Variant("qp (potential-field)", "qp", "potential-field"),
 )
+
+
+def solver_names() -> tuple[str, ...]:
+    """Every registered solver (:func:`solvers.available`), the paper's SA first."""
+    import solvers
+
+    names = solvers.available()
+    return tuple([FIRST] if FIRST in names else []) + tuple(n for n in names if n != FIRST)
+
+
+def variants() -> tuple[Variant, ...]:
+    """The closed-loop variants: :data:`CONFIGURED` for the registered solvers, then one on the
+    potential-field decision for each registered solver that has none."""
+    names = solver_names()
+    have = {v.solver for v in CONFIGURED}
+    return tuple(v for v in CONFIGURED if v.solver in names) + tuple(
+        Variant(n, n, "potential-field") for n in names if n not in have
+    )
+
+
+def _settings(solver: str, decision: str, options: dict[str, Any] | None = None,
+              tracker: dict[str, Any] | None = None) -> Any:  # fmt: skip
+    """The run spec's settings of SCD-SAPF with ``solver`` on ``decision``: scenario files as
+    written (reading ``none``), ``tracker`` (default the spec's) and every other default."""
+    from studies.spec import Where, complete
+
+    return complete(
+        planner="scd-sapf",
+        solver=solver,
+        planner_params=_planner_params(decision),
+        solver_options=options,
+        tracker=tracker,
+        reading="none",
+        where=Where.under("optimisers", ""),
+    )
 
 
 def _planner_params(decision: str) -> dict[str, Any]:
@@ -107,52 +145,55 @@ def closed_loop(*, seeds: int, progress: Any = None) -> list[dict[str, Any]]:
 
     ``progress``: a :class:`studies.progress.Progress` with one section per scenario, or None.
     """
-    from studies.episodes import simulate
+    from studies.spec import for_scenario, run
 
     rows = []
     for sid in SCENARIOS:
         if progress is not None:
             progress.section(f"closed loop, {sid}")
-        for v in VARIANTS:
+        for v in variants():
             note(v.label)
+            st = _settings(v.solver, v.decision, v.options)
             ms, ss = [], []
             for s in range(seeds if sid in NOISY else 1):
-                ep, m = simulate(
-                    sid,
-                    planner="scd-sapf",
-                    planner_params=_planner_params(v.decision),
-                    solver=v.solver,
-                    solver_options=v.options,
-                    seed=s,
-                )
+                ep, m = run(for_scenario(st, sid, s, source="optimisers"))
                 ms.append(m)
                 ss.append(_solve_stats(ep.infos))
             rows.append({"scenario": sid, "variant": v, "metrics": ms, "solves": ss})
     return rows
 
 
+#: The tracker of the recorded problems' episodes: ``TrackerConfig()``'s model (``igauss``),
+#: as the page's part 2 has always been recorded; the closed loop runs the spec's default.
+RECORD_TRACKER: dict[str, Any] = {"model": "igauss"}
+
+
 def record_problems(
     sid: str, solver: str, decision: str, seed: int
 ) -> list[tuple[Any, np.ndarray]]:
-    """The (problem, warm start) pairs an episode's planner handed to its solver."""
+    """The (problem, warm start) pairs an episode's planner handed to its solver.
+
+    The episode is a run spec run by :func:`studies.spec.run` with a recording minimiser;
+    its tracker is :data:`RECORD_TRACKER`.
+    """
     import numpy as np
 
-    from studies.factory import make_planner
-    from toolkit.scenarios import make
-    from toolkit.simulation import run_episode
+    from studies.spec import for_scenario, run
 
-    planner, _, _ = make_planner(
-        "scd-sapf", _planner_params(decision), solver=solver, source="study"
-    )
-    inner = planner.minimizer
     seen: list[tuple[Any, np.ndarray]] = []
 
-    def recording(problem: Any, x0: Any, *, budget: Any = None, rng: Any = None) -> Any:
-        seen.append((problem, np.array(x0, dtype=float)))
-        return inner(problem, x0, budget=budget, rng=rng)
+    def wrap(planner: Any) -> Any:
+        inner = planner.minimizer
 
-    planner.minimizer = recording
-    run_episode(make(sid), planner, seed=seed)
+        def recording(problem: Any, x0: Any, *, budget: Any = None, rng: Any = None) -> Any:
+            seen.append((problem, np.array(x0, dtype=float)))
+            return inner(problem, x0, budget=budget, rng=rng)
+
+        planner.minimizer = recording
+        return planner
+
+    st = _settings(solver, decision, tracker=dict(RECORD_TRACKER))
+    run(for_scenario(st, sid, seed, source="optimisers"), wrap=wrap)
     return seen
 
 
@@ -173,14 +214,15 @@ def same_problems(*, every: int, progress: Any = None) -> list[dict[str, Any]]:
             progress.section(f"same problems, {decision} decision")
         note(f"recording the problems {ref} meets")
         probs = [pp for sid in SCENARIOS for pp in record_problems(sid, ref, decision, 0)][::every]
-        mins = {name: solvers.get_minimizer(name) for name in SOLVER_NAMES}
-        res: dict[str, list[Any]] = {name: [] for name in SOLVER_NAMES}
+        names = solver_names()
+        mins = {name: solvers.get_minimizer(name) for name in names}
+        res: dict[str, list[Any]] = {name: [] for name in names}
         for k, (prob, x0) in enumerate(probs):
             note(f"problem {k + 1}/{len(probs)}")
             for name, m in mins.items():
                 res[name].append(m(prob, x0, budget=budget, rng=k))  # deterministic given rng
-        best = np.array([min(res[n][k].fun for n in SOLVER_NAMES) for k in range(len(probs))])
-        for name in SOLVER_NAMES:
+        best = np.array([min(res[n][k].fun for n in names) for k in range(len(probs))])
+        for name in names:
             rs = res[name]
             f = np.array([r.fun for r in rs])
             gap = (f - best) / np.maximum(1.0, np.abs(best))
@@ -218,6 +260,7 @@ def render(
     every: int,
     command: str,
 ) -> str:
+    from studies.spec import DEFAULT_TRACKER
     from studies.stats import METHODS, bootstrap_ci, fmt_ci, markdown_table, mean_ci
 
     t1 = []
@@ -281,9 +324,11 @@ def render(
         f"cannot be negative) with the {METHODS['bootstrap']}, min clearance (negative in a "
         f"collision) with the {METHODS['t']}, the success rate with the "
         f"{METHODS['wilson']}; the other scenarios are deterministic: one run. Scenarios as "
-        "their files state them (no reading set applied); tracker: `TrackerConfig()` "
-        "defaults (`igauss`); cost: `CostConfig()` defaults; simulator defaults.\n\n"
-        "**Closed loop** (SCD-SAPF planner, `studies.episodes.simulate`). *cost per solve* and "
+        "their files state them (reading `none`); tracker: "
+        f"`{DEFAULT_TRACKER['model']}` in closed loop (the run spec's default), "
+        f"`{RECORD_TRACKER['model']}` in the episodes that record the same problems; cost: "
+        "`CostConfig()` defaults; simulator defaults.\n\n"
+        "**Closed loop** (SCD-SAPF planner, `studies.spec.run`). *cost per solve* and "
         "*evaluations per solve* are means over the steps that called the solver (each episode "
         "meets different problems, so costs compare only loosely across rows). No wall times: "
         "the solvers' latencies are in `auvoa bench` (the Performance page).\n\n"
@@ -294,6 +339,17 @@ def render(
         + "; every solver from the same warm start and budget). *gap to best*: `(J - J_best) / max(1, |J_best|)`, "
         "`J_best` the lowest cost any solver reached on that problem.\n\n" + markdown_table(h2, t2)
     )
+
+
+def _display(name: str) -> dict[str, str]:
+    """A solver's label and colour (:func:`solvers.display`); a name no longer registered
+    is shown as itself in grey."""
+    import solvers
+
+    try:
+        return solvers.display(name)
+    except ValueError:
+        return {"label": name, "color": "C7"}
 
 
 def _marker(v: Variant) -> str:
@@ -319,17 +375,25 @@ def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int =
 
     from studies.stats import mean_ci
 
-    colors = dict(zip(SOLVER_NAMES, ("C0", "C1", "C2", "C3", "C4"), strict=True))
+    # The solvers of the results, in their order; labels and colours from the registry.
+    names = list(dict.fromkeys([x["solver"] for x in same] + [r["variant"].solver for r in loop]))
+    shown = {n: _display(n) for n in names}
+    colors = {n: d["color"] for n, d in shown.items()}
+    solved = list(dict.fromkeys(x["solver"] for x in same))
+    shown_variants: list[Variant] = []
+    for r in loop:
+        if r["variant"] not in shown_variants:
+            shown_variants.append(r["variant"])
     fig, (a, b) = plt.subplots(
         1, 2, figsize=(10.0, 4.3), dpi=dpi, gridspec_kw={"width_ratios": (1.0, 1.35)}
     )
     for j, decision in enumerate(("potential-field", "sequence")):
-        for i, name in enumerate(SOLVER_NAMES):
+        for i, name in enumerate(solved):
             r = next(x for x in same if x["decision"] == decision and x["solver"] == name)
             a.bar(i + (j - 0.5) * 0.4, max(r["gap_mean"], 1e-9), width=0.38,
                   color=colors[name], hatch="" if j == 0 else "//", edgecolor="k", lw=0.4)  # fmt: skip
     a.set_yscale("log")
-    a.set_xticks(range(len(SOLVER_NAMES)), SOLVER_NAMES, fontsize=9, rotation=20)
+    a.set_xticks(range(len(solved)), [shown[n]["label"] for n in solved], fontsize=9, rotation=20)
     a.set_ylabel("mean relative gap to best")
     a.set_title("same problems", fontsize=10)
     a.legend(
@@ -343,9 +407,9 @@ def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int =
         fontsize=8,
         frameon=False,
     )
-    n = len(VARIANTS)
+    n = len(shown_variants)
     for i, sid in enumerate(SCENARIOS):
-        for j, v in enumerate(VARIANTS):
+        for j, v in enumerate(shown_variants):
             r = next(x for x in loop if x["scenario"] == sid and x["variant"] == v)
             c = mean_ci([m["min_clearance_m"] for m in r["metrics"]])[0]
             b.scatter(i + (j - (n - 1) / 2) * 0.09, c, color=colors[v.solver], marker=_marker(v),
@@ -354,7 +418,9 @@ def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int =
     b.set_xticks(range(len(SCENARIOS)), [s.replace("paper-", "") for s in SCENARIOS], fontsize=9)
     b.set_ylabel("min clearance (m)")
     b.set_title("closed loop (< 0: collision)", fontsize=10)
-    handles = [Line2D([], [], color=colors[s], marker="o", ls="", label=s) for s in SOLVER_NAMES]
+    handles = [
+        Line2D([], [], color=colors[s], marker="o", ls="", label=shown[s]["label"]) for s in names
+    ]
     handles += [
         Line2D([], [], color="grey", marker="o", ls="", label="gains"),
         Line2D([], [], color="grey", marker="s", ls="", label="sequence"),

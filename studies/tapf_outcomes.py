@@ -24,9 +24,11 @@ from pathlib import Path
 from typing import Any
 
 from studies.atomic import write_text_atomic
-from studies.episodes import simulate
 from studies.reproduce import rules
 from studies.reproduce.readings import ReadingSet, primary_reading
+from studies.reproduce.runs import settings_for
+from studies.spec import for_scenario
+from studies.spec import run as run_spec
 from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
 
 #: (attraction form, distance measure) pairs: every named TAPF form.
@@ -55,14 +57,10 @@ CASES = (
 
 def _episode(scenario: str, params: dict[str, Any], tracker: dict[str, Any], seed: int,
              reading: ReadingSet) -> dict[str, Any]:  # fmt: skip
-    ep, m = simulate(
-        scenario,
-        planner="tapf",
-        planner_params=params,
-        tracker=tracker,
-        scenario_overrides=reading.scenario_overrides(scenario),
-        seed=seed,
-    )
+    """One TAPF episode under ``reading`` with ``params`` over the reading's: the run spec of
+    :func:`studies.reproduce.runs.settings_for`, run by :func:`studies.spec.run`."""
+    st = settings_for("tapf", reading, scenario, tracker=tracker, **params)
+    ep, m = run_spec(for_scenario(st, scenario, seed, source="tapf_outcomes"))
     return {**m, "stopped_s": rules.stopped_at(ep.rows["t"], ep.rows["auv_speed"])}
 
 
@@ -217,15 +215,8 @@ def main(argv: list[str] | None = None) -> int:
     from studies.atomic import write_bytes_atomic
     from studies.plots import episode_png
 
-    reading = primary_reading()
-    ep, _ = simulate(
-        "paper-s4",
-        planner="tapf",
-        planner_params=reading.planner_params("tapf"),
-        tracker=tracker,
-        scenario_overrides=reading.scenario_overrides("paper-s4"),
-        seed=0,
-    )
+    st = settings_for("tapf", primary_reading(), "paper-s4", tracker=tracker)
+    ep, _ = run_spec(for_scenario(st, "paper-s4", 0, source="tapf_outcomes"))
     write_bytes_atomic(Path(args.figure), episode_png(ep, dpi=80))
     print(text)
     return 0

@@ -44,8 +44,7 @@ def test_a_small_run_writes_only_where_told(tmp_path, capsys, monkeypatch):
     # One deterministic scenario and two variants keep the test quick; the code path is the
     # command's own (progress, render, figure, atomic writes).
     monkeypatch.setattr(opt, "SCENARIOS", ("paper-s1",))
-    monkeypatch.setattr(opt, "VARIANTS", (opt.VARIANTS[0], opt.VARIANTS[4]))
-    monkeypatch.setattr(opt, "SOLVER_NAMES", ("sa", "gradient", "mpc", "qp", "dual-annealing"))
+    monkeypatch.setattr(opt, "variants", lambda: (opt.CONFIGURED[0], opt.CONFIGURED[4]))
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "res" / "deep"
     assert main(["optimisers", "--quick", "--out", str(out)]) == 0

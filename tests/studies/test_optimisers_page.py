@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
+
+import numpy as np
 
 from studies import optimisers as opt
 
@@ -10,7 +13,7 @@ from studies import optimisers as opt
 def _inputs(step_ms: float) -> tuple[list, list]:
     loop = []
     for sid in opt.SCENARIOS:
-        for v in opt.VARIANTS:
+        for v in opt.variants():
             n = 3 if sid in opt.NOISY else 1
             ms = [
                 {
@@ -33,7 +36,7 @@ def _inputs(step_ms: float) -> tuple[list, list]:
     same = [
         {"decision": d, "solver": s, **row}
         for d in ("potential-field", "sequence")
-        for s in opt.SOLVER_NAMES
+        for s in opt.solver_names()
     ]
     return loop, same
 
@@ -48,3 +51,40 @@ def test_page_and_figure_do_not_depend_on_timings():
     fa = opt.figure(_inputs(0.7)[1], _inputs(0.7)[0])
     fb = opt.figure(_inputs(9.9)[1], _inputs(9.9)[0])
     assert fa[:8] == b"\x89PNG\r\n\x1a\n" and fa == fb
+
+
+@dataclass(frozen=True, kw_only=True)
+class _SixthOptions:
+    pass
+
+
+def _first_point(problem, x0, lower, upper, budget, rng, options):  # type: ignore[no-untyped-def]
+    from toolkit.optim import STATUS_OK, OptimizeResult
+
+    x = np.asarray(x0, dtype=float).copy()
+    return OptimizeResult(x=x, fun=0.0, success=True, nfev=1, nit=1, status=STATUS_OK,
+                          message="ok")  # fmt: skip
+
+
+def test_a_sixth_registered_solver_is_compared_and_drawn():
+    """The comparison reads the solver registry: a newly registered solver is re-solved on the
+    same problems, gets a closed-loop variant, and the page and figure show it (its declared
+    display data or a grey)."""
+    import solvers
+    from solvers import registry
+
+    assert opt.solver_names()[0] == "sa"
+    assert set(opt.solver_names()) == set(solvers.available())
+    solvers.register("sixth-toy", options=_SixthOptions, summary="a test's toy")(_first_point)
+    try:
+        assert opt.solver_names()[-1] == "sixth-toy"
+        assert opt.variants()[-1] == opt.Variant("sixth-toy", "sixth-toy", "potential-field")
+        loop, same = _inputs(1.0)
+        assert {r["solver"] for r in same} >= {"sixth-toy"}
+        page = opt.render(loop, same, seeds=3, every=1, command="auvoa optimisers")
+        assert "| sixth-toy |" in page
+        png = opt.figure(same, loop)
+        assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    finally:
+        registry._REGISTRY.pop("sixth-toy", None)
+    assert "sixth-toy" not in opt.solver_names()
