@@ -104,9 +104,6 @@ def drop_none(obj: Any) -> Any:
     return obj
 
 
-_drop_none = drop_none  # the name studies.reproduce imports
-
-
 def stable_hash(obj: Any) -> str:
     """SHA-256 (hex, 16 chars) of the canonical JSON of ``obj``."""
     text = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=str)

@@ -27,7 +27,7 @@ class Run:
     label: str
     scenario: str
     planner: str
-    params: dict[str, Any]
+    params: dict[str, Any]  # the complete planner parameters it ran (the spec's settings)
     metrics: list[dict[str, Any]]
     episode: Any
 
@@ -82,14 +82,13 @@ def _run(
     :class:`studies.spec.RunSpec` per seed, run by :func:`studies.spec.run`."""
     reading = reading or primary_reading()
     settings = settings_for(planner, reading, scenario, scenario_extra=scenario_extra, **override)
-    params = {**PLANNERS[planner]["planner_params"], **reading.planner_params(planner), **override}
     ms, first = [], None
     for s in range(seeds):
         note(f"{scenario} {label} seed {s}")
         ep, m = run(for_scenario(settings, scenario, s, source="reproduce"))
         ms.append(with_stop(m, ep))
         first = first or ep
-    return Run(label, scenario, planner, params, ms, first)
+    return Run(label, scenario, planner, settings.planner_params, ms, first)
 
 
 def with_stop(m: dict[str, Any], ep: Any) -> dict[str, Any]:
