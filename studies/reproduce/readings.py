@@ -257,14 +257,25 @@ def derived_speed(scenario: str, paper_time: float) -> float:
     ValueError
         If no speed captures the target in time.
     """
+    from dataclasses import replace
+
     from scipy.optimize import brentq
 
-    from studies.episodes import simulate
+    from studies.spec import Where, complete, for_scenario, run
     from toolkit.scenarios import make
 
     spec = make(scenario)
     # Runs stop soon after the paper's time: a slower AUV only needs to be "too late".
     t_cap = paper_time + 4 * spec.dt
+    # One run spec: attraction-only TAPF on true positions, the scenario file as written.
+    settings = complete(
+        planner="tapf",
+        planner_params={"k_rep": 0.0, "attraction": "unit"},
+        tracker={"model": "raw"},
+        sim={"stop_on_collision": False, "substeps": 5},
+        reading="none",
+        where=Where.under("derived_speed", ""),
+    )
 
     def late(v: float) -> float:
         over = {
@@ -273,14 +284,8 @@ def derived_speed(scenario: str, paper_time: float) -> float:
             "auv.max_speed": max(v, spec.auv.max_speed),
             "t_max": t_cap,
         }
-        _, m = simulate(
-            scenario,
-            planner="tapf",
-            planner_params={"k_rep": 0.0, "attraction": "unit"},
-            tracker={"model": "raw"},
-            scenario_overrides=over,
-            sim={"stop_on_collision": False, "substeps": 5},
-        )
+        st = replace(settings, scenario_overrides=over)
+        _, m = run(for_scenario(st, scenario, 0, source="derived_speed"))
         t = m["tracking_time_s"]
         return (t if t is not None else t_cap + spec.dt) - paper_time
 

@@ -74,6 +74,22 @@ def test_derived_speeds_follow_from_the_papers_tapf_times():
     )
 
 
+def test_derived_speed_is_computed_once_per_process(monkeypatch):
+    """Brent's search runs TAPF episodes; every later use of the same speed in a process (each
+    scenario's overrides, every run under the primary reading) takes the memo, not a rerun."""
+    import studies.spec
+    from studies.reproduce.readings import PAPER_TAPF_TIMES, derived_speed, primary_reading
+
+    v = derived_speed("paper-s5", PAPER_TAPF_TIMES["paper-s5"])
+
+    def no_rerun(*_a, **_k):
+        raise AssertionError("derived_speed re-simulated")
+
+    monkeypatch.setattr(studies.spec, "run", no_rerun)
+    assert derived_speed("paper-s5", PAPER_TAPF_TIMES["paper-s5"]) == v
+    assert primary_reading().scenario_overrides("paper-s5-noisy")["auv.speed"] == v
+
+
 @pytest.mark.parametrize(
     ("alt", "preset"), [("literal", "paper"), ("eq20-hinge", "eq20-hinge"), ("toolkit", "default")]
 )
