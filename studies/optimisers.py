@@ -393,7 +393,9 @@ def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int =
             a.bar(i + (j - 0.5) * 0.4, max(r["gap_mean"], 1e-9), width=0.38,
                   color=colors[name], hatch="" if j == 0 else "//", edgecolor="k", lw=0.4)  # fmt: skip
     a.set_yscale("log")
-    a.set_xticks(range(len(solved)), [shown[n]["label"] for n in solved], fontsize=9, rotation=20)
+    a.set_xticks(
+        range(len(solved)), [shown[n]["label"] for n in solved], fontsize=9, rotation=25, ha="right"
+    )
     a.set_ylabel("mean relative gap to best")
     a.set_title("same problems", fontsize=10)
     a.legend(
@@ -422,9 +424,9 @@ def figure(same: list[dict[str, Any]], loop: list[dict[str, Any]], *, dpi: int =
         Line2D([], [], color=colors[s], marker="o", ls="", label=shown[s]["label"]) for s in names
     ]
     handles += [
-        Line2D([], [], color="grey", marker="o", ls="", label="gains"),
-        Line2D([], [], color="grey", marker="s", ls="", label="sequence"),
-        Line2D([], [], color="grey", marker="^", ls="", label="gains, 4 starts"),
+        Line2D([], [], color="white", mec="k", marker="o", ls="", label="gains"),
+        Line2D([], [], color="white", mec="k", marker="s", ls="", label="sequence"),
+        Line2D([], [], color="white", mec="k", marker="^", ls="", label="gains, 4 starts"),
     ]
     b.legend(
         handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False
