@@ -12,9 +12,10 @@
   (SA temperatures and levels, fuzzy scales and the cost *weights*) on two paper scenarios
   (``paper-s4``, ``paper-s5``: two episodes per trial) with the default journal-file storage,
   in one process. ``ours_ms`` is the time per trial spent outside the objective (sampling,
-  storage, heartbeat thread, bookkeeping), the peer is the objective itself (the episodes);
-  ``overhead_fraction = overhead / trial time``, target < 5 % (``speedup`` target
-  19 = 0.95 / 0.05). Beside it, the **builds per trial**: cost graphs built and C kernels
+  storage, heartbeat thread, bookkeeping) in the steady state (trials 2..n), the peer is the
+  objective itself (the episodes); ``overhead_fraction = overhead / trial time``, target < 5 %
+  (``speedup`` target 19 = 0.95 / 0.05). The once-per-run start (imports, storage, study,
+  first build) is ``run_start_ms``. Beside it, the **builds per trial**: cost graphs built and C kernels
   loaded during each trial (``solvers.build_counts()``; where that counter is absent, the
   kernel libraries loaded, ``solvers._compiled``), so a trial that recompiles because its
   weights changed shows up as builds after the first trial.
@@ -172,13 +173,21 @@ def _builds_per_trial(out: list[int]) -> Iterator[None]:
 
 def bench_tune_overhead(quick: bool) -> dict[str, Any]:
     """Optuna's per-trial overhead on an SCD-SAPF objective that tunes the cost weights, and
-    the compiled-cost builds of each trial."""
+    the compiled-cost builds of each trial.
+
+    The per-trial figures are the steady state: from the end of the first trial to the end of
+    the last, each trial's time is its objective (``eval_s``) plus what lies outside it
+    (sampling, storage, heartbeat thread, bookkeeping). What happens once per run (importing
+    Optuna, opening the storage, creating the study, the first trial's cost build and the
+    first import of the episode code) is ``run_start_ms``, reported beside it: it does not
+    grow with the number of trials.
+    """
     from optuna.trial import TrialState
 
     from studies.tune.config import load_tune
     from studies.tune.run import run_tune
 
-    trials = 3 if quick else 10
+    trials = 4 if quick else 12
     builds: list[int] = []
     with tempfile.TemporaryDirectory(prefix="auvoa-bench-") as tmp:
         cfg = load_tune(
@@ -194,23 +203,34 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
         )
         tuned = [p.name for p in cfg.space]
         t0 = time.perf_counter()
+        w0 = time.time()
         with _builds_per_trial(builds):
             res = run_tune(cfg, workers=1)
         wall = time.perf_counter() - t0
-        done = res.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-        objective = sum(float(t.user_attrs["eval_s"]) for t in done)
-    per_trial = wall / len(done)
-    overhead = (wall - objective) / len(done)
+        done = sorted(
+            res.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)),
+            key=lambda t: t.datetime_complete,
+        )
+    ends = [t.datetime_complete.timestamp() for t in done]
+    evals = [float(t.user_attrs["eval_s"]) for t in done]
+    steady = len(done) - 1
+    span = ends[-1] - ends[0]  # trials 2..n, wall clock
+    objective = sum(evals[1:])
+    overhead = (span - objective) / steady
+    per_trial = span / steady
     return {
         "ours_ms": 1e3 * overhead,
         "peer": f"objective (SCD-SAPF + SA, {len(TUNE_SCENARIOS)} episodes)",
-        "peer_ms": 1e3 * objective / len(done),
-        "speedup": (objective / len(done)) / overhead if overhead > 0 else None,
+        "peer_ms": 1e3 * objective / steady,
+        "speedup": (objective / steady) / overhead if overhead > 0 else None,
         "target": round((1 - OVERHEAD_TARGET) / OVERHEAD_TARGET, 6),
         "overhead_fraction": overhead / per_trial,
         "overhead_target": OVERHEAD_TARGET,
         "trials": len(done),
+        "steady_trials": steady,
         "trial_ms": 1e3 * per_trial,
+        "run_start_ms": 1e3 * ((ends[0] - w0) - evals[0]),
+        "run_wall_ms": 1e3 * wall,
         "tunes_weights": any(n.startswith("planner.cost.weights.") for n in tuned),
         "builds_per_trial": builds,
         "builds_after_first_trial": sum(builds[1:]),

@@ -3,9 +3,13 @@
 Guarantees (``docs/studies.md``):
 
 * **Nothing finished is lost.** Each finished episode is appended to
-  ``RESULTS.parquet.journal.jsonl`` (one JSON line) and ``fsync``-ed before the sweep moves on,
-  so a ``kill -9`` at any moment loses at most the episodes still running. Only the parent
-  process writes the journal; workers return rows to it.
+  ``RESULTS.parquet.journal.jsonl`` (one JSON line) and flushed to the operating system before
+  the sweep moves on, so a ``kill -9`` at any moment loses at most the episodes still running.
+  The journal is ``fsync``-ed at its first line, then at most every :data:`FSYNC_INTERVAL_S`
+  seconds and when it is closed (group commit: one ``fsync`` costs ~8 ms on a virtual disk, a
+  tenth of an episode), so a power cut loses at most that last second of finished episodes
+  besides the running ones; a rerun runs them again. Only the parent process writes the
+  journal; workers return rows to it.
 * **The Parquet file is always whole.** It is rewritten atomically (temporary file, ``fsync``,
   rename, directory ``fsync``) with every row of the journal and of the previous file, and only
   then is the journal removed. A crash between the two leaves rows in both; they are the same
@@ -23,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +39,8 @@ from toolkit.metrics import EpisodeMetrics
 #: Key of the provenance JSON in the Parquet schema metadata.
 PROVENANCE_KEY = b"auvoa.provenance"
 JOURNAL_VERSION = 1
+#: Longest time (s) a journaled row may wait for its ``fsync`` (see the module docstring).
+FSYNC_INTERVAL_S = 1.0
 
 
 def _arrow_type(annotation: str) -> Any:
@@ -89,6 +96,8 @@ class ResultStore:
         self.journal = self.path.with_name(self.path.name + ".journal.jsonl")
         self.lockfile = self.path.with_name(self.path.name + ".lock")
         self._fh: IO[bytes] | None = None
+        self._synced_at: float | None = None  # time.monotonic() of the last fsync
+        self._dirty = False
 
     # ------------------------------------------------------------------ lock
     @contextlib.contextmanager
@@ -119,14 +128,16 @@ class ResultStore:
         try:
             yield self
         finally:
-            self.close_journal()
-            # Removed while still locked, so no run is left behind holding a stale name.
-            with contextlib.suppress(OSError):
-                os.unlink(self.lockfile)
-            os.close(fd)
-            for d in created:  # a run that wrote nothing leaves no directories either
+            try:
+                self.close_journal()
+            finally:
+                # Removed while still locked, so no run is left behind holding a stale name.
                 with contextlib.suppress(OSError):
-                    d.rmdir()
+                    os.unlink(self.lockfile)
+                os.close(fd)
+                for d in created:  # a run that wrote nothing leaves no directories either
+                    with contextlib.suppress(OSError):
+                        d.rmdir()
 
     # ------------------------------------------------------------------ reading
     def load(self) -> Loaded:
@@ -192,16 +203,33 @@ class ResultStore:
             fh = self._open_journal()
             fh.write(line)
             fh.flush()
-            os.fsync(fh.fileno())
+            self._dirty = True
+            now = time.monotonic()
+            if self._synced_at is None or now - self._synced_at >= FSYNC_INTERVAL_S:
+                self._sync(fh, now)
         except OSError as exc:
             from toolkit.fileio import with_path
 
             raise with_path(exc, self.journal) from None
 
-    def close_journal(self) -> None:
+    def _sync(self, fh: IO[bytes], now: float) -> None:
+        os.fsync(fh.fileno())
+        self._synced_at = now
+        self._dirty = False
+
+    def close_journal(self, *, sync: bool = True) -> None:
+        """Close the journal, ``fsync``-ing the rows that still wait for it (``sync``)."""
         if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+            fh, self._fh = self._fh, None
+            try:
+                if sync and self._dirty:
+                    self._sync(fh, time.monotonic())
+            except OSError as exc:
+                from toolkit.fileio import with_path
+
+                raise with_path(exc, self.journal) from None
+            finally:
+                fh.close()
 
     # ------------------------------------------------------------------ consolidation
     def consolidate(
@@ -222,7 +250,8 @@ class ResultStore:
         table = pa.Table.from_pylist([{c: r.get(c) for c in columns} for r in rows], schema=schema)
         write_atomic(self.path, lambda fh: pq.write_table(table, fh))
         _fsync_dir(self.path.parent)
-        self.close_journal()
+        self.close_journal(sync=False)  # its rows are in the file now; it goes
+        self._dirty = False
         self.journal.unlink(missing_ok=True)
         _fsync_dir(self.path.parent)
 

@@ -7,6 +7,14 @@ on every read of the journal fails and every trial is unreachable. So every appe
 repairs the tail under the journal's lock, as the sweep store does (``studies.sweep.store``):
 a last line that is a complete JSON record lacking only its newline gets the newline; any
 other partial line is cut away. No complete record is ever dropped.
+
+Every append is written and flushed to the operating system before Optuna goes on (a
+``kill -9`` loses nothing written), but only the appends that end a trial or change the study
+are ``fsync``-ed (:func:`needs_fsync`): a trial's parameters and user attributes are appended
+~20 times a trial, and one ``fsync`` costs ~8 ms on a virtual disk, a third of a short trial's
+time. ``fsync`` flushes the whole file, so the record that completes a trial makes every
+earlier record of it durable too; a power cut while a trial runs can lose only records of
+trials still RUNNING, which are retried anyway.
 """
 
 from __future__ import annotations
@@ -21,6 +29,23 @@ from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
 
 #: Bytes read from the end at a time when looking for the last newline.
 _CHUNK = 1 << 16
+
+#: Journal operations (``optuna.storages.journal.JournalOperation`` codes) whose records are
+#: ``fsync``-ed: everything but a running trial's parameters, attributes and intermediate
+#: values (5, 7, 8, 9) and its creation (4, unless created in another state: an enqueued
+#: trial).
+_LAZY_OPS = frozenset({4, 5, 7, 8, 9})
+
+
+def needs_fsync(logs: list[dict[str, Any]]) -> bool:
+    """Whether an append of ``logs`` must be durable before Optuna goes on: it ends a trial
+    (``SET_TRIAL_STATE_VALUES``), creates one in a state other than RUNNING (an enqueued
+    point), or changes the study."""
+    for log in logs:
+        op = int(log.get("op_code", -1))
+        if op not in _LAZY_OPS or (op == 4 and "state" in log):
+            return True
+    return False
 
 
 class _BrokenLockNotice(logging.Filter):
@@ -113,7 +138,8 @@ class RepairingJournalFileBackend(JournalFileBackend):
             with open(self._path, "ab") as f:
                 f.write(text.encode("utf-8"))
                 f.flush()
-                os.fsync(f.fileno())
+                if needs_fsync(logs):
+                    os.fsync(f.fileno())
         except OSError as exc:
             from toolkit.fileio import with_path
 

@@ -82,7 +82,7 @@ def test_tune_disk_full_is_one_line_and_resume_keeps_complete_trials(
 ):
     argv = ("tune", "--planner", "tapf", "--suite", "smoke", "--storage", "t.log", "--json")
     assert cli(*argv, "--trials", "1", cwd=tmp_path).rc == 0
-    monkeypatch.setattr(os, "fsync", _full_after(3, os.fsync))  # the journal's appends
+    monkeypatch.setattr(os, "fsync", _full_after(1, os.fsync))  # the journal's durable appends
     cli(*argv, "--trials", "3", "--resume", cwd=tmp_path).one_error(ENOSPC, "t.log")
     monkeypatch.undo()
     r = cli(*argv, "--trials", "3", "--resume", cwd=tmp_path)

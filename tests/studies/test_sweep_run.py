@@ -181,6 +181,33 @@ def test_torn_journal_tail_is_dropped_and_appends_stay_readable(tmp_path: Path):
     assert loaded.torn_lines == 0
 
 
+def test_journal_rows_are_flushed_at_once_and_fsynced_in_groups(tmp_path: Path, monkeypatch):
+    from studies.sweep import store as store_mod
+
+    synced: list[int] = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real(fd))[1])
+    clock = [100.0]
+    monkeypatch.setattr(store_mod.time, "monotonic", lambda: clock[0])
+    store = ResultStore(tmp_path / "r.parquet")
+    with store.locked():
+        store.append("a", row={"task_key": "a"})
+        after_first = len(synced)
+        for k in "bcd":  # within the interval: written and flushed, not yet fsynced
+            store.append(k, row={"task_key": k})
+        assert len(synced) == after_first
+        # Another reader (a rerun after a kill -9) sees every row already.
+        assert set(ResultStore(tmp_path / "r.parquet").load().rows) == set("abcd")
+        clock[0] += store_mod.FSYNC_INTERVAL_S
+        store.append("e", row={"task_key": "e"})
+        assert len(synced) == after_first + 1
+        store.append("f", row={"task_key": "f"})
+        n = len(synced)
+        store.close_journal()  # the rows still waiting are fsynced when it closes
+        assert len(synced) == n + 1
+    assert after_first >= 1
+
+
 def test_a_second_sweep_on_the_same_file_is_refused(tmp_path: Path):
     store = ResultStore(tmp_path / "r.parquet")
     with store.locked(), pytest.raises(ConfigError, match="in use by another running sweep"):
