@@ -16,6 +16,7 @@ from the previous segment's end state). The circular form covers Table 8.
 from __future__ import annotations
 
 import itertools
+from functools import lru_cache
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -26,6 +27,16 @@ Vec2 = tuple[float, float]
 
 class _Frozen(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+@lru_cache(maxsize=4096)
+def _vectors(p0: Vec2, v0: Vec2, a: Vec2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Read-only float arrays of three vectors (an episode asks for the same ones at every
+    step; the arrays, not the model, are cached: a frozen model's fields never change)."""
+    out = tuple(np.array(v, dtype=float) for v in (p0, v0, a))
+    for arr in out:
+        arr.setflags(write=False)
+    return out  # type: ignore[return-value]
 
 
 class ConstantAcceleration(_Frozen):
@@ -39,14 +50,16 @@ class ConstantAcceleration(_Frozen):
     def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """True state at times ``t`` (s): arrays of shape ``t.shape + (2,)``."""
         t = np.asarray(t, dtype=float)[..., None]
-        p0, v0, a = (
-            np.asarray(v, dtype=float) for v in (self.position, self.velocity, self.acceleration)
-        )
-        return (
-            p0 + v0 * t + 0.5 * a * t**2,
-            v0 + a * t,
-            np.broadcast_to(a, (*t.shape[:-1], 2)).copy(),
-        )
+        p0, v0, a = _vectors(self.position, self.velocity, self.acceleration)
+        acc = np.empty((*t.shape[:-1], 2))
+        acc[...] = a
+        return p0 + v0 * t + 0.5 * a * t**2, v0 + a * t, acc
+
+    def position_at(self, t: Any) -> np.ndarray:
+        """True position at times ``t`` (s), shape ``t.shape + (2,)``: ``state(t)[0]``."""
+        t = np.asarray(t, dtype=float)[..., None]
+        p0, v0, a = _vectors(self.position, self.velocity, self.acceleration)
+        return p0 + v0 * t + 0.5 * a * t**2
 
 
 class Segment(_Frozen):
@@ -115,6 +128,10 @@ class Piecewise(_Frozen):
         tau = (t - starts[idx])[..., None]
         return P + V * tau + 0.5 * A * tau**2, V + A * tau, A
 
+    def position_at(self, t: Any) -> np.ndarray:
+        """True position at times ``t`` (s), shape ``t.shape + (2,)``: ``state(t)[0]``."""
+        return self.state(t)[0]
+
 
 class Circular(_Frozen):
     """Uniform circular motion ``p = c + r [cos th, sin th]``, ``th = th0 + omega t``.
@@ -138,6 +155,10 @@ class Circular(_Frozen):
         n = np.concatenate([-s, c], axis=-1)
         p = np.asarray(self.centre, dtype=float) + self.radius * u
         return p, self.radius * w * n, -self.radius * w**2 * u
+
+    def position_at(self, t: Any) -> np.ndarray:
+        """True position at times ``t`` (s), shape ``t.shape + (2,)``: ``state(t)[0]``."""
+        return self.state(t)[0]
 
 
 MovingPoint = Annotated[ConstantAcceleration | Piecewise | Circular, Field(discriminator="kind")]

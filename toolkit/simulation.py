@@ -98,7 +98,7 @@ def _true_positions(
     """
     if not points:
         return np.zeros((0, t.size, 2))
-    pos = np.stack([p.state(t)[0] for p in points])
+    pos = np.array([p.position_at(t) for p in points])  # np.stack's checks cost more
     if drift is not None:
         pos = pos + drift.uniform_displacement(t)[None]
     if walk is None:

@@ -15,6 +15,7 @@ Implemented literally; the docs list this under assumptions.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -23,8 +24,12 @@ __all__ = ["variance_adaptive_gauss", "variance_igauss"]
 
 
 def _check(name: str, value: Any, *, strict: bool) -> None:
-    v = np.asarray(value, dtype=float)
-    ok = np.all(np.isfinite(v)) and (np.all(v > 0) if strict else np.all(v >= 0))
+    if type(value) is float or type(value) is int:  # the common case: no array round trip
+        ok = math.isfinite(value) and (value > 0 if strict else value >= 0)
+    else:
+        v = np.asarray(value, dtype=float)
+        # The methods: np.all() adds microseconds of dispatch a call.
+        ok = bool(np.isfinite(v).all()) and bool((v > 0).all() if strict else (v >= 0).all())
     if not ok:
         raise ValueError(f"{name} must be finite and {'> 0' if strict else '>= 0'}, got {value!r}")
 
@@ -94,11 +99,32 @@ def variance_igauss(
     _check("dt", dt, strict=True)
     _check("lam", lam, strict=False)
     _check("floor", floor, strict=False)
-    v = np.asarray(vel, dtype=float)
-    jerk_v = (
-        v - 2.0 * np.asarray(vel_prev, dtype=float) + np.asarray(vel_prev2, dtype=float)
-    ) / dt**2
-    jerk_a = (np.asarray(acc, dtype=float) - np.asarray(acc_prev, dtype=float)) / dt
-    return np.maximum(
-        0.5 * np.asarray(lam, dtype=float) * (jerk_v * jerk_v + jerk_a * jerk_a), floor
+    return igauss_unchecked(
+        np.asarray(vel, dtype=float),
+        np.asarray(vel_prev, dtype=float),
+        np.asarray(vel_prev2, dtype=float),
+        np.asarray(acc, dtype=float),
+        np.asarray(acc_prev, dtype=float),
+        dt=dt,
+        lam=np.asarray(lam, dtype=float),
+        floor=floor,
     )
+
+
+def igauss_unchecked(
+    vel: np.ndarray,
+    vel_prev: np.ndarray,
+    vel_prev2: np.ndarray,
+    acc: np.ndarray,
+    acc_prev: np.ndarray,
+    *,
+    dt: float,
+    lam: np.ndarray,
+    floor: float,
+) -> np.ndarray:
+    """:func:`variance_igauss`'s arithmetic without its checks, for float arrays and a ``dt``,
+    ``lam`` and ``floor`` already known valid (the tracker bank's per-sample step: its config
+    is validated once, ``lam`` comes from the fuzzy engine)."""
+    jerk_v = (vel - 2.0 * vel_prev + vel_prev2) / dt**2
+    jerk_a = (acc - acc_prev) / dt
+    return np.maximum(0.5 * lam * (jerk_v * jerk_v + jerk_a * jerk_a), floor)

@@ -42,7 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from toolkit.limits import MAX_NOISE_STD, MAX_RATE, MAX_TRACKER_VARIANCE
 from toolkit.tracking import kalman as K
 from toolkit.tracking import models as M
-from toolkit.tracking.adaptive import variance_adaptive_gauss, variance_igauss
+from toolkit.tracking.adaptive import igauss_unchecked, variance_adaptive_gauss
 from toolkit.tracking.fuzzy import FuzzyConfig, FuzzyLambda, normalise_inputs
 
 __all__ = ["Estimate", "Prediction", "TrackerBank", "TrackerConfig", "make_tracker"]
@@ -528,7 +528,9 @@ class _KalmanBank(TrackerBank):
         )
         self.last_lambda = self._fuzzy(a_n, r_n)
         if len(h) >= 3:
-            self.sigma2 = variance_igauss(
+            # Eq. (15) without re-checking dt, floor (the validated config) and lambda (the
+            # engine's output, between its output levels) at every sample.
+            self.sigma2 = igauss_unchecked(
                 h[-1][..., 1],
                 h[-2][..., 1],
                 h[-3][..., 1],

@@ -16,7 +16,7 @@ import numpy as np
 
 from toolkit.tracking import kalman as K
 from toolkit.tracking import models as M
-from toolkit.tracking.adaptive import variance_igauss
+from toolkit.tracking.adaptive import igauss_unchecked
 from toolkit.tracking.bank import Estimate, Prediction, TrackerBank, TrackerConfig, _readonly
 from toolkit.tracking.fuzzy import FuzzyLambda, normalise_inputs
 from toolkit.tracking.imm import IMMState, check_transition, imm_predict, imm_predict_n, imm_update
@@ -103,7 +103,7 @@ class IMMBank(TrackerBank):
         self.last_lambda = self._fuzzy(a_n, r_n)
         h = self._history
         if len(h) >= 3:
-            self.sigma2 = variance_igauss(
+            self.sigma2 = igauss_unchecked(  # dt, floor: the config; lambda: the engine
                 h[-1][..., _VEL],
                 h[-2][..., _VEL],
                 h[-3][..., _VEL],

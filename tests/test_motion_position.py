@@ -1,0 +1,34 @@
+"""``position_at(t)`` of every moving-point kind is ``state(t)[0]``, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toolkit.motion import Circular, ConstantAcceleration, Piecewise, Segment
+
+KINDS = [
+    ConstantAcceleration(position=(1.5, -2.0), velocity=(0.3, 0.7), acceleration=(0.01, -0.02)),
+    Piecewise(
+        segments=(
+            Segment(t_start=0.0, position=(0.0, 0.0), velocity=(1.0, 0.0)),
+            Segment(t_start=3.0, position=(3.0, 0.0), velocity=(0.0, 1.0), acceleration=(0.1, 0)),
+        )
+    ),
+    Circular(radius=50.0, phase_deg=90.0, angular_rate_deg_s=-5.7296),
+]
+
+
+@pytest.mark.parametrize("motion", KINDS, ids=lambda m: m.kind)
+@pytest.mark.parametrize("t", [0.0, 2.5, np.array([0.0, 0.05, 4.0, 17.3]), np.array([[1.0, 2.0]])])
+def test_position_at_is_the_states_position(motion, t):
+    got = motion.position_at(t)
+    want = motion.state(t)[0]
+    assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def test_state_arrays_stay_writable_copies():
+    m = KINDS[0]
+    p, v, a = m.state(np.array([1.0, 2.0]))
+    a[0, 0] = 99.0  # the cached vectors behind it are not touched
+    assert m.state(np.array([1.0]))[2][0, 0] == 0.01
