@@ -25,6 +25,7 @@ MODULES = (
     "studies.bench.solvers",
     "studies.bench.optimisers",
     "studies.bench.studies",
+    "studies.bench.throughput",
     "studies.bench.plant",
 )
 

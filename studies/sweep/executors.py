@@ -82,8 +82,20 @@ def run_pinned(task: Task) -> Result:
         return run_task_safe(task)
 
 
-#: Modules a forkserver imports once, before forking the workers.
-PRELOAD = ("studies.sweep.tasks", "studies.episodes", "toolkit.simulation", "toolkit.tracking")
+#: Modules a forkserver imports once, before forking the workers: the episode code with the
+#: planners, the solvers and their libraries (SciPy, CasADi), which each worker would
+#: otherwise import again on its first episode (~0.4 CPU-s a worker).
+PRELOAD = (
+    "studies.sweep.tasks",
+    "studies.episodes",
+    "studies.factory",
+    "toolkit.simulation",
+    "toolkit.tracking",
+    "toolkit.planners",
+    "toolkit.cost",
+    "toolkit.collision",
+    "solvers",
+)
 
 
 def _context(multiprocessing: Any) -> Any:

@@ -360,3 +360,26 @@ def test_pages_name_the_code_by_its_source_hash():
     old = {k: v for k, v in env.items() if k != "source"}  # a file from before the hash
     assert code_label({"environment": {"code": old}}) == "abc1234-dirty"
     assert code_label({}) == "unknown"
+
+
+def test_throughput_breakdown_parts_add_up_to_the_episode():
+    from studies.bench.throughput import _breakdown
+
+    b = _breakdown(4)
+    parts = {k: v for k, v in b.items() if k not in ("episode", "episodes")}
+    assert b["episodes"] == 4
+    assert all(v >= 0 for v in parts.values()), parts
+    assert sum(parts.values()) == pytest.approx(b["episode"], rel=1e-9)
+    assert parts["planner_solve"] > 0 and parts["tracking"] > 0 and parts["planner_scd"] > 0
+
+
+@pytest.mark.slow
+def test_throughput_benchmark_reports_the_contract_fields():
+    from studies.bench.throughput import BASELINES, bench_throughput
+
+    r = bench_throughput(True)
+    for k in ("ours_ms", "peer", "peer_ms", "speedup", "target", "projected_10000_episodes_s"):
+        assert r[k] is not None
+    assert r["episodes_per_s_serial"] > 0 and r["episodes_per_s_process"] > 0
+    assert r["projected_10000_episodes_s"] > r["episodes"] * r["ours_ms"] / 1e3
+    assert set(r["planners"]) == set(BASELINES)
