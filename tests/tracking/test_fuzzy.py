@@ -174,3 +174,18 @@ def test_normalise_inputs() -> None:
 def test_bad_config_raises(update: dict[str, Any], match: str) -> None:
     with pytest.raises(ValidationError, match=match):
         FuzzyConfig(**update)
+
+
+@pytest.mark.parametrize("cfg", [FuzzyConfig(), SKEWED], ids=["uniform", "skewed"])
+def test_one_input_paths_agree_with_the_batched_engine(cfg: FuzzyConfig) -> None:
+    # One (a, r) pair takes the scalar paths (activations, centroid); a batch the vectorised
+    # ones. Activations are bit for bit the same; the centroid sums in another order.
+    x = _inputs(7, 200)
+    for defuzz in ("weighted-average", "centroid"):
+        engine = FuzzyLambda(cfg.model_copy(update={"defuzzification": defuzz}))
+        batch_act = engine.activations(x[:, 0], x[:, 1])
+        batch = engine(x[:, 0], x[:, 1])
+        for i, (a, r) in enumerate(x):
+            assert engine.activations(a, r).tobytes() == batch_act[i].tobytes()
+            assert engine.activations(float(a), np.float64(r)).tobytes() == batch_act[i].tobytes()
+            assert float(engine(a, r)) == pytest.approx(float(batch[i]), rel=1e-12, abs=1e-15)

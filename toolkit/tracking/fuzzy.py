@@ -215,10 +215,12 @@ class FuzzyLambda:
         """
         # ufunc.reduce and elementwise ops throughout: np.max/np.min/np.clip/np.stack add
         # microseconds of dispatch each, which dominates at the batch sizes of a tracker step.
+        if isinstance(a_n, float | int) and isinstance(r_n, float | int):  # np.float64 too
+            return self._activations_one(a_n, r_n)
         a = np.asarray(a_n, dtype=float)
         r = np.asarray(r_n, dtype=float)
         if a.ndim == 0 and r.ndim == 0:
-            x = np.array([min(max(float(a), 0.0), 1.0), min(max(float(r), 0.0), 1.0)])
+            return self._activations_one(float(a), float(r))
         else:
             if a.shape != r.shape:
                 a, r = np.broadcast_arrays(a, r)
@@ -229,6 +231,18 @@ class FuzzyLambda:
         if self._groups is not None:  # every output term concludes some rule: segmented max
             return np.maximum.reduceat(w[..., self._groups[0]], self._groups[1], axis=-1)
         return np.maximum.reduce(w[..., :, None] * self._mask, axis=-2)
+
+    def _activations_one(self, a: float, r: float) -> np.ndarray:
+        """:meth:`activations` of one input pair: the same arithmetic, in fewer NumPy calls."""
+        x = np.array([min(max(float(a), 0.0), 1.0), min(max(float(r), 0.0), 1.0)])
+        lines = x[:, None, None] * self._slope  # (input, line, term)
+        lines += self._offset
+        mu = np.minimum.reduce(lines, axis=1)
+        np.maximum(mu, 0.0, out=mu)
+        w = np.minimum(mu[0][:, None], mu[1]).ravel()
+        if self._groups is not None:
+            return np.maximum.reduceat(w[self._groups[0]], self._groups[1])
+        return np.maximum.reduce(w[:, None] * self._mask, axis=0)
 
     def __call__(self, a_n: Any, r_n: Any) -> np.ndarray:
         """``lambda`` for normalised inputs, shape ``broadcast(a_n, r_n).shape``."""
@@ -268,7 +282,38 @@ class FuzzyLambda:
             "t_edges": np.stack([-(lv - w) / w, (lv + w) / w])[:, :, None],
         }
 
+    @cached_property
+    def _centroid_one_constants(self) -> tuple[np.ndarray, ...]:
+        k = self._centroid_constants
+        return k["inv_s"], k["t_over_s"], k["fixed"], k["s_edges"], k["t_edges"]
+
+    def _centroid_one(self, act: np.ndarray) -> np.ndarray:
+        """:meth:`_centroid_of` for one input (``act`` of shape ``(5,)``): the same arithmetic
+        on the same points in the same order, so bit for bit the same value, in fewer and
+        cheaper NumPy calls (no broadcast of the fixed knots, in-place sort and updates)."""
+        inv_s, t_over_s, fixed, s_edges, t_edges = self._centroid_one_constants
+        x_sf = act[:, None] * inv_s
+        x_sf -= t_over_s
+        pts = np.concatenate((fixed, x_sf.ravel()))
+        pts.sort()
+        lines = pts * s_edges  # (edge, term, point)
+        lines += t_edges
+        tri = np.minimum(lines[0], lines[1])
+        np.minimum(tri, act[:, None], out=tri)
+        f = np.maximum.reduce(tri, axis=0)
+        np.maximum(f, 0.0, out=f)
+        p_hi, p_lo = pts[1:], pts[:-1]
+        dx = p_hi - p_lo
+        ysum = f[1:] + f[:-1]
+        xy = pts * f
+        mom = (p_hi + p_lo) * ysum
+        mom += xy[1:] + xy[:-1]
+        area2, moment6 = dx @ ysum, dx @ mom
+        return np.asarray(moment6 / (3.0 * area2) if area2 > 0 else self.config.fallback)
+
     def _centroid_of(self, act: np.ndarray) -> np.ndarray:
+        if act.ndim == 1:
+            return self._centroid_one(act)
         k = self._centroid_constants
         batch = act.shape[:-1]
         # Cut c meets sloped edge e at x = (W_c - t_e) / s_e, (..., 5 * 10). Points outside the
