@@ -30,13 +30,15 @@ class _Frozen(BaseModel):
 
 
 @lru_cache(maxsize=4096)
-def _vectors(p0: Vec2, v0: Vec2, a: Vec2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Read-only float arrays of three vectors (an episode asks for the same ones at every
-    step; the arrays, not the model, are cached: a frozen model's fields never change)."""
-    out = tuple(np.array(v, dtype=float) for v in (p0, v0, a))
+def _vectors(p0: Vec2, v0: Vec2, a: Vec2) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Read-only float arrays ``p0, v0, a, 0.5 a`` (an episode asks for the same ones at every
+    step; the arrays, not the model, are cached: a frozen model's fields never change).
+    ``0.5 * a * t**2`` is ``(0.5 * a) * t**2``, so the cached half is the same product."""
+    arrs = [np.array(v, dtype=float) for v in (p0, v0, a)]
+    out = (*arrs, 0.5 * arrs[2])
     for arr in out:
         arr.setflags(write=False)
-    return out  # type: ignore[return-value]
+    return out
 
 
 class ConstantAcceleration(_Frozen):
@@ -50,16 +52,16 @@ class ConstantAcceleration(_Frozen):
     def state(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """True state at times ``t`` (s): arrays of shape ``t.shape + (2,)``."""
         t = np.asarray(t, dtype=float)[..., None]
-        p0, v0, a = _vectors(self.position, self.velocity, self.acceleration)
+        p0, v0, a, half_a = _vectors(self.position, self.velocity, self.acceleration)
         acc = np.empty((*t.shape[:-1], 2))
         acc[...] = a
-        return p0 + v0 * t + 0.5 * a * t**2, v0 + a * t, acc
+        return p0 + v0 * t + half_a * t**2, v0 + a * t, acc
 
     def position_at(self, t: Any) -> np.ndarray:
         """True position at times ``t`` (s), shape ``t.shape + (2,)``: ``state(t)[0]``."""
         t = np.asarray(t, dtype=float)[..., None]
-        p0, v0, a = _vectors(self.position, self.velocity, self.acceleration)
-        return p0 + v0 * t + 0.5 * a * t**2
+        p0, v0, _, half_a = _vectors(self.position, self.velocity, self.acceleration)
+        return p0 + v0 * t + half_a * t**2
 
 
 class Segment(_Frozen):
