@@ -61,6 +61,64 @@ def scaling_figure(sc: dict[str, Any]) -> bytes:
     return buf.getvalue()
 
 
+#: Labels of the parts of an episode (``sweep-throughput``'s ``breakdown_ms``), in order.
+BREAKDOWN = {
+    "planner_scd": "planner step: SCD (Algorithm 1)",
+    "planner_problem": "planner step: building the step's problem",
+    "planner_solve": "planner step: the solve (SA; an episode's first builds its cost kernel)",
+    "planner_other": "planner step: the rest (predictions, fields, command)",
+    "tracking": "tracker updates (target and obstacles)",
+    "plant": "true vehicle over the step (plant)",
+    "simulation_other": "rest of the simulation loop (true positions, sensor, rows)",
+    "metrics": "episode metrics",
+    "setup": "episode set-up (scenario, planner, checks)",
+}
+
+
+def throughput_section(tp: dict[str, Any]) -> str:
+    """The ``sweep-throughput`` details: episodes per second by planner and executor, the
+    projected 10,000-episode study, and where an SCD-SAPF episode's time goes."""
+    out = [
+        "\n### Episode throughput\n",
+        f"SCD-SAPF + SA on the families ({', '.join(tp['families'])}), {tp['episodes']} "
+        f"episodes a run, {tp['workers']} workers: "
+        f"{_f(tp['episodes_per_s_serial'], '.2f')} episodes/s serial, "
+        f"{_f(tp['episodes_per_s_process'], '.2f')} with the process executor "
+        f"({_f(tp['speedup'], '.2f')}x; CPU per episode "
+        f"{_f(tp.get('cpu_overhead'), '.3f')}x the serial one). A 10,000-episode study with "
+        f"the process executor: **{_f(tp['projected_10000_episodes_s'], '.0f')} s** projected "
+        f"on this machine (goal < {_f(tp['projected_target_s'], '.0f')} s).\n",
+    ]
+    rows = [
+        ["scd-sapf", str(tp["episodes"]), _f(tp["episodes_per_s_serial"], ".2f"),
+         _f(tp["episodes_per_s_process"], ".2f"), _f(tp.get("cpu_serial_ms"), ".1f")]
+    ]  # fmt: skip
+    for name, r in tp.get("planners", {}).items():
+        rows.append(
+            [name, str(r["episodes"]), _f(r["episodes_per_s_serial"], ".2f"),
+             _f(r["episodes_per_s_process"], ".2f"), _f(r.get("cpu_ms_serial"), ".1f")]
+        )  # fmt: skip
+    head = ["planner", "episodes", "episodes/s serial", "episodes/s process"]
+    out.append(markdown_table([*head, "CPU ms an episode (serial)"], rows))
+    b = tp.get("breakdown_ms") or {}
+    if b:
+        total = b["episode"]
+        brows = [
+            [label, _f(b[k], ".2f"), _f(100 * b[k] / total, ".1f")]
+            for k, label in BREAKDOWN.items()
+            if k in b
+        ]
+        brows.append(["the episode", _f(total, ".2f"), "100"])
+        out.append(
+            f"\nWhere an SCD-SAPF episode's time goes ({b['episodes']} episodes, instrumented, "
+            "serial). The store adds "
+            f"{_f(tp.get('store_append_ms_per_episode'), '.2f')} ms an episode (journal append) "
+            f"and {_f(tp.get('store_consolidate_ms_per_run'), '.0f')} ms a run (the Parquet "
+            "file):\n\n" + markdown_table(["part", "ms an episode", "%"], brows)
+        )
+    return "\n".join(out)
+
+
 def render(data: dict[str, Any], *, command: str) -> tuple[str, bytes | None]:
     results = data["results"]
     m = data["machine"]
@@ -113,6 +171,9 @@ def render(data: dict[str, Any], *, command: str) -> tuple[str, bytes | None]:
             )
     if extras:
         text.append("\nFurther fields of each benchmark:\n\n" + "\n".join(extras) + "\n")
+    tp = results.get("sweep-throughput")
+    if tp:
+        text.append(throughput_section(tp))
     fig = None
     sc = results.get("scaling")
     if sc:

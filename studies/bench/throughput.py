@@ -20,8 +20,8 @@
     instrumented serial pass over 20 episodes; quick: 4): the planner step split into SCD
     (``detect``), problem build, solve and the rest of the step; the tracker updates; the
     plant; the rest of the simulation loop (observations, rows, sub-samples); the metrics; the
-    episode's set-up (scenario, planner, validation); and the store (journal appends and the
-    consolidation, per episode, from the serial runs).
+    episode's set-up (scenario, planner, validation); and the store, from the serial runs: the
+    journal appends per episode and the final Parquet consolidation per run.
 
 On a machine shared with other work the wall-clock figures say how much of the machine the
 study got; the CPU figures what it cost.
@@ -144,7 +144,8 @@ def _measure(
             if any(r["cpu"] is None for r in rs)
             else 1e3 * sum(r["cpu"] for r in rs) / n,
             "stream_s": sum(r["stream"] for r in rs) / len(rs),
-            "store_ms": 1e3 * sum(sum(r["store"].values()) for r in rs) / n,
+            "append_ms": 1e3 * sum(r["store"].get("append", 0.0) for r in rs) / n,
+            "consolidate_ms": 1e3 * sum(r["store"].get("consolidate", 0.0) for r in rs) / len(rs),
         }
     return out
 
@@ -273,7 +274,8 @@ def bench_throughput(quick: bool) -> dict[str, Any]:
         "episodes_per_s_process": 1e3 / p["ms"],
         "projected_10000_episodes_s": projected,
         "projected_target_s": PROJECTED_TARGET_S,
-        "store_ms_per_episode": s["store_ms"],
+        "store_append_ms_per_episode": s["append_ms"],
+        "store_consolidate_ms_per_run": s["consolidate_ms"],
         "planners": planners,
         "breakdown_ms": breakdown,
     }
