@@ -34,11 +34,11 @@ def _vectors(p0: Vec2, v0: Vec2, a: Vec2) -> tuple[np.ndarray, np.ndarray, np.nd
     """Read-only float arrays ``p0, v0, a, 0.5 a`` (an episode asks for the same ones at every
     step; the arrays, not the model, are cached: a frozen model's fields never change).
     ``0.5 * a * t**2`` is ``(0.5 * a) * t**2``, so the cached half is the same product."""
-    arrs = [np.array(v, dtype=float) for v in (p0, v0, a)]
-    out = (*arrs, 0.5 * arrs[2])
-    for arr in out:
+    p, v, acc = (np.array(x, dtype=float) for x in (p0, v0, a))
+    half = 0.5 * acc
+    for arr in (p, v, acc, half):
         arr.setflags(write=False)
-    return out
+    return p, v, acc, half
 
 
 class ConstantAcceleration(_Frozen):
