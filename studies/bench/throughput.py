@@ -24,12 +24,14 @@
     journal appends per episode and the final Parquet consolidation per run.
 
 On a machine shared with other work the wall-clock figures say how much of the machine the
-study got; the CPU figures what it cost.
+study got; the CPU figures what it cost. ``load_1min_before`` / ``_after`` are the machine's
+1-minute load average around the benchmark (2 = both cores busy on a 2-core machine).
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 import tempfile
 import time
 from collections import defaultdict
@@ -239,6 +241,7 @@ def bench_throughput(quick: bool) -> dict[str, Any]:
     from studies.sweep.executors import default_workers
 
     workers = default_workers()
+    load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     count = 2 if quick else 25
     base_count = 1 if quick else 5
     order = ("serial", "process") if quick else ("serial", "process", "process", "serial")
@@ -255,6 +258,7 @@ def bench_throughput(quick: bool) -> dict[str, Any]:
                 "cpu_ms_serial": m["serial"]["cpu_ms"],
             }
     breakdown = _breakdown(4 if quick else 20)
+    load_after = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     s, p = ours["serial"], ours["process"]
     n = p["n_per_run"]
     projected = p["wall_s"] + (PROJECTED_EPISODES - n) * p["stream_s"]
@@ -278,6 +282,9 @@ def bench_throughput(quick: bool) -> dict[str, Any]:
         "store_consolidate_ms_per_run": s["consolidate_ms"],
         "planners": planners,
         "breakdown_ms": breakdown,
+        # The machine's 1-minute load average before and after: other programs' share of it.
+        "load_1min_before": load_before,
+        "load_1min_after": load_after,
     }
     if s["cpu_ms"] is not None and p["cpu_ms"] is not None:
         out["cpu_serial_ms"] = s["cpu_ms"]
