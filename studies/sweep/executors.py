@@ -83,8 +83,7 @@ def run_pinned(task: Task) -> Result:
 
 
 #: Modules a forkserver imports once, before forking the workers: the episode code with the
-#: planners, the solvers and their libraries (SciPy, CasADi), which each worker would
-#: otherwise import again on its first episode (~0.4 CPU-s a worker).
+#: planners, which each worker would otherwise import again on its first episode.
 PRELOAD = (
     "studies.sweep.tasks",
     "studies.episodes",
@@ -94,17 +93,19 @@ PRELOAD = (
     "toolkit.planners",
     "toolkit.cost",
     "toolkit.collision",
-    "solvers",
 )
+#: Added to :data:`PRELOAD` when a task names a solver: the solvers with SciPy and CasADi
+#: (~0.4 CPU-s a worker on its first episode; a study of TAPF alone never imports them).
+PRELOAD_SOLVERS = ("solvers",)
 
 
-def _context(multiprocessing: Any) -> Any:
+def _context(multiprocessing: Any, preload: Sequence[str] = PRELOAD) -> Any:
     """``forkserver`` where available (a clean single-threaded server that imports the episode
     code once and forks each worker from it), else ``spawn``. Neither forks this process, so
     both are safe with threads; a worker starts without re-importing numpy and friends."""
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(list(PRELOAD))
+        ctx.set_forkserver_preload(list(preload))
         return ctx
     return multiprocessing.get_context("spawn")
 
@@ -140,7 +141,8 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
 
     from studies.lifeline import end_processes, worker_init
 
-    ctx = _context(multiprocessing)
+    solves = any(t.solver for t in tasks)
+    ctx = _context(multiprocessing, PRELOAD + PRELOAD_SOLVERS if solves else PRELOAD)
     if ctx.get_start_method() == "forkserver":
         _start_forkserver_quietly()
     before = set(multiprocessing.active_children())
