@@ -30,5 +30,7 @@ def test_position_at_is_the_states_position(motion, t):
 def test_state_arrays_stay_writable_copies():
     m = KINDS[0]
     p, v, a = m.state(np.array([1.0, 2.0]))
-    a[0, 0] = 99.0  # the cached vectors behind it are not touched
-    assert m.state(np.array([1.0]))[2][0, 0] == 0.01
+    for arr in (p, v, a):  # fresh arrays: the cached vectors behind them are not touched
+        arr[...] = 99.0
+    again = m.state(np.array([1.0]))
+    assert again[0][0, 0] == 1.5 + 0.3 + 0.005 and again[2][0, 0] == 0.01
