@@ -4,7 +4,8 @@
   (head-on, crossing-starboard, multi, overtaking; 25 encounters each, one seed: 100 episodes;
   quick: 2 each), run by :func:`studies.sweep.run.run_study` exactly as ``auvoa compare``
   runs them (results journaled, Parquet consolidation, the process pool started), alternating
-  serial, process, process, serial (quick: serial, process), each into a fresh store.
+  serial, process, process, serial (quick: serial, process), each into a fresh store; a serial
+  run starts with this process's compiled-cost caches emptied, as cold as a worker.
   ``ours_ms`` is the process executor's wall time per episode, the peer the serial
   executor's; ``speedup = serial / process`` (target 1.8 on two workers). Beside it:
 
@@ -84,6 +85,17 @@ def _timer(acc: dict[str, float], key: str) -> Callable[[Any], Any]:
     return wrap
 
 
+def _cold_caches() -> None:
+    """Forget this process's compiled costs and kernels (the disk cache stays), so that a serial
+    run starts as cold as the process executor's fresh workers and a fresh ``auvoa compare``:
+    otherwise a serial run finds the kernels of the previous run's encounters in memory."""
+    import solvers._compiled as kernels
+    import toolkit.cost.compiled as costs
+
+    costs.clear_cache()
+    kernels.clear_cache()
+
+
 def _run(study: Any, executor: str, workers: int | None) -> dict[str, Any]:
     """One ``run_study``: wall and CPU seconds, the times rows were journaled and the store's
     own time (journal appends, consolidation)."""
@@ -105,6 +117,8 @@ def _run(study: Any, executor: str, workers: int | None) -> dict[str, Any]:
 
         return append
 
+    if executor == "serial":
+        _cold_caches()
     with (
         _patched(store_mod.ResultStore, "append", stamped),
         _patched(store_mod.ResultStore, "consolidate", _timer(store_s, "consolidate")),
