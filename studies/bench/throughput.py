@@ -168,7 +168,7 @@ def _measure(
 
 def _breakdown(episodes: int) -> dict[str, float]:
     """Milliseconds an SCD-SAPF episode spends in each part (instrumented, serial)."""
-    import studies.episodes as episodes_mod
+    import studies.factory as factory_mod
     import toolkit.planners.scd_sapf as scd_mod
     import toolkit.simulation as sim_mod
     from studies.sweep.tasks import expand_tasks, run_task
@@ -208,8 +208,10 @@ def _breakdown(episodes: int) -> dict[str, float]:
         return wrapped
 
     patches = [
-        (episodes_mod, "make_planner", timed_planner),
-        (episodes_mod, "run_episode", _timer(acc, "run_episode")),
+        # studies.spec.run builds through studies.factory and runs toolkit.simulation's loop,
+        # both looked up at call time.
+        (factory_mod, "make_planner", timed_planner),
+        (sim_mod, "run_episode", _timer(acc, "run_episode")),
         (scd_mod, "detect", _timer(acc, "planner_scd")),
         (scd_mod, "build_problem", _timer(acc, "planner_problem")),
         (sim_mod, "compute_metrics", _timer(acc, "metrics")),

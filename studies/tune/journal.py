@@ -152,7 +152,7 @@ class RepairingJournalFileBackend(JournalFileBackend):
 
     def read_logs(self, log_number_from: int) -> Any:
         """Optuna's reader; a journal that is not one (bytes that are not UTF-8 JSON, a
-        line glued to a torn one) is a :class:`ValueError` naming the file."""
+        line glued to a torn one) is a ``ValueError`` naming the file."""
         try:
             yield from super().read_logs(log_number_from)
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
