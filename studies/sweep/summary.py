@@ -9,12 +9,16 @@ samples. Outcomes are compared on :data:`OUTCOME_COLUMNS` (every metric but the 
 
 Per scenario and variant, and pooled over scenarios per variant (planner, solver): the success
 rate with its Wilson interval; tracking time (over captured episodes), maximum yaw rate,
-maximum acceleration and minimum clearance (over episodes with obstacles) as means with
-Student-t 95 % intervals.
+maximum acceleration and minimum clearance (over episodes with obstacles) as means with 95 %
+intervals that respect their quantity (:func:`studies.stats.metric_ci`, chosen by the
+metric's name, never its values): the percentile bootstrap for the quantities that cannot be
+negative (times, yaw rates, accelerations), so their interval never goes below zero; the
+Student t interval for the clearance, which is signed (negative inside an obstacle).
 Against a baseline variant, paired by (scenario, seed): the mean difference
-``variant - baseline`` of each metric with its 95 % interval, over the pairs where both values
-exist (success as 0/1); pairs whose two episodes both repeat an earlier pair of the same
-scenario count once.
+``variant - baseline`` of each metric with its 95 % Student t interval (a difference is
+signed), over the pairs where both values exist (success as 0/1); pairs whose two episodes
+both repeat an earlier pair of the same scenario count once. :func:`interval_note` names the
+methods on a page.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from studies.stats import fmt_ci, markdown_table, mean_ci, wilson
+from studies.stats import METHODS, fmt_ci, markdown_table, mean_ci, method_for, metric_ci, wilson
 
 #: Metric columns summarised as means (column, label, unit).
 MEAN_METRICS = (
@@ -56,10 +60,35 @@ def _finite(x: float) -> float | None:
     return x if isinstance(x, float | int) and math.isfinite(x) else None
 
 
-def _ci(values: Sequence[Any]) -> dict[str, Any]:
+def _ci(metric: str | None, values: Sequence[Any]) -> dict[str, Any]:
+    """Mean and 95 % interval of the finite ``values``: of the named ``metric`` by
+    :func:`studies.stats.metric_ci` (bootstrap if it cannot be negative, else Student t), or
+    of a signed difference (``metric`` None) by the Student t interval."""
     vals = [float(v) for v in values if v is not None and math.isfinite(float(v))]
-    m, lo, hi = mean_ci(vals)
-    return {"mean": _finite(m), "lo": _finite(lo), "hi": _finite(hi), "n": len(vals)}
+    if metric is None:
+        method = "t"
+        m, lo, hi = mean_ci(vals)
+    else:
+        method = method_for(metric)
+        m, lo, hi = metric_ci(metric, vals)
+    return {
+        "mean": _finite(m),
+        "lo": _finite(lo),
+        "hi": _finite(hi),
+        "n": len(vals),
+        "method": method,
+    }
+
+
+def interval_note() -> str:
+    """One sentence naming the interval of every column of the summary tables."""
+    by: dict[str, list[str]] = {}
+    for col, label, _ in MEAN_METRICS:
+        by.setdefault(method_for(col), []).append(label)
+    parts = [f"success rate: {METHODS['wilson']}"]
+    parts += [f"{', '.join(labels)}: {METHODS[m]}" for m, labels in by.items()]
+    parts.append(f"paired differences: {METHODS['t']}")
+    return "Intervals are 95 % (" + "; ".join(parts) + ")."
 
 
 def _norm(v: Any) -> Any:
@@ -108,7 +137,7 @@ def _stats(g: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "deadlocks": sum(bool(r["deadlock"]) for r in d),
     }
     for col, _, _ in MEAN_METRICS:
-        entry[col] = _ci([r.get(col) for r in d])
+        entry[col] = _ci(col, [r.get(col) for r in d])
     return entry
 
 
@@ -174,15 +203,16 @@ def summarize(
                 "paired_rows": len(all_pairs),
             }
             d["success"] = _ci(
-                [float(bool(a["success"])) - float(bool(b["success"])) for a, b in pairs]
+                None, [float(bool(a["success"])) - float(bool(b["success"])) for a, b in pairs]
             )
             for col, _, _ in MEAN_METRICS:
                 d[col] = _ci(
+                    None,
                     [
                         a[col] - b[col]
                         for a, b in pairs
                         if a.get(col) is not None and b.get(col) is not None
-                    ]
+                    ],
                 )
             paired.append(d)
     return {"baseline": baseline, "variants": variants, "scenarios": scenarios, "paired": paired}
@@ -211,9 +241,10 @@ def _samples(v: Mapping[str, Any]) -> str:
     return f"{v['distinct']} of {v['n']}"
 
 
-def format_summary(summary: Mapping[str, Any]) -> str:
+def format_summary(summary: Mapping[str, Any], *, note: bool = True) -> str:
     """The summary as Markdown tables (what ``auvoa compare`` prints): per scenario, pooled,
-    and the paired differences."""
+    and the paired differences; ``note``: then the sentence naming the intervals
+    (:func:`interval_note`)."""
     metric_head = [f"{label} ({unit})" for _, label, unit in MEAN_METRICS]
     blocks = []
     cells = summary.get("scenarios") or []
@@ -257,6 +288,8 @@ def format_summary(summary: Mapping[str, Any]) -> str:
             f"Paired differences (variant - {summary['baseline']}, by scenario and seed):\n\n"
             + markdown_table(ph, pb)
         )
+    if note:
+        blocks.append(interval_note() + "\n")
     return "\n".join(blocks)
 
 
@@ -395,8 +428,9 @@ def format_compact(summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]
         "`Imazu perturbed` the same perturbed by another seed, `paper` the paper's five scenarios, `static` the static-disc fields, `other` the rest; "
         "k/n: successes of distinct episodes):\n",
         markdown_table(header, body),
+        interval_note() + "\n",
     ]
-    rest = format_summary({**summary, "variants": summary["variants"]})
+    rest = format_summary({**summary, "variants": summary["variants"]}, note=False)
     text.append(
         "\n<details><summary>Per-scenario tables and paired differences</summary>\n\n"
         + _html_tables(rest)

@@ -8,9 +8,11 @@ variant that keeps a default shows the default), how many episodes passed and co
 mean tracking time, maximum yaw rate and maximum acceleration over the passed episodes, the
 smallest clearance of any episode, and the encounters lost. With ``--baseline NAME`` a second
 table gives each other variant's paired differences from it over the (scenario, seed) pairs
-both passed: mean and 95 % Student t interval (``scipy.stats.t``). The docs pages that show such
-a table include the file this writes (``--out``), so the command in its first line regenerates
-it byte for byte (no wall times).
+both passed: mean and 95 % Student t interval (``scipy.stats.t``; a difference is signed, so
+it keeps the t interval, not the bootstrap :func:`studies.stats.metric_ci` gives non-negative
+metrics; the table's means carry no interval). The docs pages that show such a table include
+the file this writes (``--out``), so the command in its first line regenerates it byte for
+byte (no wall times).
 """
 
 from __future__ import annotations

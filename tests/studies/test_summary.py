@@ -91,3 +91,77 @@ def test_printed_summary_names_the_duplicates():
     assert "1 of 4 cells are deterministic" in text
     assert "All scenarios pooled" in text and "| det | det | – | 4 of 6 |" in text
     assert "| sto | 6 of 6 |" not in text and "| sto | 6 |" in text
+
+
+# ------------------------------------------------------------------ intervals by quantity
+def _spread_rows():
+    # Two distinct episodes per variant whose times and yaw rates differ a lot: the Student t
+    # interval of two values (t = 12.7) would reach far below zero.
+    return [
+        row("a", "s", 0, tt=1.0, yaw=0.05, clear=0.1),
+        row("a", "s", 1, tt=40.0, yaw=2.0, clear=3.0),
+        row("a", "s", 2, success=False, yaw=0.1, clear=-0.5),
+        row("b", "s", 0, tt=2.0, yaw=0.2, clear=0.2),
+        row("b", "s", 1, success=False, yaw=3.0, clear=-1.0),
+        row("b", "s", 2, success=False, yaw=0.1, clear=-0.3),
+    ]
+
+
+def test_non_negative_metric_interval_never_below_zero():
+    s = summarize(_spread_rows(), variant_order=["a", "b"], baseline="a")
+    entries = [*s["variants"], *s["scenarios"]]
+    for e in entries:
+        for col in ("tracking_time_s", "max_yaw_rate_radps"):
+            c = e[col]
+            assert c["method"] == "bootstrap"
+            if c["mean"] is not None:
+                assert 0.0 <= c["lo"] <= c["mean"] <= c["hi"]
+    # The same values under Student t go below zero: the test can fail.
+    from studies.stats import mean_ci
+
+    assert mean_ci([1.0, 40.0])[1] < 0.0
+    a = s["variants"][0]["tracking_time_s"]
+    assert (a["lo"], a["hi"]) == (pytest.approx(1.0), pytest.approx(40.0))
+
+
+def test_rate_interval_within_unit_range():
+    rows = [row("all", "s", k, tt=10.0 + k) for k in range(3)]
+    rows += [row("none", "s", k, success=False, clear=-0.1 * (k + 1)) for k in range(3)]
+    s = summarize(rows, variant_order=["all", "none"])
+    for v in s["variants"]:
+        r = v["success"]
+        assert 0.0 <= r["lo"] <= r["rate"] <= r["hi"] <= 1.0
+    assert s["variants"][0]["success"]["hi"] == pytest.approx(1.0)
+    assert s["variants"][1]["success"]["lo"] == pytest.approx(0.0)
+    assert s["variants"][0]["success"]["lo"] > 0.0
+
+
+def test_signed_quantities_keep_student_t():
+    from studies.stats import mean_ci
+
+    s = summarize(_spread_rows(), variant_order=["a", "b"], baseline="a")
+    clear = s["variants"][0]["min_clearance_m"]
+    assert clear["method"] == "t"
+    _, lo, hi = mean_ci([0.1, 3.0, -0.5])
+    assert (clear["lo"], clear["hi"]) == (pytest.approx(lo), pytest.approx(hi))
+    assert clear["lo"] < -0.5  # t may leave the data's range: the clearance is signed
+    (d,) = s["paired"]
+    for col in ("success", "tracking_time_s", "max_yaw_rate_radps", "min_clearance_m"):
+        assert d[col]["method"] == "t"
+    diffs = [0.2 - 0.05, 3.0 - 2.0, 0.1 - 0.1]
+    assert d["max_yaw_rate_radps"]["lo"] == pytest.approx(mean_ci(diffs)[1])
+    assert d["max_yaw_rate_radps"]["lo"] < 0.0  # a difference may be negative
+
+
+def test_pages_name_the_interval_methods():
+    from studies.stats import METHODS
+    from studies.sweep.summary import format_compact
+
+    rows = _spread_rows()
+    s = summarize(rows, variant_order=["a", "b"], baseline="a")
+    for text in (format_summary(s), format_compact(s, rows)):
+        assert "success rate: " + METHODS["wilson"] in text
+        assert "tracking time, max yaw rate, max acceleration: " + METHODS["bootstrap"] in text
+        assert "min clearance: " + METHODS["t"] in text
+        assert "paired differences: " + METHODS["t"] in text
+    assert format_compact(s, rows).count(METHODS["bootstrap"]) == 1
