@@ -59,6 +59,7 @@ def test_listed_choices_are_the_registries():
     models = typing.get_args(TrackerConfig.model_fields["model"].annotation)
     assert sorted(cli.TRACK_MODELS) == sorted(models)
     subs = _subparsers(cli.build_parser())
+
     def flat(text: str) -> str:  # argparse wraps lines, also after a name's hyphen
         return " ".join(text.split()).replace("- ", "-")
 
