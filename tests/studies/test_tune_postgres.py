@@ -134,23 +134,24 @@ def _distinct_params(trials: list) -> bool:
 
 SLOW_SUITE = """
 planner = "tapf"
-suite = { scenarios = ["paper-s4"], seeds = [0, 1, 2, 3] }
+suite = { scenarios = ["paper-s4", "paper-s5"], seeds = [0, 1, 2, 3, 4, 5] }
 """
 
 
 def test_three_processes_share_one_postgresql_study(postgres, tmp_path):
     url = postgres.new_database("three")
-    # Trials of four paper-s4 episodes: long enough that the two machines joining once the
-    # study exists (after their own start-up) find work left; with the quick smoke suite the
-    # first machine sometimes finished all eight before the others had imported (CI, loaded).
+    # Trials of twelve paper-s4/s5 episodes, twelve of them: long enough that the two machines
+    # joining once the study exists (after their own start-up) find work left; with shorter
+    # trials the first machine sometimes finished them all before the others had imported
+    # (seen with four-episode trials on a loaded machine, and trials got cheaper since).
     cfg = tmp_path / "tune.toml"
     cfg.write_text(SLOW_SUITE)
-    procs = _machines(url, "s", 8, "--config", str(cfg))
+    procs = _machines(url, "s", 12, "--config", str(cfg))
     docs = [_finish(p) for p in procs]
-    assert all(d["complete"] == 8 for d in docs)
+    assert all(d["complete"] == 12 for d in docs)
     study = _load(url, "s")
     done = _complete(study)
-    assert len(done) == 8
+    assert len(done) == 12
     assert _distinct_params(done)
     assert not study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
     # They shared the work (each trial records the worker that ran it).
