@@ -13,6 +13,8 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
+import solvers as _solvers
+from studies.factory import planner_names as _planner_names
 from studies.spec import resolve
 from studies.sweep.config import resolve_study
 from studies.tune import (
@@ -351,7 +353,7 @@ def test_the_export_replays_the_best_trials_episodes(tmp_path: Path):
         assert (ran["tracker"], ran["reading"]) == (doc["tracker"], doc["reading"])
 
 
-@pytest.mark.parametrize("solver", ["sa", "dual-annealing", "gradient", "mpc", "qp"])
+@pytest.mark.parametrize("solver", _solvers.available())
 def test_every_solver_has_its_own_default_space(tmp_path: Path, solver: str):
     import solvers
 
@@ -362,7 +364,7 @@ def test_every_solver_has_its_own_default_space(tmp_path: Path, solver: str):
     assert "planner.cost.weights.risk" in names
 
 
-@pytest.mark.parametrize("planner", ["tapf", "scd-sapf", "vo", "dwa", "sbmpc"])
+@pytest.mark.parametrize("planner", _planner_names())
 def test_every_planner_has_a_default_space(tmp_path: Path, planner: str):
     cfg = _cfg(tmp_path, planner=planner, space=[])
     assert cfg.space and cfg.reading == "primary" and cfg.tracker == "imm-igauss"
@@ -371,8 +373,8 @@ def test_every_planner_has_a_default_space(tmp_path: Path, planner: str):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("flag", "name"),
-    [("--solver", s) for s in ("sa", "dual-annealing", "gradient", "mpc", "qp")]
-    + [("--planner", p) for p in ("tapf", "vo", "dwa", "sbmpc")],
+    [("--solver", s) for s in _solvers.available()]
+    + [("--planner", p) for p in _planner_names() if p != "scd-sapf"],  # scd-sapf: by solver
 )
 def test_tune_runs_for_every_solver_and_planner(tmp_path: Path, flag: str, name: str):
     doc = _cli(

@@ -56,10 +56,10 @@ __all__ = ["SEARCH_SPACE", "NmpcEq2Config", "NmpcEq2Planner", "eq2_rates"]
 
 #: Tunable parameters for ``auvoa tune`` (the agreed convention: name, bounds, log scale, type).
 SEARCH_SPACE: tuple[dict[str, Any], ...] = (
-    {"name": "n_steps", "low": 6, "high": 20, "type": "int"},
-    {"name": "margin_m", "low": 0.0, "high": 1.5},
-    {"name": "w_slack", "low": 1.0, "high": 1e3, "log": True},
-    {"name": "w_smooth", "low": 1e-3, "high": 10.0, "log": True},
+    {"name": "planner.n_steps", "low": 6, "high": 20, "type": "int"},
+    {"name": "planner.margin_m", "low": 0.0, "high": 1.5},
+    {"name": "planner.w_slack", "low": 1.0, "high": 1e3, "log": True},
+    {"name": "planner.w_smooth", "low": 1e-3, "high": 10.0, "log": True},
 )
 
 
