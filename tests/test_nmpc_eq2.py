@@ -40,7 +40,8 @@ def test_registered_with_a_search_space() -> None:
     assert "nmpc-eq2" in planner_names()
     fields = NmpcEq2Config.model_fields
     for p in SEARCH_SPACE:
-        assert p["name"] in fields and p["low"] < p["high"]
+        section, _, key = p["name"].partition(".")
+        assert section == "planner" and key in fields and p["low"] < p["high"]
 
 
 def test_commands_the_actuators_and_captures_the_collinear_s2() -> None:
