@@ -75,7 +75,7 @@ def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
     on its seeds."""
     from studies.sweep.config import stable_hash
     from studies.sweep.provenance import source_hash
-    from studies.sweep.tasks import Task, scenario_hash, task_key
+    from studies.sweep.tasks import scenario_hash, task_for
 
     out: dict[str, list[Any]] = {}
     for label, (scenario, planner, extra, noisy) in RUNS.items():
@@ -86,22 +86,7 @@ def _tasks_for(reading: ReadingSet, noisy_seeds: int) -> dict[str, list[Any]]:
         h = stable_hash({**st.to_dict(), "code": source_hash()})
         sha = scenario_hash(scenario)
         out[label] = [
-            Task(
-                task_key=task_key(h, scenario, sha, seed),
-                order=0,
-                variant=f"{label}-{h[:8]}",
-                config_hash=h,
-                planner=st.planner,
-                solver=st.solver,
-                planner_params=st.planner_params,
-                solver_options=st.solver_options,
-                tracker=st.tracker,
-                scenario_overrides=st.scenario_overrides,
-                sim=st.sim,
-                scenario=scenario,
-                seed=seed,
-                reading=st.reading,
-            )
+            task_for(st, f"{label}-{h[:8]}", h, scenario, sha, seed)
             for seed in range(noisy_seeds if noisy else 1)
         ]
     return out

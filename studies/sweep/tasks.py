@@ -88,21 +88,30 @@ def expand_tasks(study: Study) -> list[Task]:
 
 
 def _task(v: Variant, h: str, scenario: str, sha: str, seed: int, order: int) -> Task:
+    return task_for(v, v.name, h, scenario, sha, seed, order)
+
+
+def task_for(
+    s: Any, variant: str, h: str, scenario: str, sha: str, seed: int, order: int = 0
+) -> Task:
+    """The task of one episode of ``s`` (a ``Variant`` or a ``studies.spec.Settings``:
+    anything with their planner, solver, tracker, sim, scenario-override and reading fields),
+    keyed by its config hash ``h`` and the scenario's content ``sha``."""
     return Task(
         task_key=task_key(h, scenario, sha, seed),
         order=order,
-        variant=v.name,
+        variant=variant,
         config_hash=h,
-        planner=v.planner,
-        solver=v.solver,
-        planner_params=v.planner_params,
-        solver_options=v.solver_options,
-        tracker=v.tracker,
-        scenario_overrides=v.scenario_overrides,
-        sim=v.sim,
+        planner=s.planner,
+        solver=s.solver,
+        planner_params=s.planner_params,
+        solver_options=s.solver_options,
+        tracker=s.tracker,
+        scenario_overrides=s.scenario_overrides,
+        sim=s.sim,
         scenario=scenario,
         seed=seed,
-        reading=v.reading,
+        reading=s.reading,
     )
 
 
@@ -147,22 +156,7 @@ def settings_tasks(
     h = settings.config_hash
     shas = {s: scenario_hash(s) for s, _ in episodes}
     return [
-        Task(
-            task_key=task_key(h, scenario, shas[scenario], seed),
-            order=i,
-            variant=variant,
-            config_hash=h,
-            planner=settings.planner,
-            solver=settings.solver,
-            planner_params=settings.planner_params,
-            solver_options=settings.solver_options,
-            tracker=settings.tracker,
-            scenario_overrides=settings.scenario_overrides,
-            sim=settings.sim,
-            scenario=scenario,
-            seed=seed,
-            reading=settings.reading,
-        )
+        task_for(settings, variant, h, scenario, shas[scenario], seed, i)
         for i, (scenario, seed) in enumerate(episodes)
     ]
 
