@@ -31,6 +31,8 @@ _UNITS = {
     "Y_rr": "kg m/rad²", "Y_ur": "kg/rad", "Y_uv": "kg/m", "Y_uudr": "kg/(m rad)", "N_vv": "kg",
     "N_rr": "kg m²/rad²", "N_ur": "kg m/rad", "N_uv": "kg", "N_uudr": "kg/rad",
     "max_rudder": "deg", "max_thrust_n": "N",
+    "X_u": "kg/s", "Y_v": "kg/s", "lowspeed_decay": "s/m", "N_r": "kg m²/(s rad)",
+    "X_uudd": "kg/(m rad²)", "strip_length": "m", "strip_draft": "m", "strip_cd": "-",
 }  # fmt: skip
 
 #: Cruise speeds of the per-speed table (m/s): each scenario's vehicle gets the fit at its own

@@ -6,8 +6,10 @@ the 10/10 zig-zag, the tests a naval architect reads first.
 writes ``docs/generated/manoeuvres.md`` (the table) and ``docs/img/manoeuvres.png`` (the turning
 circles at full and zero rudder, and the zig-zag time histories). Every run is open loop (no
 heading controller): the propeller thrust is trimmed for the approach speed
-(``-X_uu u0^2``) and held, the rudder is held (turning circle) or switched (zig-zag), and the
-hull (:data:`toolkit.plant.HULLS`) is integrated by the plant's own RK4 at 20 ms.
+(:func:`toolkit.plant.straight_drag`) and held, the rudder is held (turning circle) or switched (zig-zag), and the
+hull (:data:`toolkit.plant.HULLS`) is integrated by the plant's own RK4 at 20 ms. The turn of
+``remus100-fossen`` is shown beside Fossen's own 6-DOF simulator at the same inputs
+(:data:`FOSSEN_6DOF`, reference numbers as data: his code is not a dependency).
 
 * **Turning circle**: from a straight run at ``u0``, the rudder at its limit (and at zero, with
   a yaw-rate seed of 1e-4 rad/s: a hull that is yaw-unstable open loop turns anyway); the
@@ -29,10 +31,22 @@ import numpy as np
 from studies.atomic import write_bytes_atomic, write_text_atomic
 from studies.plots import png_bytes
 from studies.stats import markdown_table
+from toolkit.plant import straight_drag
 
 H = 0.02  #: integration step, s
 SPEEDS = (1.0, 1.5)  #: approach speeds of the table, m/s
 ZIGZAG_DEG = 10.0
+
+#: Fossen's own REMUS 100 in his full 6-DOF simulator, steady turn at full rudder (15 deg,
+#: stern planes 0), per approach speed (m/s): ``(rpm, r deg/s, radius m, roll deg)``.
+#: Source: PythonVehicleSimulator ``vehicles/remus100.py`` at
+#: :data:`toolkit.plant.FOSSEN_REMUS100_VERSION`, run by a scratch script (not in this
+#: repository): his ``remus100()`` class, ``dynamics`` and ``gnc.attitudeEuler`` as his
+#: ``mainLoop.simulate`` calls them (forward Euler, 0.02 s); the propeller rpm bisected so that
+#: the straight run settles at the speed after 150 s, then the rudder at its limit for 400 s;
+#: radius ``|(u, v)| / |r|`` at the end. His propeller is held at that rpm (its thrust rises as
+#: the turn slows the vehicle); ours holds the thrust.
+FOSSEN_6DOF = {1.0: (599.3, 2.359, 23.90, 0.40), 1.5: (896.2, 4.040, 20.91, 0.96)}
 
 
 def _plant(hull: str):
@@ -45,7 +59,7 @@ def _plant(hull: str):
 def turn_path(hull: str, u0: float, rudder: float, t_end: float = 120.0) -> np.ndarray:
     """States ``(t, x, y, psi, u, v, r)`` of an open-loop turn, shape ``(n, 7)``."""
     p = _plant(hull)
-    thrust = -p.hull.X_uu * u0 * u0
+    thrust = straight_drag(p.hull, u0)
     s = (0.0, 0.0, 0.0, u0, 0.0, 1e-4)
     n = round(t_end / H)
     out = np.empty((n + 1, 7))
@@ -69,7 +83,7 @@ def steady_turn(hull: str, u0: float, rudder: float) -> tuple[float, float]:
 def zigzag(hull: str, u0: float, deg: float = ZIGZAG_DEG, t_end: float = 80.0) -> dict:
     """The ``deg/deg`` zig-zag from a straight run at ``u0``: time history and overshoots."""
     p = _plant(hull)
-    thrust = -p.hull.X_uu * u0 * u0
+    thrust = straight_drag(p.hull, u0)
     lim = math.radians(deg)
     rudder = min(lim, p.hull.max_rudder)
     s = (0.0, 0.0, 0.0, u0, 0.0, 0.0)
@@ -112,6 +126,22 @@ def table() -> list[list[str]]:
                 "straight" if not math.isfinite(zero[1]) else f"{zero[1]:.1f} ({zero[0]:.2f} deg/s)",
                 t1, f"{ov[0]:.1f}", f"{ov[1]:.1f}",
             ])  # fmt: skip
+    return rows
+
+
+def fossen_rows() -> list[list[str]]:
+    """Our ``remus100-fossen`` reduction beside Fossen's 6-DOF simulator (:data:`FOSSEN_6DOF`)."""
+    from toolkit.plant import HULLS
+
+    h = HULLS["remus100-fossen"]
+    rows = []
+    for u0, (rpm, r_ref, radius_ref, roll) in FOSSEN_6DOF.items():
+        rate, radius = steady_turn("remus100-fossen", u0, h.max_rudder)
+        rows.append([
+            f"{u0:.1f}", f"{math.degrees(h.max_rudder):.0f}", f"{rate:.2f}", f"{radius:.1f}",
+            f"{r_ref:.2f}", f"{radius_ref:.1f}", f"{rpm:.0f}", f"{roll:.2f}",
+            f"{rate / r_ref - 1:+.1%}", f"{radius / radius_ref - 1:+.1%}",
+        ])  # fmt: skip
     return rows
 
 
@@ -182,6 +212,26 @@ def render() -> str:
                     "2nd overshoot (deg)",
                 ],
                 table(),
+            ),
+            "`remus100-fossen` beside Fossen's own simulator at the same inputs (full rudder "
+            "from a straight run at `u0`; his: the full 6-DOF `remus100.py` of "
+            "PythonVehicleSimulator, propeller at the rpm that holds `u0`, numbers recorded as "
+            "data in `studies/manoeuvres.py` `FOSSEN_6DOF`; ours: the planar reduction, thrust "
+            "held):\n",
+            markdown_table(
+                [
+                    "u0 (m/s)",
+                    "rudder (deg)",
+                    "ours r (deg/s)",
+                    "ours radius (m)",
+                    "Fossen 6-DOF r (deg/s)",
+                    "Fossen radius (m)",
+                    "his rpm",
+                    "his roll (deg)",
+                    "r, ours vs his",
+                    "radius, ours vs his",
+                ],
+                fossen_rows(),
             ),
         ]
     )

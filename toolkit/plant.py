@@ -24,7 +24,12 @@ damping, and rudder forces. In the body frame, with ``x_g = y_g = 0``,
         + N_{ur} u r + N_{uv} u v + N_\\delta
 
 (Prestero's Eq. 3.x with his "combined" coefficients, which already hold the added-mass
-Coriolis and Munk-moment terms), and the kinematics
+Coriolis and Munk-moment terms), plus, for a hull that has them (Fossen's REMUS 100,
+``remus100-fossen``), a linear yaw damping ``N_r r``, low-speed linear damping ``X_u u``, ``Y_v
+v`` decayed as ``exp(-c |(u, v)|)``, the rudder's drag ``X_{uu\\delta\\delta} u^2 \\delta^2``
+and, in place of ``Y_{v|v|}``, ``Y_{r|r|}``, ``N_{v|v|}``, ``N_{r|r|}``, the cross-flow drag
+integral of strip theory itself (:func:`strip_crossflow_forces`; :func:`hull_forces` is the
+right-hand side), and the kinematics
 ``dx/dt = u cos psi - v sin psi + c_x``, ``dy/dt = u sin psi + v cos psi + c_y``,
 ``dpsi/dt = r``.
 
@@ -107,6 +112,18 @@ class HullCoefficients:
     N_uudr: float  # kg / rad, rudder lift moment
     max_rudder: float  # rad, rudder deflection limit
     max_thrust_n: float = 10.0  # N, propeller thrust limit (Prestero: an assumption, ~2.5 m/s)
+    # Terms of Fossen's REMUS 100 that Prestero's form does not have (zero: absent).
+    X_u: float = 0.0  # kg / s, low-speed linear surge damping, times exp(-lowspeed_decay U)
+    Y_v: float = 0.0  # kg / s, low-speed linear sway damping, times exp(-lowspeed_decay U)
+    lowspeed_decay: float = 0.0  # s / m, decay of X_u, Y_v with the speed U = |(u, v)|
+    N_r: float = 0.0  # kg m^2 / (s rad), linear yaw damping (not decayed)
+    X_uudd: float = 0.0  # kg / (m rad^2), rudder drag X = X_uudd u^2 delta^2
+    # Cross-flow drag by strip theory over the hull (strip_length > 0): the integral itself,
+    # not its pure-sway / pure-yaw coefficients (see strip_crossflow_forces); Y_vv, Y_rr, N_vv,
+    # N_rr are then not used by the plant (they keep the integral's pure-motion values).
+    strip_length: float = 0.0  # m
+    strip_draft: float = 0.0  # m, the strip's height (the hull diameter)
+    strip_cd: float = 0.0  # 2-D cross-flow drag coefficient of a strip
 
     def __post_init__(self) -> None:
         bad = [f.name for f in fields(self) if f.name not in ("name", "source")
@@ -119,6 +136,22 @@ class HullCoefficients:
                 raise ValueError(
                     f"HullCoefficients {self.name!r}: {name} must be > 0, got {getattr(self, name)!r}"
                 )
+        for name in ("X_u", "Y_v", "N_r", "X_uudd"):
+            if getattr(self, name) > 0.0:
+                raise ValueError(
+                    f"HullCoefficients {self.name!r}: {name} is a damping and must be <= 0, got "
+                    f"{getattr(self, name)!r}"
+                )
+        for name in ("lowspeed_decay", "strip_length", "strip_draft", "strip_cd"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(
+                    f"HullCoefficients {self.name!r}: {name} must be >= 0, got {getattr(self, name)!r}"
+                )
+        if self.strip_length > 0.0 and not (self.strip_draft > 0.0 and self.strip_cd > 0.0):
+            raise ValueError(
+                f"HullCoefficients {self.name!r}: strip_length > 0 needs strip_draft > 0 and "
+                f"strip_cd > 0, got {self.strip_draft!r}, {self.strip_cd!r}"
+            )
         if self.N_uudr == 0.0:
             raise ValueError(
                 f"HullCoefficients {self.name!r}: N_uudr must be non-zero (the heading "
@@ -201,6 +234,113 @@ def strip_crossflow(length: float, diameter: float, cd: float, rho: float = RHO_
     return float(k * (n + 1)), float(k * np.sum(x * x * np.abs(x)))
 
 
+#: Strip points of Fossen's ``crossFlowDrag``: ``STRIP_N + 1`` points ``x = -L/2 + i L/STRIP_N``.
+STRIP_N = 20
+
+
+@cache
+def _strip_sums(length: float) -> tuple[tuple[float, ...], tuple[tuple[float, ...], ...]]:
+    """Strip points ``x_i`` and the prefix sums ``P_j[k] = sum_{i<k} x_i^j``, ``j = 0..3``."""
+    dx = length / STRIP_N
+    xs = tuple(-0.5 * length + dx * i for i in range(STRIP_N + 1))
+    pre = []
+    for j in range(4):
+        acc, col = 0.0, [0.0]
+        for x in xs:
+            acc += x**j
+            col.append(acc)
+        pre.append(tuple(col))
+    return xs, tuple(pre)
+
+
+def strip_crossflow_forces(hull: HullCoefficients, v: float, r: float) -> tuple[float, float]:
+    """Sway force (N) and yaw moment (N m) of the cross-flow drag integral, by strip theory.
+
+    Fossen's ``crossFlowDrag``: with ``w_i = v + x_i r`` the cross-flow at the strip points
+    ``x_i`` (:data:`STRIP_N` + 1 of them over ``strip_length``) and ``k = -1/2 rho T C_d dx``,
+
+    .. math:: Y = k \\sum_i |w_i| w_i, \\qquad N = k \\sum_i x_i |w_i| w_i .
+
+    In a turn, sway and yaw both act: ``N`` then holds the term ``2 k v r sum x_i^2 sign``,
+    which the pure-sway and pure-yaw coefficients of :func:`strip_crossflow` (``Y_vv v|v|``,
+    ``N_rr r|r|``) do not have and which dominates the yaw damping of a steady turn. Computed
+    in closed form: ``w`` is linear in ``x``, so it changes sign once, at ``x* = -v/r``, and
+    each side is a polynomial in ``x`` summed from prefix sums (equal to the direct sum,
+    :func:`strip_crossflow_sum`, to rounding; ``tests/test_plant_fossen.py``).
+    """
+    L = hull.strip_length
+    dx = L / STRIP_N
+    k = -0.5 * RHO_FOSSEN * hull.strip_draft * hull.strip_cd * dx
+    _, (p0, p1, p2, p3) = _strip_sums(L)
+    n1 = STRIP_N + 1
+    vv, vr, rr = v * v, 2.0 * v * r, r * r
+    if r == 0.0:
+        s = k * math.copysign(1.0, v) if v != 0.0 else 0.0
+        return s * vv * p0[n1], s * (vv * p1[n1] + vr * p2[n1])
+    # i = number of strip points with x < x* = -v / r (NaN: 0, the sums stay NaN)
+    t = (-v / r + 0.5 * L) / dx
+    i = 0 if not t > 0.0 else n1 if t >= n1 else min(math.ceil(t), n1)
+    # Upper part (x >= x*): w has the sign of r; lower part the opposite.
+    lo0, lo1, lo2, lo3 = p0[i], p1[i], p2[i], p3[i]
+    up0, up1, up2, up3 = p0[n1] - lo0, p1[n1] - lo1, p2[n1] - lo2, p3[n1] - lo3
+    sg = k * math.copysign(1.0, r)
+    y = sg * ((vv * up0 + vr * up1 + rr * up2) - (vv * lo0 + vr * lo1 + rr * lo2))
+    n = sg * ((vv * up1 + vr * up2 + rr * up3) - (vv * lo1 + vr * lo2 + rr * lo3))
+    return y, n
+
+
+def strip_crossflow_sum(xp: Any, hull: HullCoefficients, v: Any, r: Any) -> tuple[Any, Any]:
+    """:func:`strip_crossflow_forces` as Fossen writes it, the direct sum over the strip
+    points, on any backend with ``fabs`` (``math``, numpy, CasADi)."""
+    xs, _ = _strip_sums(hull.strip_length)
+    k = -0.5 * RHO_FOSSEN * hull.strip_draft * hull.strip_cd * hull.strip_length / STRIP_N
+    y = n = 0.0
+    for x in xs:
+        w = v + x * r
+        q = xp.fabs(w) * w
+        y = y + k * q
+        n = n + k * x * q
+    return y, n
+
+
+def hull_forces(
+    xp: Any, hull: HullCoefficients, u: Any, v: Any, r: Any, thrust: Any, rudder: Any
+) -> tuple[Any, Any, Any]:
+    """The right-hand sides ``X, Y, N`` of the Eq. (2) plant (module docstring), on a backend
+    ``xp`` with ``fabs``, ``exp`` and ``sqrt`` (``math`` for the simulator: the strip integral
+    in closed form; CasADi or numpy: the direct sum). Terms a hull does not have are zero."""
+    h = hull
+    uu = u * u
+    fx = h.X_uu * u * xp.fabs(u) + (h.X_vr + h.m) * v * r + h.X_rr * r * r + thrust
+    fy = (h.Y_ur - h.m) * u * r + h.Y_uv * u * v - h.Y_uudr * uu * rudder
+    fn = h.N_ur * u * r + h.N_uv * u * v - h.N_uudr * uu * rudder
+    if h.strip_length > 0.0:
+        if xp is math:
+            yc, nc = strip_crossflow_forces(h, v, r)
+        else:
+            yc, nc = strip_crossflow_sum(xp, h, v, r)
+        fy = fy + yc
+        fn = fn + nc
+    else:
+        fy = fy + h.Y_vv * v * xp.fabs(v) + h.Y_rr * r * xp.fabs(r)
+        fn = fn + h.N_vv * v * xp.fabs(v) + h.N_rr * r * xp.fabs(r)
+    if h.X_u != 0.0 or h.Y_v != 0.0:
+        low = xp.exp(-h.lowspeed_decay * xp.sqrt(uu + v * v))
+        fx = fx + h.X_u * low * u
+        fy = fy + h.Y_v * low * v
+    if h.N_r != 0.0:
+        fn = fn + h.N_r * r
+    if h.X_uudd != 0.0:
+        fx = fx + h.X_uudd * uu * rudder * rudder
+    return fx, fy, fn
+
+
+def straight_drag(hull: HullCoefficients, u: float) -> float:
+    """The thrust (N) that holds the straight run at surge speed ``u`` (m/s)."""
+    low = math.exp(-hull.lowspeed_decay * abs(u)) if hull.X_u != 0.0 else 0.0
+    return -(hull.X_uu * u * abs(u) + hull.X_u * low * u)
+
+
 def _strip_set() -> HullCoefficients:
     yvv, nrr = strip_crossflow(1.6, 0.19, CD_CROSSFLOW_CIRCLE)
     return replace(
@@ -215,22 +355,35 @@ def _strip_set() -> HullCoefficients:
     )
 
 
+#: The version of Fossen's ``remus100.py`` this set reduces (PythonVehicleSimulator, commit
+#: 7e1db8e of 2025-01-15, the newest; the same model since 2024-02-13).
+FOSSEN_REMUS100_VERSION = "cybergalactic/PythonVehicleSimulator@7e1db8e (2025-01-15)"
+
+
 def _fossen_set() -> HullCoefficients:
-    """Fossen's REMUS 100 (PythonVehicleSimulator ``vehicles/remus100.py``; Fossen 2021,
-    Section 8.4.2), reduced to the horizontal plane (``w = p = q = 0``).
+    """Fossen's REMUS 100 (PythonVehicleSimulator ``vehicles/remus100.py``,
+    :data:`FOSSEN_REMUS100_VERSION`; Fossen 2021, Section 8.4.2), reduced to the horizontal
+    plane (``w = p = q = 0``, roll and pitch held at zero).
 
     Rigid body: a prolate spheroid of ``a = L/2 = 0.8 m``, ``b = d/2 = 0.095 m`` in water
     (``m = 4/3 pi rho a b^2``, ``I_z = m (a^2 + b^2) / 5``). Added mass: Lamb's k-factors
-    (``X_ud = -k1 m``, ``Y_vd = -k2 m``, ``N_rd = -k' I_z``). Coriolis of the added mass with
-    the Munk moment removed, as Fossen does (``X_vr = -Y_vd``, ``Y_ur = X_ud``,
-    ``N_uv = N_ur = 0``). Axial drag ``X_uu = -1/2 rho C_d pi b^2`` with Allen et al.'s
-    ``C_d = 0.42``; cross-flow drag by strip theory (:func:`strip_crossflow`); no hull lift in
-    the horizontal plane (Fossen's lift acts on the angle of attack only); rudder lift
-    ``Y_uudr = 1/2 rho A_r C_L`` (``A_r = 0.005 m^2``, ``C_L = 0.5``) at ``x_r = -L/2``,
-    signed as Prestero's (Fossen's rudder angle has the opposite sign) and limited at 30 deg.
-    Dropped: the low-speed linear damping (it decays as ``exp(-3 U)``: 5 % of its value at
-    1 m/s), the rudder's own drag and the propeller model; the thrust limit is the drag at
-    Fossen's stated 2.5 m/s top speed.
+    (``X_ud = -k1 m``, ``Y_vd = -k2 m``, ``N_rd = -k' I_z``). Added-mass Coriolis: none in the
+    horizontal plane (Fossen zeroes ``C_A`` at (1,6), (2,6), (6,1), (6,2): the Munk moment and
+    the ``v r``, ``u r`` terms), so ``X_vr = Y_ur = N_uv = N_ur = 0``; the rigid-body terms
+    ``m v r``, ``-m u r`` are the plant's. Axial drag ``X_uu = -1/2 rho C_d pi b^2`` with Allen
+    et al.'s ``C_d = 0.42``. Cross-flow drag: his strip integral itself
+    (:func:`strip_crossflow_forces`, ``L = 1.6 m``, ``T = d``, Hoerner's ``C_d``); ``Y_vv``,
+    ``N_rr`` hold its pure-sway and pure-yaw values for tables. Linear damping
+    ``D = diag(M11 / T_surge, M22 / T_sway, M66 / T_yaw)`` with ``T_surge = T_sway = 20 s``
+    decayed as ``exp(-3 U)`` and ``T_yaw = 1 s`` not decayed (``N_r = -M66``). No hull lift in
+    the horizontal plane (his lift acts on the angle of attack ``atan2(w, u)`` only). Tail
+    rudder: two fins of ``S_fin = 0.00665 m^2`` (``A_r = 0.0133 m^2``), ``C_L = 0.5``, at
+    ``x_r = -L/2``, limit 15 deg: ``Y_uudr = 1/2 rho A_r C_L`` (signed as Prestero's: Fossen's
+    rudder angle has the opposite sign), ``N_uudr = -a Y_uudr``, drag ``X_uudd = -1/2 rho
+    A_r C_L``. Left out (measured in ``docs/vehicle.md``): his propeller model (the plant
+    takes thrust; the thrust limit is the drag at his stated 2.5 m/s top speed), the actuator
+    lags, the speed ``|(u, v)|`` in his axial drag and rudder terms (ours: ``u``), and roll,
+    pitch and heave.
     """
     rho, L, d = RHO_FOSSEN, 1.6, 0.19
     a, b = L / 2, d / 2
@@ -247,18 +400,23 @@ def _fossen_set() -> HullCoefficients:
     )
     yvv, nrr = strip_crossflow(L, d, CD_CROSSFLOW_CIRCLE)
     x_uu = -0.5 * rho * 0.42 * math.pi * b * b
-    y_d = 0.5 * rho * 0.10 * 0.05 * 0.5
+    area_r, cl_r = 2 * 0.00665, 0.5
+    y_d = 0.5 * rho * area_r * cl_r
     return HullCoefficients(
         name="remus100-fossen",
         source=(
             "Fossen (2021), Handbook, Section 8.4.2, and his PythonVehicleSimulator "
-            "remus100.py (geometry-based: spheroid, Lamb's k-factors, strip-theory cross-flow, "
-            "no Munk moment), horizontal plane"
+            f"remus100.py ({FOSSEN_REMUS100_VERSION}; geometry-based: spheroid, Lamb's "
+            "k-factors, strip-theory cross-flow integral, linear yaw damping, no Munk moment, "
+            "two-fin tail rudder at 15 deg), horizontal plane"
         ),
         m=m, Iz=iz, X_ud=-k1 * m, Y_vd=-k2 * m, Y_rd=0.0, N_vd=0.0, N_rd=-kp * iz,
-        X_uu=x_uu, X_vr=k2 * m, X_rr=0.0, Y_vv=yvv, Y_rr=0.0, Y_ur=-k1 * m, Y_uv=0.0,
+        X_uu=x_uu, X_vr=0.0, X_rr=0.0, Y_vv=yvv, Y_rr=0.0, Y_ur=0.0, Y_uv=0.0,
         Y_uudr=y_d, N_vv=0.0, N_rr=nrr, N_ur=0.0, N_uv=0.0, N_uudr=-a * y_d,
-        max_rudder=math.radians(30.0), max_thrust_n=-x_uu * 2.5**2,
+        max_rudder=math.radians(15.0), max_thrust_n=-x_uu * 2.5**2,
+        X_u=-(1.0 + k1) * m / 20.0, Y_v=-(1.0 + k2) * m / 20.0, lowspeed_decay=3.0,
+        N_r=-(1.0 + kp) * iz / 1.0, X_uudd=-y_d,
+        strip_length=L, strip_draft=d, strip_cd=CD_CROSSFLOW_CIRCLE,
     )  # fmt: skip
 
 
@@ -470,18 +628,8 @@ class Eq2Plant:
     def derivatives(self, s: tuple, thrust: float, rudder: float, t: float) -> tuple:
         """``d/dt (x, y, psi, u, v, r)`` under constant thrust (N) and rudder (rad)."""
         x, y, psi, u, v, r = s
-        h = self.hull
         c, sn = math.cos(psi), math.sin(psi)
-        fx = h.X_uu * u * abs(u) + (h.X_vr + h.m) * v * r + h.X_rr * r * r + thrust
-        uu = u * u
-        fy = (
-            h.Y_vv * v * abs(v) + h.Y_rr * r * abs(r) + (h.Y_ur - h.m) * u * r
-            + h.Y_uv * u * v - h.Y_uudr * uu * rudder
-        )  # fmt: skip
-        fn = (
-            h.N_vv * v * abs(v) + h.N_rr * r * abs(r) + h.N_ur * u * r
-            + h.N_uv * u * v - h.N_uudr * uu * rudder
-        )  # fmt: skip
+        fx, fy, fn = hull_forces(math, self.hull, u, v, r, thrust, rudder)
         m00, m11, m12, m21, m22 = self._mi
         du = m00 * fx
         dv = m11 * fy + m12 * fn
@@ -527,7 +675,7 @@ class Eq2Plant:
         g, hull = self.ctl, self.hull
         v_c = min(max(v_c, 0.0), self.params.max_speed)
         ev = v_c - u
-        ff = -hull.X_uu * v_c * v_c  # drag at the commanded speed
+        ff = straight_drag(hull, v_c)  # drag at the commanded speed
         raw = ff + g.speed_kp * ev + g.speed_ki * self._iv
         thrust = min(max(raw, g.min_thrust_n), self.max_thrust)
         if thrust == raw or (raw > thrust) != (ev > 0):  # integrate unless it deepens saturation
