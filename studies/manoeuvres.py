@@ -47,6 +47,71 @@ ZIGZAG_DEG = 10.0
 #: radius ``|(u, v)| / |r|`` at the end. His propeller is held at that rpm (its thrust rises as
 #: the turn slows the vehicle); ours holds the thrust.
 FOSSEN_6DOF = {1.0: (599.3, 2.359, 23.90, 0.40), 1.5: (896.2, 4.040, 20.91, 0.96)}
+#: The same run of the 2022 version of his ``remus100.py`` (commit 3d9e9b7, 2022-05-09: one
+#: rudder fin of 0.005 m^2 with a 30 deg limit, yaw damping decayed as exp(-3 U)), the
+#: version the former ``remus100-fossen`` set reduced, at 1.5 m/s (same scratch script).
+FOSSEN_6DOF_2022 = (896.2, 4.530, 18.40, 4.33)
+
+
+def former_fossen_set() -> object:
+    """The ``remus100-fossen`` set as it was before the strip integral was used (his 2022
+    rudder, the added-mass Coriolis ``X_vr = -Y_vd``, ``Y_ur = X_ud``, the cross-flow drag as
+    ``Y_vv v|v|`` and ``N_rr r|r|``, no linear yaw damping, no rudder drag)."""
+    import dataclasses
+
+    from toolkit.plant import REMUS100_FOSSEN as F
+    from toolkit.plant import RHO_FOSSEN
+
+    y_d = 0.5 * RHO_FOSSEN * 0.10 * 0.05 * 0.5
+    return dataclasses.replace(
+        F, name="remus100-fossen-former", strip_length=0.0, X_vr=-F.Y_vd, Y_ur=F.X_ud,
+        Y_uudr=y_d, N_uudr=-0.8 * y_d, max_rudder=math.radians(30.0), N_r=0.0, X_uudd=0.0,
+        X_u=0.0, Y_v=0.0,
+    )  # fmt: skip
+
+
+def hull_turn(hull: object, u0: float, t_end: float = 120.0) -> tuple[float, float]:
+    """``(|r| deg/s, radius m)`` of the open-loop full-rudder turn of a hull object."""
+    from toolkit.plant import Eq2Plant, HullCoefficients, VehicleModelSpec
+    from toolkit.vehicle import VehicleParams
+
+    assert isinstance(hull, HullCoefficients)
+    p = Eq2Plant(VehicleParams(max_speed=3.0), VehicleModelSpec(plant="eq2"), hull=hull)
+    thrust = straight_drag(hull, u0)
+    s = (0.0, 0.0, 0.0, u0, 0.0, 1e-4)
+    for k in range(round(t_end / H)):
+        s = p.rk4(s, thrust, hull.max_rudder, k * H, H)
+    return abs(math.degrees(s[5])), math.hypot(s[3], s[4]) / abs(s[5])
+
+
+def decomposition_rows(u0: float = 1.5) -> list[list[str]]:
+    """From the former reduction to the present one, one term at a time, at ``u0``."""
+    import dataclasses
+
+    from toolkit.plant import REMUS100_FOSSEN as F
+
+    h = former_fossen_set()
+    former = "former: cross-flow as `Y_vv`, `N_rr` (pure sway, pure yaw); 2022 rudder 0.005 m², 30°"
+    steps = [(former, h, None)]
+    h = dataclasses.replace(h, strip_length=F.strip_length)
+    steps.append(("+ the strip integral itself", h, FOSSEN_6DOF_2022))
+    h = dataclasses.replace(h, X_vr=0.0, Y_ur=0.0)
+    steps.append(("− added-mass Coriolis `X_vr`, `Y_ur` (his C_A(1,6), C_A(2,6) = 0)", h, None))
+    h = dataclasses.replace(h, Y_uudr=F.Y_uudr, N_uudr=F.N_uudr, max_rudder=F.max_rudder)
+    steps.append(("+ his present rudder: two fins, 0.0133 m², 15°", h, None))
+    h = dataclasses.replace(h, N_r=F.N_r)
+    steps.append(("+ linear yaw damping `N_r = −M66 / T_yaw` (1 s)", h, None))
+    h = dataclasses.replace(h, X_uudd=F.X_uudd)
+    steps.append(("+ rudder drag `X_uudd`", h, None))
+    h = dataclasses.replace(h, X_u=F.X_u, Y_v=F.Y_v, name=F.name)
+    steps.append(("+ low-speed `X_u`, `Y_v` = `remus100-fossen`", h, FOSSEN_6DOF[u0]))
+    assert h == F, "the decomposition must end at the set"
+    rows = []
+    for label, hull, ref in steps:
+        rate, radius = hull_turn(hull, u0)
+        his = "" if ref is None else f"{ref[1]:.2f} deg/s, {ref[2]:.1f} m"
+        rows.append([label, f"{rate:.2f}", f"{radius:.1f}", his])
+    return rows
 
 
 def _plant(hull: str):
@@ -153,12 +218,12 @@ def figure(dpi: int = 90) -> bytes:
 
     from toolkit.plant import HULLS
 
-    fig, axes = plt.subplots(1, 3, figsize=(14.0, 5.2), gridspec_kw={"width_ratios": [1.2, 1, 1]})
+    fig, axes = plt.subplots(1, 3, figsize=(14.0, 6.0), gridspec_kw={"width_ratios": [1.2, 1, 1]})
     colors = dict(zip(HULLS, ("tab:blue", "tab:orange", "tab:green")))
     for name, h in HULLS.items():
         c = colors[name]
-        full = turn_path(name, 1.0, h.max_rudder, 90.0)
-        zero = turn_path(name, 1.0, 0.0, 90.0)
+        full = turn_path(name, 1.0, h.max_rudder, 180.0)
+        zero = turn_path(name, 1.0, 0.0, 180.0)
         zero = zero[zero[:, 1] <= 30.0]  # a straight run is cut at x = 30 m
         axes[0].plot(full[:, 1], full[:, 2], color=c, label=f"{name}, full rudder")
         axes[0].plot(zero[:, 1], zero[:, 2], color=c, ls="--", label=f"{name}, zero rudder")
@@ -169,7 +234,7 @@ def figure(dpi: int = 90) -> bytes:
     axes[0].set_xlabel("x (m)")
     axes[0].set_ylabel("y (m)")
     axes[0].set_title("turning circles from 1 m/s (open loop)", fontsize=10)
-    axes[0].set_xlim(-20.0, 32.0)
+    axes[0].set_xlim(-30.0, 32.0)
     axes[0].legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
     axes[1].axhline(ZIGZAG_DEG, color="grey", lw=0.6)
     axes[1].axhline(-ZIGZAG_DEG, color="grey", lw=0.6)
@@ -232,6 +297,13 @@ def render() -> str:
                     "radius, ours vs his",
                 ],
                 fossen_rows(),
+            ),
+            "Where the former factor of 2.6 went: from the former reduction to this one, one "
+            "term at a time (full rudder from 1.5 m/s, thrust held; the right column is "
+            "Fossen's 6-DOF simulator of the version that term set matches):\n",
+            markdown_table(
+                ["reduction", "r (deg/s)", "radius (m)", "Fossen 6-DOF at the same inputs"],
+                decomposition_rows(),
             ),
         ]
     )

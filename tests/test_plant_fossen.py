@@ -125,3 +125,17 @@ def test_hull_forces_backends_agree() -> None:
 def test_bad_fossen_terms_are_refused(change: dict, word: str) -> None:
     with pytest.raises(ValueError, match=word):
         dataclasses.replace(REMUS100_FOSSEN, **change)
+
+
+def test_former_set_with_the_strip_integral_is_his_2022_simulator() -> None:
+    """The decomposition on the page: the former set (reduced from his 2022 ``remus100.py``,
+    commit 3d9e9b7: one 0.005 m^2 rudder fin at 30 deg) with only the strip integral changed
+    turns as that version of his 6-DOF simulator did (4.530 deg/s, 18.40 m at 1.5 m/s, same
+    scratch run); the former set itself turned at 10.6 deg/s on 7.4 m."""
+    from studies.manoeuvres import FOSSEN_6DOF_2022, former_fossen_set, hull_turn
+
+    former = former_fossen_set()
+    assert hull_turn(former, 1.5)[0] > 2.2 * 4.530
+    rate, radius = hull_turn(dataclasses.replace(former, strip_length=1.6), 1.5)
+    assert rate == pytest.approx(4.530, rel=0.02) and radius == pytest.approx(18.40, rel=0.02)
+    assert FOSSEN_6DOF_2022[1:3] == (4.530, 18.40)
