@@ -43,10 +43,15 @@ ZIGZAG_DEG = 10.0
 #: :data:`toolkit.plant.FOSSEN_REMUS100_VERSION`, run by a scratch script (not in this
 #: repository): his ``remus100()`` class, ``dynamics`` and ``gnc.attitudeEuler`` as his
 #: ``mainLoop.simulate`` calls them (forward Euler, 0.02 s); the propeller rpm bisected so that
-#: the straight run settles at the speed after 150 s, then the rudder at its limit for 400 s;
+#: the straight run settles at the speed after 150 s, then the rudder at its limit for 400 s (600 s at 0.5 m/s);
 #: radius ``|(u, v)| / |r|`` at the end. His propeller is held at that rpm (its thrust rises as
 #: the turn slows the vehicle); ours holds the thrust.
-FOSSEN_6DOF = {1.0: (599.3, 2.359, 23.90, 0.40), 1.5: (896.2, 4.040, 20.91, 0.96)}
+FOSSEN_6DOF = {
+    0.5: (308.0, 0.856, 33.01, 0.09),
+    1.0: (599.3, 2.359, 23.90, 0.40),
+    1.5: (896.2, 4.040, 20.91, 0.96),
+    2.0: (1194.5, 5.790, 19.44, 1.79),
+}
 #: The same run of the 2022 version of his ``remus100.py`` (commit 3d9e9b7, 2022-05-09: one
 #: rudder fin of 0.005 m^2 with a 30 deg limit, yaw damping decayed as exp(-3 U)), the
 #: version the former ``remus100-fossen`` set reduced, at 1.5 m/s (same scratch script).

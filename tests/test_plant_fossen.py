@@ -8,8 +8,9 @@ from a scratch script outside this repository (his code is not a dependency):
   (elements 1 and 5 of his ``tau_crossflow``).
 * ``TURN``: his ``vehicles.remus100`` 6-DOF ``dynamics`` with ``gnc.attitudeEuler`` (forward
   Euler, 0.02 s, as ``lib.mainLoop.simulate``); the propeller rpm bisected for a straight run
-  that settles at ``u0`` after 150 s (599.3 rpm at 1.0 m/s, 896.2 at 1.5), then rudder at its
-  15 deg limit, stern planes 0, for 400 s; yaw rate and radius ``|(u, v)| / |r|`` at the end.
+  that settles at ``u0`` after 150 s (308.0, 599.3, 896.2, 1194.5 rpm at 0.5, 1.0, 1.5,
+  2.0 m/s), then rudder at its 15 deg limit, stern planes 0, for 400 s (600 s at 0.5 m/s);
+  yaw rate and radius ``|(u, v)| / |r|`` at the end.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ CROSSFLOW = [
     (0.4, -0.1, -31.840664947957645, 3.681969139842675),
 ]
 #: u0 (m/s) -> (r deg/s, radius m) of Fossen's 6-DOF steady turn at full rudder (docstring).
-TURN = {1.0: (2.359, 23.90), 1.5: (4.040, 20.91)}
+TURN = {0.5: (0.856, 33.01), 1.0: (2.359, 23.90), 1.5: (4.040, 20.91), 2.0: (5.790, 19.44)}
 
 
 @pytest.mark.parametrize(("v", "r", "y_ref", "n_ref"), CROSSFLOW)
@@ -139,3 +140,20 @@ def test_former_set_with_the_strip_integral_is_his_2022_simulator() -> None:
     rate, radius = hull_turn(dataclasses.replace(former, strip_length=1.6), 1.5)
     assert rate == pytest.approx(4.530, rel=0.02) and radius == pytest.approx(18.40, rel=0.02)
     assert FOSSEN_6DOF_2022[1:3] == (4.530, 18.40)
+
+
+def test_coefficients_are_his() -> None:
+    """Term by term against his ``remus100()`` (same version): ``M`` diagonal (u, v, r),
+    ``D`` (surge and sway before their exp(-3 U) decay, yaw), ``1/2 rho S CD_0`` of his axial
+    drag and ``1/2 rho A_r CL_delta_r`` of his rudder at ``x_r = -0.8 m``, limit 15 deg."""
+    f = REMUS100_FOSSEN
+    his = {"M": (31.86829356913801, 60.46702159153752, 7.453979431507365),
+           "D": (1.5934146784569005, 3.0233510795768757, 7.453979431507365),
+           "drag": 6.108910167110673, "rudder": 3.41145}  # fmt: skip
+    np.testing.assert_allclose(np.diag(f.mass_matrix), his["M"], rtol=1e-12)
+    np.testing.assert_allclose((-f.X_u, -f.Y_v, -f.N_r), his["D"], rtol=1e-12)
+    assert -f.X_uu == pytest.approx(his["drag"], rel=1e-12)
+    assert f.Y_uudr == pytest.approx(his["rudder"], rel=1e-12) == -f.X_uudd
+    assert f.N_uudr == pytest.approx(-0.8 * his["rudder"], rel=1e-12)
+    assert math.degrees(f.max_rudder) == pytest.approx(15.0)
+    assert f.lowspeed_decay == 3.0
