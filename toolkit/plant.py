@@ -311,19 +311,16 @@ def hull_forces(
     in closed form; CasADi or numpy: the direct sum). Terms a hull does not have are zero."""
     h = hull
     uu = u * u
+    # (The operations of Prestero's hull in the order they always had: bitwise the same plant.)
     fx = h.X_uu * u * xp.fabs(u) + (h.X_vr + h.m) * v * r + h.X_rr * r * r + thrust
-    fy = (h.Y_ur - h.m) * u * r + h.Y_uv * u * v - h.Y_uudr * uu * rudder
-    fn = h.N_ur * u * r + h.N_uv * u * v - h.N_uudr * uu * rudder
     if h.strip_length > 0.0:
-        if xp is math:
-            yc, nc = strip_crossflow_forces(h, v, r)
-        else:
-            yc, nc = strip_crossflow_sum(xp, h, v, r)
-        fy = fy + yc
-        fn = fn + nc
+        yc, nc = (strip_crossflow_forces(h, v, r) if xp is math
+                  else strip_crossflow_sum(xp, h, v, r))  # fmt: skip
     else:
-        fy = fy + h.Y_vv * v * xp.fabs(v) + h.Y_rr * r * xp.fabs(r)
-        fn = fn + h.N_vv * v * xp.fabs(v) + h.N_rr * r * xp.fabs(r)
+        yc = h.Y_vv * v * xp.fabs(v) + h.Y_rr * r * xp.fabs(r)
+        nc = h.N_vv * v * xp.fabs(v) + h.N_rr * r * xp.fabs(r)
+    fy = yc + (h.Y_ur - h.m) * u * r + h.Y_uv * u * v - h.Y_uudr * uu * rudder
+    fn = nc + h.N_ur * u * r + h.N_uv * u * v - h.N_uudr * uu * rudder
     if h.X_u != 0.0 or h.Y_v != 0.0:
         low = xp.exp(-h.lowspeed_decay * xp.sqrt(uu + v * v))
         fx = fx + h.X_u * low * u
