@@ -316,9 +316,17 @@ class CurrentSpec(_Spec):
     ``gamma`` adds a linear shear across the flow (``n`` the flow direction, ``n_perp`` its left
     normal: the flow is faster to port of the origin for ``gamma > 0``). ``estimate`` is what the
     AUV knows: ``"none"`` (it does not know there is a current) or ``"true-mean"`` (the uniform
-    part ``s_0 [cos beta, sin beta]``). With an estimate, the commanded heading and speed are
+    part ``s_0 [cos beta, sin beta]``) or ``"observer"`` (a Kalman filter's estimate from its
+    navigation, updated every planner step: :mod:`toolkit.current_observer`, started at 0, its
+    noise the ``observer_*`` fields; it runs even where there is no current, since the AUV
+    does not know that). With an estimate, the commanded heading and speed are
     corrected so that the velocity over ground points where the planner asked (crab angle);
     ``drifts_obstacles`` moves obstacles and the target with the uniform part too.
+
+    ``observer_position_std_m`` (m) is the standard deviation of a position fix per axis,
+    ``observer_velocity_std`` (m/s) that of a water-relative velocity sample,
+    ``observer_process_std`` (m/s per sqrt(s)) the random-walk intensity the filter assumes
+    for the current and ``observer_prior_std`` (m/s) its uncertainty at the start.
     """
 
     speed: float = Field(default=0.0, ge=0.0, le=5.0)
@@ -326,8 +334,12 @@ class CurrentSpec(_Spec):
     shear_per_s: float = Field(default=0.0, ge=-1.0, le=1.0)
     amplitude: float = Field(default=0.0, ge=0.0, le=1.0)
     period_s: float = Field(default=600.0, gt=1.0, le=1e6)
-    estimate: Literal["none", "true-mean"] = "none"
+    estimate: Literal["none", "true-mean", "observer"] = "none"
     drifts_obstacles: bool = False
+    observer_position_std_m: float = Field(default=0.1, gt=0.0, le=100.0)
+    observer_velocity_std: float = Field(default=0.02, ge=0.0, le=5.0)
+    observer_process_std: float = Field(default=0.01, ge=0.0, le=5.0)
+    observer_prior_std: float = Field(default=1.0, gt=0.0, le=10.0)
 
     @property
     def active(self) -> bool:
@@ -355,8 +367,19 @@ class CurrentSpec(_Spec):
         return integral[..., None] * self.mean
 
     def estimate_vector(self) -> np.ndarray:
-        """The AUV's estimate of the current, m/s, shape (2,)."""
+        """The AUV's estimate of the current, m/s, shape (2,) (``"observer"``: its start, 0)."""
         return self.mean if self.estimate == "true-mean" else np.zeros(2)
+
+    def observer_noise(self) -> Any:
+        """The ``observer_*`` fields as a :class:`toolkit.current_observer.ObserverNoise`."""
+        from toolkit.current_observer import ObserverNoise
+
+        return ObserverNoise(
+            position_std=self.observer_position_std_m,
+            velocity_std=self.observer_velocity_std,
+            process_std=self.observer_process_std,
+            prior_std=self.observer_prior_std,
+        )
 
 
 class VehicleModelSpec(_Spec):

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from toolkit.current_observer import CurrentObserver, water_velocity
 from toolkit.identification import planner_params
 from toolkit.limits import MAX_SUBSTEPS
 from toolkit.metrics import EpisodeMetrics, compute_metrics
@@ -139,6 +140,31 @@ def over_ground(auv: VehicleState, body: tuple | None, current: np.ndarray | Non
     return VehicleState(x=auv.x, y=auv.y, psi=course, v=speed)
 
 
+def current_observer(scenario: ScenarioSpec, seed: int) -> CurrentObserver | None:
+    """The AUV's current observer (``current.estimate = "observer"``), or None.
+
+    Its navigation noise is drawn from its own stream, the fifth child of the episode's
+    ``SeedSequence(seed)`` (children depend only on their index, so the other four streams are
+    untouched).
+    """
+    cur = scenario.current
+    if cur.estimate != "observer":
+        return None
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(4,)))
+    return CurrentObserver(cur.observer_noise(), scenario.dt, rng)
+
+
+def observe_current(observer: CurrentObserver, auv: VehicleState, body: tuple | None) -> np.ndarray:
+    """One step of the observer on the plant's state now: its position over ground and its
+    velocity through the water (``R(psi) [u, v]`` of the Eq. 2 state; ``v [cos psi, sin psi]``
+    for the Eq. 1 plant). Returns the estimate the planner is given."""
+    if body is not None:
+        position, water = np.array(body[:2]), water_velocity(body[2], body[3], body[4])
+    else:
+        position, water = np.array([auv.x, auv.y]), water_velocity(auv.psi, auv.v)
+    return observer.step(position, water)
+
+
 def run_episode(
     scenario: ScenarioSpec,
     planner: Planner,
@@ -219,6 +245,7 @@ def run_episode(
         current_est = None
     # The plant the planners may predict with (an Eq. 2 planner needs its hull and limits).
     plant_spec = scenario.vehicle if scenario.vehicle.plant == "eq2" else None
+    observer = current_observer(scenario, int(seed))
     drift = current if current is not None and current.drifts_obstacles else None
     obstacles = [o.motion for o in scenario.obstacles]
     radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
@@ -276,6 +303,8 @@ def run_episode(
     steps = 0
     for k in range(n_steps):
         body = plant.body_state if isinstance(plant, Eq2Plant) else None
+        if observer is not None:
+            current_est = observe_current(observer, auv, body)
         obs = Observation(
             t=t,
             dt=dt,
@@ -383,6 +412,9 @@ def run_episode(
         target_track.step(z_tgt)
         obs_track.step(z_obs)
 
+    if observer is not None:  # the estimate the planner was given at each step
+        est = np.asarray(observer.history[: len(rows.get("t", []))]).reshape(-1, 2)
+        rows["current_est_x"], rows["current_est_y"] = est[:, 0].tolist(), est[:, 1].tolist()
     metrics = compute_metrics(
         scenario=scenario,
         planner=planner.name,
