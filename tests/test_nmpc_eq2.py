@@ -75,3 +75,36 @@ def test_a_known_current_is_in_its_model() -> None:
     )  # fmt: skip
     pl, _, _ = make_planner("nmpc-eq2")
     assert run_episode(spec, pl, seed=0).metrics.success
+
+
+def test_the_observers_estimate_is_in_its_model() -> None:
+    """The current it is given (here: the observer's estimate, ``current.estimate =
+    "observer"``) is in its predictions: the predicted path is drifted by it."""
+    from studies.bench.planner import observation
+
+    base = observation(0, 10)
+    plans = []
+    for c in (None, np.array([0.3, -0.1])):
+        obs = type(base)(**{**base.__dict__, "current": c})
+        pl, _, _ = make_planner("nmpc-eq2")
+        pl.reset(rng=np.random.default_rng(0))
+        pl.plan(obs)
+        plans.append(pl.last_plan)
+    (x0, x1) = plans
+    drift = x1[:2, 1] - x0[:2, 1]  # one step of 0.5 s: the same actuators to first order
+    np.testing.assert_allclose(drift, [0.15, -0.05], atol=0.03)
+
+
+def test_with_the_observer_it_captures_in_an_unknown_cross_current() -> None:
+    """paper-s1 under the Eq. 2 plant in a 0.5 m/s cross current: with no estimate it is
+    drifted past the target until time runs out (studies/configs/current-observer.toml); with
+    the observer's estimate it captures."""
+    spec = make(
+        "paper-s1",
+        {"vehicle.plant": "eq2", "current.speed": 0.5, "current.direction_deg": 0.0,
+         "current.estimate": "observer"},
+    )  # fmt: skip
+    pl, _, _ = make_planner("nmpc-eq2")
+    ep = run_episode(spec, pl, seed=0)
+    assert ep.metrics.success, ep.metrics
+    assert abs(ep.rows["current_est_x"][-1] - 0.5) < 0.05

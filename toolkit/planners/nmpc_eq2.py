@@ -31,6 +31,12 @@ The rudder-smoothing and clearance-constraint terms are this planner's own (stat
 Eq. (20) has neither, and the rudder has no dynamics of its own in the plant.
 A failed solve (IPOPT not converged to an acceptable point, or non-finite) falls back to the
 shifted previous plan's first actuators, or the trim thrust and zero rudder, and is counted.
+CasADi's evaluation warnings ("nlp_g failed: NaN detected" at a trial point IPOPT then
+rejects) are not printed.
+
+The current in its model is ``Observation.current``: the true mean (``current.estimate =
+"true-mean"``), the current observer's estimate updated every step (``"observer"``,
+:mod:`toolkit.current_observer`), or none (the AUV does not know of one, and is drifted).
 """
 
 from __future__ import annotations
@@ -197,6 +203,9 @@ class _Nlp:
             "ipopt.acceptable_iter": 5,
             "ipopt.warm_start_init_point": "yes",
             "ipopt.mu_init": 1e-2,
+            # A NaN at a trial point is IPOPT's to handle (it shortens the step); a failed
+            # solve is counted (`solver_failures`), not printed from every worker.
+            "show_eval_warnings": False,
         }
         self.solver = ca.nlpsol("nmpc_eq2", "ipopt", {"x": w, "p": par, "f": J, "g": ca.vertcat(*g)},
                                 opts)  # fmt: skip
