@@ -126,3 +126,26 @@ def test_without_a_current_the_observer_runs_and_finds_none() -> None:
     # to within the observer's small error.
     _, ref = _spy_episode({"vehicle.plant": "eq2"})
     assert abs(ep.rows["auv_y"][-1] - ref.rows["auv_y"][-1]) < 1.0
+
+
+def test_under_the_eq2_plant_it_learns_a_cross_current_within_5_s() -> None:
+    """docs/vehicle.md: within 0.05 m/s of a 0.5 m/s cross current from 4-5 s on (five seeds,
+    a weaving run)."""
+
+    class Weave:
+        name = "weave"
+
+        def reset(self, *, rng: np.random.Generator) -> None:
+            del rng
+
+        def plan(self, obs):
+            return Command(psi_c=math.pi / 2 + 0.5 * math.sin(0.2 * obs.t), v_c=1.0)
+
+    spec = make("paper-s4", {**CROSS, "current.estimate": "observer", "obstacles": [],
+                             "t_max": 40.0})  # fmt: skip
+    for seed in range(5):
+        ep = run_episode(spec, Weave(), seed=seed)
+        err = np.hypot(np.array(ep.rows["current_est_x"]) - 0.5, ep.rows["current_est_y"])
+        late = np.array(ep.rows["t"]) >= 5.0
+        assert np.all(err[late] < 0.05), seed
+        assert np.any(err[~late] >= 0.05), seed  # it has to learn it: starts at 0
