@@ -149,3 +149,22 @@ def test_under_the_eq2_plant_it_learns_a_cross_current_within_5_s() -> None:
         late = np.array(ep.rows["t"]) >= 5.0
         assert np.all(err[late] < 0.05), seed
         assert np.any(err[~late] >= 0.05), seed  # it has to learn it: starts at 0
+
+
+def test_the_study_config_pairs_three_estimates_under_the_same_current() -> None:
+    """studies/configs/current-observer.toml (the counts on docs/vehicle.md)."""
+    from pathlib import Path
+
+    from studies.sweep import expand_tasks
+    from studies.sweep.config import load_study
+
+    path = Path(__file__).resolve().parents[1] / "studies" / "configs" / "current-observer.toml"
+    study = load_study(path)
+    names = {v.name for v in study.variants}
+    for p in ("nmpc-eq2", "scd-sapf+sa", "dwa", "vo", "sbmpc"):
+        assert {f"{p}@none", f"{p}@observer", f"{p}@true-mean"} <= names, p
+    assert len(study.scenarios) == 11 and len(expand_tasks(study)) == 165
+    for v in study.variants:
+        o = v.scenario_overrides
+        assert o["vehicle.plant"] == "eq2" and o["current.speed"] == 0.5, v.name
+        assert o["current.direction_deg"] == 0.0

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CurrentObserver", "ObserverNoise", "water_velocity"]
+__all__ = ["CurrentObserver", "ObserverNoise", "matrices", "water_velocity"]
 
 
 @dataclass(frozen=True)
