@@ -168,3 +168,11 @@ def test_the_study_config_pairs_three_estimates_under_the_same_current() -> None
         o = v.scenario_overrides
         assert o["vehicle.plant"] == "eq2" and o["current.speed"] == 0.5, v.name
         assert o["current.direction_deg"] == 0.0
+
+
+def test_under_the_eq1_plant_it_reads_the_water_velocity_from_heading_and_speed() -> None:
+    over = {"current.speed": 0.3, "current.direction_deg": 45.0, "current.estimate": "observer"}
+    seen, ep = _spy_episode(over)
+    c = 0.3 * np.array([math.cos(math.pi / 4), math.sin(math.pi / 4)])
+    assert np.allclose(seen[-1], c, atol=0.05)
+    assert ep.scenario.vehicle.plant == "eq1"
