@@ -55,7 +55,7 @@ from toolkit.cost.parameterisation import Trajectory
 from toolkit.cost.problem import build_problem
 from toolkit.limits import MAX_HORIZON
 from toolkit.planners.base import Command, Observation
-from toolkit.plant import HULLS, REMUS100, ControllerSpec, HullCoefficients
+from toolkit.plant import HULLS, REMUS100, ControllerSpec, HullCoefficients, hull_forces
 from toolkit.vehicle import VehicleState
 
 __all__ = ["SEARCH_SPACE", "NmpcEq2Config", "NmpcEq2Planner", "eq2_rates"]
@@ -117,18 +117,8 @@ def eq2_rates(
     ``cos``, ``sin``, ``fabs``), the same model as :meth:`toolkit.plant.Eq2Plant.derivatives`
     with a uniform current ``current = (c_x, c_y)``."""
     psi, u, v, r = s[2], s[3], s[4], s[5]
-    h = hull
     c, sn = xp.cos(psi), xp.sin(psi)
-    uu = u * u
-    fx = h.X_uu * u * xp.fabs(u) + (h.X_vr + h.m) * v * r + h.X_rr * r * r + thrust
-    fy = (
-        h.Y_vv * v * xp.fabs(v) + h.Y_rr * r * xp.fabs(r) + (h.Y_ur - h.m) * u * r
-        + h.Y_uv * u * v - h.Y_uudr * uu * rudder
-    )  # fmt: skip
-    fn = (
-        h.N_vv * v * xp.fabs(v) + h.N_rr * r * xp.fabs(r) + h.N_ur * u * r
-        + h.N_uv * u * v - h.N_uudr * uu * rudder
-    )  # fmt: skip
+    fx, fy, fn = hull_forces(xp, hull, u, v, r, thrust, rudder)
     mi = np.linalg.inv(hull.mass_matrix)
     du = float(mi[0, 0]) * fx
     dv = float(mi[1, 1]) * fy + float(mi[1, 2]) * fn
