@@ -8,14 +8,23 @@ One command runs (or resumes) the study and writes the page::
 runs every episode of the config not yet in ``--results`` (default: the config's ``out``,
 ``robustness.parquet``; finished episodes are never rerun) and writes
 ``docs/generated/robustness.md`` (the tables) and ``docs/img/robustness.png`` (success rates as
-a heat map). ``--quick`` runs a small slice of it (two scenarios, two planners, three
-conditions) for tests. Variants are named ``PLANNER[+SOLVER]@CONDITION`` by the study config's
-``[[conditions]]``. Rates count *distinct* episodes: where the seeds of a scenario gave
-identical episodes (a deterministic planner in a noiseless scenario), they are one sample,
-not several, so the Wilson intervals are not narrowed by copies. Paired comparisons count,
-per planner, the encounters that succeed under a condition and fail under the reference
-condition (``eq2``) and the reverse, with the two-sided exact sign test on those discordant
-pairs.
+a heat map). ``--quick`` runs a small slice of it (a paper scenario and two family draws, two
+planners, three conditions) for tests. Variants are named ``PLANNER[+SOLVER]@CONDITION`` by the
+study config's ``[[conditions]]``.
+
+Before any episode runs, every condition's step is checked on every scenario of the study
+(:func:`step_guard`, :func:`toolkit.plant.step_error`): a step too coarse for the hull exits 2
+with one line naming the condition, the scenario and the largest stable step.
+
+Samples: the encounters are grouped into *suites* (:func:`suite_of`): the paper scenarios, each
+scenario family (its seeded draws, ``family:NAME/seed=S/index=I``, each drawn from its own
+``SeedSequence([S, crc32(NAME), I])``) and the Imazu situations. The page shows the overall
+table per (planner, condition) and one table per suite, and says how many samples each cell
+has (:func:`samples_table`). Rates count *distinct* episodes: where the seeds of a scenario
+gave identical episodes (a deterministic planner in a noiseless scenario), they are one sample,
+not several, so the Wilson intervals are not narrowed by copies. Paired comparisons count, per
+planner, the encounters that succeed under a condition and fail under the reference condition
+(``eq2``) and the reverse, with the two-sided exact sign test on those discordant pairs.
 """
 
 from __future__ import annotations
@@ -59,6 +68,102 @@ def distinct_episodes(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, An
             seen.add(key)
             out.append(r)
     return out
+
+
+def suite_of(scenario: str) -> str:
+    """The suite an encounter belongs to: its family's name (``family:NAME/...``), ``paper``
+    for the paper scenarios, else the scenario's own name."""
+    if scenario.startswith("family:"):
+        from toolkit.scenarios.families import parse_case_id
+
+        return parse_case_id(scenario)[0]
+    if scenario.startswith("paper-"):
+        return "paper"
+    return scenario
+
+
+def suites(scenarios: Sequence[str]) -> dict[str, list[str]]:
+    """The study's scenarios grouped by :func:`suite_of`, in the order they first appear."""
+    out: dict[str, list[str]] = {}
+    for s in scenarios:
+        out.setdefault(suite_of(s), []).append(s)
+    return out
+
+
+def _ranges(values: Sequence[int]) -> str:
+    """``0–19`` for a run of integers, ``0–2, 5`` otherwise."""
+    v = sorted(set(values))
+    parts, start = [], 0
+    for i in range(1, len(v) + 1):
+        if i == len(v) or v[i] != v[i - 1] + 1:
+            a, b = v[start], v[i - 1]
+            parts.append(f"{a}" if a == b else f"{a}–{b}")
+            start = i
+    return ", ".join(parts)
+
+
+def samples_table(scenarios: Sequence[str], seeds: Sequence[int]) -> list[list[str]]:
+    """Per suite: how many encounters each (planner, condition) cell holds and what they are.
+
+    A family's cases are independent draws (each from its own ``SeedSequence([S, crc32(NAME),
+    I])``); ``family:imazu/seed=0`` is the unperturbed standard suite (fixed situations).
+    """
+    from toolkit.scenarios.families import parse_case_id
+
+    ep = ", ".join(str(x) for x in seeds)
+    out = []
+    for name, members in suites(scenarios).items():
+        fam = [parse_case_id(m) for m in members if m.startswith("family:")]
+        if name == "paper":
+            what = f"the paper scenarios ({', '.join(members)}), fixed"
+        elif len(fam) == len(members) and name == "imazu" and {f[1] for f in fam} == {0}:
+            nos = _ranges([f[2] + 1 for f in fam])
+            what = f"the standard Imazu situations (seed 0, unperturbed; no. {nos}), fixed"
+        elif len(fam) == len(members):
+            fseeds = sorted({f[1] for f in fam})
+            what = (
+                f"independently seeded draws: family seed {', '.join(map(str, fseeds))}, "
+                f"index {_ranges([f[2] for f in fam])}"
+            )
+        else:
+            what = ", ".join(members)
+        out.append([f"`{name}`", str(len(members)), what, ep])
+    return out
+
+
+def step_guard(study: Any) -> str | None:
+    """Why some condition's step is too coarse for its hull (None if every step is fine).
+
+    Checked before any episode runs, on every scenario of the study under each distinct
+    condition (scenario overrides, sim settings and reading of the variants) with
+    :func:`toolkit.plant.step_error`, the check every episode makes at its start; one line
+    naming the condition, the scenario, the fields and the largest stable step.
+    """
+    import json
+
+    from studies.spec import for_scenario
+    from toolkit.plant import step_error
+    from toolkit.simulation import SimConfig
+
+    seen: set[str] = set()
+    checked: dict[tuple, str | None] = {}
+    seed = int(study.seeds[0]) if study.seeds else 0
+    for v in study.variants:
+        s = v.settings
+        key = json.dumps([s.scenario_overrides, s.sim, s.reading], sort_keys=True, default=str)
+        if key in seen:
+            continue
+        seen.add(key)
+        substeps = SimConfig.model_validate(s.sim).substeps
+        for name in study.scenarios:
+            sc = for_scenario(s, name, seed).scenario
+            k = (sc.vehicle, sc.auv.params, float(sc.dt), substeps)
+            if k not in checked:
+                checked[k] = step_error(sc.vehicle, sc.auv.params, sc.dt, substeps)
+            if checked[k]:
+                cond = _split(v.name)[1] or v.name
+                return f"condition {cond!r}, scenario {name!r}: {checked[k]}"
+    return None
 
 
 def tabulate(
@@ -197,10 +302,15 @@ def breaks_first(tab: Mapping[str, Any]) -> list[str]:
 def render(
     tab: Mapping[str, Any], *, n_rows: int, code: str, command: str, total: int | None = None,
     descriptions: Mapping[str, str], pairs: Sequence[Sequence[str]] = (), reference: str = "",
-    hulls: Sequence[Sequence[str]] = (),
+    hulls: Sequence[Sequence[str]] = (), samples: Sequence[Sequence[str]] = (),
+    by_suite: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:  # fmt: skip
     conds = tab["conditions"]
-    succ = [[f"`{p}`"] + [_cell(tab["cells"].get((p, c))) for c in conds] for p in tab["planners"]]
+
+    def succ_rows(t: Mapping[str, Any]) -> list[list[str]]:
+        return [[f"`{p}`"] + [_cell(t["cells"].get((p, c))) for c in conds] for p in t["planners"]]
+
+    succ = succ_rows(tab)
     clear = []
     for p in tab["planners"]:
         row = [f"`{p}`"]
@@ -237,6 +347,14 @@ def render(
                 hulls,
             ),
         ]
+    per_suite: list[str] = []
+    for name, t in (by_suite or {}).items():
+        n = sorted({cell["n"] for cell in t["cells"].values()})
+        per_suite += [
+            f"`{name}`: successes / distinct episodes (Wilson 95 % interval), "
+            f"{'/'.join(map(str, n))} per cell:\n",
+            markdown_table(["planner"] + [f"`{c}`" for c in conds], succ_rows(t)),
+        ]
     if pairs:
         others = [c for c in conds if c != reference]
         extra += [
@@ -257,7 +375,21 @@ def render(
             ),
             "Conditions:\n",
             markdown_table(["condition", "what it is"], cond_rows),
-            "Successes / distinct episodes (Wilson 95 % interval), per planner and condition:\n",
+            *(
+                [
+                    "Samples: every (planner, condition) cell runs the same encounters (paired); "
+                    "each encounter is one episode per episode seed. A fixed encounter with "
+                    "noiseless sensors is one deterministic episode, so its samples are its "
+                    "suite's encounters, not repeats:\n",
+                    markdown_table(
+                        ["suite", "encounters per cell", "what they are", "episode seeds"], samples
+                    ),
+                ]
+                if samples
+                else []
+            ),
+            "Successes / distinct episodes (Wilson 95 % interval), per planner and condition, "
+            "all suites:\n",
             markdown_table(["planner"] + [f"`{c}`" for c in conds], succ),
             "Mean minimum clearance (m; negative: a collision), over distinct episodes:\n",
             markdown_table(["planner"] + [f"`{c}`" for c in conds], clear),
@@ -267,6 +399,8 @@ def render(
             *extra,
             "What breaks first (conditions in the order above):\n",
             "\n".join(breaks_first(tab)) + "\n",
+            *(["Per suite (the same episodes as above, split by suite):\n"] if per_suite else []),
+            *per_suite,
         ]
     )
 
@@ -301,17 +435,22 @@ def figure(tab: Mapping[str, Any], *, dpi: int = 90) -> bytes:
     return data
 
 
-#: ``--quick``: a small slice of the study, for tests (the same code path).
+#: ``--quick``: a small slice of the study, for tests (the same code path): a paper scenario
+#: and two draws of one family, so the per-suite tables and the samples table are exercised.
 QUICK = {
-    "scenarios": ["paper-s4"],
+    "scenarios": ["paper-s4", {"family": "head-on", "count": 2, "seed": 3}],
     "planners": ["tapf", "vo"],
     "solvers": [],
     "baseline": None,
 }
 QUICK_CONDITIONS = ("eq1", "eq2", "eq2-c0.5-cross")
 
+#: Exit status of bad input (one line on stderr) and of an interrupt.
+EXIT_BAD_INPUT, EXIT_INTERRUPTED = 2, 130
+
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the study (or render its results) and write the page; 2 on bad input."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", required=True, help="the study config (robustness.toml)")
     ap.add_argument("--results", help="the study's .parquet result file (default: its out)")
@@ -324,12 +463,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="docs/generated/robustness.md")
     ap.add_argument("--figure", default="docs/img/robustness.png")
     args = ap.parse_args(argv)
+    try:
+        return _main(args)
+    except ValueError as exc:  # ConfigError, a too-coarse step, the library's argument checks
+        from pydantic import ValidationError
+
+        from toolkit.errors import from_pydantic
+
+        if isinstance(exc, ValidationError):
+            exc = from_pydantic(exc, "studies.robustness")
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        sys.stderr.write(f"studies.robustness: error: {msg}\n")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        sys.stderr.write("studies.robustness: interrupted\n")
+        return EXIT_INTERRUPTED
+
+
+def _main(args: argparse.Namespace) -> int:
     from studies.atomic import check_output_file
+    from studies.lifeline import check_workers
     from studies.sweep import read_provenance, run_study
     from studies.sweep.config import resolve_study
     from studies.sweep.provenance import code_label
     from toolkit.scenarios import read_toml
 
+    check_workers(args.workers, "--workers")
     raw = read_toml(args.config)
     if args.quick:
         raw.update(QUICK)
@@ -346,6 +505,10 @@ def main(argv: list[str] | None = None) -> int:
         rows = df.astype(object).where(df.notna(), None).to_dict("records")
         total = len(expand_tasks(study))
     else:
+        # Before any episode: a step too coarse for a condition's hull (not task by task).
+        too_coarse = step_guard(study)
+        if too_coarse:
+            raise ValueError(f"{args.config}: {too_coarse}")
         res = run_study(study, executor=args.executor, workers=args.workers, quiet=True)
         if res.errors:
             for key, err in res.errors.items():
@@ -357,6 +520,13 @@ def main(argv: list[str] | None = None) -> int:
     code = code_label(read_provenance(study.out))
     order = list(dict.fromkeys(_split(v.name)[0] for v in study.variants))
     tab = tabulate(rows, conditions, order)
+    groups = suites(study.scenarios)
+    by_suite = {}
+    for name, members in groups.items():
+        keep = set(members)
+        by_suite[name] = tabulate(
+            [r for r in rows if r["scenario"] in keep], conditions, tab["planners"]
+        )
     reference = "eq2" if "eq2" in conditions else conditions[0]
     command = (
         f"nice -n 10 python -m studies.robustness --config {args.config}"
@@ -366,7 +536,7 @@ def main(argv: list[str] | None = None) -> int:
     text = render(
         tab, n_rows=len(rows), total=total, code=str(code), command=command, descriptions=descriptions,
         pairs=paired(rows, conditions, reference, tab["planners"]), reference=reference,
-        hulls=hull_table(),
+        hulls=hull_table(), samples=samples_table(study.scenarios, study.seeds), by_suite=by_suite,
     )  # fmt: skip
     write_text_atomic(Path(args.out), text)
     write_bytes_atomic(Path(args.figure), figure(tab))
