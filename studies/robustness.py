@@ -102,6 +102,20 @@ def _ranges(values: Sequence[int]) -> str:
     return ", ".join(parts)
 
 
+def suite_kind(name: str, members: Sequence[str]) -> str:
+    """``"seeded draws"`` for a family's cases, ``"fixed encounters"`` for the paper scenarios
+    and the unperturbed Imazu situations (``family:imazu/seed=0``), ``"encounters"`` else."""
+    from toolkit.scenarios.families import parse_case_id
+
+    if name == "paper":
+        return "fixed encounters"
+    if not all(m.startswith("family:") for m in members):
+        return "encounters"
+    if name == "imazu" and {parse_case_id(m)[1] for m in members} == {0}:
+        return "fixed encounters"
+    return "seeded draws"
+
+
 def samples_table(scenarios: Sequence[str], seeds: Sequence[int]) -> list[list[str]]:
     """Per suite: how many encounters each (planner, condition) cell holds and what they are.
 
@@ -113,13 +127,14 @@ def samples_table(scenarios: Sequence[str], seeds: Sequence[int]) -> list[list[s
     ep = ", ".join(str(x) for x in seeds)
     out = []
     for name, members in suites(scenarios).items():
+        kind = suite_kind(name, members)
         fam = [parse_case_id(m) for m in members if m.startswith("family:")]
         if name == "paper":
             what = f"the paper scenarios ({', '.join(members)}), fixed"
-        elif len(fam) == len(members) and name == "imazu" and {f[1] for f in fam} == {0}:
+        elif name == "imazu" and kind == "fixed encounters":
             nos = _ranges([f[2] + 1 for f in fam])
             what = f"the standard Imazu situations (seed 0, unperturbed; no. {nos}), fixed"
-        elif len(fam) == len(members):
+        elif kind == "seeded draws":
             fseeds = sorted({f[1] for f in fam})
             what = (
                 f"independently seeded draws: family seed {', '.join(map(str, fseeds))}, "
@@ -351,8 +366,8 @@ def render(
     for name, t in (by_suite or {}).items():
         n = sorted({cell["n"] for cell in t["cells"].values()})
         per_suite += [
-            f"`{name}`: successes / distinct episodes (Wilson 95 % interval), "
-            f"{'/'.join(map(str, n))} per cell:\n",
+            f"`{name}` ({'/'.join(map(str, n))} {t.get('kind', 'encounters')} per cell): "
+            "successes / distinct episodes (Wilson 95 % interval):\n",
             markdown_table(["planner"] + [f"`{c}`" for c in conds], succ_rows(t)),
         ]
     if pairs:
@@ -377,10 +392,11 @@ def render(
             markdown_table(["condition", "what it is"], cond_rows),
             *(
                 [
-                    "Samples: every (planner, condition) cell runs the same encounters (paired); "
-                    "each encounter is one episode per episode seed. A fixed encounter with "
-                    "noiseless sensors is one deterministic episode, so its samples are its "
-                    "suite's encounters, not repeats:\n",
+                    "Samples: every (planner, condition) cell runs the same encounters "
+                    "(paired), one episode per encounter and episode seed. A family's samples "
+                    "are independently seeded draws; a fixed suite's are its encounters, one "
+                    "deterministic episode each (the sensors are noiseless: another episode "
+                    "seed would repeat it):\n",
                     markdown_table(
                         ["suite", "encounters per cell", "what they are", "episode seeds"], samples
                     ),
@@ -527,6 +543,7 @@ def _main(args: argparse.Namespace) -> int:
         by_suite[name] = tabulate(
             [r for r in rows if r["scenario"] in keep], conditions, tab["planners"]
         )
+        by_suite[name]["kind"] = suite_kind(name, members)
     reference = "eq2" if "eq2" in conditions else conditions[0]
     command = (
         f"nice -n 10 python -m studies.robustness --config {args.config}"

@@ -11,6 +11,7 @@ from studies.robustness import (
     breaks_first,
     distinct_episodes,
     samples_table,
+    suite_kind,
     suite_of,
     suites,
     tabulate,
@@ -24,9 +25,9 @@ CONFIG = Path(__file__).resolve().parents[2] / "studies" / "configs" / "robustne
 def test_shipped_config_crosses_every_variant_with_every_condition() -> None:
     study = load_study(CONFIG)
     names = [v.name for v in study.variants]
-    # tapf, vo, dwa, sbmpc, scd-sapf+sa, nmpc-eq2; 9 conditions
-    assert len(names) == 6 * 9
-    assert "nmpc-eq2@eq2-c0.5-cross-unknown" in names
+    # tapf, vo, dwa, sbmpc, scd-sapf+sa, nmpc-eq2; 8 conditions
+    assert len(names) == 6 * 8
+    assert "nmpc-eq2@eq2-c0.2-cross-unknown" in names
     v = next(v for v in study.variants if v.name == "tapf@eq2-c0.5-follow")
     assert v.scenario_overrides == {
         "vehicle.plant": "eq2",
@@ -34,10 +35,12 @@ def test_shipped_config_crosses_every_variant_with_every_condition() -> None:
         "current.direction_deg": 90.0,
         "current.estimate": "true-mean",
     }
-    head = next(v for v in study.variants if v.name == "vo@eq2-c0.5-head")
-    assert head.scenario_overrides["current.direction_deg"] == 270.0
+    # Current speed (0.2, 0.5 m/s), direction (across, with) and known / unknown.
     slow = next(v for v in study.variants if v.name == "vo@eq2-c0.2-cross")
     assert slow.scenario_overrides["current.speed"] == 0.2
+    assert slow.scenario_overrides["current.estimate"] == "true-mean"
+    unknown = next(v for v in study.variants if v.name == "vo@eq2-c0.2-cross-unknown")
+    assert "current.estimate" not in unknown.scenario_overrides
     hulls = {v.scenario_overrides.get("vehicle.hull") for v in study.variants}
     assert hulls == {None, "remus100-strip", "remus100-fossen"}
     assert study.baseline == "scd-sapf+sa@eq1"
@@ -109,6 +112,9 @@ def test_samples_table_says_what_each_cell_holds() -> None:
     names = ["paper-s1", "paper-s2", *(f"family:head-on/seed=3/index={i}" for i in range(20)),
              *(f"family:imazu/seed=0/index={i}" for i in range(22))]  # fmt: skip
     assert suite_of("paper-s5-noisy") == "paper" and suite_of(names[3]) == "head-on"
+    assert suite_kind("head-on", names[2:22]) == "seeded draws"
+    assert suite_kind("imazu", names[22:]) == "fixed encounters"
+    assert suite_kind("imazu", ["family:imazu/seed=2/index=0"]) == "seeded draws"
     rows = {r[0]: r for r in samples_table(names, [0])}
     assert rows["`head-on`"][1:] == [
         "20", "independently seeded draws: family seed 3, index 0–19", "0",
@@ -176,8 +182,8 @@ def test_one_command_writes_the_page_quick(tmp_path: Path) -> None:
     assert "`vo`" in text and "`eq2-c0.5-cross`" in text and "Paired against `eq2`" in text
     assert "remus100-fossen" in text and "nan" not in text.lower()
     assert "| `head-on` | 2 | independently seeded draws: family seed 3, index 0–1 | 0 |" in text
-    assert "`head-on`: successes / distinct episodes (Wilson 95 % interval), 2 per cell" in text
-    assert "`paper`: successes / distinct episodes (Wilson 95 % interval), 1 per cell" in text
+    assert "`head-on` (2 seeded draws per cell): successes / distinct episodes" in text
+    assert "`paper` (1 fixed encounters per cell): successes / distinct episodes" in text
     first = (out.read_bytes(), fig.read_bytes())
     assert robustness.main(argv) == 0
     assert (out.read_bytes(), fig.read_bytes()) == first
@@ -213,3 +219,18 @@ def test_bad_config_exits_2_with_one_line(tmp_path: Path, capsys) -> None:
     assert robustness.main(["--config", str(tmp_path / "missing.toml")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "missing.toml" in err and "Traceback" not in err
+
+
+def test_the_conditions_cut_for_the_budget_are_ready_to_enable() -> None:
+    """The commented-out conditions the config names as cut (0.5 m/s unknown cross, 0.5 m/s
+    head current) resolve as written once uncommented."""
+    import tomllib
+
+    text = CONFIG.read_text()
+    block = text[text.index("# Cut for the CPU budget") :].splitlines()[1:]
+    raw = tomllib.loads("\n".join(line.removeprefix("#").removeprefix(" ") for line in block))
+    names = [c["name"] for c in raw["conditions"]]
+    assert names == ["eq2-c0.5-cross-unknown", "eq2-c0.5-head"]
+    study = resolve_study(_raw(conditions=raw["conditions"]), source="s.toml")
+    head = next(v for v in study.variants if v.name == "tapf@eq2-c0.5-head")
+    assert head.scenario_overrides["current.direction_deg"] == 270.0
