@@ -443,7 +443,7 @@ def figure(tab: Mapping[str, Any], *, dpi: int = 90) -> bytes:
                 ax.text(j, i, f"{cell['k']}/{cell['n']}", ha="center", va="center", fontsize=7)
     ax.set_xticks(range(len(C)), C, rotation=35, ha="right", fontsize=8)
     ax.set_yticks(range(len(P)), P, fontsize=8)
-    ax.set_title("success rate by planner and plant / current condition", fontsize=10)
+    ax.set_title("success rate by planner and condition (all suites)", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.03, pad=0.02)
     fig.tight_layout()
     data = png_bytes(fig, dpi=dpi)
