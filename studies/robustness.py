@@ -518,8 +518,13 @@ def _main(args: argparse.Namespace) -> int:
         from studies.sweep import expand_tasks, read_results
 
         df = read_results(study.out)
-        rows = df.astype(object).where(df.notna(), None).to_dict("records")
-        total = len(expand_tasks(study))
+        keys = {t.task_key for t in expand_tasks(study)}  # rows of this study only
+        rows = [
+            r
+            for r in df.astype(object).where(df.notna(), None).to_dict("records")
+            if r["task_key"] in keys
+        ]
+        total = len(keys)
     else:
         # Before any episode: a step too coarse for a condition's hull (not task by task).
         too_coarse = step_guard(study)
