@@ -187,6 +187,9 @@ def test_one_command_writes_the_page_quick(tmp_path: Path) -> None:
     first = (out.read_bytes(), fig.read_bytes())
     assert robustness.main(argv) == 0
     assert (out.read_bytes(), fig.read_bytes()) == first
+    # Rendering the result file alone (--no-run) gives the same page.
+    assert robustness.main([*argv, "--no-run"]) == 0
+    assert (out.read_bytes(), fig.read_bytes()) == first
 
 
 def test_too_coarse_step_exits_2_before_any_episode(tmp_path: Path, capsys) -> None:
