@@ -25,8 +25,10 @@ CONFIG = Path(__file__).resolve().parents[2] / "studies" / "configs" / "robustne
 def test_shipped_config_crosses_every_variant_with_every_condition() -> None:
     study = load_study(CONFIG)
     names = [v.name for v in study.variants]
-    # tapf, vo, dwa, sbmpc, scd-sapf+sa, nmpc-eq2; 8 conditions
-    assert len(names) == 6 * 8
+    # tapf, vo, dwa, sbmpc, scd-sapf+sa, nmpc-eq2; 9 conditions
+    assert len(names) == 6 * 9
+    est = next(v for v in study.variants if v.name == "nmpc-eq2@eq2-c0.5-cross-observer")
+    assert est.scenario_overrides["current.estimate"] == "observer"
     assert "nmpc-eq2@eq2-c0.2-cross-unknown" in names
     v = next(v for v in study.variants if v.name == "tapf@eq2-c0.5-follow")
     assert v.scenario_overrides == {
@@ -90,9 +92,13 @@ def test_family_seed_3_is_held_out_from_every_other_config() -> None:
     from studies.tune.suites import SUITES, _families_small
 
     configs = CONFIG.parent
+    # Evaluations on the same held-out draws that choose nothing (no default, weight or
+    # noise level was picked from their results): the observer's none / observer / true-mean
+    # comparison (docs/vehicle.md, "Ocean current").
+    evaluation_only = {"current-observer.toml"}
     found: list = []
     for path in sorted(configs.rglob("*.toml")):
-        if path == CONFIG:
+        if path == CONFIG or path.name in evaluation_only:
             continue
         refs: list = []
         _family_seeds(tomllib.loads(path.read_text()), refs)
