@@ -368,13 +368,15 @@ class VehicleModelSpec(_Spec):
     ``planner_model`` is what the planners predict with: ``"scenario"`` (the ``[auv]`` Eq. (1)
     parameters as written) or ``"identified"`` (the Eq. (1) parameters fitted to the plant's
     step responses by :func:`toolkit.identification.identify_eq1`, as a lab would do; the
-    default for ``eq2``, ignored for ``eq1``).
+    default for ``eq2``, ignored for ``eq1``) or ``"scheduled"`` (that fit repeated at a grid
+    of speeds, :func:`toolkit.identification.planner_schedule`; each step the planners get the
+    fit of the node nearest the vehicle's current speed through the water).
     """
 
     plant: Literal["eq1", "eq2"] = "eq1"
     hull: HullName = "remus100"
     rk4_steps: int = Field(default=4, ge=1, le=100)
-    planner_model: Literal["scenario", "identified"] = "identified"
+    planner_model: Literal["scenario", "identified", "scheduled"] = "identified"
     controller: ControllerSpec = ControllerSpec()
 
 

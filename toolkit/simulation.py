@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from toolkit.identification import planner_params
+from toolkit.identification import planner_params, planner_schedule
 from toolkit.limits import MAX_SUBSTEPS
 from toolkit.metrics import EpisodeMetrics, compute_metrics
 from toolkit.ops import NUMPY, wrap_angle
@@ -212,6 +212,8 @@ def run_episode(
     # What the planners predict with: the scenario's Eq. (1) parameters, or (Eq. 2 plant) the
     # Eq. (1) fit to the plant's step responses.
     params = planner_params(scenario.vehicle, true_params)
+    # planner_model = "scheduled": the fit at the node nearest the speed through the water.
+    schedule = planner_schedule(scenario.vehicle, true_params)
     current = scenario.current if scenario.current.active else None
     plant = make_plant(scenario.vehicle, true_params, current)
     current_est = current.estimate_vector() if current is not None else None
@@ -280,7 +282,7 @@ def run_episode(
             t=t,
             dt=dt,
             auv=over_ground(auv, body, current_est),
-            vehicle=params,
+            vehicle=params if schedule is None or body is None else schedule.at(body[3]),
             target=target_track,
             obstacles=obs_track,
             obstacle_radii=radii,
