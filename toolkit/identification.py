@@ -39,6 +39,8 @@ SPEED_FACTORS = (1.5, 0.5)
 HEADING_STARTS = ((math.log(0.3), math.log(0.05)), (math.log(0.3), math.log(0.5)))
 #: Their bounds (log s, log rad/s): tau_psi in [0.01, 100] s, r_max in [0.001, 10] rad/s.
 HEADING_BOUNDS = ([math.log(0.01), math.log(1e-3)], [math.log(100.0), math.log(10.0)])
+#: Relative drop of the heading fit's cost for which another start's answer is taken.
+HEADING_BETTER = 0.01
 
 
 @dataclass(frozen=True)
@@ -143,11 +145,12 @@ def fit_eq1(responses: tuple[Response, ...], cruise_speed: float) -> Eq1Fit:
     # The heading fit has a second minimum, a slow pure lag with the rate limit never active
     # (Fossen's hull at 0.5 m/s: tau_psi 15.9 s, heading RMS 11 deg, from the default start);
     # further starts from a quicker lag and other turn rates, and the default start's answer
-    # is kept unless another is better by more than rounding.
+    # is kept unless another lowers the squared residual by more than HEADING_BETTER (so a
+    # fit the default start already found is left exactly as it was).
     fp = least_squares(res_psi, x0=[0.0, math.log(0.2)], method="lm")
     for x0 in HEADING_STARTS:
         other = least_squares(res_psi, x0=list(x0), method="trf", bounds=HEADING_BOUNDS)
-        if other.cost < fp.cost * (1.0 - 1e-9):
+        if other.cost < fp.cost * (1.0 - HEADING_BETTER):
             fp = other
     fit = Eq1Fit(
         tau_v=math.exp(fv.x[0]),
