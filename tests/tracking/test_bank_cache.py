@@ -7,7 +7,7 @@ import pytest
 
 from toolkit.tracking.bank import TrackerConfig, make_tracker
 
-MODELS = ["raw", "cv", "ca", "singer", "agauss", "igauss"]
+MODELS = ["raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss"]
 
 
 def _zs(n_steps: int, n_objects: int, seed: int = 3) -> np.ndarray:

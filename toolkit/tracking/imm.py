@@ -38,11 +38,13 @@ import numpy as np
 from toolkit.tracking.kalman import GaussianState, _eye, _inv_small, check_covariance
 
 __all__ = [
+    "IMMHorizon",
     "IMMState",
     "IMMUpdate",
     "check_transition",
     "combine",
     "embed_model",
+    "imm_horizon",
     "imm_predict",
     "imm_predict_n",
     "imm_update",
@@ -166,20 +168,29 @@ def mix(state: IMMState, transition: np.ndarray) -> tuple[GaussianState, np.ndar
     c_bar : numpy.ndarray, shape ``(..., r)``
         Predicted mode probabilities ``c_j = sum_i p_ij mu_i``.
     """
-    mu = state.probabilities
+    wt, c_bar = _mixing_weights(state.probabilities, transition)
+    x = state.modes.mean  # (..., i, n)
+    x0 = wt @ x  # (..., j, n)
+    return GaussianState.trusted(x0, _mixed_cov(wt, x, x0, state.modes.cov)), c_bar
+
+
+def _mixing_weights(mu: np.ndarray, transition: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Step 1's weights ``w (..., j, i) = p_ij mu_i / c_j`` and ``c_bar (..., j)``."""
     joint = mu[..., :, None] * transition  # (..., i, j) = p_ij mu_i
     c_bar = np.add.reduce(joint, axis=-2)
     safe = np.where(c_bar > 0, c_bar, 1.0)
-    wt = (joint / safe[..., None, :]).swapaxes(-1, -2)  # (..., j, i) = w_ij
-    x = state.modes.mean  # (..., i, n)
+    return (joint / safe[..., None, :]).swapaxes(-1, -2), c_bar  # (..., j, i) = w_ij
+
+
+def _mixed_cov(wt: np.ndarray, x: np.ndarray, x0: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Step 1's ``P0_j = sum_i w_ij (P_i + d_ij d_ij^T)``, ``d_ij = x_i - x0_j``."""
     n = x.shape[-1]
-    x0 = wt @ x  # (..., j, n)
     d = x[..., None, :, :] - x0[..., :, None, :]  # (..., j, i, n)
     # sum_i w_ij (P_i + d_ij d_ij^T) as one matmul over the flattened n x n entries.
-    spread = state.modes.cov[..., None, :, :, :] + _outer(d)  # (..., j, i, n, n)
+    spread = cov[..., None, :, :, :] + _outer(d)  # (..., j, i, n, n)
     flat = spread.reshape((*spread.shape[:-2], n * n))  # (..., j, i, n*n)
     p0 = (wt[..., :, None, :] @ flat)[..., 0, :]  # (..., j, n*n)
-    return GaussianState.trusted(x0, p0.reshape((*p0.shape[:-1], n, n))), c_bar
+    return p0.reshape((*p0.shape[:-1], n, n))
 
 
 def imm_predict(
@@ -291,6 +302,7 @@ def imm_predict_n(
 
     Each step mixes with the Markov chain and predicts every mode (:func:`imm_predict`), so
     the mode probabilities follow ``mu <- mu P``; the output is the moment-matched mixture.
+    Computed by :func:`imm_horizon` (the same arithmetic, bit for bit).
 
     Returns
     -------
@@ -299,18 +311,125 @@ def imm_predict_n(
     covs : numpy.ndarray, shape ``batch + (n_steps + 1, n, n)``
     probabilities : numpy.ndarray, shape ``batch + (n_steps + 1, r)``
     """
+    h = imm_horizon(state, transition, phi, q, n_steps, drift)
+    return h.mean(), h.cov(), h.probabilities
+
+
+class IMMHorizon:
+    """The ``n_steps`` IMM predictions of :func:`imm_horizon`, combined on demand.
+
+    The mode means and probabilities are computed on construction (they never depend on
+    the covariances); the mode covariances only when :meth:`cov` is first called (a
+    target's prediction needs positions only).
+
+    Attributes
+    ----------
+    mode_means : numpy.ndarray, shape ``batch + (K, r, n)``
+        Mode-conditioned means at steps ``0..n_steps`` (``K = n_steps + 1``).
+    probabilities : numpy.ndarray, shape ``batch + (K, r)``
+        Mode probabilities at those steps.
+    """
+
+    __slots__ = (
+        "_cov", "_cov0", "_mean", "_mix", "_mode_covs", "_phi", "_q", "mode_means", "probabilities",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        mode_means: np.ndarray,
+        probabilities: np.ndarray,
+        cov0: np.ndarray,
+        mixing: list[tuple[np.ndarray, np.ndarray]],
+        phi: np.ndarray,
+        q: np.ndarray,
+    ) -> None:
+        self.mode_means = mode_means
+        self.probabilities = probabilities
+        self._cov0 = cov0
+        self._mix = mixing
+        self._phi = phi
+        self._q = q
+        self._mean: np.ndarray | None = None
+        self._cov: np.ndarray | None = None
+        self._mode_covs: np.ndarray | None = None
+
+    def mode_covs(self) -> np.ndarray:
+        """Mode-conditioned covariances ``batch + (K, r, n, n)`` (computed once): the
+        recursion of :func:`imm_predict` (mixing spread, ``Phi P0 Phi^T + Q``)."""
+        if self._mode_covs is None:
+            self._mode_covs = self._recursion()
+        return self._mode_covs
+
+    def _recursion(self) -> np.ndarray:
+        xs = self.mode_means
+        k = xs.shape[-3]
+        n = xs.shape[-1]
+        covs = np.empty((*xs.shape, n))
+        covs[..., 0, :, :, :] = p = self._cov0
+        phi = self._phi
+        phit = phi.swapaxes(-1, -2)
+        for j in range(1, k):
+            wt, x0 = self._mix[j - 1]
+            p = phi @ _mixed_cov(wt, xs[..., j - 1, :, :], x0, p) @ phit
+            p += self._q
+            covs[..., j, :, :, :] = p
+        return covs
+
+    def mean(self) -> np.ndarray:
+        """Combined means ``batch + (K, n)``: ``x = sum_j mu_j x_j`` per step."""
+        if self._mean is None:
+            self._mean = (self.probabilities[..., None, :] @ self.mode_means)[..., 0, :]
+        return self._mean
+
+    def cov(self) -> np.ndarray:
+        """Combined covariances ``batch + (K, n, n)``, step 5 of the module docstring."""
+        if self._cov is None:
+            x = self.mean()
+            d = self.mode_means - x[..., None, :]
+            spread = self.mode_covs() + _outer(d)
+            n = x.shape[-1]
+            w = self.probabilities[..., None, :]
+            p = (w @ spread.reshape((*spread.shape[:-2], n * n)))[..., 0, :]
+            self._cov = p.reshape((*p.shape[:-1], n, n))
+        return self._cov
+
+
+def imm_horizon(
+    state: IMMState,
+    transition: np.ndarray,
+    phi: np.ndarray,
+    q: np.ndarray,
+    n_steps: int,
+    drift: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> IMMHorizon:
+    """:func:`imm_predict_n` with the covariances left for later (:class:`IMMHorizon`).
+
+    The same arithmetic as ``n_steps`` calls of :func:`imm_predict` and one
+    :func:`combine` per step, bit for bit (``tests/tracking/test_imm_fast.py``), in fewer
+    array operations: the means and probabilities first (they do not depend on the
+    covariances), the covariance recursion only on demand, and the combination of all steps
+    in one batched product.
+    """
     if not isinstance(n_steps, int | np.integer) or n_steps < 0:
         raise ValueError(f"n_steps must be an int >= 0, got {n_steps!r}")
-    means, covs, probs = [], [], []
-    s = state
-    for j in range(n_steps + 1):
-        if j:
-            s = imm_predict(s, transition, phi, q, drift)
-        c = s.combined()
-        means.append(c.mean)
-        covs.append(c.cov)
-        probs.append(s.probabilities)
-    return np.stack(means, axis=-2), np.stack(covs, axis=-3), np.stack(probs, axis=-2)
+    x, mu = state.modes.mean, state.probabilities
+    k = int(n_steps) + 1
+    xs = np.empty((*x.shape[:-2], k, *x.shape[-2:]))
+    mus = np.empty((*mu.shape[:-1], k, mu.shape[-1]))
+    xs[..., 0, :, :] = x
+    mus[..., 0, :] = mu
+    phit = phi.swapaxes(-1, -2)
+    mixing = []
+    for j in range(1, k):
+        wt, mu = _mixing_weights(mu, transition)
+        x0 = wt @ x
+        x = (x0[..., None, :] @ phit)[..., 0, :]
+        if drift is not None:
+            x = x + drift(x0)
+        xs[..., j, :, :] = x
+        mus[..., j, :] = mu
+        mixing.append((wt, x0))
+    return IMMHorizon(xs, mus, state.modes.cov, mixing, phi, q)
 
 
 def embed_model(

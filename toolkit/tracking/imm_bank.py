@@ -12,6 +12,8 @@ acceleration ``a_bar`` of each mode is the acceleration of its mixed initial con
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from toolkit.tracking import kalman as K
@@ -19,7 +21,7 @@ from toolkit.tracking import models as M
 from toolkit.tracking.adaptive import igauss_unchecked
 from toolkit.tracking.bank import Estimate, Prediction, TrackerBank, TrackerConfig, _readonly
 from toolkit.tracking.fuzzy import FuzzyLambda, normalise_inputs
-from toolkit.tracking.imm import IMMState, check_transition, imm_predict, imm_predict_n, imm_update
+from toolkit.tracking.imm import IMMState, check_transition, imm_horizon, imm_predict, imm_update
 
 __all__ = ["IMMBank"]
 
@@ -59,6 +61,7 @@ class IMMBank(TrackerBank):
         self.state: IMMState | None = None
         self._history: list[np.ndarray] = []
         self.last_lambda: np.ndarray | None = None
+        self._q_of: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def mode_probabilities(self) -> np.ndarray:
@@ -68,6 +71,17 @@ class IMMBank(TrackerBank):
         return self.state.probabilities.copy()
 
     def _q(self) -> np.ndarray:
+        """``Q`` per object and mode from ``sigma2``: built once per ``sigma2`` (the step's
+        prediction and the planner's ``predict`` share it; ``sigma2`` is replaced, never
+        mutated)."""
+        hit = self._q_of
+        if hit is not None and hit[0] is self.sigma2:
+            return hit[1]
+        q = self._q_build()
+        self._q_of = (self.sigma2, q)
+        return q
+
+    def _q_build(self) -> np.ndarray:
         q = np.zeros((self.n_objects, 3, 6, 6))
         q[..., :3, :3] = self.sigma2[..., 0, None, None] * self._q_unit
         q[..., 3:, 3:] = self.sigma2[..., 1, None, None] * self._q_unit
@@ -115,8 +129,14 @@ class IMMBank(TrackerBank):
             )
         self.n_steps += 1
 
+    def _state_key(self) -> tuple[Any, ...]:
+        return (self.n_steps, self.config, self.state, self.sigma2)
+
     def estimate(self) -> Estimate:
         self._check_started()
+        return self._cached("estimate", self._estimate)
+
+    def _estimate(self) -> Estimate:
         assert self.state is not None
         comb = self.state.combined()
         pos = comb.mean[..., _POS].copy()
@@ -129,11 +149,25 @@ class IMMBank(TrackerBank):
     def predict(self, n: int) -> Prediction:
         self._check_started()
         n = self._check_n(n)
+        return self._cached(n, lambda: self._predict(n))
+
+    def _predict(self, n: int) -> Prediction:
+        """Eq. (16) by :func:`toolkit.tracking.imm.imm_horizon`: the means now, the
+        covariances when first read (a target's prediction is read for positions only)."""
         assert self.state is not None
-        means, covs, _ = imm_predict_n(
-            self.state, self.transition, self._phi, self._q(), n, self._drift
-        )
+        h = imm_horizon(self.state, self.transition, self._phi, self._q(), n, self._drift)
+        means = h.mean()
         pos = means[..., _POS].copy()
-        pcov = covs[..., _POS, :][..., :, _POS].copy()
-        _readonly(pos, pcov, means, covs)
-        return Prediction(position=pos, position_cov=pcov, mean=means, cov=covs)
+        _readonly(pos, means)
+
+        def covs() -> np.ndarray:
+            c = h.cov()
+            c.setflags(write=False)
+            return c
+
+        def position_cov() -> np.ndarray:
+            pcov = covs()[..., _POS, :][..., :, _POS].copy()
+            pcov.setflags(write=False)
+            return pcov
+
+        return Prediction(position=pos, position_cov=position_cov, mean=means, cov=covs)

@@ -1,0 +1,102 @@
+"""The fast IMM paths equal their step-by-step references bit for bit.
+
+``imm_horizon`` / ``imm_predict_n`` against ``n`` calls of :func:`imm_predict` and one
+:func:`combine` per step (the formulation of the module docstring), and the batched
+"imm-igauss" bank over ``M`` objects against ``M`` one-object banks fed the same
+measurements: equal arrays (``assert_array_equal``), not equal to a tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toolkit.tracking import kalman as K
+from toolkit.tracking import models as M
+from toolkit.tracking.bank import TrackerConfig, make_tracker
+from toolkit.tracking.imm import IMMState, imm_horizon, imm_predict, imm_predict_n
+
+TRANSITION = np.array([[0.9, 0.05, 0.05], [0.1, 0.8, 0.1], [0.05, 0.15, 0.8]])
+
+
+def _reference_predict_n(state, transition, phi, q, n_steps, drift=None):  # type: ignore[no-untyped-def]
+    means, covs, probs = [], [], []
+    s = state
+    for j in range(n_steps + 1):
+        if j:
+            s = imm_predict(s, transition, phi, q, drift)
+        c = s.combined()
+        means.append(c.mean)
+        covs.append(c.cov)
+        probs.append(s.probabilities)
+    return np.stack(means, axis=-2), np.stack(covs, axis=-3), np.stack(probs, axis=-2)
+
+
+def _random_state(rng: np.random.Generator, m: int) -> IMMState:
+    a = rng.normal(size=(m, 3, 6, 6))
+    cov = a @ a.swapaxes(-1, -2) + 0.1 * np.eye(6)
+    mu = rng.dirichlet(np.ones(3), size=m)
+    return IMMState(K.GaussianState(rng.normal(size=(m, 3, 6)) * 5.0, cov), mu)
+
+
+@pytest.mark.parametrize("m", [1, 3, 7])
+@pytest.mark.parametrize("n_steps", [0, 1, 5, 12])
+def test_horizon_equals_the_step_by_step_recursion(m: int, n_steps: int) -> None:
+    rng = np.random.default_rng(100 * m + n_steps)
+    cs = M.current_statistical(0.5, np.array([0.05, 0.5, 2.0]))
+    assert cs.u is not None
+    phi = M.block_diag_2d(cs.phi)
+    u = np.concatenate([cs.u, cs.u], axis=-1)
+    acc_of = np.array([2, 2, 2, 5, 5, 5])
+    q = rng.uniform(0.001, 0.5, size=(m, 3, 1, 1)) * M.block_diag_2d(cs.q_unit)
+
+    def drift(x0: np.ndarray) -> np.ndarray:
+        return u * x0[..., acc_of]
+
+    for d in (None, drift):
+        state = _random_state(rng, m)
+        want = _reference_predict_n(state, TRANSITION, phi, q, n_steps, d)
+        got = imm_predict_n(state, TRANSITION, phi, q, n_steps, d)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g, w)
+        h = imm_horizon(state, TRANSITION, phi, q, n_steps, d)
+        np.testing.assert_array_equal(h.mean()[..., [0, 3]], want[0][..., [0, 3]])
+        assert h.mode_covs().shape == (m, n_steps + 1, 3, 6, 6)
+
+
+def _track(zs: np.ndarray, noise: float) -> list:  # type: ignore[type-arg]
+    m = zs.shape[1]
+    cfg = TrackerConfig(model="imm-igauss")
+    bank = make_tracker(cfg, n_objects=m, dt=0.5, noise_std=noise)
+    singles = [make_tracker(cfg, n_objects=1, dt=0.5, noise_std=noise) for _ in range(m)]
+    out = []
+    for z in zs:
+        bank.step(z)
+        for i, s in enumerate(singles):
+            s.step(z[i : i + 1])
+        out.append((bank, singles))
+        p = bank.predict(5)
+        e = bank.estimate()
+        for i, s in enumerate(singles):
+            ps, es = s.predict(5), s.estimate()
+            for name in ("position", "position_cov", "mean", "cov"):
+                np.testing.assert_array_equal(getattr(p, name)[i], getattr(ps, name)[0])
+            for name in ("position", "velocity", "acceleration", "position_cov"):
+                np.testing.assert_array_equal(getattr(e, name)[i], getattr(es, name)[0])
+            np.testing.assert_array_equal(bank.sigma2[i], s.sigma2[0])  # type: ignore[attr-defined]
+            np.testing.assert_array_equal(
+                bank.mode_probabilities[i],  # type: ignore[attr-defined]
+                s.mode_probabilities[0],  # type: ignore[attr-defined]
+            )
+    return out
+
+
+@pytest.mark.parametrize("m", [2, 5])
+def test_batched_bank_equals_one_bank_per_object(m: int) -> None:
+    rng = np.random.default_rng(m)
+    t = 0.5 * np.arange(40)[:, None, None]
+    start = rng.uniform(-50, 50, size=(1, m, 2))
+    vel = rng.uniform(-2, 2, size=(1, m, 2))
+    turn = np.where(t > 10, 0.3 * (t - 10) ** 2, 0.0)
+    zs = start + vel * t + turn * rng.uniform(-1, 1, size=(1, m, 2))
+    _track(zs + rng.normal(0.0, 0.2, size=zs.shape), 0.2)
