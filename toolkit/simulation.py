@@ -164,7 +164,8 @@ def run_episode(
     sim : SimConfig, optional
         Simulator settings.
     """
-    from toolkit.tracking import TrackerConfig, make_tracker
+    from toolkit.tracking import TrackerConfig
+    from toolkit.tracking.bank import TrackerGroup
 
     if not isinstance(scenario, ScenarioSpec):
         raise TypeError(
@@ -237,12 +238,16 @@ def run_episode(
         walk = np.concatenate([np.zeros((1, M, 2)), np.cumsum(steps_, axis=0)])
 
     noise = scenario.sensor
-    target_track = make_tracker(tracker_config, n_objects=1, dt=dt, noise_std=noise.target_std)
-    obs_track: Any = (
-        make_tracker(tracker_config, n_objects=M, dt=dt, noise_std=noise.noise_std)
-        if M
-        else _EmptyTrack()
+    # One group: the "imm-igauss" bank tracks the target and the obstacles in one batched
+    # bank (bit-identical to a bank each, toolkit.tracking.TrackerGroup).
+    tracks = TrackerGroup(
+        tracker_config,
+        sizes=(1, M) if M else (1,),
+        dt=dt,
+        noise_stds=(noise.target_std, noise.noise_std) if M else (noise.target_std,),
     )
+    target_track = tracks.views[0]
+    obs_track: Any = tracks.views[1] if M else _EmptyTrack()
 
     auv = scenario.auv.initial_state
     plant.reset(auv)
@@ -268,8 +273,7 @@ def run_episode(
     t = 0.0
     z_tgt = measure(tgt0, noise.target_std, rng_tgt)
     z_obs = measure(obs0, noise.noise_std, rng_obs)
-    target_track.step(z_tgt)
-    obs_track.step(z_obs)
+    tracks.step((z_tgt, z_obs) if M else (z_tgt,))
     captured_at: float | None = None
     collided = False
     diverged: str | None = None
@@ -380,8 +384,7 @@ def run_episode(
         obs_t = _true_positions(obstacles, np.array([t]), drift, walk, dt)[:, 0]
         z_tgt = measure(tgt_t, noise.target_std, rng_tgt)
         z_obs = measure(obs_t, noise.noise_std, rng_obs)
-        target_track.step(z_tgt)
-        obs_track.step(z_obs)
+        tracks.step((z_tgt, z_obs) if M else (z_tgt,))
 
     metrics = compute_metrics(
         scenario=scenario,

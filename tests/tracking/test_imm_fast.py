@@ -100,3 +100,42 @@ def test_batched_bank_equals_one_bank_per_object(m: int) -> None:
     turn = np.where(t > 10, 0.3 * (t - 10) ** 2, 0.0)
     zs = start + vel * t + turn * rng.uniform(-1, 1, size=(1, m, 2))
     _track(zs + rng.normal(0.0, 0.2, size=zs.shape), 0.2)
+
+
+@pytest.mark.parametrize("model", ["imm-igauss", "igauss", "cv"])
+def test_group_views_equal_one_bank_per_group(model: str) -> None:
+    from toolkit.tracking.bank import TrackerGroup, TrackerView
+
+    cfg = TrackerConfig(model=model)  # type: ignore[arg-type]
+    rng = np.random.default_rng(7)
+    sizes, stds = (1, 4), (0.02, 0.3)  # the target's std below min_measurement_std
+    group = TrackerGroup(cfg, sizes=sizes, dt=0.5, noise_stds=stds)
+    assert all(isinstance(v, TrackerView) for v in group.views) == (model == "imm-igauss")
+    own = [make_tracker(cfg, n_objects=k, dt=0.5, noise_std=sd) for k, sd in zip(sizes, stds)]
+    t = 0.5 * np.arange(30)[:, None, None]
+    zs = rng.uniform(-20, 20, size=(1, 5, 2)) + rng.uniform(-1, 1, size=(1, 5, 2)) * t
+    zs = zs + rng.normal(0.0, 0.3, size=zs.shape) + np.where(t > 5, 0.2 * (t - 5) ** 2, 0.0)
+    for z in zs:
+        parts = (z[:1], z[1:])
+        group.step(parts)
+        for bank, zz in zip(own, parts):
+            bank.step(zz)
+        for view, bank in zip(group.views, own):
+            for n in (5, 3):
+                pv, pb = view.predict(n), bank.predict(n)
+                assert view.predict(n) is pv
+                for name in ("position", "mean", "position_cov", "cov"):
+                    np.testing.assert_array_equal(getattr(pv, name), getattr(pb, name))
+            ev, eb = view.estimate(), bank.estimate()
+            for name in ("position", "velocity", "acceleration", "position_cov"):
+                np.testing.assert_array_equal(getattr(ev, name), getattr(eb, name))
+                assert not getattr(ev, name).flags.writeable
+
+
+def test_group_refuses_bad_sizes() -> None:
+    from toolkit.tracking.bank import TrackerGroup
+
+    with pytest.raises(ValueError, match="sizes"):
+        TrackerGroup(TrackerConfig(model="imm-igauss"), sizes=(1, 0), dt=0.5, noise_stds=(0.1, 0.1))
+    with pytest.raises(ValueError, match="dt"):
+        TrackerGroup(TrackerConfig(model="imm-igauss"), sizes=(1,), dt=0.0, noise_stds=(0.1,))

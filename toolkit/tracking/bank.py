@@ -30,9 +30,10 @@ Conventions (documented defaults, every one a field of :class:`TrackerConfig`):
 
 from __future__ import annotations
 
+import itertools
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -45,7 +46,15 @@ from toolkit.tracking import models as M
 from toolkit.tracking.adaptive import igauss_unchecked, variance_adaptive_gauss
 from toolkit.tracking.fuzzy import FuzzyConfig, FuzzyLambda, normalise_inputs
 
-__all__ = ["Estimate", "Prediction", "TrackerBank", "TrackerConfig", "make_tracker"]
+__all__ = [
+    "Estimate",
+    "Prediction",
+    "TrackerBank",
+    "TrackerConfig",
+    "TrackerGroup",
+    "TrackerView",
+    "make_tracker",
+]
 
 ModelName = Literal["raw", "cv", "ca", "singer", "agauss", "igauss", "imm-igauss"]
 
@@ -668,3 +677,131 @@ def make_tracker(
 
         return IMMBank(config, **kw)
     return _KalmanBank(config, **kw)
+
+
+class TrackerView:
+    """Objects ``start:stop`` of a shared bank, read like a bank of their own.
+
+    :meth:`estimate` and :meth:`predict` return the shared bank's outputs sliced to these
+    objects (read-only views, cached per bank state); the shared bank is stepped by its
+    :class:`TrackerGroup`.
+    """
+
+    __slots__ = ("_bank", "_slice", "n_objects")
+
+    def __init__(self, bank: TrackerBank, start: int, stop: int) -> None:
+        self._bank = bank
+        self._slice = slice(start, stop)
+        self.n_objects = stop - start
+
+    @property
+    def config(self) -> TrackerConfig:
+        return self._bank.config
+
+    @property
+    def dt(self) -> float:
+        return self._bank.dt
+
+    def estimate(self) -> Estimate:
+        """The shared bank's :meth:`TrackerBank.estimate`, these objects only."""
+        return self._bank._cached(("view-estimate", self._slice.start), self._estimate)
+
+    def _estimate(self) -> Estimate:
+        e, sl = self._bank.estimate(), self._slice
+        return Estimate(
+            position=e.position[sl],
+            velocity=e.velocity[sl],
+            acceleration=e.acceleration[sl],
+            position_cov=e.position_cov[sl],
+        )
+
+    def predict(self, n: int) -> Prediction:
+        """The shared bank's :meth:`TrackerBank.predict`, these objects only."""
+        n = TrackerBank._check_n(n)
+        self._bank._check_started()
+        return self._bank._cached(("view-predict", self._slice.start, n), lambda: self._predict(n))
+
+    def _predict(self, n: int) -> Prediction:
+        p, sl = self._bank.predict(n), self._slice
+        return Prediction(
+            position=p.position[sl],
+            position_cov=lambda: p.position_cov[sl],
+            mean=p.mean[sl],
+            cov=lambda: p.cov[sl],
+        )
+
+
+class TrackerGroup:
+    """The trackers of an episode's object groups (the target, the obstacles) from one config.
+
+    The "imm-igauss" bank filters every object of every group in one batched bank (one
+    numpy pass per sample time instead of one per group), each object with its own group's
+    measurement noise; its outputs are bit-identical to one bank per group
+    (``tests/tracking/test_imm_fast.py``: the bank's arithmetic does not depend on the batch).
+    The other trackers' small-batch paths depend on the batch size, so they keep one bank
+    per group.
+
+    Parameters
+    ----------
+    config : TrackerConfig
+    sizes : sequence of int
+        Objects per group (each >= 1).
+    dt : float
+        Sample time (s).
+    noise_stds : sequence of float
+        Each group's measurement noise std (m).
+
+    Attributes
+    ----------
+    views : tuple
+        Per group, a :class:`TrackerView` of the shared bank or the group's own bank.
+    """
+
+    def __init__(
+        self,
+        config: TrackerConfig,
+        *,
+        sizes: Sequence[int],
+        dt: float,
+        noise_stds: Sequence[float],
+    ) -> None:
+        if len(sizes) != len(noise_stds) or any(int(k) < 1 for k in sizes):
+            raise ValueError(
+                f"sizes (each >= 1) and noise_stds must have equal lengths, got {sizes}, {noise_stds}"
+            )
+        self._shared: TrackerBank | None = None
+        if config.model == "imm-igauss":
+            from toolkit.tracking.imm_bank import IMMBank  # imports bank: kept out of module scope
+
+            total = int(sum(sizes))
+            per_object = tuple(
+                float(sd) for k, sd in zip(sizes, noise_stds, strict=True) for _ in range(k)
+            )
+            if not isinstance(dt, int | float) or not math.isfinite(dt) or dt <= 0:
+                raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+            if not all(math.isfinite(sd) and sd >= 0 for sd in per_object):
+                raise ValueError(f"noise_stds must be finite numbers >= 0, got {noise_stds}")
+            self._shared = IMMBank(
+                config,
+                n_objects=total,
+                dt=float(dt),
+                noise_std=float(noise_stds[0]),
+                object_noise_std=per_object,
+            )
+            starts = np.concatenate([[0], np.cumsum(sizes)]).tolist()
+            self.views: tuple[Any, ...] = tuple(
+                TrackerView(self._shared, a, b) for a, b in itertools.pairwise(starts)
+            )
+        else:
+            self.views = tuple(
+                make_tracker(config, n_objects=int(k), dt=dt, noise_std=float(sd))
+                for k, sd in zip(sizes, noise_stds, strict=True)
+            )
+
+    def step(self, zs: Sequence[np.ndarray]) -> None:
+        """Feed each group's measured positions ``(size, 2)`` of the next sample time."""
+        if self._shared is not None:
+            self._shared.step(np.concatenate(zs))
+        else:
+            for bank, z in zip(self.views, zs, strict=True):
+                bank.step(z)

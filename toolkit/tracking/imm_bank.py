@@ -39,9 +39,26 @@ class IMMBank(TrackerBank):
     """
 
     def __init__(
-        self, config: TrackerConfig, *, n_objects: int, dt: float, noise_std: float
+        self,
+        config: TrackerConfig,
+        *,
+        n_objects: int,
+        dt: float,
+        noise_std: float,
+        object_noise_std: tuple[float, ...] | None = None,
     ) -> None:
         super().__init__(config, n_objects=n_objects, dt=dt, noise_std=noise_std)
+        # Per object: max(std, min_measurement_std) of each (a group of banks in one, see
+        # toolkit.tracking.bank.TrackerGroup); None: measurement_std for every object.
+        self._object_std: tuple[float, ...] | None = None
+        if object_noise_std is not None:
+            if len(object_noise_std) != n_objects:
+                raise ValueError(
+                    f"object_noise_std must have {n_objects} entries, got {len(object_noise_std)}"
+                )
+            self._object_std = tuple(
+                max(float(s), config.min_measurement_std) for s in object_noise_std
+            )
         if config.mean_acceleration != "filtered":
             raise ValueError(
                 f"config.mean_acceleration {config.mean_acceleration!r} is not supported by 'imm-igauss'; "
@@ -55,7 +72,12 @@ class IMMBank(TrackerBank):
         self._u = np.concatenate([model.u, model.u], axis=-1)  # (3, 6)
         self._h = np.zeros((2, 6))
         self._h[0, 0] = self._h[1, 3] = 1.0
-        self._r = self.measurement_std**2 * np.eye(2)
+        if self._object_std is None:
+            self._r = self.measurement_std**2 * np.eye(2)
+        else:  # (M, 1, 2, 2): each object's R, broadcast over the modes
+            self._r = np.array([[sd**2 * np.eye(2)] for sd in self._object_std]).reshape(
+                n_objects, 1, 2, 2
+            )
         self._fuzzy = FuzzyLambda(config.fuzzy)
         self.sigma2 = np.full((n_objects, 3, 2), config.sigma2_init)
         self.state: IMMState | None = None
@@ -97,8 +119,18 @@ class IMMBank(TrackerBank):
             m = self.n_objects
             mean = np.zeros((m, 3, 6))
             mean[..., 0], mean[..., 3] = arr[:, None, 0], arr[:, None, 1]
-            var = [self.measurement_std**2, c.init_velocity_std**2, c.init_acceleration_std**2] * 2
-            cov = np.broadcast_to(np.diag(var), (m, 3, 6, 6)).copy()
+            if self._object_std is None:
+                var = [
+                    self.measurement_std**2,
+                    c.init_velocity_std**2,
+                    c.init_acceleration_std**2,
+                ] * 2
+                cov = np.broadcast_to(np.diag(var), (m, 3, 6, 6)).copy()
+            else:
+                cov = np.empty((m, 3, 6, 6))
+                for i, sd in enumerate(self._object_std):
+                    var = [sd**2, c.init_velocity_std**2, c.init_acceleration_std**2] * 2
+                    cov[i] = np.diag(var)
             probs = np.broadcast_to(
                 np.asarray(c.imm_initial_probabilities, dtype=float), (m, 3)
             ).copy()
