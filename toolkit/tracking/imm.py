@@ -366,11 +366,20 @@ class IMMHorizon:
         n = xs.shape[-1]
         covs = np.empty((*xs.shape, n))
         covs[..., 0, :, :, :] = p = self._cov0
+        if k == 1:
+            return covs
         phi = self._phi
         phit = phi.swapaxes(-1, -2)
+        # The spreads d d^T of every step's mixing in one pass (the means are all known):
+        # the same elementwise products as _mixed_cov's, step by step.
+        x0s = np.stack([x0 for _, x0 in self._mix], axis=-3)  # (..., K-1, j, n)
+        spreads = _outer(xs[..., :-1, None, :, :] - x0s[..., :, :, None, :])
+        nn = (*xs.shape[:-3], xs.shape[-2], xs.shape[-2], n * n)  # (..., j, i, n*n)
         for j in range(1, k):
-            wt, x0 = self._mix[j - 1]
-            p = phi @ _mixed_cov(wt, xs[..., j - 1, :, :], x0, p) @ phit
+            wt = self._mix[j - 1][0]
+            flat = (p[..., None, :, :, :] + spreads[..., j - 1, :, :, :, :]).reshape(nn)
+            p0 = (wt[..., :, None, :] @ flat)[..., 0, :]
+            p = phi @ p0.reshape((*p0.shape[:-1], n, n)) @ phit
             p += self._q
             covs[..., j, :, :, :] = p
         return covs
