@@ -271,6 +271,7 @@ def run_episode(
     max_consecutive_failures = 0
 
     t = 0.0
+    tgt_now, obs_now = tgt0, obs0
     z_tgt = measure(tgt0, noise.target_std, rng_tgt)
     z_obs = measure(obs0, noise.noise_std, rng_obs)
     tracks.step((z_tgt, z_obs) if M else (z_tgt,))
@@ -326,14 +327,14 @@ def run_episode(
         add("auv_speed", auv.v)
         add("cmd_heading_deg", np.rad2deg(float(wrap_angle(NUMPY, psi_c))))
         add("cmd_speed", v_c)
-        tp = _true_positions([scenario.target], np.array([t]), drift)[0, 0]
+        tp = tgt_now[0]  # the true positions at t, computed once (the measurement's)
         add("target_x", tp[0])
         add("target_y", tp[1])
         add("target_meas_x", z_tgt[0, 0])
         add("target_meas_y", z_tgt[0, 1])
         add("target_est_x", est_t.position[0, 0])
         add("target_est_y", est_t.position[0, 1])
-        op = _true_positions(obstacles, np.array([t]), drift, walk, dt)[:, 0]
+        op = obs_now
         for i in range(M):
             add(f"obs{i}_x", op[i, 0])
             add(f"obs{i}_y", op[i, 1])
@@ -366,11 +367,10 @@ def run_episode(
         else:
             clear = np.zeros((0, K))
         steps = k + 1
-        for j in range(K):
-            sub_t.append(float(ts[j]))
-            sub_xy.append(xy[j])
-            sub_dist_tgt.append(float(d_tgt[j]))
-            sub_clear.append(clear[:, j])
+        sub_t.extend(ts.tolist())
+        sub_xy.extend(xy)
+        sub_dist_tgt.extend(d_tgt.tolist())
+        sub_clear.extend(clear.T)
         if M and np.any(clear < 0):
             collided = True
         hit = np.nonzero(d_tgt <= scenario.capture_radius)[0]
@@ -380,10 +380,10 @@ def run_episode(
         t = (k + 1) * dt
         if captured_at is not None or (collided and stop_on_collision):
             break
-        tgt_t = _true_positions([scenario.target], np.array([t]), drift)[:, 0]
-        obs_t = _true_positions(obstacles, np.array([t]), drift, walk, dt)[:, 0]
-        z_tgt = measure(tgt_t, noise.target_std, rng_tgt)
-        z_obs = measure(obs_t, noise.noise_std, rng_obs)
+        tgt_now = _true_positions([scenario.target], np.array([t]), drift)[:, 0]
+        obs_now = _true_positions(obstacles, np.array([t]), drift, walk, dt)[:, 0]
+        z_tgt = measure(tgt_now, noise.target_std, rng_tgt)
+        z_obs = measure(obs_now, noise.noise_std, rng_obs)
         tracks.step((z_tgt, z_obs) if M else (z_tgt,))
 
     metrics = compute_metrics(
