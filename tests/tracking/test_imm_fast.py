@@ -139,3 +139,56 @@ def test_group_refuses_bad_sizes() -> None:
         TrackerGroup(TrackerConfig(model="imm-igauss"), sizes=(1, 0), dt=0.5, noise_stds=(0.1, 0.1))
     with pytest.raises(ValueError, match="dt"):
         TrackerGroup(TrackerConfig(model="imm-igauss"), sizes=(1,), dt=0.0, noise_stds=(0.1,))
+
+
+def test_horizon_first_step_equals_imm_predict() -> None:
+    rng = np.random.default_rng(11)
+    cs = M.current_statistical(0.5, np.array([0.05, 0.5, 2.0]))
+    phi = M.block_diag_2d(cs.phi)
+    q = rng.uniform(0.001, 0.5, size=(4, 3, 1, 1)) * M.block_diag_2d(cs.q_unit)
+    state = _random_state(rng, 4)
+    h = imm_horizon(state, TRANSITION, phi, q, 5)
+    one = imm_predict(state, TRANSITION, phi, q)
+    np.testing.assert_array_equal(h.mode_means[:, 1], one.modes.mean)
+    np.testing.assert_array_equal(h.mode_covs()[:, 1], one.modes.cov)
+    np.testing.assert_array_equal(h.probabilities[:, 1], one.probabilities)
+
+
+@pytest.mark.parametrize("read", ["position", "position_cov", "none"])
+def test_bank_step_reusing_the_prediction_equals_a_bank_never_asked(read: str) -> None:
+    """step() takes its IMM prediction from the planner's horizon when that was computed from
+    the same state: every output equals the one of a bank that was never asked to predict."""
+    cfg = TrackerConfig(model="imm-igauss")
+    rng = np.random.default_rng(5)
+    asked = make_tracker(cfg, n_objects=3, dt=0.5, noise_std=0.2)
+    quiet = make_tracker(cfg, n_objects=3, dt=0.5, noise_std=0.2)
+    t = 0.5 * np.arange(40)[:, None, None]
+    zs = rng.uniform(-9, 9, size=(1, 3, 2)) + rng.uniform(-1, 1, size=(1, 3, 2)) * t
+    zs = zs + np.where(t > 8, 0.4 * (t - 8) ** 2, 0.0) * rng.uniform(-1, 1, size=(1, 3, 2))
+    for z in zs + rng.normal(0.0, 0.2, size=zs.shape):
+        asked.step(z)
+        quiet.step(z)
+        if read != "none":
+            getattr(asked.predict(5), read)
+        np.testing.assert_array_equal(asked.sigma2, quiet.sigma2)  # type: ignore[attr-defined]
+        a, b = asked.state, quiet.state  # type: ignore[attr-defined]
+        np.testing.assert_array_equal(a.modes.mean, b.modes.mean)
+        np.testing.assert_array_equal(a.modes.cov, b.modes.cov)
+        np.testing.assert_array_equal(a.probabilities, b.probabilities)
+
+
+def test_bank_estimate_equals_the_combined_state() -> None:
+    cfg = TrackerConfig(model="imm-igauss")
+    rng = np.random.default_rng(9)
+    tb = make_tracker(cfg, n_objects=3, dt=0.5, noise_std=0.2)
+    for z in rng.normal(size=(12, 3, 2)).cumsum(axis=0):
+        tb.step(z)
+        est = tb.estimate()
+        comb = tb.state.combined()  # type: ignore[attr-defined]
+        np.testing.assert_array_equal(est.position, comb.mean[:, [0, 3]])
+        np.testing.assert_array_equal(est.velocity, comb.mean[:, [1, 4]])
+        np.testing.assert_array_equal(est.acceleration, comb.mean[:, [2, 5]])
+        np.testing.assert_array_equal(est.position_cov, comb.cov[:, [0, 3]][:, :, [0, 3]])
+        assert not est.position_cov.flags.writeable
+        with pytest.raises(AttributeError, match="read-only"):
+            est.position = est.position  # type: ignore[misc]

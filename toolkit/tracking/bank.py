@@ -34,7 +34,7 @@ import itertools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import FrozenInstanceError, dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -134,9 +134,11 @@ class TrackerConfig(BaseModel):
         return self
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
 class Estimate:
     """Filtered estimate of ``M`` objects at the last sample time.
+
+    Read-only. ``position_cov`` may be given as a zero-argument callable, called once, on
+    first access (most planners read positions and velocities only).
 
     Attributes
     ----------
@@ -146,10 +148,41 @@ class Estimate:
     position_cov : numpy.ndarray, shape ``(M, 2, 2)``, m^2
     """
 
+    __slots__ = ("_position_cov", "acceleration", "position", "velocity")
+
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
-    position_cov: np.ndarray
+    _position_cov: np.ndarray | Callable[[], np.ndarray]
+
+    def __init__(
+        self,
+        *,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        acceleration: np.ndarray,
+        position_cov: np.ndarray | Callable[[], np.ndarray],
+    ) -> None:
+        setattr_ = object.__setattr__
+        setattr_(self, "position", position)
+        setattr_(self, "velocity", velocity)
+        setattr_(self, "acceleration", acceleration)
+        setattr_(self, "_position_cov", position_cov)
+
+    @property
+    def position_cov(self) -> np.ndarray:
+        v = self._position_cov
+        if callable(v):
+            v = v()
+            object.__setattr__(self, "_position_cov", v)
+        return v
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # FrozenInstanceError (an AttributeError), as when Estimate was a frozen dataclass.
+        raise FrozenInstanceError(f"Estimate is read-only: cannot set {name!r}")
+
+    def __repr__(self) -> str:
+        return f"Estimate(M={self.position.shape[0]})"
 
 
 class Prediction:
@@ -712,7 +745,7 @@ class TrackerView:
             position=e.position[sl],
             velocity=e.velocity[sl],
             acceleration=e.acceleration[sl],
-            position_cov=e.position_cov[sl],
+            position_cov=lambda: e.position_cov[sl],
         )
 
     def predict(self, n: int) -> Prediction:

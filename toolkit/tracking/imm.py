@@ -360,6 +360,10 @@ class IMMHorizon:
             self._mode_covs = self._recursion()
         return self._mode_covs
 
+    def computed_mode_covs(self) -> np.ndarray | None:
+        """:meth:`mode_covs` if already computed, else None (never computes)."""
+        return self._mode_covs
+
     def _recursion(self) -> np.ndarray:
         xs = self.mode_means
         k = xs.shape[-3]

@@ -21,7 +21,14 @@ from toolkit.tracking import models as M
 from toolkit.tracking.adaptive import igauss_unchecked
 from toolkit.tracking.bank import Estimate, Prediction, TrackerBank, TrackerConfig, _readonly
 from toolkit.tracking.fuzzy import FuzzyLambda, normalise_inputs
-from toolkit.tracking.imm import IMMState, check_transition, imm_horizon, imm_predict, imm_update
+from toolkit.tracking.imm import (
+    IMMHorizon,
+    IMMState,
+    check_transition,
+    imm_horizon,
+    imm_predict,
+    imm_update,
+)
 
 __all__ = ["IMMBank"]
 
@@ -84,6 +91,9 @@ class IMMBank(TrackerBank):
         self._history: list[np.ndarray] = []
         self.last_lambda: np.ndarray | None = None
         self._q_of: tuple[np.ndarray, np.ndarray] | None = None
+        # The last prediction horizon (n >= 1) of the current state and sigma2: its first step
+        # is the next step()'s IMM prediction, the same arithmetic (see _prior).
+        self._horizon: tuple[IMMState, np.ndarray, IMMHorizon] | None = None
 
     @property
     def mode_probabilities(self) -> np.ndarray:
@@ -138,7 +148,7 @@ class IMMBank(TrackerBank):
             self._history = [mean]
             self.n_steps = 1
             return
-        prior = imm_predict(self.state, self.transition, self._phi, self._q(), self._drift)
+        prior = self._prior()
         res = imm_update(prior, arr, self._h, self._r, validate=False)
         self.state = res.state
         post = res.state.modes.mean
@@ -169,25 +179,53 @@ class IMMBank(TrackerBank):
         return self._cached("estimate", self._estimate)
 
     def _estimate(self) -> Estimate:
-        assert self.state is not None
-        comb = self.state.combined()
-        pos = comb.mean[..., _POS].copy()
-        vel = comb.mean[..., _VEL].copy()
-        acc = comb.mean[..., _ACC].copy()
-        pcov = comb.cov[..., _POS, :][..., :, _POS].copy()
-        _readonly(pos, vel, acc, pcov)
-        return Estimate(position=pos, velocity=vel, acceleration=acc, position_cov=pcov)
+        state = self.state
+        assert state is not None
+        # The combined mean as combine() computes it; the covariance when first read.
+        mean = (state.probabilities[..., None, :] @ state.modes.mean)[..., 0, :]
+        pos = mean[..., _POS].copy()
+        vel = mean[..., _VEL].copy()
+        acc = mean[..., _ACC].copy()
+        _readonly(pos, vel, acc)
+
+        def position_cov() -> np.ndarray:
+            pcov = state.combined().cov[..., _POS, :][..., :, _POS].copy()
+            pcov.setflags(write=False)
+            return pcov
+
+        return Estimate(position=pos, velocity=vel, acceleration=acc, position_cov=position_cov)
 
     def predict(self, n: int) -> Prediction:
         self._check_started()
         n = self._check_n(n)
         return self._cached(n, lambda: self._predict(n))
 
+    def _prior(self) -> IMMState:
+        """IMM steps 1-2 from the current state: the first step of the planner's prediction
+        when one was made from this state and its covariances were read (the same operations
+        on the same arrays, so bit-identical: ``tests/tracking/test_imm_fast.py``), else
+        :func:`imm_predict`."""
+        assert self.state is not None
+        hz = self._horizon
+        if hz is not None and hz[0] is self.state and hz[1] is self.sigma2:
+            h = hz[2]
+            covs = h.computed_mode_covs()
+            if covs is not None:
+                return IMMState.trusted(
+                    K.GaussianState.trusted(
+                        h.mode_means[..., 1, :, :].copy(), covs[..., 1, :, :, :].copy()
+                    ),
+                    h.probabilities[..., 1, :].copy(),
+                )
+        return imm_predict(self.state, self.transition, self._phi, self._q(), self._drift)
+
     def _predict(self, n: int) -> Prediction:
         """Eq. (16) by :func:`toolkit.tracking.imm.imm_horizon`: the means now, the
         covariances when first read (a target's prediction is read for positions only)."""
         assert self.state is not None
         h = imm_horizon(self.state, self.transition, self._phi, self._q(), n, self._drift)
+        if n >= 1:
+            self._horizon = (self.state, self.sigma2, h)
         means = h.mean()
         pos = means[..., _POS].copy()
         _readonly(pos, means)
