@@ -192,3 +192,52 @@ def test_bank_estimate_equals_the_combined_state() -> None:
         assert not est.position_cov.flags.writeable
         with pytest.raises(AttributeError, match="read-only"):
             est.position = est.position  # type: ignore[misc]
+
+
+def _reference_update(prior: IMMState, z: np.ndarray, h: np.ndarray, r: np.ndarray) -> tuple:  # type: ignore[type-arg]
+    """imm_update as first written: S^-1 by _inv_small, log det S recomputed."""
+    from toolkit.tracking.kalman import _eye, _inv_small
+
+    x, p = prior.modes.mean, prior.modes.cov
+    ht = h.swapaxes(-1, -2)
+    innov = z[..., None, :] - (h @ x[..., :, None])[..., 0]
+    pht = p @ ht
+    s = h @ pht + r
+    s_inv = _inv_small(s)
+    k = pht @ s_inv
+    x_new = x + (k @ innov[..., :, None])[..., 0]
+    a = _eye(x.shape[-1]) - k @ h
+    p_new = a @ p @ a.swapaxes(-1, -2)
+    p_new += k @ r @ k.swapaxes(-1, -2)
+    p_new += p_new.swapaxes(-1, -2).copy()
+    p_new *= 0.5
+    nis = np.add.reduce(innov * (s_inv @ innov[..., :, None])[..., 0], axis=-1)
+    logdet = np.log(s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0])
+    loglik = -0.5 * (nis + logdet + 2 * np.log(2.0 * np.pi))
+    with np.errstate(divide="ignore"):
+        logpost = np.log(prior.probabilities) + loglik
+    logpost -= np.maximum.reduce(logpost, axis=-1, keepdims=True)
+    post = np.exp(logpost)
+    post /= np.add.reduce(post, axis=-1, keepdims=True)
+    return x_new, p_new, post, innov, s, loglik
+
+
+@pytest.mark.parametrize("m", [1, 4])
+def test_update_equals_its_reference(m: int) -> None:
+    from toolkit.tracking.imm import imm_update
+
+    rng = np.random.default_rng(21 + m)
+    h = np.zeros((2, 6))
+    h[0, 0] = h[1, 3] = 1.0
+    for r in (0.04 * np.eye(2), rng.uniform(0.01, 0.2, size=(m, 1, 1, 1)) * np.eye(2)):
+        prior = _random_state(rng, m)
+        z = rng.normal(size=(m, 2)) * 5.0
+        got = imm_update(prior, z, h, r, validate=False)
+        want = _reference_update(prior, z, h, r)
+        for g, w in zip(
+            (got.state.modes.mean, got.state.modes.cov, got.state.probabilities,
+             got.innovation, got.innovation_cov, got.log_likelihood),
+            want,
+            strict=True,
+        ):  # fmt: skip
+            np.testing.assert_array_equal(g, w)

@@ -35,7 +35,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from toolkit.tracking.kalman import GaussianState, _eye, _inv_small, check_covariance
+from toolkit.tracking.kalman import _ADJ_SIGN, GaussianState, _eye, _inv_small, check_covariance
 
 __all__ = [
     "IMMHorizon",
@@ -264,7 +264,13 @@ def imm_update(prior: IMMState, z: Any, H: Any, R: Any, *, validate: bool = True
     innov = z[..., None, :] - (h @ x[..., :, None])[..., 0]  # (..., r, m)
     pht = p @ ht
     s = h @ pht + r
-    s_inv = _inv_small(s)
+    m = innov.shape[-1]
+    det = None
+    if m == 2:  # _inv_small's closed form, its determinant kept for the likelihood
+        det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+        s_inv = s[..., ::-1, ::-1].swapaxes(-1, -2) * (_ADJ_SIGN / det[..., None, None])
+    else:
+        s_inv = _inv_small(s)
     k = pht @ s_inv
     x_new = x + (k @ innov[..., :, None])[..., 0]
     a = _eye(n) - k @ h
@@ -272,12 +278,11 @@ def imm_update(prior: IMMState, z: Any, H: Any, R: Any, *, validate: bool = True
     p_new += k @ r @ k.swapaxes(-1, -2)
     p_new += p_new.swapaxes(-1, -2).copy()
     p_new *= 0.5
-    m = innov.shape[-1]
     nis = np.add.reduce(innov * (s_inv @ innov[..., :, None])[..., 0], axis=-1)
     if m == 1:
         logdet = np.log(s[..., 0, 0])
-    elif m == 2:
-        logdet = np.log(s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0])
+    elif det is not None:
+        logdet = np.log(det)
     else:
         logdet = np.linalg.slogdet(s)[1]
     loglik = -0.5 * (nis + logdet + m * np.log(2.0 * np.pi))
