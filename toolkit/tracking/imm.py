@@ -437,15 +437,27 @@ def imm_horizon(
     xs[..., 0, :, :] = x
     mus[..., 0, :] = mu
     phit = phi.swapaxes(-1, -2)
-    mixing = []
+    mixing: list[tuple[np.ndarray, np.ndarray]] = []
+    if k == 1:
+        return IMMHorizon(xs, mus, state.modes.cov, mixing, phi, q)
+    # The mode probabilities first (they depend on nothing else), then every step's mixing
+    # weights in one pass: _mixing_weights' operations, elementwise, on the stacked steps.
+    joints = []
     for j in range(1, k):
-        wt, mu = _mixing_weights(mu, transition)
+        joint = mu[..., :, None] * transition  # (..., i, j) = p_ij mu_i
+        mu = np.add.reduce(joint, axis=-2)
+        mus[..., j, :] = mu
+        joints.append(joint)
+    c_bar = mus[..., 1:, :]
+    safe = np.where(c_bar > 0, c_bar, 1.0)
+    wts = (np.stack(joints, axis=-3) / safe[..., None, :]).swapaxes(-1, -2)  # (..., K-1, j, i)
+    for j in range(1, k):
+        wt = wts[..., j - 1, :, :]
         x0 = wt @ x
         x = (x0[..., None, :] @ phit)[..., 0, :]
         if drift is not None:
             x = x + drift(x0)
         xs[..., j, :, :] = x
-        mus[..., j, :] = mu
         mixing.append((wt, x0))
     return IMMHorizon(xs, mus, state.modes.cov, mixing, phi, q)
 
