@@ -12,6 +12,8 @@ acceleration ``a_bar`` of each mode is the acceleration of its mixed initial con
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from toolkit.tracking import kalman as K
@@ -19,7 +21,14 @@ from toolkit.tracking import models as M
 from toolkit.tracking.adaptive import igauss_unchecked
 from toolkit.tracking.bank import Estimate, Prediction, TrackerBank, TrackerConfig, _readonly
 from toolkit.tracking.fuzzy import FuzzyLambda, normalise_inputs
-from toolkit.tracking.imm import IMMState, check_transition, imm_predict, imm_predict_n, imm_update
+from toolkit.tracking.imm import (
+    IMMHorizon,
+    IMMState,
+    check_transition,
+    imm_horizon,
+    imm_predict,
+    imm_update,
+)
 
 __all__ = ["IMMBank"]
 
@@ -37,9 +46,26 @@ class IMMBank(TrackerBank):
     """
 
     def __init__(
-        self, config: TrackerConfig, *, n_objects: int, dt: float, noise_std: float
+        self,
+        config: TrackerConfig,
+        *,
+        n_objects: int,
+        dt: float,
+        noise_std: float,
+        object_noise_std: tuple[float, ...] | None = None,
     ) -> None:
         super().__init__(config, n_objects=n_objects, dt=dt, noise_std=noise_std)
+        # Per object: max(std, min_measurement_std) of each (a group of banks in one, see
+        # toolkit.tracking.bank.TrackerGroup); None: measurement_std for every object.
+        self._object_std: tuple[float, ...] | None = None
+        if object_noise_std is not None:
+            if len(object_noise_std) != n_objects:
+                raise ValueError(
+                    f"object_noise_std must have {n_objects} entries, got {len(object_noise_std)}"
+                )
+            self._object_std = tuple(
+                max(float(s), config.min_measurement_std) for s in object_noise_std
+            )
         if config.mean_acceleration != "filtered":
             raise ValueError(
                 f"config.mean_acceleration {config.mean_acceleration!r} is not supported by 'imm-igauss'; "
@@ -53,12 +79,21 @@ class IMMBank(TrackerBank):
         self._u = np.concatenate([model.u, model.u], axis=-1)  # (3, 6)
         self._h = np.zeros((2, 6))
         self._h[0, 0] = self._h[1, 3] = 1.0
-        self._r = self.measurement_std**2 * np.eye(2)
+        if self._object_std is None:
+            self._r = self.measurement_std**2 * np.eye(2)
+        else:  # (M, 1, 2, 2): each object's R, broadcast over the modes
+            self._r = np.array([[sd**2 * np.eye(2)] for sd in self._object_std]).reshape(
+                n_objects, 1, 2, 2
+            )
         self._fuzzy = FuzzyLambda(config.fuzzy)
         self.sigma2 = np.full((n_objects, 3, 2), config.sigma2_init)
         self.state: IMMState | None = None
         self._history: list[np.ndarray] = []
         self.last_lambda: np.ndarray | None = None
+        self._q_of: tuple[np.ndarray, np.ndarray] | None = None
+        # The last prediction horizon (n >= 1) of the current state and sigma2: its first step
+        # is the next step()'s IMM prediction, the same arithmetic (see _prior).
+        self._horizon: tuple[IMMState, np.ndarray, IMMHorizon] | None = None
 
     @property
     def mode_probabilities(self) -> np.ndarray:
@@ -68,6 +103,17 @@ class IMMBank(TrackerBank):
         return self.state.probabilities.copy()
 
     def _q(self) -> np.ndarray:
+        """``Q`` per object and mode from ``sigma2``: built once per ``sigma2`` (the step's
+        prediction and the planner's ``predict`` share it; ``sigma2`` is replaced, never
+        mutated)."""
+        hit = self._q_of
+        if hit is not None and hit[0] is self.sigma2:
+            return hit[1]
+        q = self._q_build()
+        self._q_of = (self.sigma2, q)
+        return q
+
+    def _q_build(self) -> np.ndarray:
         q = np.zeros((self.n_objects, 3, 6, 6))
         q[..., :3, :3] = self.sigma2[..., 0, None, None] * self._q_unit
         q[..., 3:, 3:] = self.sigma2[..., 1, None, None] * self._q_unit
@@ -83,8 +129,18 @@ class IMMBank(TrackerBank):
             m = self.n_objects
             mean = np.zeros((m, 3, 6))
             mean[..., 0], mean[..., 3] = arr[:, None, 0], arr[:, None, 1]
-            var = [self.measurement_std**2, c.init_velocity_std**2, c.init_acceleration_std**2] * 2
-            cov = np.broadcast_to(np.diag(var), (m, 3, 6, 6)).copy()
+            if self._object_std is None:
+                var = [
+                    self.measurement_std**2,
+                    c.init_velocity_std**2,
+                    c.init_acceleration_std**2,
+                ] * 2
+                cov = np.broadcast_to(np.diag(var), (m, 3, 6, 6)).copy()
+            else:
+                cov = np.empty((m, 3, 6, 6))
+                for i, sd in enumerate(self._object_std):
+                    var = [sd**2, c.init_velocity_std**2, c.init_acceleration_std**2] * 2
+                    cov[i] = np.diag(var)
             probs = np.broadcast_to(
                 np.asarray(c.imm_initial_probabilities, dtype=float), (m, 3)
             ).copy()
@@ -92,7 +148,7 @@ class IMMBank(TrackerBank):
             self._history = [mean]
             self.n_steps = 1
             return
-        prior = imm_predict(self.state, self.transition, self._phi, self._q(), self._drift)
+        prior = self._prior()
         res = imm_update(prior, arr, self._h, self._r, validate=False)
         self.state = res.state
         post = res.state.modes.mean
@@ -115,25 +171,73 @@ class IMMBank(TrackerBank):
             )
         self.n_steps += 1
 
+    def _state_key(self) -> tuple[Any, ...]:
+        return (self.n_steps, self.config, self.state, self.sigma2)
+
     def estimate(self) -> Estimate:
         self._check_started()
-        assert self.state is not None
-        comb = self.state.combined()
-        pos = comb.mean[..., _POS].copy()
-        vel = comb.mean[..., _VEL].copy()
-        acc = comb.mean[..., _ACC].copy()
-        pcov = comb.cov[..., _POS, :][..., :, _POS].copy()
-        _readonly(pos, vel, acc, pcov)
-        return Estimate(position=pos, velocity=vel, acceleration=acc, position_cov=pcov)
+        return self._cached("estimate", self._estimate)
+
+    def _estimate(self) -> Estimate:
+        state = self.state
+        assert state is not None
+        # The combined mean as combine() computes it; the covariance when first read.
+        mean = (state.probabilities[..., None, :] @ state.modes.mean)[..., 0, :]
+        pos = mean[..., _POS].copy()
+        vel = mean[..., _VEL].copy()
+        acc = mean[..., _ACC].copy()
+        _readonly(pos, vel, acc)
+
+        def position_cov() -> np.ndarray:
+            pcov = state.combined().cov[..., _POS, :][..., :, _POS].copy()
+            pcov.setflags(write=False)
+            return pcov
+
+        return Estimate(position=pos, velocity=vel, acceleration=acc, position_cov=position_cov)
 
     def predict(self, n: int) -> Prediction:
         self._check_started()
         n = self._check_n(n)
+        return self._cached(n, lambda: self._predict(n))
+
+    def _prior(self) -> IMMState:
+        """IMM steps 1-2 from the current state: the first step of the planner's prediction
+        when one was made from this state and its covariances were read (the same operations
+        on the same arrays, so bit-identical: ``tests/tracking/test_imm_fast.py``), else
+        :func:`imm_predict`."""
         assert self.state is not None
-        means, covs, _ = imm_predict_n(
-            self.state, self.transition, self._phi, self._q(), n, self._drift
-        )
+        hz = self._horizon
+        if hz is not None and hz[0] is self.state and hz[1] is self.sigma2:
+            h = hz[2]
+            covs = h.computed_mode_covs()
+            if covs is not None:
+                return IMMState.trusted(
+                    K.GaussianState.trusted(
+                        h.mode_means[..., 1, :, :].copy(), covs[..., 1, :, :, :].copy()
+                    ),
+                    h.probabilities[..., 1, :].copy(),
+                )
+        return imm_predict(self.state, self.transition, self._phi, self._q(), self._drift)
+
+    def _predict(self, n: int) -> Prediction:
+        """Eq. (16) by :func:`toolkit.tracking.imm.imm_horizon`: the means now, the
+        covariances when first read (a target's prediction is read for positions only)."""
+        assert self.state is not None
+        h = imm_horizon(self.state, self.transition, self._phi, self._q(), n, self._drift)
+        if n >= 1:
+            self._horizon = (self.state, self.sigma2, h)
+        means = h.mean()
         pos = means[..., _POS].copy()
-        pcov = covs[..., _POS, :][..., :, _POS].copy()
-        _readonly(pos, pcov, means, covs)
-        return Prediction(position=pos, position_cov=pcov, mean=means, cov=covs)
+        _readonly(pos, means)
+
+        def covs() -> np.ndarray:
+            c = h.cov()
+            c.setflags(write=False)
+            return c
+
+        def position_cov() -> np.ndarray:
+            pcov = covs()[..., _POS, :][..., :, _POS].copy()
+            pcov.setflags(write=False)
+            return pcov
+
+        return Prediction(position=pos, position_cov=position_cov, mean=means, cov=covs)
