@@ -244,8 +244,33 @@ class ReadingSet(BaseModel):
 
 
 # --------------------------------------------------------------------------- derived speed
-@functools.lru_cache(maxsize=64)
+#: ``(scenario, paper_time) -> speed`` found in this process (or handed to it by a parent,
+#: :func:`seed_derived_speeds`): each search runs about ten TAPF episodes.
+_DERIVED: dict[tuple[str, float], float] = {}
+
+
+def derived_speeds() -> dict[tuple[str, float], float]:
+    """The derived speeds this process knows (a copy), for :func:`seed_derived_speeds`."""
+    return dict(_DERIVED)
+
+
+def seed_derived_speeds(known: Mapping[tuple[str, float], float]) -> None:
+    """Take speeds another process derived (a sweep's worker from its parent) instead of
+    searching again: the search is deterministic, so the values are the ones it would find."""
+    _DERIVED.update({(str(s), float(t)): float(v) for (s, t), v in known.items()})
+
+
 def derived_speed(scenario: str, paper_time: float) -> float:
+    """The AUV speed (m/s) the paper's TAPF time implies (:func:`_derived_speed`), searched once
+    per process."""
+    key = (scenario, float(paper_time))
+    v = _DERIVED.get(key)
+    if v is None:
+        v = _DERIVED[key] = _derived_speed(scenario, paper_time)
+    return v
+
+
+def _derived_speed(scenario: str, paper_time: float) -> float:
     """The AUV speed (m/s) the paper's TAPF time implies, by one rule for every scenario.
 
     The constant speed ``V`` at which TAPF with attraction only (``k_rep = 0``: pure

@@ -34,7 +34,7 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 from studies.lifeline import sigint_deferred
-from studies.sweep.tasks import Task, run_task_safe
+from studies.sweep.tasks import Task, run_task_safe, seed_warm_state, warm_state
 from toolkit.errors import ConfigError
 
 EXECUTORS = ("serial", "process", "dask")
@@ -82,6 +82,7 @@ def run_pinned(task: Task) -> Result:
 #: Modules a forkserver imports once, before forking the workers: the episode code with the
 #: planners, which each worker would otherwise import again on its first episode.
 PRELOAD = (
+    "studies.sweep.executors",
     "studies.sweep.tasks",
     "studies.episodes",
     "studies.factory",
@@ -124,6 +125,16 @@ def _start_forkserver_quietly() -> None:
         signal.signal(signal.SIGINT, old)
 
 
+def _worker_start(root_pid: int, warm: dict[str, Any]) -> None:
+    """A pool worker's initializer: die with the parent, ignore Ctrl-C
+    (:func:`studies.lifeline.worker_init`), and take what the parent already worked out for
+    these tasks (:func:`studies.sweep.tasks.warm_state`) instead of working it out again."""
+    from studies.lifeline import worker_init
+
+    worker_init(root_pid)
+    seed_warm_state(warm)
+
+
 def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     """The process executor: a window of tasks submitted to the pool; the calling process runs
     tasks itself until the pool's first result arrives.
@@ -136,19 +147,21 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    from studies.lifeline import end_processes, worker_init
+    from studies.lifeline import end_processes
 
     solves = any(t.solver for t in tasks)
     ctx = _context(multiprocessing, PRELOAD + PRELOAD_SOLVERS if solves else PRELOAD)
     if ctx.get_start_method() == "forkserver":
-        _start_forkserver_quietly()
+        _start_forkserver_quietly()  # it imports the episode code meanwhile
+    # Worked out once here, handed to every worker (each would otherwise redo it).
+    warm = warm_state(tasks)
     before = set(multiprocessing.active_children())
     # Workers die with this process (kill -9 included) and leave Ctrl-C to it.
     pool = ProcessPoolExecutor(
         max_workers=min(workers, len(tasks)),
         mp_context=ctx,
-        initializer=worker_init,
-        initargs=(os.getpid(),),
+        initializer=_worker_start,
+        initargs=(os.getpid(), warm),
     )
     # A bounded window of submitted tasks: an interrupted sweep leaves little queued work.
     window = 4 * workers

@@ -148,6 +148,43 @@ def run_task_safe(task: Task) -> tuple[str, dict[str, Any] | None, str | None]:
         return task.task_key, None, f"{type(exc).__name__}: {first}"
 
 
+def warm_state(tasks: Sequence[Task]) -> dict[str, Any]:
+    """What this process works out once for ``tasks`` and a fresh worker would work out again:
+    the derived AUV speeds of the tasks' readings (each a Brent search over about ten TAPF
+    episodes, ``studies.reproduce.readings.derived_speed``), searched here if not known yet.
+
+    Plain data, for :func:`seed_warm_state` in each worker of a process pool (the serial
+    executor does the same search once, in its one process). The values are the ones a worker
+    would find (the search is deterministic), so rows do not change.
+    """
+    from studies.spec import reading_set
+
+    seen: set[tuple[str, str]] = set()
+    for t in tasks:
+        if t.reading == "none" or (t.reading, t.scenario) in seen:
+            continue
+        seen.add((t.reading, t.scenario))
+        try:
+            rs = reading_set(t.reading)
+            if rs is not None:
+                rs.scenario_overrides(t.scenario)
+        except Exception:  # noqa: BLE001 - the task itself fails with it and records why
+            continue
+    if not seen:
+        return {}
+    from studies.reproduce.readings import derived_speeds
+
+    return {"derived_speeds": derived_speeds()}
+
+
+def seed_warm_state(state: dict[str, Any]) -> None:
+    """Take the :func:`warm_state` of a parent process (in a worker, before its first task)."""
+    if state.get("derived_speeds"):
+        from studies.reproduce.readings import seed_derived_speeds
+
+        seed_derived_speeds(state["derived_speeds"])
+
+
 def settings_tasks(
     settings: Settings, episodes: Sequence[tuple[str, int]], *, variant: str = "run"
 ) -> list[Task]:

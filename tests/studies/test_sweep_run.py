@@ -383,3 +383,31 @@ def test_throughput_benchmark_reports_the_contract_fields():
     assert r["episodes_per_s_serial"] > 0 and r["episodes_per_s_process"] > 0
     assert r["projected_10000_episodes_s"] > r["episodes"] * r["ours_ms"] / 1e3
     assert set(r["planners"]) == set(BASELINES)
+
+
+def test_workers_take_the_parents_derived_speeds_instead_of_searching_again(
+    tmp_path: Path, monkeypatch
+):
+    """The primary reading's AUV speed of paper-s4 comes from a Brent search over TAPF episodes
+    (~0.5 CPU-s): a pool worker seeded with the parent's :func:`warm_state` runs its tasks
+    without searching, and gets the parent's rows."""
+    from studies.reproduce import readings
+    from studies.sweep.executors import _worker_start
+    from studies.sweep.tasks import run_task, warm_state
+
+    tasks = expand_tasks(_study(tmp_path / "w.parquet"))
+    assert {t.reading for t in tasks} == {"primary"}
+    warm = warm_state(tasks)
+    assert any(s == "paper-s4" for s, _ in warm["derived_speeds"])
+    rows = [run_task(t) for t in tasks]
+    # A fresh worker: nothing derived yet, and a search would fail the test.
+    monkeypatch.setattr(readings, "_DERIVED", {})
+
+    def no_search(*_a, **_k):
+        raise AssertionError("derived_speed searched again in the worker")
+
+    monkeypatch.setattr(readings, "_derived_speed", no_search)
+    monkeypatch.setattr("studies.lifeline.worker_init", lambda *_a: None)
+    _worker_start(os.getpid(), warm)
+    assert _strip([run_task(t) for t in tasks]) == _strip(rows)
+    assert warm_state([t for t in tasks if t.reading == "none"]) == {}
