@@ -168,7 +168,7 @@ def warm_state(tasks: Sequence[Task]) -> dict[str, Any]:
             rs = reading_set(t.reading)
             if rs is not None:
                 rs.scenario_overrides(t.scenario)
-        except Exception:  # noqa: BLE001 - the task itself fails with it and records why
+        except Exception:  # the task itself fails with it and records why
             continue
     if not seen:
         return {}
