@@ -186,7 +186,7 @@ def sequence_hessian(graph: Any, smooth: bool) -> SequenceHessian:
     su = ca.vertcat(s_sym, u_sym)
     stage = ca.Function(
         "stage",
-        [s_sym, u_sym, lam],
+        [s_sym, u_sym, lam, graph.p],  # p: the vehicle's speed limit is a parameter
         [f_expr, ca.jacobian(f_expr, s_sym), ca.jacobian(f_expr, u_sym),
          ca.densify(ca.hessian(ca.dot(lam, f_expr), su)[0])],
     )  # fmt: skip
@@ -197,7 +197,7 @@ def sequence_hessian(graph: Any, smooth: bool) -> SequenceHessian:
     s_k = s0
     lam0 = ca.SX.zeros(NS)
     for k in range(n):
-        f_k, a_k, b_k, _ = stage(s_k, u[NU * k : NU * k + NU], lam0)
+        f_k, a_k, b_k, _ = stage(s_k, u[NU * k : NU * k + NU], lam0, graph.p)
         states.append(f_k)
         jac_s.append(a_k)
         jac_u.append(b_k)
@@ -228,7 +228,7 @@ def sequence_hessian(graph: Any, smooth: bool) -> SequenceHessian:
     blocks = []
     s_prev = s0
     for k in range(n):
-        _, _, _, g_k = stage(s_prev, u[NU * k : NU * k + NU], lam_of[k + 1])
+        _, _, _, g_k = stage(s_prev, u[NU * k : NU * k + NU], lam_of[k + 1], graph.p)
         blocks.append(ca.vec(g_k.T))  # row-major 6 x 6
         s_prev = states[k]
     # Substitute the trajectory values into Phi's derivatives.

@@ -94,13 +94,8 @@ class OptiPeer:
         self.LO = opti.parameter(d)
         self.HI = opti.parameter(d)
         # The same parameter vector as the compiled cost, here as MX slices.
-        data, weights, eps, beta = layout.unpack(self.P)
         ctx0 = problem.context
-        vals = {
-            f.name: getattr(ctx0, f.name) if f.metadata.get("structure") else data.get(f.name)
-            for f in dataclasses.fields(ctx0)
-        }
-        ctx = type(ctx0)(**vals)
+        ctx, weights, eps, beta = layout.context(ctx0, self.P)
         bk = CasadiSingle()
         settings = Settings.of(problem.cost.smoothed(True), eps=eps, beta=beta)
         traj = PARAMETERISATIONS[problem.decision.kind].predict(bk, self.X.T, ctx)

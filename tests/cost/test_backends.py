@@ -122,6 +122,47 @@ def test_compiled_cost_is_shared_by_every_problem_of_a_structure():
     assert _problem(cost_preset("paper"), DecisionConfig()).structure_key != prob.structure_key
 
 
+@pytest.mark.parametrize("kind", ["potential-field", "direct", "sequence"])
+def test_auvs_that_differ_in_speeds_share_one_compiled_cost(kind):
+    """A family's encounters differ in the AUV's cruise and top speed: both are parameters of the
+    compiled cost (the top speed is the rollout's speed clip), so all share one structure; the
+    lags and the yaw-rate limit shape the graph (another structure)."""
+    base = VehicleParams(max_yaw_rate=0.6)
+    decision = DecisionConfig(kind=kind)
+    prob = _problem(cost_preset("default"), decision, params=base)
+    compiled = prob.compile()
+    built = build_count()
+    fast = VehicleParams(max_yaw_rate=0.6, cruise_speed=1.7, max_speed=2.6, fov=2.5)
+    other = _problem(cost_preset("default"), decision, params=fast)
+    assert other.structure_key == prob.structure_key and other.compile() is compiled
+    # Commands above the slower AUV's top speed: the clip differs, and the kernel follows it.
+    hi = other.bounds[1]
+    X = _points(other, np.random.default_rng(2), k=30)
+    assert hi.max() > 2.0 and (X > 2.0).any()
+    np.testing.assert_allclose(_compiled(other, X), other.evaluate(X), rtol=1e-9)
+    slow = _problem(cost_preset("default"), decision, params=base)
+    assert not np.allclose(other.evaluate(X), slow.evaluate(X))
+    value = other.value_and_grad(X[0])[0]
+    assert value == pytest.approx(float(other.evaluate(X[:1])[0]), rel=1e-12)
+    assert build_count() == built
+    from solvers import _compiled as kernels
+
+    try:
+        kernel = kernels.kernel_for(prob)
+    except kernels.CompileUnavailable:
+        kernel = None
+    if kernel is not None:  # one C kernel, the speed limit in p
+        assert kernels.kernel_for(other) is kernel
+        np.testing.assert_allclose(
+            kernels.compiled_problem(other).evaluate(X), other.evaluate(X), rtol=1e-9
+        )
+    for lag in ({"tau_v": 2.0}, {"tau_psi": 0.5}, {"max_yaw_rate": 0.4}):
+        changed = VehicleParams(**{"max_yaw_rate": 0.6, **lag})
+        assert _problem(cost_preset("default"), decision, params=changed).structure_key != (
+            prob.structure_key
+        )
+
+
 def test_smooth_variant_shares_the_context_and_switches_the_penalties():
     prob = _problem(cost_preset("default"), DecisionConfig())
     smooth = prob.smooth_variant()
@@ -208,10 +249,12 @@ def test_parameters_are_the_raveled_fields_weights_and_numbers(name):
         want = np.concatenate(
             [np.ravel(getattr(ctx, f)) for f, _ in lay.arrays]
             + [np.array([getattr(ctx, f) for f in lay.scalars]
+                        + [getattr(ctx.params, f) for f in ("cruise_speed", "max_speed", "fov")]
                         + [getattr(cost.weights, f) for f in lay.weights]
                         + [cost.smooth_eps, cost.softplus_beta], dtype=np.float64)],
             dtype=np.float64,
         )  # fmt: skip
+        assert lay.vehicle == tuple(("params", f) for f in ("cruise_speed", "max_speed", "fov"))
         got = lay.pack(ctx, cost)
         assert got.dtype == np.float64 and got.shape == (lay.n_p,)
         assert got.tobytes() == want.tobytes()

@@ -8,12 +8,16 @@ parameter ``p``. Everything that is a number of the step or of the configuration
 * the context's data fields (every field not marked :data:`~toolkit.cost.context.STRUCTURE`:
   AUV state, zone centres and radii, the ``d1`` of Eq. 21, the mask, target, field-of-view
   window, potential-field vectors), arrays raveled in C order, then the scalars;
+* the vehicle's ``cruise_speed``, ``max_speed`` (the rollout's speed clip) and ``fov``
+  (:data:`VEHICLE_DATA`);
 * the weights of the active terms, then ``smooth_eps`` and ``softplus_beta``.
 
 The **structure key** (:attr:`toolkit.cost.AvoidanceProblem.structure_key`) holds only what
 changes the graph: the parameterisation, the sizes and prediction model of the context (its
-``STRUCTURE`` fields), the term choices (penalties, clearance, smooth) and which terms are
-active. A tuning trial that changes weights (or anything outside the cost) therefore reuses the
+``STRUCTURE`` fields; of the vehicle parameters only the lags ``tau_v``, ``tau_psi`` and the
+yaw-rate limit, :data:`VEHICLE_STRUCTURE`), the term choices (penalties, clearance, smooth) and
+which terms are active. A tuning trial that changes weights (or anything outside the cost), and
+the encounters of a family, whose AUVs differ in cruise and top speed only, therefore reuse the
 compiled cost and every function and kernel built from it; :func:`build_count` counts the
 graphs built in this process.
 
@@ -39,12 +43,16 @@ from toolkit.cost.config import CostConfig
 from toolkit.cost.context import CostContext
 from toolkit.cost.parameterisation import PARAMETERISATIONS, Trajectory
 from toolkit.cost.terms import Settings, Term, convex_outer, total_cost
+from toolkit.vehicle import VehicleParams
 
 if TYPE_CHECKING:
     from toolkit.optim import CompiledForm
 
 __all__ = [
+    "VEHICLE_DATA",
+    "VEHICLE_STRUCTURE",
     "CompiledCost",
+    "GraphVehicle",
     "ParameterLayout",
     "Piece",
     "build_count",
@@ -63,6 +71,36 @@ _BUILDS = [0]
 def build_count() -> int:
     """Compiled costs (CasADi graphs) built in this process so far (monotone)."""
     return _BUILDS[0]
+
+
+#: The :class:`~toolkit.vehicle.VehicleParams` that fix the graph: the Eq. (1) rollout's lags
+#: and yaw-rate limit (the speed lag's decay ``exp(-t / tau_v)`` at the quadrature nodes is one
+#: of the graph's constant tables, computed when it is built).
+VEHICLE_STRUCTURE = ("tau_v", "tau_psi", "max_yaw_rate")
+#: The vehicle parameters that are numbers of ``p``: the rollout's speed clip ``max_speed``, and
+#: ``cruise_speed`` and ``fov`` for a term that reads them (the stock terms do not: the Eq. 3
+#: window is context data, computed from ``fov`` by ``build_context``).
+VEHICLE_DATA = ("cruise_speed", "max_speed", "fov")
+
+
+@dataclass(frozen=True)
+class GraphVehicle:
+    """The vehicle parameters as the compiled cost reads them: the structure's lags as numbers
+    (:data:`VEHICLE_STRUCTURE`), the others slices of ``p`` (:data:`VEHICLE_DATA`)."""
+
+    cruise_speed: Any
+    max_speed: Any
+    tau_v: float
+    tau_psi: float
+    max_yaw_rate: float
+    fov: Any
+
+
+def _structure_value(v: Any) -> Any:
+    """A structural field's value in the key (vehicle parameters: :data:`VEHICLE_STRUCTURE`)."""
+    if isinstance(v, VehicleParams):
+        return ("vehicle", *(getattr(v, n) for n in VEHICLE_STRUCTURE))
+    return v
 
 
 _FIELDS: dict[Any, tuple[tuple[str, ...], tuple[str, ...]]] = {}
@@ -97,7 +135,7 @@ def structure_key(kind: str, ctx: CostContext, cfg: CostConfig, terms: list[Term
     return (
         kind,
         type(ctx).__qualname__,
-        tuple(getattr(ctx, n) for n in structural),
+        tuple(_structure_value(getattr(ctx, n)) for n in structural),
         tuple(shapes),
         Settings.choices(cfg),
         tuple(t.name for t in terms),
@@ -114,8 +152,11 @@ class ParameterLayout:
         Array data fields, each raveled in C order, in this order, from index 0.
     scalars : tuple of str
         Scalar data fields, after the arrays.
+    vehicle : tuple of str
+        ``(field, name)`` of each vehicle parameter in ``p`` (:data:`VEHICLE_DATA` of the
+        context's :class:`~toolkit.vehicle.VehicleParams` field), after the scalars.
     weights : tuple of str
-        Weights of the active terms, after the scalars; then ``smooth_eps``, ``softplus_beta``.
+        Weights of the active terms, after the vehicle; then ``smooth_eps``, ``softplus_beta``.
     n_p : int
         Length of ``p``.
     """
@@ -124,10 +165,11 @@ class ParameterLayout:
     scalars: tuple[str, ...]
     weights: tuple[str, ...]
     n_p: int
+    vehicle: tuple[tuple[str, str], ...] = ()
 
     @classmethod
     def of(cls, ctx: CostContext, terms: list[Term]) -> ParameterLayout:
-        _, data = _fields(type(ctx))
+        structural, data = _fields(type(ctx))
         arrays, scalars = [], []
         for name in data:
             v = getattr(ctx, name)
@@ -138,8 +180,20 @@ class ParameterLayout:
                 scalars.append(name)
             else:
                 arrays.append((name, tuple(int(s) for s in shape)))
-        n_p = sum(int(np.prod(s, dtype=int)) for _, s in arrays) + len(scalars) + len(terms) + 2
-        return cls(tuple(arrays), tuple(scalars), tuple(t.name for t in terms), n_p)
+        vehicle = tuple(
+            (name, n)
+            for name in structural
+            if isinstance(getattr(ctx, name), VehicleParams)
+            for n in VEHICLE_DATA
+        )
+        n_p = (
+            sum(int(np.prod(s, dtype=int)) for _, s in arrays)
+            + len(scalars)
+            + len(vehicle)
+            + len(terms)
+            + 2
+        )
+        return cls(tuple(arrays), tuple(scalars), tuple(t.name for t in terms), n_p, vehicle)
 
     def pack(self, ctx: CostContext, cfg: CostConfig) -> np.ndarray:
         """``p`` of a context and a configuration, shape ``(n_p,)``, float64."""
@@ -147,6 +201,7 @@ class ParameterLayout:
             np.asarray(getattr(ctx, name), dtype=np.float64).ravel() for name, _ in self.arrays
         ]
         tail = [getattr(ctx, name) for name in self.scalars]
+        tail += [getattr(getattr(ctx, f), n) for f, n in self.vehicle]
         w = cfg.weights
         tail += [getattr(w, name) for name in self.weights]
         tail += [cfg.smooth_eps, cfg.softplus_beta]
@@ -156,8 +211,24 @@ class ParameterLayout:
             raise ValueError(f"ParameterLayout.pack: {out.shape[0]} numbers for n_p={self.n_p}")
         return out
 
+    def context(self, ctx: CostContext, p: Any) -> tuple[CostContext, dict[str, Any], Any, Any]:
+        """A context like ``ctx`` whose data are slices of the symbol ``p`` (structure fields
+        kept; vehicle parameters a :class:`GraphVehicle`), and the weights, ``eps``, ``beta``."""
+        data, weights, eps, beta = self.unpack(p)
+        structural, data_names = _fields(type(ctx))
+        values: dict[str, Any] = {n: getattr(ctx, n) for n in structural}
+        for f in dict.fromkeys(f for f, _ in self.vehicle):
+            real = getattr(ctx, f)
+            values[f] = GraphVehicle(
+                **{n: getattr(real, n) for n in VEHICLE_STRUCTURE},
+                **{n: data[f"{f}.{n}"] for g, n in self.vehicle if g == f},
+            )
+        values.update({n: data.get(n) for n in data_names})
+        return type(ctx)(**values), weights, eps, beta
+
     def unpack(self, p: Any) -> tuple[dict[str, Any], dict[str, Any], Any, Any]:
-        """The symbolic data fields, weights, ``eps`` and ``beta`` as slices of ``p``."""
+        """The symbolic data fields (vehicle parameters as ``"field.name"``), weights, ``eps``
+        and ``beta`` as slices of ``p``."""
         import casadi as ca
 
         fields: dict[str, Any] = {}
@@ -172,6 +243,9 @@ class ParameterLayout:
             k += size
         for name in self.scalars:
             fields[name] = p[k]
+            k += 1
+        for f, name in self.vehicle:
+            fields[f"{f}.{name}"] = p[k]
             k += 1
         weights = {}
         for name in self.weights:
@@ -254,11 +328,7 @@ class CompiledCost:
         self.dim = int(self.param.dim(ctx))
         self.x = ca.SX.sym("x", self.dim)
         self.p = ca.SX.sym("p", self.layout.n_p)
-        data, self.weights, self.eps, self.beta = self.layout.unpack(self.p)
-        structural, data_names = _fields(type(ctx))
-        values = {n: getattr(ctx, n) for n in structural}
-        values.update({n: data.get(n) for n in data_names})
-        self.ctx = type(ctx)(**values)
+        self.ctx, self.weights, self.eps, self.beta = self.layout.context(ctx, self.p)
         self.bk = CasadiSingle()
         self.traj = self.param.predict(self.bk, self.x.T, self.ctx)
         self._fns: dict[Hashable, Any] = {}
