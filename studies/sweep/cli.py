@@ -89,6 +89,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         quiet=args.quiet or args.json,
         prune=args.prune,
+        prefetch=("scipy.stats",),  # the summary's intervals
     )
     summary = summarize(
         res.rows, variant_order=[v.name for v in study.variants], baseline=study.baseline

@@ -30,7 +30,7 @@ from __future__ import annotations
 import contextlib
 import os
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from studies.lifeline import sigint_deferred
@@ -55,8 +55,15 @@ def iter_results(
     executor: str = "serial",
     workers: int | None = None,
     scheduler: str | None = None,
+    idle: Callable[[], None] | None = None,
 ) -> Iterator[Result]:
-    """Run ``tasks``; yield ``(task_key, row or None, error or None)`` as each finishes."""
+    """Run ``tasks``; yield ``(task_key, row or None, error or None)`` as each finishes.
+
+    ``idle`` is called once, in this process, when the process executor leaves the episodes to
+    its workers and this process would only wait for them: work the caller needs after the run
+    (imports for the consolidation and the summary) then overlaps the episodes instead of
+    following them on one core while the others stand idle.
+    """
     if executor not in EXECUTORS:
         raise ConfigError("--executor", "executor", executor, f"known: {', '.join(EXECUTORS)}")
     if workers is not None and workers < 1:
@@ -69,7 +76,7 @@ def iter_results(
         for t in tasks:
             yield run_task_safe(t)
     elif executor == "process":
-        yield from _process(tasks, workers or default_workers())
+        yield from _process(tasks, workers or default_workers(), idle)
     else:
         yield from _dask(tasks, workers or default_workers(), scheduler)
 
@@ -135,7 +142,9 @@ def _worker_start(root_pid: int, warm: dict[str, Any]) -> None:
     seed_warm_state(warm)
 
 
-def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
+def _process(
+    tasks: Sequence[Task], workers: int, idle: Callable[[], None] | None = None
+) -> Iterator[Result]:
     """The process executor: a window of tasks submitted to the pool; the calling process runs
     tasks itself until the pool's first result arrives.
 
@@ -178,6 +187,8 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
             if mine is None:
                 break
             yield run_task_safe(mine)
+        if idle is not None and pending:
+            idle()  # the workers run the episodes; this process prepares the end of the run
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:

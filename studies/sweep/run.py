@@ -58,6 +58,27 @@ def _provenance(
     }
 
 
+#: Modules the end of a run imports (the Parquet consolidation, ``studies.sweep.store``).
+END_MODULES = ("pyarrow.parquet",)
+
+
+def _import_for_the_end(modules: tuple[str, ...]) -> Any:
+    """``idle`` of :func:`studies.sweep.executors.iter_results`: import ``modules`` while the
+    workers run the episodes (Ctrl-C held back until an import is done: scipy's array-API layer
+    must not be interrupted half-imported, :func:`studies.lifeline.preload_scipy`)."""
+
+    def run() -> None:
+        import importlib
+
+        from studies.lifeline import sigint_deferred
+
+        for name in modules:
+            with sigint_deferred():
+                importlib.import_module(name)
+
+    return run
+
+
 def _progress(total: int, initial: int, quiet: bool) -> Any:
     from tqdm import tqdm
 
@@ -81,6 +102,7 @@ def run_study(
     quiet: bool = False,
     prune: bool = False,
     tasks: list[Task] | None = None,
+    prefetch: tuple[str, ...] = (),
 ) -> StudyRun:
     """Run every task of ``study`` not already in its result store.
 
@@ -92,6 +114,10 @@ def run_study(
     ``tasks`` replaces the study's grid (:func:`expand_tasks`) with tasks built elsewhere
     (e.g. one scenario override per task, as ``auvoa reproduce --search`` needs); the study
     then only names the store and the provenance.
+
+    ``prefetch`` names modules the caller needs after the run (``auvoa compare``: the summary's
+    ``scipy.stats``); with the process executor they are imported while the workers run the
+    episodes, with the store's own (:data:`END_MODULES`), instead of after the last one.
     """
     tasks = expand_tasks(study) if tasks is None else list(tasks)
     by_key = {t.task_key: t for t in tasks}
@@ -136,7 +162,11 @@ def run_study(
             ok = False
             try:
                 for key, row, err in iter_results(
-                    todo, executor=executor, workers=workers, scheduler=scheduler
+                    todo,
+                    executor=executor,
+                    workers=workers,
+                    scheduler=scheduler,
+                    idle=_import_for_the_end(END_MODULES + tuple(prefetch)),
                 ):
                     if row is not None:
                         store.append(key, row=row)

@@ -411,3 +411,26 @@ def test_workers_take_the_parents_derived_speeds_instead_of_searching_again(
     _worker_start(os.getpid(), warm)
     assert _strip([run_task(t) for t in tasks]) == _strip(rows)
     assert warm_state([t for t in tasks if t.reading == "none"]) == {}
+
+
+def test_the_parent_prepares_the_end_of_the_run_while_the_workers_run(tmp_path: Path):
+    """``idle`` runs once, in this process, while results are still to come (the summary's and
+    the consolidation's imports overlap the episodes instead of following them)."""
+    from studies.sweep.executors import iter_results
+
+    tasks = expand_tasks(_study(tmp_path / "i.parquet"))
+    for executor in ("serial", "process"):
+        seen: list[str] = []
+        calls: list[int] = []
+
+        def idle(calls=calls, seen=seen):
+            calls.append(len(seen))
+
+        for key, row, err in iter_results(tasks, executor=executor, workers=1, idle=idle):
+            assert err is None and row is not None
+            seen.append(key)
+        assert sorted(seen) == sorted(t.task_key for t in tasks)
+        if executor == "serial":
+            assert calls == []  # nothing to overlap with
+        else:
+            assert len(calls) == 1 and calls[0] < len(tasks)
