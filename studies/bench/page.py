@@ -65,7 +65,8 @@ def scaling_figure(sc: dict[str, Any]) -> bytes:
 BREAKDOWN = {
     "planner_scd": "planner step: SCD (Algorithm 1)",
     "planner_problem": "planner step: building the step's problem",
-    "planner_solve": "planner step: the solve (SA; an episode's first builds its cost kernel)",
+    "planner_cost_build": "planner step: compiled-cost builds (graph, C kernel; once a structure)",
+    "planner_solve": "planner step: the solve (SA)",
     "planner_other": "planner step: the rest (predictions, fields, command)",
     "tracking": "tracker updates (target and obstacles)",
     "plant": "true vehicle over the step (plant)",
@@ -81,7 +82,8 @@ def throughput_section(tp: dict[str, Any]) -> str:
     out = [
         "\n### Episode throughput\n",
         f"SCD-SAPF + SA on the families ({', '.join(tp['families'])}), {tp['episodes']} "
-        f"episodes a run, {tp['workers']} workers: "
+        "episodes a run, fresh encounters for each pair of runs (family seeds "
+        f"{', '.join(str(x) for x in tp.get('family_seeds', []))}), {tp['workers']} workers: "
         f"{_f(tp['episodes_per_s_serial'], '.2f')} episodes/s serial, "
         f"{_f(tp['episodes_per_s_process'], '.2f')} with the process executor "
         f"({_f(tp['speedup'], '.2f')}x; CPU per episode "

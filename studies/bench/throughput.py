@@ -5,7 +5,11 @@
   quick: 2 each), run by :func:`studies.sweep.run.run_study` exactly as ``auvoa compare``
   runs them (results journaled, Parquet consolidation, the process pool started), alternating
   serial, process, process, serial (quick: serial, process), each into a fresh store; a serial
-  run starts with this process's compiled-cost caches emptied, as cold as a worker.
+  run starts with this process's compiled-cost caches emptied, as cold as a worker. The
+  encounters are fresh: each pair of runs draws its own (family seeds 1, 2, ...; the warm-up
+  episode is from seed 0), so a run meets encounters no earlier run of the benchmark met, as a
+  10,000-episode study does, and the order (serial first in the first pair, process first in
+  the second) gives both executors the first meeting equally often.
   ``ours_ms`` is the process executor's wall time per episode, the peer the serial
   executor's; ``speedup = serial / process`` (target 1.8 on two workers). Beside it:
 
@@ -19,7 +23,8 @@
     DWA, SB-MPC) on the same families (5 encounters each, one seed; quick: 1);
   - ``breakdown_ms``: where an SCD-SAPF episode's time goes (milliseconds an episode, from an
     instrumented serial pass over 20 episodes; quick: 4): the planner step split into SCD
-    (``detect``), problem build, solve and the rest of the step; the tracker updates; the
+    (``detect``), problem build, the compiled cost's builds (graph, C source and kernel, once
+    per structure in a process: ``planner_cost_build``), solve and the rest of the step; the tracker updates; the
     plant; the rest of the simulation loop (observations, rows, sub-samples); the metrics; the
     episode's set-up (scenario, planner, validation); and the store, from the serial runs: the
     journal appends per episode and the final Parquet consolidation per run.
@@ -47,15 +52,17 @@ BASELINES = ("tapf", "vo", "dwa", "sbmpc")
 SPEEDUP_TARGET = 1.8
 PROJECTED_EPISODES = 10_000
 PROJECTED_TARGET_S = 600.0
+#: Family seed of the breakdown's encounters (after the runs' 1, 2: fresh ones too).
+BREAKDOWN_SEED = 3
 
 
-def _study(out: Path, planner: str, count: int) -> Any:
+def _study(out: Path, planner: str, count: int, seed: int = 0) -> Any:
     from studies.sweep.config import resolve_study
 
     raw = {
         "name": "bench-throughput",
         "planners": [planner],
-        "scenarios": [f"family:{f}/count={count}/seed=0" for f in FAMILIES],
+        "scenarios": [f"family:{f}/count={count}/seed={seed}" for f in FAMILIES],
         "seeds": 1,
     }
     return resolve_study(raw, source="bench", out=str(out))
@@ -147,7 +154,8 @@ def _measure(
     run_task(expand_tasks(_study(d / f"{planner}-warm.parquet", planner, count))[0])
     runs: dict[str, list[dict[str, Any]]] = {"serial": [], "process": []}
     for i, ex in enumerate(order):
-        study = _study(d / f"{planner}-{i}-{ex}.parquet", planner, count)
+        # Fresh encounters for each pair of runs (module docstring).
+        study = _study(d / f"{planner}-{i}-{ex}.parquet", planner, count, 1 + i // 2)
         runs[ex].append(_run(study, ex, workers if ex == "process" else None))
     out: dict[str, Any] = {}
     for ex, rs in runs.items():
@@ -168,6 +176,7 @@ def _measure(
 
 def _breakdown(episodes: int) -> dict[str, float]:
     """Milliseconds an SCD-SAPF episode spends in each part (instrumented, serial)."""
+    import solvers._compiled as kernels_mod
     import studies.factory as factory_mod
     import toolkit.planners.scd_sapf as scd_mod
     import toolkit.simulation as sim_mod
@@ -179,7 +188,7 @@ def _breakdown(episodes: int) -> dict[str, float]:
     acc: dict[str, float] = defaultdict(float)
     count = max(1, episodes // len(FAMILIES))
     with tempfile.TemporaryDirectory(prefix="auvoa-bench-") as tmp:
-        tasks = expand_tasks(_study(Path(tmp) / "b.parquet", "scd-sapf", count))
+        tasks = expand_tasks(_study(Path(tmp) / "b.parquet", "scd-sapf", count, BREAKDOWN_SEED))
     run_task(tasks[0])  # imports and kernels
 
     def timed_planner(make: Any) -> Any:
@@ -212,6 +221,7 @@ def _breakdown(episodes: int) -> dict[str, float]:
         # both looked up at call time.
         (factory_mod, "make_planner", timed_planner),
         (sim_mod, "run_episode", _timer(acc, "run_episode")),
+        (kernels_mod, "_build", _timer(acc, "planner_cost_build")),
         (scd_mod, "detect", _timer(acc, "planner_scd")),
         (scd_mod, "build_problem", _timer(acc, "planner_problem")),
         (sim_mod, "compute_metrics", _timer(acc, "metrics")),
@@ -233,7 +243,8 @@ def _breakdown(episodes: int) -> dict[str, float]:
     parts = {
         "planner_scd": acc["planner_scd"],
         "planner_problem": acc["planner_problem"],
-        "planner_solve": acc["planner_solve"],
+        "planner_cost_build": acc["planner_cost_build"],
+        "planner_solve": acc["planner_solve"] - acc["planner_cost_build"],
         "planner_other": step - acc["planner_scd"] - acc["planner_problem"] - acc["planner_solve"],
         "tracking": acc["tracking"],
         "plant": acc["plant"],
@@ -290,6 +301,7 @@ def bench_throughput(quick: bool) -> dict[str, Any]:
         "episodes": n,
         "workers": workers,
         "runs_each": len(order) // 2,
+        "family_seeds": sorted({1 + i // 2 for i in range(len(order))}),
         "episodes_per_s_serial": 1e3 / s["ms"],
         "episodes_per_s_process": 1e3 / p["ms"],
         "projected_10000_episodes_s": projected,
