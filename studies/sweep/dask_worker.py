@@ -36,13 +36,22 @@ def preload(by: str) -> None:
 
 
 class PreloadEpisodeCode(WorkerPlugin):
-    """Imports the episode code on each worker when it joins the cluster."""
+    """Imports the episode code on each worker when it joins the cluster, and hands it what
+    the client already worked out for the tasks (``warm``:
+    :func:`studies.sweep.tasks.warm_state`, e.g. the readings' derived speeds)."""
 
     name = "auvoa-preload-episode-code"
+
+    def __init__(self, warm: dict[str, Any] | None = None) -> None:
+        self.warm = dict(warm or {})
 
     def setup(self, worker: Any) -> None:
         quiet_cleanup()
         preload("plugin")
+        if self.warm:
+            from studies.sweep.tasks import seed_warm_state
+
+            seed_warm_state(self.warm)
 
 
 def dask_setup(worker: Any) -> None:

@@ -289,7 +289,7 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
     try:
         from studies.sweep.dask_worker import PreloadEpisodeCode
 
-        client.register_plugin(PreloadEpisodeCode())
+        client.register_plugin(PreloadEpisodeCode(warm_state(tasks)))
         _check_code(client, scheduler)
         futures = {
             client.submit(run_pinned, t, key=f"auvoa-{t.task_key}", pure=False): t.task_key
