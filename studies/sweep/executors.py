@@ -86,22 +86,44 @@ def run_pinned(task: Task) -> Result:
     return run_task_safe(task)
 
 
-#: Modules a forkserver imports once, before forking the workers: the episode code with the
-#: planners, which each worker would otherwise import again on its first episode.
+#: Modules a forkserver imports once, before forking the workers: the episode code, which each
+#: worker would otherwise import again on its first episode (the lazily imported parts too:
+#: the run spec and the readings, the scenario families, the IMM bank, numpy's generators).
 PRELOAD = (
     "studies.sweep.executors",
     "studies.sweep.tasks",
     "studies.episodes",
     "studies.factory",
+    "studies.spec",
+    "studies.reproduce.readings",
+    "numpy.random",
+    "numpy.ma",
     "toolkit.simulation",
     "toolkit.tracking",
+    "toolkit.tracking.imm_bank",
     "toolkit.planners",
+    "toolkit.scenarios.families",
+    "toolkit.scenarios.imazu",
+    "toolkit.scenarios.static_field",
     "toolkit.cost",
     "toolkit.collision",
 )
-#: Added to :data:`PRELOAD` when a task names a solver: the solvers with SciPy and CasADi
-#: (~0.4 CPU-s a worker on its first episode; a study of TAPF alone never imports them).
-PRELOAD_SOLVERS = ("solvers",)
+#: Added to :data:`PRELOAD` when a task names a solver: the solvers with SciPy and CasADi and
+#: the compiled evaluator (~0.5 CPU-s a worker on its first episode; a study of TAPF alone
+#: never imports them).
+PRELOAD_SOLVERS = ("solvers", "solvers._compiled", "casadi")
+
+
+def preload_for(tasks: Sequence[Task]) -> tuple[str, ...]:
+    """:data:`PRELOAD`, the modules of the tasks' planners and, if a task names a solver,
+    :data:`PRELOAD_SOLVERS`. (A forkserver keeps the list it started with: a later pool of
+    this process whose tasks need more imports them in each worker.)"""
+    from studies.factory import PLANNERS
+
+    planners = tuple(
+        dict.fromkeys(PLANNERS[t.planner].module for t in tasks if t.planner in PLANNERS)
+    )
+    return PRELOAD + planners + (PRELOAD_SOLVERS if any(t.solver for t in tasks) else ())
 
 
 def _context(multiprocessing: Any, preload: Sequence[str] = PRELOAD) -> Any:
@@ -158,8 +180,7 @@ def _process(
 
     from studies.lifeline import end_processes
 
-    solves = any(t.solver for t in tasks)
-    ctx = _context(multiprocessing, PRELOAD + PRELOAD_SOLVERS if solves else PRELOAD)
+    ctx = _context(multiprocessing, preload_for(tasks))
     if ctx.get_start_method() == "forkserver":
         _start_forkserver_quietly()  # it imports the episode code meanwhile
     # Worked out once here, handed to every worker (each would otherwise redo it).
