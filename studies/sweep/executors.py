@@ -30,11 +30,11 @@ from __future__ import annotations
 import contextlib
 import os
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from studies.lifeline import sigint_deferred
-from studies.sweep.tasks import Task, run_task_safe
+from studies.sweep.tasks import Task, run_task_safe, seed_warm_state, warm_state
 from toolkit.errors import ConfigError
 
 EXECUTORS = ("serial", "process", "dask")
@@ -55,8 +55,15 @@ def iter_results(
     executor: str = "serial",
     workers: int | None = None,
     scheduler: str | None = None,
+    idle: Callable[[], None] | None = None,
 ) -> Iterator[Result]:
-    """Run ``tasks``; yield ``(task_key, row or None, error or None)`` as each finishes."""
+    """Run ``tasks``; yield ``(task_key, row or None, error or None)`` as each finishes.
+
+    ``idle`` is called once, in this process, when the process executor leaves the episodes to
+    its workers and this process would only wait for them: work the caller needs after the run
+    (imports for the consolidation and the summary) then overlaps the episodes instead of
+    following them on one core while the others stand idle.
+    """
     if executor not in EXECUTORS:
         raise ConfigError("--executor", "executor", executor, f"known: {', '.join(EXECUTORS)}")
     if workers is not None and workers < 1:
@@ -69,7 +76,7 @@ def iter_results(
         for t in tasks:
             yield run_task_safe(t)
     elif executor == "process":
-        yield from _process(tasks, workers or default_workers())
+        yield from _process(tasks, workers or default_workers(), idle)
     else:
         yield from _dask(tasks, workers or default_workers(), scheduler)
 
@@ -79,21 +86,44 @@ def run_pinned(task: Task) -> Result:
     return run_task_safe(task)
 
 
-#: Modules a forkserver imports once, before forking the workers: the episode code with the
-#: planners, which each worker would otherwise import again on its first episode.
+#: Modules a forkserver imports once, before forking the workers: the episode code, which each
+#: worker would otherwise import again on its first episode (the lazily imported parts too:
+#: the run spec and the readings, the scenario families, the IMM bank, numpy's generators).
 PRELOAD = (
+    "studies.sweep.executors",
     "studies.sweep.tasks",
     "studies.episodes",
     "studies.factory",
+    "studies.spec",
+    "studies.reproduce.readings",
+    "numpy.random",
+    "numpy.ma",
     "toolkit.simulation",
     "toolkit.tracking",
+    "toolkit.tracking.imm_bank",
     "toolkit.planners",
+    "toolkit.scenarios.families",
+    "toolkit.scenarios.imazu",
+    "toolkit.scenarios.static_field",
     "toolkit.cost",
     "toolkit.collision",
 )
-#: Added to :data:`PRELOAD` when a task names a solver: the solvers with SciPy and CasADi
-#: (~0.4 CPU-s a worker on its first episode; a study of TAPF alone never imports them).
-PRELOAD_SOLVERS = ("solvers",)
+#: Added to :data:`PRELOAD` when a task names a solver: the solvers with SciPy and CasADi and
+#: the compiled evaluator (~0.5 CPU-s a worker on its first episode; a study of TAPF alone
+#: never imports them).
+PRELOAD_SOLVERS = ("solvers", "solvers._compiled", "casadi")
+
+
+def preload_for(tasks: Sequence[Task]) -> tuple[str, ...]:
+    """:data:`PRELOAD`, the modules of the tasks' planners and, if a task names a solver,
+    :data:`PRELOAD_SOLVERS`. (A forkserver keeps the list it started with: a later pool of
+    this process whose tasks need more imports them in each worker.)"""
+    from studies.factory import PLANNERS
+
+    planners = tuple(
+        dict.fromkeys(PLANNERS[t.planner].module for t in tasks if t.planner in PLANNERS)
+    )
+    return PRELOAD + planners + (PRELOAD_SOLVERS if any(t.solver for t in tasks) else ())
 
 
 def _context(multiprocessing: Any, preload: Sequence[str] = PRELOAD) -> Any:
@@ -124,7 +154,19 @@ def _start_forkserver_quietly() -> None:
         signal.signal(signal.SIGINT, old)
 
 
-def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
+def _worker_start(root_pid: int, warm: dict[str, Any]) -> None:
+    """A pool worker's initializer: die with the parent, ignore Ctrl-C
+    (:func:`studies.lifeline.worker_init`), and take what the parent already worked out for
+    these tasks (:func:`studies.sweep.tasks.warm_state`) instead of working it out again."""
+    from studies.lifeline import worker_init
+
+    worker_init(root_pid)
+    seed_warm_state(warm)
+
+
+def _process(
+    tasks: Sequence[Task], workers: int, idle: Callable[[], None] | None = None
+) -> Iterator[Result]:
     """The process executor: a window of tasks submitted to the pool; the calling process runs
     tasks itself until the pool's first result arrives.
 
@@ -136,19 +178,20 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    from studies.lifeline import end_processes, worker_init
+    from studies.lifeline import end_processes
 
-    solves = any(t.solver for t in tasks)
-    ctx = _context(multiprocessing, PRELOAD + PRELOAD_SOLVERS if solves else PRELOAD)
+    ctx = _context(multiprocessing, preload_for(tasks))
     if ctx.get_start_method() == "forkserver":
-        _start_forkserver_quietly()
+        _start_forkserver_quietly()  # it imports the episode code meanwhile
+    # Worked out once here, handed to every worker (each would otherwise redo it).
+    warm = warm_state(tasks)
     before = set(multiprocessing.active_children())
     # Workers die with this process (kill -9 included) and leave Ctrl-C to it.
     pool = ProcessPoolExecutor(
         max_workers=min(workers, len(tasks)),
         mp_context=ctx,
-        initializer=worker_init,
-        initargs=(os.getpid(),),
+        initializer=_worker_start,
+        initargs=(os.getpid(), warm),
     )
     # A bounded window of submitted tasks: an interrupted sweep leaves little queued work.
     window = 4 * workers
@@ -165,6 +208,8 @@ def _process(tasks: Sequence[Task], workers: int) -> Iterator[Result]:
             if mine is None:
                 break
             yield run_task_safe(mine)
+        if idle is not None and pending:
+            idle()  # the workers run the episodes; this process prepares the end of the run
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
@@ -265,7 +310,7 @@ def _dask(tasks: Sequence[Task], workers: int, scheduler: str | None) -> Iterato
     try:
         from studies.sweep.dask_worker import PreloadEpisodeCode
 
-        client.register_plugin(PreloadEpisodeCode())
+        client.register_plugin(PreloadEpisodeCode(warm_state(tasks)))
         _check_code(client, scheduler)
         futures = {
             client.submit(run_pinned, t, key=f"auvoa-{t.task_key}", pure=False): t.task_key
