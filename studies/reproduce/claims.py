@@ -327,7 +327,7 @@ CI_PCT = f"{rules.CI_LEVEL:.0%}"
 def section42_claims(cells: Mapping[tuple[str, str], Mapping[str, np.ndarray]]) -> list[Claim]:
     """Claims 5-7: the paper's I-Gauss (+ IMM) bands (R-numeric over cells) and ordering
     (R-order-seeds), from per-seed cells."""
-    from studies.section42.page import _better_counts
+    from studies.section42.page import _better_counts, band_cells
     from studies.section42.study import COMPARED, LABELS, ME_BAND, MOTIONS, RMSE_BAND
 
     model = "imm-igauss"
@@ -336,14 +336,7 @@ def section42_claims(cells: Mapping[tuple[str, str], Mapping[str, np.ndarray]]) 
         ("s42-rmse-band", "rmse", RMSE_BAND, "I-Gauss RMSE of x and y within [0, 1]", [0, 1]),
         ("s42-me-band", "me", ME_BAND, "I-Gauss ME of x and y within [-0.1, 0.1]", [-0.1, 0.1]),
     ):
-        per_cell, worst, where = [], -math.inf, ""
-        for mid in MOTIONS:
-            for a, axn in enumerate("xy"):
-                mean, lo, hi = rules.t_interval(list(cells[(mid, model)][key][:, a]))
-                per_cell.append(rules.numeric(mean, lo, hi, tuple(band), 0.0))
-                dev = max(abs(lo), abs(hi)) if key == "me" else hi
-                if dev > worst:
-                    worst, where = dev, f"{mean:.3f} [{lo:.3f}, {hi:.3f}] m in {mid} {axn}"
+        per_cell, where = band_cells(cells, model, key, tuple(band))  # type: ignore[arg-type]
         k, n = sum(x == "reproduced" for x in per_cell), len(per_cell)
         vals = [float(np.mean(cells[(mid, model)][key][:, a])) for mid in MOTIONS for a in (0, 1)]
         extreme = max(vals, key=abs) if key == "me" else max(vals)

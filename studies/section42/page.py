@@ -100,33 +100,36 @@ def _results_table(cells: Cells, motions: tuple[str, ...], models: tuple[str, ..
     return markdown_table(head, rows)
 
 
-def _band_check(
+def band_cells(
     cells: Cells, model: str, key: str, band: tuple[float, float]
-) -> tuple[int, int, float, str]:
-    """Band claim over the motion-axis cells of one model.
+) -> tuple[list[str], str]:
+    """R-numeric (``studies.reproduce.rules``) per motion-axis cell of one model's band claim.
 
-    Returns ``(cells whose mean over seeds lies inside, number of cells, fraction of single
-    runs inside, the worst mean with its cell)``. The paper reports one run per motion; the
-    mean is the expected run, the run fraction how often one run lands inside.
+    Returns the per-cell verdicts (the cell's 95 % Student-t interval of the mean over seeds
+    against ``band``) and the widest cell as text. The reproduction's claims
+    (:func:`studies.reproduce.claims.section42_claims`) and this page's verdict table both call
+    this, so the two cannot judge a band differently; ``rules.cells`` combines the cells.
     """
-    inside, runs, n_runs, worst, where = 0, 0, 0, -math.inf, ""
+    from studies.reproduce import rules
+
+    per_cell, worst, where = [], -math.inf, ""
     for mid in MOTIONS:
-        for a, ax in enumerate("xy"):
-            x = cells[(mid, model)][key][:, a]
-            m = float(np.mean(x))
-            inside += band[0] <= m <= band[1]
-            runs += int(np.sum((band[0] <= x) & (x <= band[1])))
-            n_runs += x.size
-            dev = abs(m) if key == "me" else m
+        for a, axn in enumerate("xy"):
+            mean, lo, hi = rules.t_interval(list(cells[(mid, model)][key][:, a]))
+            per_cell.append(rules.numeric(mean, lo, hi, band, 0.0))
+            dev = max(abs(lo), abs(hi)) if key == "me" else hi
             if dev > worst:
-                worst, where = dev, f"{m:.3f} m in {mid} {ax}"
-    return inside, 2 * len(MOTIONS), runs / n_runs, where
+                worst, where = dev, f"{mean:.3f} [{lo:.3f}, {hi:.3f}] m in {mid} {axn}"
+    return per_cell, where
 
 
-def _band_verdict(inside: int, total: int, run_fraction: float) -> str:
-    if inside == total and run_fraction >= 0.95:
-        return "reproduced"
-    return "partly" if inside > 0 else "not reproduced"
+def _mean_inside(cells: Cells, model: str, key: str, band: tuple[float, float]) -> int:
+    """Motion-axis cells whose mean over seeds lies inside ``band`` (a description, not a rule)."""
+    return sum(
+        band[0] <= float(np.mean(cells[(mid, model)][key][:, a])) <= band[1]
+        for mid in MOTIONS
+        for a in (0, 1)
+    )
 
 
 def _paired(cells: Cells, a: str, b: str, mid: str, axis: int) -> tuple[float, float, float]:
@@ -145,21 +148,17 @@ def _better_counts(cells: Cells, model: str, other: str) -> tuple[int, int, int]
     return better, worse, n - better - worse
 
 
-def _verdict(hits: int, total: int, reversed_: int = 0) -> str:
-    """Better-than verdict: any significantly reversed cell is "not reproduced"."""
-    if reversed_:
-        return "not reproduced"
-    return "reproduced" if hits == total else ("partly" if hits > 0 else "not reproduced")
-
-
 def _claim_verdicts(cells: Cells, model: str) -> tuple[str, str, str]:
-    """Verdicts of the three claims (RMSE band, ME band, better than CV/CA/adaptive Gauss)."""
+    """Verdicts of the three claims (RMSE band, ME band, better than CV/CA/adaptive Gauss) by
+    the reproduction's rules (R-numeric over cells, R-order-seeds)."""
+    from studies.reproduce import rules
+
     wins = sum(_better_counts(cells, model, o)[0] for o in COMPARED)
     losses = sum(_better_counts(cells, model, o)[1] for o in COMPARED)
     return (
-        _band_verdict(*_band_check(cells, model, "rmse", RMSE_BAND)[:3]),
-        _band_verdict(*_band_check(cells, model, "me", ME_BAND)[:3]),
-        _verdict(wins, 2 * len(MOTIONS) * len(COMPARED), losses),
+        rules.cells(band_cells(cells, model, "rmse", RMSE_BAND)[0]),
+        rules.cells(band_cells(cells, model, "me", ME_BAND)[0]),
+        rules.order_seeds(wins, losses, 2 * len(MOTIONS) * len(COMPARED)),
     )
 
 
@@ -177,21 +176,26 @@ def _readings_table(readings: dict[str, Cells]) -> str:
 
 
 def _verdicts(cells: Cells) -> str:
+    """The verdict table: the reproduction's rules (R-numeric over cells, R-order-seeds), the
+    same calls as :func:`studies.reproduce.claims.section42_claims`."""
+    from studies.reproduce import rules
+
     rows = []
     for model in PROPOSED:
         for key, band, claim in (
             ("rmse", RMSE_BAND, "RMSE in x and y within [0, 1]"),
             ("me", ME_BAND, "ME in x and y within [-0.1, 0.1]"),
         ):
-            k, n, frac, worst = _band_check(cells, model, key, band)
-            what = "largest mean" if key == "rmse" else "largest mean in absolute value"
+            per_cell, widest = band_cells(cells, model, key, band)
+            k, n = sum(v == "reproduced" for v in per_cell), len(per_cell)
             rows.append(
                 [
                     LABELS[model],
                     claim,
-                    f"mean over seeds inside in {k}/{n} motion-axis cells, {what} {worst}; "
-                    f"single runs inside: {100 * frac:.0f} %",
-                    f"**{_band_verdict(k, n, frac)}**",
+                    f"95 % interval of the mean over seeds inside in {k}/{n} motion-axis cells "
+                    f"(widest {widest}); mean inside in "
+                    f"{_mean_inside(cells, model, key, band)}/{n}",
+                    f"**{rules.cells(per_cell)}**",
                 ]
             )
         parts, hits, total, short, losses = [], 0, 0, [], 0
@@ -212,7 +216,7 @@ def _verdicts(cells: Cells) -> str:
                 LABELS[model],
                 "lower RMSE than CV, CA and adaptive Gauss",
                 "; ".join(parts) + f" (of {2 * len(MOTIONS)} motion-axis cells each)" + reason,
-                f"**{_verdict(hits, total, losses)}**",
+                f"**{rules.order_seeds(hits, losses, total)}**",
             ]
         )
     return markdown_table(
@@ -402,13 +406,15 @@ def reproduce_page(out_dir: Path, *, quick: bool, reading: Any = None) -> tuple[
     p.append("## Verdicts\n")
     p.append(
         f"Scored: the {HORIZON}-step prediction (the Kalman filter's own prediction, A27) after "
-        f"a {WARMUP_S:g} s warm-up, Tables 6-7 read as continuous motion. A band claim is "
-        "**reproduced** when the mean over seeds lies inside the band in every motion-axis cell "
-        "and at least 95 % of the single runs (the paper shows one run per motion) do, "
-        "**partly** when the mean lies inside in some cells. One model is better than another "
-        "in a cell when the paired 95 % interval of the RMSE difference over the same seeds "
-        "lies below 0; the comparison claim is reproduced when I-Gauss is better in every cell "
-        "against each of CV, CA and adaptive Gauss, partly when in some.\n"
+        f"a {WARMUP_S:g} s warm-up, Tables 6-7 read as continuous motion. The verdicts follow the reproduction's pre-registered "
+        "rules ([Verdict rules](rules.md), the same calls as the claims page): a band claim "
+        "(R-numeric over cells) is **reproduced** when the 95 % Student-t interval of the mean "
+        "over seeds lies inside the band in every motion-axis cell, **partly** when it does in "
+        "some, **not reproduced** in none. One model is better than another in a cell when the "
+        "paired 95 % interval of the RMSE difference over the same seeds lies below 0; the "
+        "comparison claim (R-order-seeds) is not reproduced when any cell is significantly "
+        "reversed, reproduced when I-Gauss is better in every cell against each of CV, CA and "
+        "adaptive Gauss, else partly.\n"
     )
     p.append(_verdicts(cells))
     readings = {
@@ -548,7 +554,7 @@ def reproduce_page(out_dir: Path, *, quick: bool, reading: Any = None) -> tuple[
     )
     p.append(f"### Prediction horizon N = {HORIZON_N} steps ({HORIZON_N * setup1.dt:g} s)\n")
     p.append(_compact_table(n5, MOTIONS))
-    k5 = sum(_band_check(n5, m, "rmse", RMSE_BAND)[0] for m in PROPOSED)
+    k5 = sum(_mean_inside(n5, m, "rmse", RMSE_BAND) for m in PROPOSED)
     wins5 = {(m, o): _better_counts(n5, m, o)[0] for m in PROPOSED for o in COMPARED}
     p.append(
         f"\nI-Gauss cells with the mean RMSE inside [0, 1]: {k5} of {2 * 2 * len(MOTIONS)} "

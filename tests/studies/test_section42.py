@@ -191,8 +191,26 @@ def test_adaptive_models_record_their_variance_and_the_floor():
 @pytest.fixture(scope="module")
 def page(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
     out = tmp_path_factory.mktemp("repro")
-    text, _ = reproduce_page(out, quick=True)
+    text, cells = reproduce_page(out, quick=True)
+    _CELLS["quick"] = cells
     return text, out
+
+
+_CELLS: dict[str, object] = {}
+
+
+def test_page_verdicts_are_the_claims_verdicts(page: tuple[str, Path]):
+    """The page's verdict table and the reproduction's claims judge by the same rules (the
+    page once kept its own copy of an older band rule, so the two could disagree)."""
+    from studies.reproduce.claims import section42_claims
+
+    text, _ = page
+    claims = {c.id: c.verdict for c in section42_claims(_CELLS["quick"])}  # type: ignore[arg-type]
+    rows = re.findall(r"^\| I-Gauss \+ IMM \| (.+?) \| .* \| \*\*(.+?)\*\* \|$", text, re.M)
+    on_page = {claim: verdict for claim, verdict in rows}
+    assert on_page["RMSE in x and y within [0, 1]"] == claims["s42-rmse-band"]
+    assert on_page["ME in x and y within [-0.1, 0.1]"] == claims["s42-me-band"]
+    assert on_page["lower RMSE than CV, CA and adaptive Gauss"] == claims["s42-better"]
 
 
 def test_page_has_verdicts_tables_and_figures(page: tuple[str, Path]):
