@@ -431,5 +431,10 @@ def load_tune(path: str | Path | None, *, overrides: Mapping[str, Any] | None = 
     if path is not None:
         p = Path(path)
         raw, source, base_dir = read_toml(p), str(p), p.parent
-    raw.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    flags = {k: v for k, v in (overrides or {}).items() if v is not None}
+    raw.update(flags)
+    # A relative journal path in the file is the file's (beside it); one given as a flag is the
+    # user's, relative to the working directory like every other path on the command line.
+    if "storage" in flags:
+        base_dir = None
     return resolve_tune(raw, source=source, base_dir=base_dir)

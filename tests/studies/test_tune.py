@@ -382,3 +382,22 @@ def test_tune_runs_for_every_solver_and_planner(tmp_path: Path, flag: str, name:
          "--storage", str(tmp_path / "t.log")]
     )  # fmt: skip
     assert doc["complete"] == 2 and doc["failed"] == 0
+
+
+def test_relative_storage_resolves_against_the_file_or_the_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    """A relative journal path written in a config file lives beside the file; the same path
+    given as ``--storage`` is the user's, relative to the working directory."""
+    cfgdir = tmp_path / "configs"
+    cfgdir.mkdir()
+    (cfgdir / "t.toml").write_text(
+        'planner = "tapf"\ntrials = 2\nstudy = "t"\nstorage = "in-file.log"\n'
+        '[suite]\nscenarios = ["paper-s4"]\nseeds = [0]\n'
+    )
+    monkeypatch.chdir(tmp_path)
+    from_file = load_tune(cfgdir / "t.toml")
+    assert Path(from_file.storage) == cfgdir / "in-file.log"
+    from_flag = load_tune(cfgdir / "t.toml", overrides={"storage": "from-flag.log"})
+    assert from_flag.storage == "from-flag.log"
+    assert (Path.cwd() / from_flag.storage).parent == tmp_path
