@@ -529,52 +529,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from studies.entry import run_guarded
     from studies.lifeline import WORK_COMMANDS, preload_scipy
-    from toolkit.errors import ReportedError
 
-    try:
+    def work() -> int:
         if args.command in WORK_COMMANDS:
             preload_scipy()
         return int(args.func(args) or 0)
-    except ReportedError as exc:  # already said on stderr (by a worker)
-        return exc.status
-    except ValueError as exc:  # ConfigError and the library's argument checks
-        from pydantic import ValidationError
 
-        from toolkit.errors import from_pydantic
-
-        if isinstance(exc, ValidationError):
-            exc = from_pydantic(exc, args.command)
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        sys.stderr.write(f"auvoa {args.command}: error: {msg}\n")
-        return EXIT_BAD_INPUT
-    except ModuleNotFoundError as exc:
-        from studies.extras import missing_extra_message
-
-        msg = missing_extra_message(args.command, exc.name)
-        if msg is None:
-            raise
-        sys.stderr.write(msg + "\n")
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        sys.stderr.write("auvoa: interrupted\n")
-        return 130
-    except BrokenPipeError:
-        # The reader went away (`auvoa scenarios | head`): stop quietly, as a shell tool would.
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
-    except OSError as exc:  # a full disk, a vanished directory: name the path and the reason
-        sys.stderr.write(f"auvoa {args.command}: error: {os_error_line(exc)}\n")
-        return EXIT_BAD_INPUT
-
-
-def os_error_line(exc: OSError) -> str:
-    """``PATH: reason`` of an ``OSError`` on one line."""
-    reason = exc.strerror or str(exc) or type(exc).__name__
-    where = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
-    return f"{' -> '.join(where)}: {reason}" if where else reason.splitlines()[0]
+    return run_guarded(f"auvoa {args.command}", work)
 
 
 if __name__ == "__main__":

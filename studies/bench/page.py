@@ -241,4 +241,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from studies.entry import module_main
+
+    raise SystemExit(module_main("studies.bench.page", main))
