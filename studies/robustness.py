@@ -567,4 +567,6 @@ def _main(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from studies.entry import module_main
+
+    raise SystemExit(module_main("studies.robustness", main))
