@@ -147,38 +147,11 @@ def samples_table(scenarios: Sequence[str], seeds: Sequence[int]) -> list[list[s
 
 
 def step_guard(study: Any) -> str | None:
-    """Why some condition's step is too coarse for its hull (None if every step is fine).
+    """Why some condition's step is too coarse for its hull (None if every step is fine):
+    :func:`studies.sweep.guard.step_problem` naming the condition."""
+    from studies.sweep.guard import step_problem
 
-    Checked before any episode runs, on every scenario of the study under each distinct
-    condition (scenario overrides, sim settings and reading of the variants) with
-    :func:`toolkit.plant.step_error`, the check every episode makes at its start; one line
-    naming the condition, the scenario, the fields and the largest stable step.
-    """
-    import json
-
-    from studies.spec import for_scenario
-    from toolkit.plant import step_error
-    from toolkit.simulation import SimConfig
-
-    seen: set[str] = set()
-    checked: dict[tuple, str | None] = {}
-    seed = int(study.seeds[0]) if study.seeds else 0
-    for v in study.variants:
-        s = v.settings
-        key = json.dumps([s.scenario_overrides, s.sim, s.reading], sort_keys=True, default=str)
-        if key in seen:
-            continue
-        seen.add(key)
-        substeps = SimConfig.model_validate(s.sim).substeps
-        for name in study.scenarios:
-            sc = for_scenario(s, name, seed).scenario
-            k = (sc.vehicle, sc.auv.params, float(sc.dt), substeps)
-            if k not in checked:
-                checked[k] = step_error(sc.vehicle, sc.auv.params, sc.dt, substeps)
-            if checked[k]:
-                cond = _split(v.name)[1] or v.name
-                return f"condition {cond!r}, scenario {name!r}: {checked[k]}"
-    return None
+    return step_problem(study, label=lambda v: f"condition {_split(v.name)[1] or v.name!r}")
 
 
 def tabulate(

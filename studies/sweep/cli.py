@@ -82,6 +82,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     study = build_study(args)
     # Before any episode runs: the result file (and the figure beside it) can be written.
     check_output_file(study.out, "--out" if args.out else study.source)
+    # ... and every variant's step is stable for its hull (one line now, not a failure a task).
+    from studies.sweep.guard import step_problem
+
+    too_coarse = step_problem(study)
+    if too_coarse:
+        raise ValueError(f"{study.source}: {too_coarse}")
     res = run_study(
         study,
         executor=args.executor,

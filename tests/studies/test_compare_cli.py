@@ -174,3 +174,25 @@ def test_run_equals_the_matching_compare_row(tmp_path: Path, planner, scenarios,
 @pytest.mark.parametrize("planner", ["scd-sapf", "tapf", "sbmpc"])
 def test_run_equals_compare_on_the_paper_and_family_matrix(tmp_path: Path, planner, reading):
     _run_vs_compare(tmp_path, planner, PAPER + FAMILIES, reading)
+
+
+def test_compare_refuses_a_too_coarse_step_before_any_episode(tmp_path: Path, capsys) -> None:
+    """A variant whose step is too coarse for its hull (the issue's dt = 1 s, one sub-step,
+    one RK4 step under the Eq. 2 plant) is refused once, up front: exit 2, one line naming the
+    variant, the scenario and the largest stable step; no result file, no journal."""
+    from studies.cli import main as auvoa
+
+    cfg = tmp_path / "coarse.toml"
+    cfg.write_text(
+        'planners = ["tapf"]\nscenarios = ["paper-s4"]\nsim = { substeps = 1 }\n'
+        '[[conditions]]\nname = "eq1"\n'
+        '[[conditions]]\nname = "eq2-coarse"\n'
+        'scenario_overrides = { "vehicle.plant" = "eq2", "dt" = 1.0, "vehicle.rk4_steps" = 1 }\n'
+    )
+    out = tmp_path / "r.parquet"
+    assert auvoa(["compare", "--config", str(cfg), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    for word in ("tapf@eq2-coarse", "paper-s4", "sim.substeps", "largest stable step"):
+        assert word in err, (word, err)
+    assert not list(tmp_path.glob("r.parquet*"))
