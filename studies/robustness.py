@@ -452,21 +452,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="docs/generated/robustness.md")
     ap.add_argument("--figure", default="docs/img/robustness.png")
     args = ap.parse_args(argv)
-    try:
-        return _main(args)
-    except ValueError as exc:  # ConfigError, a too-coarse step, the library's argument checks
-        from pydantic import ValidationError
+    from studies.entry import run_guarded
 
-        from toolkit.errors import from_pydantic
-
-        if isinstance(exc, ValidationError):
-            exc = from_pydantic(exc, "studies.robustness")
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        sys.stderr.write(f"studies.robustness: error: {msg}\n")
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        sys.stderr.write("studies.robustness: interrupted\n")
-        return EXIT_INTERRUPTED
+    # ConfigError, a too-coarse step, the library's argument checks, a full disk, Ctrl-C.
+    return run_guarded("python -m studies.robustness", lambda: _main(args))
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -506,7 +495,7 @@ def _main(args: argparse.Namespace) -> int:
         res = run_study(study, executor=args.executor, workers=args.workers, quiet=True)
         if res.errors:
             for key, err in res.errors.items():
-                sys.stderr.write(f"studies.robustness: task {key} failed: {err}\n")
+                sys.stderr.write(f"python -m studies.robustness: task {key} failed: {err}\n")
             return 1
         rows, total = [dict(r) for r in res.rows], res.total
     conditions = [c["name"] for c in raw.get("conditions", [])]
