@@ -5,7 +5,7 @@
   episode and the final Parquet consolidation included; starting the worker processes
   included), alternating serial, process, process, serial. ``ours_ms`` is the process
   executor's wall time per episode, the peer is the serial executor; ``speedup = serial /
-  process``, target 1.7 on two cores. ``cpu_*_ms`` are CPU milliseconds per episode (worker
+  process``, target 1.8 on two cores. ``cpu_*_ms`` are CPU milliseconds per episode (worker
   processes included) and ``cpu_overhead`` their ratio: the executor's extra work, which load
   from other programs does not change.
 * ``tune-trial-overhead``: an SCD-SAPF + SA tuning run over the planner's default search space
@@ -30,7 +30,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-SWEEP_TARGET = 1.7
+SWEEP_TARGET = 1.8  # issue 28: >= 1.8 on two cores, with cpu_overhead <= 1.05
 OVERHEAD_TARGET = 0.05
 
 

@@ -284,22 +284,62 @@ def recover_stale(study: Any, storage: Any, *, stale_after: float = STALE_AFTER_
 _EVALUATING: set[tuple[str, int]] = set()
 
 
-@contextlib.contextmanager
-def _heartbeat(storage: Any, trial_id: int, every: float) -> Iterator[None]:
-    stop = threading.Event()
+class _Heartbeat:
+    """One worker's heartbeat: a single thread for all of the worker's trials, which refreshes
+    the ``heartbeat`` user attribute of the trial being evaluated every ``every`` seconds.
 
-    def beat() -> None:
-        while not stop.wait(every):
-            with contextlib.suppress(Exception):  # a finished trial refuses updates
-                storage.set_trial_user_attr(trial_id, "heartbeat", time.time())
+    A thread per trial (started before and joined after each evaluation) cost a thread start
+    and a wake-up-and-join per trial, 0.1-4 ms on a loaded 2-core machine: a visible part of
+    the per-trial overhead (``auvoa bench --only tune-trial-overhead``). Here a trial only
+    sets the current trial under a lock; the beat writes under the same lock, so when
+    :meth:`trial` returns no beat of that trial is in flight.
+    """
 
-    th = threading.Thread(target=beat, name="auvoa-tune-heartbeat", daemon=True)
-    th.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        th.join()
+    def __init__(self, storage: Any, every: float) -> None:
+        self._storage = storage
+        self._every = float(every)
+        self._lock = threading.Lock()
+        self._current: int | None = None
+        self._since = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def _run(self) -> None:
+        wait = self._every
+        while not self._stop.wait(wait):
+            with self._lock:
+                if self._current is None:
+                    wait = self._every
+                    continue
+                wait = self._since + self._every - time.monotonic()
+                if wait > 0:  # the trial started less than ``every`` ago (or just beat)
+                    continue
+                self._since = time.monotonic()
+                wait = self._every
+                with contextlib.suppress(Exception):  # a finished trial refuses updates
+                    self._storage.set_trial_user_attr(self._current, "heartbeat", time.time())
+
+    @contextlib.contextmanager
+    def trial(self, trial_id: int) -> Iterator[None]:
+        """Beat for ``trial_id`` while the block runs (the first beat ``every`` s after entry)."""
+        if self._thread is None:
+            self._thread = threading.Thread(
+                target=self._run, name="auvoa-tune-heartbeat", daemon=True
+            )
+            self._thread.start()
+        with self._lock:
+            self._current, self._since = trial_id, time.monotonic()
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._current = None
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
 
 
 @dataclass
@@ -410,56 +450,60 @@ def work(
     from optuna.trial import TrialState as _TS
 
     dists = _distributions(cfg)
-    while True:
-        stats.recovered += len(recover_stale(study, storage, stale_after=stale_after))
-        complete, held = _counts(study)
-        if complete >= cfg.trials:
-            return stats
-        waiting = [(k, t) for k, t in held if t.state == _TS.WAITING]
-        if waiting:  # ask takes the oldest WAITING trial: would it have a slot?
-            k0, t0 = min(waiting, key=lambda kt: kt[1].number)
-            free = complete + _ahead(held, k0, t0.number) < cfg.trials
-        else:
-            free = complete + len(held) < cfg.trials
-        if not free:
-            time.sleep(POLL_S)  # the last trials run elsewhere; wait (they may still fail)
-            continue
-        trial = study.ask(fixed_distributions=dists)
-        complete, held = _counts(study)
-        key = next((k for k, t in held if t.number == trial.number), trial.number)
-        if complete + _ahead(held, key, trial.number) >= cfg.trials:
-            if "retry_of" in trial.user_attrs:  # a dead worker's point: give it back
-                study.enqueue_trial(dict(trial.params), user_attrs=dict(trial.user_attrs))
-            trial.set_user_attr("surplus", True)
-            study.tell(trial, state=TrialState.FAIL)
-            stats.surplus += 1
-            continue
-        trial.set_user_attr("worker", me)
-        trial.set_user_attr("heartbeat", time.time())
-        _EVALUATING.add((study.study_name, trial.number))
-        try:
-            try:
-                with _heartbeat(storage, _trial_id(storage, study, trial.number), heartbeat_s):
-                    result = evaluate(cfg, trial.params)
-            except Exception as exc:  # a bad point fails its trial, not the run
-                trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
-                frozen = study.tell(trial, state=TrialState.FAIL)
-                for cb in callbacks:
-                    cb(study, frozen)
-                stats.failed += 1
-                if stats.failed >= limit:
-                    raise RuntimeError(
-                        f"tune worker {worker}: {stats.failed} failed trials (last: {exc})"
-                    ) from exc
+    beat = _Heartbeat(storage, heartbeat_s)
+    try:
+        while True:
+            stats.recovered += len(recover_stale(study, storage, stale_after=stale_after))
+            complete, held = _counts(study)
+            if complete >= cfg.trials:
+                return stats
+            waiting = [(k, t) for k, t in held if t.state == _TS.WAITING]
+            if waiting:  # ask takes the oldest WAITING trial: would it have a slot?
+                k0, t0 = min(waiting, key=lambda kt: kt[1].number)
+                free = complete + _ahead(held, k0, t0.number) < cfg.trials
+            else:
+                free = complete + len(held) < cfg.trials
+            if not free:
+                time.sleep(POLL_S)  # the last trials run elsewhere; wait (they may still fail)
                 continue
-            for k in ("failure", "time", "yaw", "weighted", "episodes", "eval_s"):
-                trial.set_user_attr(k, result[k])
-            frozen = study.tell(trial, values(cfg, result))
-        finally:
-            _EVALUATING.discard((study.study_name, trial.number))
-        for cb in callbacks:
-            cb(study, frozen)
-        stats.complete += 1
+            trial = study.ask(fixed_distributions=dists)
+            complete, held = _counts(study)
+            key = next((k for k, t in held if t.number == trial.number), trial.number)
+            if complete + _ahead(held, key, trial.number) >= cfg.trials:
+                if "retry_of" in trial.user_attrs:  # a dead worker's point: give it back
+                    study.enqueue_trial(dict(trial.params), user_attrs=dict(trial.user_attrs))
+                trial.set_user_attr("surplus", True)
+                study.tell(trial, state=TrialState.FAIL)
+                stats.surplus += 1
+                continue
+            trial.set_user_attr("worker", me)
+            trial.set_user_attr("heartbeat", time.time())
+            _EVALUATING.add((study.study_name, trial.number))
+            try:
+                try:
+                    with beat.trial(_trial_id(storage, study, trial.number)):
+                        result = evaluate(cfg, trial.params)
+                except Exception as exc:  # a bad point fails its trial, not the run
+                    trial.set_user_attr("failed_reason", f"{type(exc).__name__}: {str(exc)[:200]}")
+                    frozen = study.tell(trial, state=TrialState.FAIL)
+                    for cb in callbacks:
+                        cb(study, frozen)
+                    stats.failed += 1
+                    if stats.failed >= limit:
+                        raise RuntimeError(
+                            f"tune worker {worker}: {stats.failed} failed trials (last: {exc})"
+                        ) from exc
+                    continue
+                for k in ("failure", "time", "yaw", "weighted", "episodes", "eval_s"):
+                    trial.set_user_attr(k, result[k])
+                frozen = study.tell(trial, values(cfg, result))
+            finally:
+                _EVALUATING.discard((study.study_name, trial.number))
+            for cb in callbacks:
+                cb(study, frozen)
+            stats.complete += 1
+    finally:
+        beat.close()
 
 
 def _worker_main(
