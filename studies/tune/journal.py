@@ -121,10 +121,11 @@ def repair_tail(path: str | Path) -> int:
     return dropped
 
 
-def _open_append(path: str | Path) -> int:
-    """A descriptor appending to ``path``, created 0666 & ~umask if missing; a symlink at
-    ``path`` is refused (``O_NOFOLLOW``: ``OSError(ELOOP)`` naming it)."""
-    flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0)
+def _open_append(path: str | Path, *, read: bool = False) -> int:
+    """A descriptor appending to ``path`` (``read``: and reading it), created 0666 & ~umask if
+    missing; a symlink at ``path`` is refused (``O_NOFOLLOW``: ``OSError(ELOOP)`` naming it)."""
+    flags = (os.O_RDWR if read else os.O_WRONLY) | os.O_APPEND | os.O_CREAT
+    flags |= getattr(os, "O_CLOEXEC", 0)
     try:
         return os.open(path, flags | getattr(os, "O_NOFOLLOW", 0), 0o666)
     except OSError as exc:
@@ -171,14 +172,23 @@ class RepairingJournalFileBackend(JournalFileBackend):
     def append_logs(self, logs: list[dict[str, Any]]) -> None:
         # Optuna's own append, with the repair inside the same lock.
         text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"
+        data = text.encode("utf-8")
         self._journal_lock.acquire()
         try:
-            repair_tail(self._path)
-            with os.fdopen(_open_append(self._path), "ab") as f:
-                f.write(text.encode("utf-8"))
-                f.flush()
+            # One descriptor reads the last byte and appends: a journal that ends with its
+            # newline (every append but the first after a crash) needs no other open.
+            fd = _open_append(self._path, read=True)
+            try:
+                size = os.fstat(fd).st_size
+                if size and os.pread(fd, 1, size - 1) != b"\n":
+                    repair_tail(self._path)  # a torn tail: cut or completed first
+                view = memoryview(data)
+                while view:  # O_APPEND: a short write's rest follows it, under the lock
+                    view = view[os.write(fd, view) :]
                 if needs_fsync(logs):
-                    os.fsync(f.fileno())
+                    os.fsync(fd)
+            finally:
+                os.close(fd)
         except OSError as exc:
             from toolkit.fileio import with_path
 
