@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 
@@ -42,7 +43,7 @@ def test_one_thread_beats_each_trial_every_interval_and_never_after_it_ends():
         times = [t for i, t in storage.beats if i == trial_id]
         assert 2 <= len(times) <= 7, times  # 6 on an idle machine
         assert all(t0 + every <= t <= t1 for t in times)  # the first beat is one interval in
-        gaps = [b - a for a, b in zip(times, times[1:], strict=False)]
+        gaps = [b - a for a, b in itertools.pairwise(times)]
         assert min(gaps) >= every * 0.99
     assert {i for i, _ in storage.beats} == set(spans)
 
