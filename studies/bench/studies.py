@@ -3,7 +3,11 @@
 * ``sweep-process-vs-serial``: one TAPF sweep (200 episodes; quick: 20) through the process
   executor and through the serial one, each into a fresh result store (journal ``fsync`` per
   episode and the final Parquet consolidation included; starting the worker processes
-  included), alternating serial, process, process, serial. ``ours_ms`` is the process
+  included), alternating serial, process, process, serial. Both executors are warmed once
+  before the timed runs, each with its own one-off start: this process runs one episode (its
+  imports and caches), the process executor one 4-episode sweep (its forkserver starts and
+  imports the episode code, as it does once per command); the latter's CPU seconds are
+  ``process_warmup_cpu_s``. ``ours_ms`` is the process
   executor's wall time per episode, the peer is the serial executor; ``speedup = serial /
   process``, target 1.8 on two cores. ``cpu_*_ms`` are CPU milliseconds per episode (worker
   processes included) and ``cpu_overhead`` their ratio: the executor's extra work, which load
@@ -108,6 +112,13 @@ def bench_sweep(quick: bool) -> dict[str, Any]:
         first = _sweep_study(d / "warm.parquet", seeds)
         n = len(expand_tasks(first))
         run_task(expand_tasks(first)[0])  # warm the serial process (imports, caches)
+        # ... and the process executor alike: its forkserver starts and imports the episode
+        # code once per command (it then serves every pool of the command), as this process
+        # imported it once above. Both one-off starts stay out of the timed runs; the
+        # executor's is reported (process_warmup_*).
+        warm_study = _sweep_study(d / "warm-process.parquet", 1)
+        _, warm_cpu, warm_res = _timed_run(warm_study, "process", workers)
+        assert warm_res.complete
         for i, ex in enumerate(order):
             study = _sweep_study(d / f"{i}-{ex}.parquet", seeds)
             w, c, res = _timed_run(study, ex, workers if ex == "process" else None)
@@ -125,6 +136,8 @@ def bench_sweep(quick: bool) -> dict[str, Any]:
         "workers": workers,
         "runs_each": runs,
     }
+    out["process_warmup_episodes"] = warm_res.total
+    out["process_warmup_cpu_s"] = warm_cpu
     if cpu["serial"] is not None and cpu["process"] is not None:
         out["cpu_serial_ms"] = 1e3 * cpu["serial"] / (n * runs)
         out["cpu_process_ms"] = 1e3 * cpu["process"] / (n * runs)

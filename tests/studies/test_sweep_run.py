@@ -385,6 +385,19 @@ def test_throughput_benchmark_reports_the_contract_fields():
     assert set(r["planners"]) == set(BASELINES)
 
 
+def test_executor_benchmark_warms_both_executors_before_timing():
+    """sweep-process-vs-serial: the process executor's one-off start (forkserver and its
+    imports) is a warm-up of its own, reported, and not part of the timed runs (the serial
+    side's imports are warmed alike)."""
+    from studies.bench.studies import bench_sweep
+
+    r = bench_sweep(True)
+    assert r["process_warmup_episodes"] == 4
+    assert r["process_warmup_cpu_s"] is None or r["process_warmup_cpu_s"] > 0
+    assert r["episodes"] == 20 and r["runs_each"] == 1 and r["speedup"] > 0
+    assert r["cpu_overhead"] is None or r["cpu_overhead"] > 0
+
+
 def test_workers_take_the_parents_derived_speeds_instead_of_searching_again(
     tmp_path: Path, monkeypatch
 ):
