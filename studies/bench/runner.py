@@ -32,6 +32,53 @@ MODULES = (
 
 REQUIRED = ("ours_ms", "peer", "peer_ms", "speedup", "target")
 
+#: Benchmarks that start a process pool. Each runs in a fresh interpreter, as the command it
+#: stands for would: a forkserver keeps the preload list it was started with, so a pool of a
+#: later benchmark in the same process (SCD-SAPF with its solvers, after a TAPF sweep) would
+#: have every worker import what its own command's server imports once, and the CPU figures
+#: would measure the order of the benchmarks rather than the executor.
+ISOLATED = frozenset({"sweep-process-vs-serial", "sweep-throughput"})
+#: Marks the isolated benchmark's result line on its stdout.
+_RESULT = "auvoa-bench-result: "
+
+
+def _child(key: str, quick: bool) -> None:
+    """Entry of an isolated benchmark's interpreter: its result as JSON on stdout."""
+    import json
+    import os
+    import sys
+
+    from studies.lifeline import worker_init
+
+    worker_init(os.getppid())  # dies with auvoa bench; Ctrl-C is the parent's to answer
+    result = collect()[key](quick)
+    sys.stdout.flush()  # anything a library printed stays before the result's line
+    sys.stdout.write("\n" + _RESULT + json.dumps(result, allow_nan=False, default=float) + "\n")
+
+
+def run_isolated(key: str, quick: bool) -> dict[str, Any]:
+    """Benchmark ``key`` run by :func:`_child` in a fresh interpreter; its result."""
+    import json
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from studies.bench.runner import _child\n"
+        "_child(sys.argv[1], sys.argv[2] == '1')"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, key, "1" if quick else "0"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
+        raise RuntimeError(f"bench {key}: its process exited with status {proc.returncode}: {last}")
+    line = proc.stdout.rpartition("\n" + _RESULT)[2]
+    return dict(json.loads(line))
+
 
 def collect() -> dict[str, Callable[[bool], dict[str, Any]]]:
     """All registered benchmarks by name (modules that are absent are skipped)."""
@@ -63,7 +110,7 @@ def run(*, quick: bool, only: list[str] | None = None) -> dict[str, dict[str, An
         benches = {k: v for k, v in benches.items() if any(k == o or k.startswith(o) for o in only)}
     results: dict[str, dict[str, Any]] = {}
     for key, fn in benches.items():
-        r = dict(fn(quick))
+        r = run_isolated(key, quick) if key in ISOLATED else dict(fn(quick))
         for f in REQUIRED:
             r.setdefault(f, None)
         if r["target"] is not None and not isinstance(r["target"], int | float):

@@ -447,3 +447,21 @@ def test_the_parent_prepares_the_end_of_the_run_while_the_workers_run(tmp_path: 
             assert calls == []  # nothing to overlap with
         else:
             assert len(calls) == 1 and calls[0] < len(tasks)
+
+
+def test_pool_benchmarks_run_in_their_own_interpreter(monkeypatch):
+    """auvoa bench runs the benchmarks that start a process pool in a fresh interpreter (each
+    gets the forkserver its own command would); the result comes back whole, and a benchmark
+    that fails there is an error naming it."""
+    from studies.bench import runner
+
+    assert {"sweep-process-vs-serial", "sweep-throughput"} <= runner.ISOLATED
+    r = runner.run_isolated("fuzzy", True)  # a real benchmark, run in a child interpreter
+    assert r["ours_ms"] > 0 and r["peer"] and r["speedup"] > 0
+    with pytest.raises(RuntimeError, match="bench no-such-benchmark: its process exited"):
+        runner.run_isolated("no-such-benchmark", True)
+    sent: list[str] = []
+    monkeypatch.setattr(runner, "ISOLATED", frozenset({"fuzzy"}))
+    monkeypatch.setattr(runner, "run_isolated", lambda key, quick: sent.append(key) or dict(r))
+    out = runner.run(quick=True, only=["fuzzy", "kalman"])
+    assert sent == ["fuzzy"] and set(out) == {"fuzzy", "kalman"}  # kalman ran here
