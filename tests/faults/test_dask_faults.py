@@ -24,7 +24,7 @@ DASK = (
     "--scenarios",
     "paper-s4,paper-s2",
     "--seeds",
-    "30",
+    "300",  # ~600 TAPF episodes, ~10 s on two workers: still running when the Ctrl-C comes
     "--executor",
     "dask",
     "--workers",
@@ -90,7 +90,7 @@ def test_dask_scratch_space_is_private_and_removed(tmp_path: Path, monkeypatch):
 
     monkeypatch.chdir(tmp_path)
     argv = [*DASK]
-    argv[argv.index("30")] = "1"
+    argv[argv.index("--seeds") + 1] = "1"
     assert main(argv) == 0
     # The shared, predictable name was never made; the scratch directory was private (0700).
     assert not (tmp / "dask-scratch-space").exists()
