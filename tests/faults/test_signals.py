@@ -29,7 +29,7 @@ COMPARE = (
     "--scenarios",
     "paper-s4,paper-s2",
     "--seeds",
-    "4",
+    "100",  # 200 TAPF episodes (~5 s): still running when a Ctrl-C comes 2 s after the workers
     "--executor",
     "process",
     "--workers",
@@ -41,7 +41,7 @@ COMPARE = (
 TUNE_CONFIG = """
 study = "sig"
 planner = "tapf"
-trials = 4
+trials = 12
 storage = "t.log"
 suite = { scenarios = ["paper-s4", "paper-s2"], seeds = [0, 1] }
 """
@@ -121,7 +121,7 @@ def _check_compare_resumes(tmp_path: Path) -> None:
     r = run(COMPARE, tmp_path)
     assert r.rc == 0, r.err
     keys = pq.read_table(tmp_path / "r.parquet").column("task_key").to_pylist()
-    assert len(keys) == 8 == len(set(keys))
+    assert len(keys) == 200 == len(set(keys))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.parquet"]
 
 
@@ -135,7 +135,7 @@ def _check_tune_resumes(tmp_path: Path) -> None:
     assert r.rc == 0, r.err
     study = optuna.load_study(study_name="sig", storage=open_storage(str(tmp_path / "t.log")))
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    assert len(complete) == 4
+    assert len(complete) == 12
 
 
 def test_ctrl_c_of_compare_is_one_line_and_loses_nothing(tmp_path: Path):
