@@ -540,5 +540,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run_guarded(f"auvoa {args.command}", work)
 
 
+def script() -> int:
+    """The ``auvoa`` program: :func:`main`, then a teardown that a late Ctrl-C does not turn
+    into a death by SIGINT (:func:`studies.entry.quiet_teardown`)."""
+    from studies.entry import quiet_teardown
+
+    status = main()
+    quiet_teardown()
+    return status
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(script())

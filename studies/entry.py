@@ -8,6 +8,7 @@ naming the flag, file, field or path (130 and ``PROG: interrupted`` for Ctrl-C).
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from collections.abc import Callable
 
@@ -71,6 +72,29 @@ def run_guarded(prog: str, work: Callable[[], int | None]) -> int:
         return EXIT_BAD_INPUT
 
 
+def quiet_teardown() -> None:
+    """Ignore SIGINT from here on: called by a program whose work is done and said, just
+    before it exits with its status.
+
+    Once ``main`` has returned, the interpreter tears down (the pools' exit handlers, the
+    modules) with its SIGINT handler gone: a Ctrl-C in that window killed the process by the
+    signal (status -2 to a parent, nothing on stderr) after a run that had finished and
+    reported. The run's status stands instead. Only in the main thread (where handlers are
+    set); only at the program's end (never in a library call: a test calling ``main``
+    in-process keeps its Ctrl-C)."""
+    import signal
+    import threading
+
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):  # a closed pipe: nothing more to say anyway
+            stream.flush()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def module_main(module: str, main: Callable[[list[str] | None], int]) -> int:
-    """``if __name__ == "__main__": raise SystemExit(module_main(__spec__.name, main))``."""
-    return run_guarded(f"python -m {module}", lambda: main(None))
+    """``if __name__ == "__main__": raise SystemExit(module_main(__spec__.name, main))``: the
+    module's ``main`` guarded, then :func:`quiet_teardown`."""
+    status = run_guarded(f"python -m {module}", lambda: main(None))
+    quiet_teardown()
+    return status

@@ -9,6 +9,7 @@ from a seeded generator, so a failure can be replayed.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import time
@@ -114,7 +115,10 @@ def _check_interrupted(rc: int, err: str, *, strict: bool = False) -> None:
     if rc == 0 and not strict:  # the run finished before the signal: nothing to say
         return
     assert rc == 130, (rc, err)
-    assert lines == ["auvoa: interrupted"], err
+    # One line for the interrupt, after the run's own progress lines (a tune's line per
+    # finished trial) and nothing else: no traceback, no worker's message.
+    assert lines[-1:] == ["auvoa: interrupted"], err
+    assert all(re.match(r"trial \d+ [A-Z]+\b", line) for line in lines[:-1]), err
 
 
 def _check_compare_resumes(tmp_path: Path) -> None:
@@ -232,3 +236,35 @@ def test_children_get_the_default_sigint_even_when_pytest_ignores_it(tmp_path: P
     finally:
         signal.signal(signal.SIGINT, old)
     assert out.strip() == "True"
+
+
+@pytest.mark.parametrize("entry", ["auvoa", "module"])
+def test_a_ctrl_c_in_the_teardown_after_the_work_is_silent(tmp_path: Path, entry: str):
+    """A Ctrl-C after the work is done and said, while the interpreter tears down (exit
+    handlers, modules), neither prints a traceback nor kills the program by SIGINT: the run's
+    status stands. The SIGINT is sent by an exit handler, inside that window."""
+    import subprocess
+
+    from ._cli import default_sigint, env
+
+    run_it = (
+        "sys.argv = ['auvoa', 'scenarios']\nfrom studies.cli import script\nraise SystemExit(script())"
+        if entry == "auvoa"
+        else "from studies.entry import module_main\n"
+        "raise SystemExit(module_main('probe', lambda argv: 0))"
+    )
+    code = (
+        "import atexit, os, signal, sys\n"
+        "atexit.register(lambda: os.kill(os.getpid(), signal.SIGINT))\n" + run_it
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=default_sigint,
+    )
+    assert r.returncode == 0, (r.returncode, r.stderr)
+    assert r.stderr == "", r.stderr
