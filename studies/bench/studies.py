@@ -198,6 +198,7 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
     from optuna.trial import TrialState
 
     from studies.tune.config import load_tune
+    from studies.tune.objective import trial_result
     from studies.tune.run import run_tune
 
     trials = 4 if quick else 12
@@ -225,7 +226,7 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
             key=lambda t: t.datetime_complete,
         )
     ends = [t.datetime_complete.timestamp() for t in done]
-    evals = [float(t.user_attrs["eval_s"]) for t in done]
+    evals = [float((trial_result(t) or {})["eval_s"]) for t in done]
     steady = len(done) - 1
     span = ends[-1] - ends[0]  # trials 2..n, wall clock
     objective = sum(evals[1:])

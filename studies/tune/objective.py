@@ -75,6 +75,32 @@ def evaluate(cfg: TuneConfig, params: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: The trial's user attribute that holds its result: the suite's mean ``failure``, ``time``
+#: and ``yaw``, the ``weighted`` objective, the ``episodes`` count and the evaluation time
+#: ``eval_s``, as one record (a journal append or an RDB update each). Studies written before
+#: it kept each as its own attribute; :func:`trial_result` reads both.
+RESULT_ATTR = "result"
+RESULT_KEYS = ("failure", "time", "yaw", "weighted", "episodes", "eval_s")
+
+
+def result_attr(result: Mapping[str, Any]) -> dict[str, Any]:
+    """The value of :data:`RESULT_ATTR` for an :func:`evaluate` result."""
+    return {k: result[k] for k in RESULT_KEYS}
+
+
+def trial_result(trial: Any) -> dict[str, Any] | None:
+    """The result of a (frozen) trial: ``{failure, time, yaw, weighted, episodes, eval_s}``
+    from its :data:`RESULT_ATTR` attribute, or from the separate attributes of a study
+    written before it; None for a trial without one (running, failed)."""
+    attrs = trial.user_attrs
+    stored = attrs.get(RESULT_ATTR)
+    if isinstance(stored, Mapping):
+        return {k: stored.get(k) for k in RESULT_KEYS}
+    if all(k in attrs for k in ("failure", "time", "yaw")):
+        return {k: attrs.get(k) for k in RESULT_KEYS}
+    return None
+
+
 def values(cfg: TuneConfig, result: Mapping[str, Any]) -> float | list[float]:
     """The value(s) told to Optuna."""
     if cfg.objective == "multi":

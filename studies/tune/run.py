@@ -9,7 +9,7 @@ Optuna API (``docs/tuning.md``):
   parameters are in the storage from the moment it is RUNNING. It records its worker
   (host, PID, process start time) in the trial and refreshes a ``heartbeat`` user attribute
   (``BaseStorage.set_trial_user_attr``) every :data:`HEARTBEAT_S` seconds while the episodes
-  run.
+  run (the first beat comes one interval after the start; until then the start counts).
 * A RUNNING trial is *stale* when its worker process is gone (same host: checked in
   ``/proc``, which also catches PID reuse and zombies) or, for workers on other hosts, when its
   heartbeat is older than ``stale_after`` seconds.
@@ -229,6 +229,8 @@ def _worker_alive(
 
     ``started``: the trial's start (POSIX time); a trial killed between ``ask`` and recording
     its worker has neither worker nor heartbeat, and is orphaned after :data:`ORPHAN_AFTER_S`.
+    A trial of another host that recorded its worker but has not beaten yet (the first beat
+    comes ``heartbeat_s`` after the start) counts from its start.
     """
     if info and info.get("host") == socket.gethostname() and Path("/proc/self/stat").exists():
         st = _proc_stat(int(info["pid"]))
@@ -236,7 +238,9 @@ def _worker_alive(
             return False
         return info.get("start") is None or st[1] == info["start"]
     if heartbeat is None:
-        return time.time() - started < min(stale_after, ORPHAN_AFTER_S)
+        if not info:
+            return time.time() - started < min(stale_after, ORPHAN_AFTER_S)
+        heartbeat = started  # its worker recorded itself just after the start
     return time.time() - heartbeat < stale_after
 
 
@@ -422,7 +426,7 @@ def work(
     """
     from optuna.trial import TrialState
 
-    from studies.tune.objective import evaluate, values
+    from studies.tune.objective import RESULT_ATTR, evaluate, result_attr, values
 
     storage = open_storage(cfg.storage, heartbeat_s=heartbeat_s, stale_after=stale_after)
     study = open_study(cfg, resume=resume, worker=worker, storage=storage)
@@ -434,8 +438,7 @@ def work(
 
         def run(params: Mapping[str, Any]) -> dict[str, Any]:
             result = evaluate(cfg, params)
-            attrs = {k: result[k] for k in ("failure", "time", "yaw", "weighted", "episodes")}
-            return {**attrs, "eval_s": result["eval_s"], "value": values(cfg, result)}
+            return {RESULT_ATTR: result_attr(result), "value": values(cfg, result)}
 
         return work_rdb(
             cfg,
@@ -476,8 +479,7 @@ def work(
                 study.tell(trial, state=TrialState.FAIL)
                 stats.surplus += 1
                 continue
-            trial.set_user_attr("worker", me)
-            trial.set_user_attr("heartbeat", time.time())
+            trial.set_user_attr("worker", me)  # its start is the first sign of life
             _EVALUATING.add((study.study_name, trial.number))
             try:
                 try:
@@ -494,8 +496,7 @@ def work(
                             f"tune worker {worker}: {stats.failed} failed trials (last: {exc})"
                         ) from exc
                     continue
-                for k in ("failure", "time", "yaw", "weighted", "episodes", "eval_s"):
-                    trial.set_user_attr(k, result[k])
+                trial.set_user_attr(RESULT_ATTR, result_attr(result))  # one record
                 frozen = study.tell(trial, values(cfg, result))
             finally:
                 _EVALUATING.discard((study.study_name, trial.number))
@@ -886,14 +887,15 @@ def default_vs_best(study: Any, cfg: TuneConfig) -> dict[str, Any]:
     "episodes": [[scenario, seed], ...], "seeds": sorted distinct seeds}``. For a
     multi-objective study ``weighted`` is the weighted sum of its three values.
     """
-    from studies.tune.objective import weighted
+    from studies.tune.objective import trial_result, weighted
 
     def row(t: Any) -> dict[str, Any]:
         if cfg.objective == "multi":
             parts = dict(zip(("failure", "time", "yaw"), t.values, strict=True))
             w = weighted(parts, cfg.weights)
         else:
-            parts = {k: t.user_attrs.get(k) for k in ("failure", "time", "yaw")}
+            stored = trial_result(t) or {}
+            parts = {k: stored.get(k) for k in ("failure", "time", "yaw")}
             w = t.values[0]
         return {"number": t.number, "weighted": float(w), **parts}
 
