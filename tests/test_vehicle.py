@@ -90,8 +90,8 @@ def test_rollout_broadcasts_over_candidates_and_matches_casadi():
     f = ca.Function("f", [a, b], [sx, sy])
     for i in range(7):
         gx, gy = f(psi_c[i], v_c[i])
-        np.testing.assert_allclose(np.ravel(gx), px[i], rtol=1e-13, atol=1e-13)
-        np.testing.assert_allclose(np.ravel(gy), py[i], rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(gx.full().ravel(), px[i], rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(gy.full().ravel(), py[i], rtol=1e-13, atol=1e-13)
 
 
 def test_commanded_speed_is_clipped_and_rates_reported():
