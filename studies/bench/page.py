@@ -50,9 +50,16 @@ def scaling_figure(sc: dict[str, Any]) -> bytes:
         axes[1].loglog(ns, y, "o-", label=solver)
     axes[0].set_xlabel(f"obstacles M (N = {ns[0]})")
     axes[1].set_xlabel(f"horizon N (M = {5 if 5 in ms else ms[0]})")
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+
     for ax in axes:
         ax.set_ylabel("planner step (ms)")
         ax.grid(alpha=0.3, which="both")
+        for axis in (ax.xaxis, ax.yaxis):  # plain numbers (2, 5, 10), not 2 x 10^0
+            axis.set_major_formatter(ScalarFormatter())
+            axis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.set_xticks(ms if ax is axes[0] else ns)
         ax.legend(fontsize=8)
     fig.tight_layout()
     buf = io.BytesIO()
