@@ -194,7 +194,15 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
     Optuna, opening the storage, creating the study, the first trial's cost build and the
     first import of the episode code) is ``run_start_ms``, reported beside it: it does not
     grow with the number of trials.
+
+    Most of the steady trials are TPE's random start-up (its first ``n_startup_trials``, 10 by
+    default); the trials after it sample with TPE's model, which costs more and grows with the
+    study. Both phases are reported apart (``overhead_ms_random``, ``overhead_ms_tpe`` with
+    ``tpe_trials``, and ``overhead_fraction_tpe``), from the same trials as the headline figure.
     """
+    import inspect
+
+    import optuna
     from optuna.trial import TrialState
 
     from studies.tune.config import load_tune
@@ -232,6 +240,16 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
     objective = sum(evals[1:])
     overhead = (span - objective) / steady
     per_trial = span / steady
+    startup = inspect.signature(optuna.samplers.TPESampler).parameters["n_startup_trials"].default
+    # Each steady trial's own overhead: the time since the previous trial ended, less its
+    # objective; split by phase at TPE's start-up count (trial numbers from 0).
+    own = [
+        (done[i].number, ends[i] - ends[i - 1] - evals[i], evals[i]) for i in range(1, len(done))
+    ]
+    rand = [o for n, o, _ in own if n < startup]
+    tpe = [(o, e) for n, o, e in own if n >= startup]
+    tpe_over = sum(o for o, _ in tpe) / len(tpe) if tpe else None
+    tpe_trial = sum(o + e for o, e in tpe) / len(tpe) if tpe else None
     return {
         "ours_ms": 1e3 * overhead,
         "peer": f"objective (SCD-SAPF + SA, {len(TUNE_SCENARIOS)} episodes)",
@@ -243,6 +261,11 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
         "trials": len(done),
         "steady_trials": steady,
         "trial_ms": 1e3 * per_trial,
+        "tpe_startup_trials": startup,
+        "overhead_ms_random": 1e3 * sum(rand) / len(rand) if rand else None,
+        "overhead_ms_tpe": None if tpe_over is None else 1e3 * tpe_over,
+        "tpe_trials": len(tpe),
+        "overhead_fraction_tpe": None if tpe_over is None else tpe_over / tpe_trial,
         "run_start_ms": 1e3 * ((ends[0] - w0) - evals[0]),
         "run_wall_ms": 1e3 * wall,
         "tunes_weights": any(n.startswith("planner.cost.weights.") for n in tuned),
