@@ -12,27 +12,15 @@ from pathlib import Path
 import optuna
 from optuna.trial import TrialState
 
-from studies.tune import load_tune, run_tune
+from studies.tune import run_tune
 from studies.tune.objective import RESULT_ATTR, RESULT_KEYS, trial_result
 from studies.tune.run import ORPHAN_AFTER_S, _worker_alive, default_vs_best
+from tests.studies.test_tune import _cfg  # the smoke-suite TAPF study of the tune tests
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 # optuna.storages.journal.JournalOperation codes
 _CREATE_TRIAL, _SET_PARAM, _SET_STATE, _SET_USER_ATTR = 4, 5, 6, 8
-
-
-def _cfg(tmp_path: Path, trials: int = 3):
-    return load_tune(
-        None,
-        overrides={
-            "planner": "tapf",
-            "suite": "smoke",
-            "trials": trials,
-            "storage": str(tmp_path / "t.log"),
-            "study": "t",
-        },
-    )
 
 
 def _records_by_trial(path: Path) -> dict[int, list[dict]]:
