@@ -39,7 +39,7 @@ same, their order and the elementary-function implementations are not); a row's 
 not depend on the other rows of the batch, and a kernel is deterministic.
 
 This module is the adapter (kernels per structure, :class:`CompiledProblem`); its parts are
-:mod:`solvers._toolchain` (step 3's compiler and width), :mod:`solvers._kernel_cache` (the
+:mod:`toolkit.native._toolchain` (step 3's compiler and width), :mod:`toolkit.native._kernel_cache` (the
 signed cache of step 3, security code) and :mod:`solvers._ffi` (step 4's loading). Code outside
 ``solvers`` uses the public :mod:`solvers.kernels`.
 """
@@ -55,13 +55,13 @@ from typing import Any, cast
 
 import numpy as np
 
+from toolkit.native import _toolchain
+from toolkit.native._kernel_cache import CACHE_MAX_BYTES, _compile, cache_dir
+from toolkit.native._toolchain import CompileUnavailable, Toolchain, toolchain
 from toolkit.optim import FloatArray, Problem, StructuredProblem
 
-from . import _toolchain
 from ._codegen import UnsupportedOp, kernel_source
 from ._ffi import load_anneal, load_kernel, loaded_libraries
-from ._kernel_cache import CACHE_MAX_BYTES, _compile, cache_dir
-from ._toolchain import CompileUnavailable, Toolchain, toolchain
 
 __all__ = [
     "CACHE_MAX_BYTES",

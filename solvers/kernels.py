@@ -1,7 +1,7 @@
 """The compiled C kernels of the cost, public: for benchmarks, studies and tools.
 
 The kernels themselves are built and cached by :mod:`solvers._compiled` (the adapter) from its
-parts: :mod:`solvers._toolchain` (compiler, SIMD width), :mod:`solvers._kernel_cache` (the
+parts: :mod:`toolkit.native._toolchain` (compiler, SIMD width), :mod:`toolkit.native._kernel_cache` (the
 private, signed disk cache), :mod:`solvers._ffi` (loading through ctypes). Code outside
 ``solvers`` uses these names, never the private modules.
 """

@@ -31,7 +31,7 @@ import pytest
 from problems import Himmelblau
 
 import solvers
-from solvers import _compiled, _kernel_cache, _toolchain
+from solvers import _compiled
 from solvers._codegen import UnsupportedOp, kernel_source
 from solvers._compiled import (
     CompiledProblem,
@@ -41,6 +41,7 @@ from solvers._compiled import (
     kernel_for,
 )
 from toolkit.cost import AvoidanceProblem
+from toolkit.native import _kernel_cache, _toolchain
 from toolkit.optim import STATUS_FAILED, Budget
 
 PAPER = ("paper-s1", "paper-s2", "paper-s3", "paper-s4", "paper-s5")
@@ -565,7 +566,13 @@ def test_processes_compiling_at_once_share_the_disk_cache(
     assert len({o["path"] for o in first}) == 1 and len({o["J"] for o in first}) == 1
     files = sorted(p.name for p in tmp_path.iterdir())
     so = Path(first[0]["path"]).name
-    assert files == [so, so + ".mac", "signing.key"], files  # one kernel, no temporary left
+    # One cost kernel, no temporary left; beside it the planner step's own kernels (the SCD
+    # arithmetic, toolkit.collision._scd_kernel), each signed, once.
+    others = sorted(set(files) - {so, so + ".mac", "signing.key"})
+    assert {so, so + ".mac", "signing.key"} <= set(files), files
+    assert len(others) % 2 == 0 and all(
+        a.endswith(".so") and b == a + ".mac" for a, b in zip(others[::2], others[1::2])
+    ), files
     (later,) = _children(3, 1, tmp_path)
     assert later["compile_s"] == 0.0 and later["J"] == first[0]["J"]  # loaded, not compiled
 

@@ -20,9 +20,10 @@ import numpy as np
 import pytest
 
 import solvers
-from solvers import _compiled, _kernel_cache
+from solvers import _compiled
 from solvers._compiled import CompileUnavailable, cache_dir, compiled_evaluator, kernel_for
 from solvers.testing import scenario_problem
+from toolkit.native import _kernel_cache
 
 
 @pytest.fixture

@@ -6,7 +6,8 @@ that is not this user's, is open to group or others, or is a symbolic link is re
 is named by a SHA-256 of the source, the compiler's version and the flags, signed with an
 HMAC-SHA256 under a per-cache key (``signing.key``, 0600), and written by atomic renames; only
 a file whose signature verifies is opened for loading (:func:`_open_verified`). The cache is
-capped at :data:`CACHE_MAX_BYTES`. See :mod:`solvers._compiled` for the whole path.
+capped at :data:`CACHE_MAX_BYTES`. See :mod:`solvers._compiled` for the whole path of the cost's kernels
+(:mod:`toolkit.native._build` builds the planner step's kernels through the same cache).
 """
 
 from __future__ import annotations

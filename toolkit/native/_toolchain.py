@@ -2,8 +2,8 @@
 
 Found once per process (:func:`toolchain`) from the environment: ``AUVOA_COMPILE=0`` disables
 compilation, ``AUVOA_CC`` (else ``CC``) names the compiler, ``AUVOA_COMPILE_WIDTH`` = 1, 2, 4
-or 8 forces the SIMD width (tests); the widest width this CPU runs otherwise. Part of
-:mod:`solvers._compiled` (the adapter), split along its seams.
+or 8 forces the SIMD width (tests); the widest width this CPU runs otherwise. Shared by the
+cost's kernels (:mod:`solvers._compiled`) and the planner step's kernels (:mod:`toolkit.native._build`).
 """
 
 from __future__ import annotations
