@@ -33,6 +33,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from toolkit.collision import _scd_kernel
 from toolkit.ops import NUMPY
 from toolkit.vehicle import VehicleParams, VehicleState, rollout
 
@@ -453,6 +454,44 @@ def detect(
     auv_pos[1:, 0] = px
     auv_pos[1:, 1] = py
 
+    rr = config.risk_radius
+    fn = _scd_kernel.kernel() if config.d_min > 0 else None  # d_min <= 0: numpy's error
+    if fn is not None:  # the same arithmetic in one C call, bit for bit (_scd_kernel)
+        given = (
+            risk_radii(radii_in, cov, rr, obstacle_full_cov) if rr.variant == "literal" else None
+        )
+        out = _scd_kernel.run(
+            fn, auv_pos, pos, cov, radii_in + rr.safety_margin, given,
+            variant=rr.variant, sqrt_scale=rr.sqrt_scale, heading=float(psi_c), origin=p0,
+            tie=1.0 if config.tie_break == "starboard" else -1.0,
+            collinear_tol=config.collinear_tol, d_min=config.d_min,
+            zone_first=config.zone_steps == "first",
+            repulsion_zone=config.repulsion_radius == "zone",
+        )  # fmt: skip
+        return ScdResult(
+            auv_positions=auv_pos,
+            line_origin=p0,
+            line_heading=float(psi_c),
+            nominal_command=(float(psi_c), float(v_c)),
+            obstacle_positions=pos,
+            **out._asdict(),
+        )
+    return _detect_numpy(auv_pos, p0, pos, cov, radii_in, config, obstacle_full_cov, psi_c, v_c)
+
+
+def _detect_numpy(
+    auv_pos: np.ndarray,
+    p0: np.ndarray,
+    pos: np.ndarray,
+    cov: np.ndarray,
+    radii_in: np.ndarray,
+    config: ScdConfig,
+    obstacle_full_cov: np.ndarray | None,
+    psi_c: float,
+    v_c: float,
+) -> ScdResult:
+    """:func:`detect` after the AUV prediction, in numpy (the reference of the C kernel)."""
+    n = pos.shape[1] - 1
     radii = risk_radii(radii_in, cov, config.risk_radius, obstacle_full_cov)
     gap = auv_pos[1:] - pos[:, 1:]
     sq = gap * gap

@@ -358,6 +358,23 @@ class IMMHorizon:
         self._cov: np.ndarray | None = None
         self._mode_covs: np.ndarray | None = None
 
+    @classmethod
+    def computed(
+        cls,
+        mode_means: np.ndarray,
+        probabilities: np.ndarray,
+        mode_covs: np.ndarray,
+        mean: np.ndarray,
+        cov: np.ndarray,
+    ) -> IMMHorizon:
+        """A horizon whose covariances and combination are already computed (the compiled
+        IMM, :mod:`toolkit.tracking._imm_kernel`)."""
+        obj = cls(mode_means, probabilities, mode_covs[..., 0, :, :, :], [], mode_covs, mode_covs)
+        obj._mode_covs = mode_covs
+        obj._mean = mean
+        obj._cov = cov
+        return obj
+
     def mode_covs(self) -> np.ndarray:
         """Mode-conditioned covariances ``batch + (K, r, n, n)`` (computed once): the
         recursion of :func:`imm_predict` (mixing spread, ``Phi P0 Phi^T + Q``)."""

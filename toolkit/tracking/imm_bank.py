@@ -18,6 +18,8 @@ import numpy as np
 
 from toolkit.tracking import kalman as K
 from toolkit.tracking import models as M
+from toolkit.tracking._igauss_kernel import igauss_kernel
+from toolkit.tracking._imm_kernel import imm_kernel
 from toolkit.tracking.adaptive import igauss_unchecked
 from toolkit.tracking.bank import Estimate, Prediction, TrackerBank, TrackerConfig, _readonly
 from toolkit.tracking.fuzzy import FuzzyLambda, normalise_inputs
@@ -94,6 +96,13 @@ class IMMBank(TrackerBank):
         # The last prediction horizon (n >= 1) of the current state and sigma2: its first step
         # is the next step()'s IMM prediction, the same arithmetic (see _prior).
         self._horizon: tuple[IMMState, np.ndarray, IMMHorizon] | None = None
+        # The compiled IMM (toolkit.tracking._imm_kernel), else None: the numpy path. One
+        # path for the bank's life, so its numbers never depend on what a planner read.
+        self._kernel = imm_kernel(self.transition, self._phi, self._u, _ACC_OF, self._h)
+        # The fuzzy lambda and Eq. (15) in C (toolkit.tracking._igauss_kernel), else None.
+        self._adapt = igauss_kernel(
+            config.fuzzy, dt=dt, floor=config.sigma2_floor, n=6, vel=(1, 4), acc=(2, 5)
+        )
 
     @property
     def mode_probabilities(self) -> np.ndarray:
@@ -149,15 +158,28 @@ class IMMBank(TrackerBank):
             self.n_steps = 1
             return
         prior = self._prior()
-        res = imm_update(prior, arr, self._h, self._r, validate=False)
+        if self._kernel is not None:
+            res = self._kernel.update(prior, arr, self._r)
+        else:
+            res = imm_update(prior, arr, self._h, self._r, validate=False)
         self.state = res.state
         post = res.state.modes.mean
         self._history = [*self._history[-2:], post]
+        h = self._history
+        if self._adapt is not None:
+            lam, sigma2 = self._adapt.step(
+                prior.modes.mean, res.innovation, res.innovation_cov,
+                [h[-1], h[-2], h[-3]] if len(h) >= 3 else None,
+            )  # fmt: skip
+            self.last_lambda = lam
+            if sigma2 is not None:
+                self.sigma2 = sigma2
+            self.n_steps += 1
+            return
         innov = res.innovation  # (M, 3, 2)
         s_diag = res.innovation_cov[..., [0, 1], [0, 1]]
         a_n, r_n = normalise_inputs(prior.modes.mean[..., _ACC], innov, s_diag, c.fuzzy)
         self.last_lambda = self._fuzzy(a_n, r_n)
-        h = self._history
         if len(h) >= 3:
             self.sigma2 = igauss_unchecked(  # dt, floor: the config; lambda: the engine
                 h[-1][..., _VEL],
@@ -217,13 +239,23 @@ class IMMBank(TrackerBank):
                     ),
                     h.probabilities[..., 1, :].copy(),
                 )
+        if self._kernel is not None:
+            h = self._kernel.horizon(self.state, self._q(), 1)
+            covs = h.mode_covs()
+            return IMMState.trusted(
+                K.GaussianState.trusted(h.mode_means[..., 1, :, :], covs[..., 1, :, :, :]),
+                h.probabilities[..., 1, :],
+            )
         return imm_predict(self.state, self.transition, self._phi, self._q(), self._drift)
 
     def _predict(self, n: int) -> Prediction:
         """Eq. (16) by :func:`toolkit.tracking.imm.imm_horizon`: the means now, the
         covariances when first read (a target's prediction is read for positions only)."""
         assert self.state is not None
-        h = imm_horizon(self.state, self.transition, self._phi, self._q(), n, self._drift)
+        if self._kernel is not None:
+            h = self._kernel.horizon(self.state, self._q(), n)
+        else:
+            h = imm_horizon(self.state, self.transition, self._phi, self._q(), n, self._drift)
         if n >= 1:
             self._horizon = (self.state, self.sigma2, h)
         means = h.mean()
