@@ -29,6 +29,13 @@
     episode's set-up (scenario, planner, validation); and the store, from the serial runs: the
     journal appends per episode and the final Parquet consolidation per run.
 
+* ``episode-kernels``: the CPU milliseconds of an SCD-SAPF family episode (20 episodes of the
+  breakdown's seed; quick: 4) with the planner step's compiled per-step kernels (the IMM,
+  :mod:`toolkit.tracking._imm_kernel`; the fuzzy lambda and Eq. 15,
+  :mod:`toolkit.tracking._igauss_kernel`; the SCD arithmetic, :mod:`toolkit.collision._scd_kernel`)
+  against the same episodes with their numpy paths, alternated four times (quick: twice);
+  ``speedup`` = numpy / compiled. The reason those kernels exist.
+
 On a machine shared with other work the wall-clock figures say how much of the machine the
 study got; the CPU figures what it cost. ``load_1min_before`` / ``_after`` are the machine's
 1-minute load average around the benchmark (2 = both cores busy on a 2-core machine).
@@ -321,4 +328,67 @@ def bench_throughput(quick: bool) -> dict[str, Any]:
     return out
 
 
-BENCHMARKS = {"sweep-throughput": bench_throughput}
+@contextlib.contextmanager
+def _numpy_step_path() -> Iterator[None]:
+    """The planner step's per-step work on its numpy path: the compiled IMM, the compiled
+    fuzzy lambda with Eq. (15) and the compiled SCD arithmetic all switched off."""
+    from toolkit.collision import _scd_kernel
+    from toolkit.tracking import imm_bank
+
+    with (
+        _patched(imm_bank, "imm_kernel", lambda real: lambda *a, **k: None),
+        _patched(imm_bank, "igauss_kernel", lambda real: lambda *a, **k: None),
+        _patched(_scd_kernel, "kernel", lambda real: lambda: None),
+    ):
+        yield
+
+
+def bench_episode_kernels(quick: bool) -> dict[str, Any]:
+    """CPU milliseconds of an SCD-SAPF family episode with the compiled per-step kernels
+    (``ours``) and with their numpy paths (the peer), alternated on the same episodes."""
+    import statistics
+
+    from studies.sweep.tasks import expand_tasks, run_task
+    from toolkit.collision import _scd_kernel
+    from toolkit.tracking import _imm_kernel
+
+    why = _imm_kernel.unavailable()
+    if why or _scd_kernel.kernel() is None:
+        return {"ours_ms": None, "peer": None, "peer_ms": None, "speedup": None,
+                "target": None, "unavailable": why or "the SCD kernel does not build"}  # fmt: skip
+    count = 1 if quick else 5  # encounters per family: 4 or 20 episodes
+    with tempfile.TemporaryDirectory() as tmp:
+        tasks = expand_tasks(_study(Path(tmp) / "b.parquet", "scd-sapf", count, BREAKDOWN_SEED))
+    run_task(tasks[0])  # the compiled cost's kernels built once, off the clock
+    with _numpy_step_path():
+        run_task(tasks[0])
+    ours, peer = [], []
+
+    def cpu_ms() -> float:
+        t0 = time.process_time()
+        for t in tasks:
+            run_task(t)
+        return 1e3 * (time.process_time() - t0) / len(tasks)
+
+    for rnd in range(2 if quick else 4):  # each path first in turn
+        for compiled in (True, False) if rnd % 2 == 0 else (False, True):
+            if compiled:
+                ours.append(cpu_ms())
+            else:
+                with _numpy_step_path():
+                    peer.append(cpu_ms())
+    o, p = statistics.median(ours), statistics.median(peer)
+    return {
+        "ours_ms": o,
+        "peer": "the same episodes with the IMM, fuzzy/Eq. 15 and SCD steps in numpy",
+        "peer_ms": p,
+        "speedup": p / o,
+        "target": None,
+        "episodes": len(tasks),
+        "clock": "process CPU time",
+        "ours_runs_ms": ours,
+        "peer_runs_ms": peer,
+    }
+
+
+BENCHMARKS = {"sweep-throughput": bench_throughput, "episode-kernels": bench_episode_kernels}

@@ -19,6 +19,12 @@ on the same model and data, so that the shared machine's drift hits both alike.
   ``KalmanPredictor``/``KalmanUpdater``.
 - ``predict_n``: Eq. (16), N = 5 steps for 100 obstacles in one call (requirement < 0.5 ms);
   no peer.
+- ``imm-kernel``: the "imm-igauss" bank's IMM work of one planner step (the Eq. 16 horizon,
+  N = 5, with its covariances, and the measurement update) for M = 6 objects (a target and
+  five obstacles), compiled (:mod:`toolkit.tracking._imm_kernel`) vs the numpy path
+  (:func:`~toolkit.tracking.imm.imm_horizon`, :func:`~toolkit.tracking.imm.imm_update`) on the
+  same fresh states (no target; the effect on an episode is ``episode-kernels`` of
+  :mod:`studies.bench.throughput`). Without a C compiler it reports why and no figures.
 """
 
 from __future__ import annotations
@@ -367,7 +373,72 @@ def bench_predict_n(quick: bool) -> dict[str, Any]:
     )
 
 
+def bench_imm_kernel(quick: bool) -> dict[str, Any]:
+    """The bank's IMM per planner step, compiled vs numpy (no target: a measured choice; the
+    episode-level effect is ``episode-kernels``)."""
+    from toolkit.tracking import _imm_kernel
+    from toolkit.tracking import kalman as K
+    from toolkit.tracking import models as M
+    from toolkit.tracking.imm import IMMState, imm_horizon, imm_update
+
+    why = _imm_kernel.unavailable()
+    if why:
+        return _result(float("nan"), None, None, None, unavailable=why)
+    cs = M.current_statistical(DT, np.array([0.05, 0.5, 2.0]))
+    assert cs.u is not None
+    phi, qu = M.block_diag_2d(cs.phi), M.block_diag_2d(cs.q_unit)
+    u = np.concatenate([cs.u, cs.u], axis=-1)
+    acc_of = np.array([2, 2, 2, 5, 5, 5])
+    h = np.zeros((2, 6))
+    h[0, 0] = h[1, 3] = 1.0
+    trans = np.array([[0.9, 0.05, 0.05], [0.1, 0.8, 0.1], [0.05, 0.15, 0.8]])
+    kern = _imm_kernel.imm_kernel(trans, phi, u, acc_of, h)
+    assert kern is not None
+    rng = np.random.default_rng(0)
+    m, pool = 6, 256
+    states, qs, zs = [], [], []
+    for _ in range(pool):  # fresh inputs every call
+        a = rng.normal(size=(m, 3, 6, 6))
+        cov = a @ a.swapaxes(-1, -2) + 0.1 * np.eye(6)
+        mu = rng.dirichlet(np.ones(3), size=m)
+        states.append(IMMState(K.GaussianState(rng.normal(size=(m, 3, 6)) * 20.0, cov), mu))
+        qs.append(rng.uniform(0.001, 0.5, size=(m, 3, 1, 1)) * qu)
+        zs.append(rng.normal(size=(m, 2)) * 20.0)
+    r = 0.3**2 * np.eye(2)
+    i = [0, 0]
+
+    def drift(x0: np.ndarray) -> np.ndarray:
+        return u * x0[..., acc_of]
+
+    def ours() -> None:
+        k = i[0] % pool
+        i[0] += 1
+        hz = kern.horizon(states[k], qs[k], 5)
+        prior = IMMState.trusted(
+            K.GaussianState.trusted(hz.mode_means[:, 1], hz.mode_covs()[:, 1]),
+            hz.probabilities[:, 1],
+        )
+        kern.update(prior, zs[k], r)
+
+    def peer() -> None:
+        k = i[1] % pool
+        i[1] += 1
+        hz = imm_horizon(states[k], trans, phi, qs[k], 5, drift)
+        hz.cov()
+        prior = IMMState.trusted(
+            K.GaussianState.trusted(hz.mode_means[:, 1], hz.mode_covs()[:, 1]),
+            hz.probabilities[:, 1],
+        )
+        imm_update(prior, zs[k], h, r, validate=False)
+
+    ours_ms, peer_ms = _alternate(ours, peer, quick=quick)
+    return _result(
+        ours_ms, "numpy imm_horizon(N=5, covariances) + imm_update, M = 6", peer_ms, None
+    )
+
+
 BENCHMARKS: dict[str, Callable[[bool], dict[str, Any]]] = {
+    "imm-kernel": bench_imm_kernel,
     "fuzzy": bench_fuzzy,
     "kalman": bench_kalman,
     "imm": bench_imm,

@@ -12,10 +12,10 @@ REQUIRED = ("ours_ms", "peer", "peer_ms", "speedup", "target")
 
 
 def test_registry() -> None:
-    assert set(B.BENCHMARKS) == {"fuzzy", "kalman", "imm", "singer", "predict_n"}
+    assert set(B.BENCHMARKS) == {"fuzzy", "kalman", "imm", "singer", "predict_n", "imm-kernel"}
 
 
-@pytest.mark.parametrize("name", ["imm", "singer", "predict_n"])
+@pytest.mark.parametrize("name", ["imm", "singer", "predict_n", "imm-kernel"])
 def test_quick_benchmarks_report_fields(name: str) -> None:
     r = B.BENCHMARKS[name](True)
     assert all(k in r for k in REQUIRED)
