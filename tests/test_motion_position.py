@@ -34,3 +34,27 @@ def test_state_arrays_stay_writable_copies():
         arr[...] = 99.0
     again = m.state(np.array([1.0]))
     assert again[0][0, 0] == 1.5 + 0.3 + 0.005 and again[2][0, 0] == 0.01
+
+
+def test_the_simulators_batched_positions_equal_each_points_position_at():
+    """run_episode reads its obstacles and target together (toolkit.simulation._Motions): the
+    same bytes as each point's position_at, for constant-acceleration points (one pass) and
+    for mixed kinds (one call each)."""
+    from toolkit.simulation import _Motions
+
+    rng = np.random.default_rng(4)
+    ca = [
+        ConstantAcceleration(
+            position=tuple(rng.uniform(-90, 90, 2)),
+            velocity=tuple(rng.uniform(-3, 3, 2)),
+            acceleration=tuple(rng.uniform(-0.1, 0.1, 2) * (i % 2)),
+        )
+        for i in range(7)
+    ]
+    for points in (ca, ca[:1], [*ca[:2], *KINDS]):
+        batch = _Motions(points)
+        assert (batch._vec is not None) == all(type(p) is ConstantAcceleration for p in points)
+        for t in (np.array([0.0]), np.array([12.5]), 3.7 + 0.5 * np.arange(1, 5) / 4):
+            want = np.array([p.position_at(t) for p in points])
+            got = batch.positions(t)
+            assert got.shape == want.shape and got.tobytes() == want.tobytes()

@@ -32,6 +32,7 @@ from toolkit.current_observer import CurrentObserver, water_velocity
 from toolkit.identification import planner_params, planner_schedule
 from toolkit.limits import MAX_SUBSTEPS
 from toolkit.metrics import EpisodeMetrics, compute_metrics
+from toolkit.motion import ConstantAcceleration, _vectors
 from toolkit.ops import NUMPY, wrap_angle
 from toolkit.planners.base import Command, Observation, Planner
 from toolkit.plant import Eq2Plant, PlantDiverged, crab_command, make_plant, step_error
@@ -88,8 +89,36 @@ class Episode:
     diverged: str | None = None
 
 
+class _Motions:
+    """Moving points read together at each step. When every one is a
+    :class:`~toolkit.motion.ConstantAcceleration` (the families' obstacles and targets) their
+    positions come from one numpy pass over stacked vectors: per element the arithmetic of
+    ``position_at`` (``p0 + v0 t + (a / 2) t^2``), so the same numbers, without a call a point."""
+
+    __slots__ = ("_vec", "points")
+
+    def __init__(self, points: list[Any]) -> None:
+        self.points = points
+        self._vec: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        if points and all(type(p) is ConstantAcceleration for p in points):
+            vs = [_vectors(p.position, p.velocity, p.acceleration) for p in points]
+            p0, v0, half = (np.stack([v[i] for v in vs])[:, None, :] for i in (0, 1, 3))
+            self._vec = (p0, v0, half)
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """Positions at times ``t``: shape ``(len(points), len(t), 2)``."""
+        if self._vec is None:
+            return np.array([p.position_at(t) for p in self.points])  # np.stack checks more
+        p0, v0, half = self._vec
+        tt = np.asarray(t, dtype=float)[None, :, None]
+        return p0 + v0 * tt + half * tt**2
+
+
 def _true_positions(
-    points: list[Any],
+    points: list[Any] | _Motions,
     t: np.ndarray,
     drift: Any = None,
     walk: np.ndarray | None = None,
@@ -102,9 +131,9 @@ def _true_positions(
     2)``, m) is a path-noise offset at the planner steps ``k dt``, interpolated linearly
     between them.
     """
-    if not points:
+    if not len(points):
         return np.zeros((0, t.size, 2))
-    pos = np.array([p.position_at(t) for p in points])  # np.stack's checks cost more
+    pos = (points if isinstance(points, _Motions) else _Motions(list(points))).positions(t)
     if drift is not None:
         pos = pos + drift.uniform_displacement(t)[None]
     if walk is None:
@@ -250,7 +279,8 @@ def run_episode(
     plant_spec = scenario.vehicle if scenario.vehicle.plant == "eq2" else None
     observer = current_observer(scenario, int(seed))
     drift = current if current is not None and current.drifts_obstacles else None
-    obstacles = [o.motion for o in scenario.obstacles]
+    obstacles = _Motions([o.motion for o in scenario.obstacles])
+    target_motion = _Motions([scenario.target])
     radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
     M = len(obstacles)
 
@@ -289,7 +319,7 @@ def run_episode(
     # Sub-sampled time series for the metrics (times, AUV xy, distances).
     sub_t = [0.0]
     sub_xy = [auv.position]
-    tgt0 = _true_positions([scenario.target], np.array([0.0]), drift)[:, 0]
+    tgt0 = _true_positions(target_motion, np.array([0.0]), drift)[:, 0]
     obs0 = _true_positions(obstacles, np.array([0.0]), drift, walk, dt)[:, 0]
     sub_dist_tgt = [float(np.hypot(*(auv.position - tgt0[0])))]
     sub_clear = [np.hypot(*(auv.position - obs0).T) - radii if M else np.zeros(0)]
@@ -391,7 +421,7 @@ def run_episode(
         accels.append(ps_step.max_accel)
         ts = t + dt * np.arange(1, K + 1) / K
         xy = ps_step.xy
-        d_tgt = np.hypot(*(xy - _true_positions([scenario.target], ts, drift)[0]).T)
+        d_tgt = np.hypot(*(xy - _true_positions(target_motion, ts, drift)[0]).T)
         if M:
             rel = xy[None, :, :] - _true_positions(obstacles, ts, drift, walk, dt)
             clear = np.hypot(rel[..., 0], rel[..., 1]) - radii[:, None]
@@ -411,7 +441,7 @@ def run_episode(
         t = (k + 1) * dt
         if captured_at is not None or (collided and stop_on_collision):
             break
-        tgt_now = _true_positions([scenario.target], np.array([t]), drift)[:, 0]
+        tgt_now = _true_positions(target_motion, np.array([t]), drift)[:, 0]
         obs_now = _true_positions(obstacles, np.array([t]), drift, walk, dt)[:, 0]
         z_tgt = measure(tgt_now, noise.target_std, rng_tgt)
         z_obs = measure(obs_now, noise.noise_std, rng_obs)

@@ -85,8 +85,10 @@ def run(
     """
     m, k = pos.shape[:2]
     n = k - 1
-    pos = np.ascontiguousarray(pos, dtype=float)
-    cov = np.ascontiguousarray(cov, dtype=float)
+    # Copies: the tracker's predictions are read-only, whose address costs ~4 us to read
+    # against ~0.5 us for a writable array (toolkit.native._build.pointer); a copy is cheaper.
+    pos = np.array(pos, dtype=float, order="C")
+    cov = np.array(cov, dtype=float, order="C")
     auv_pos = np.ascontiguousarray(auv_pos, dtype=float)
     r_safe = np.ascontiguousarray(r_safe, dtype=float)
     # radii (M K) | zc (M n 2) | zr | dist | side (M n) | unit (M n 2) | mag (M n) | rep (M 2)

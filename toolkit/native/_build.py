@@ -65,6 +65,16 @@ def functions(
 
 
 def pointer(a: Any) -> int:
-    """The data address of a C-contiguous numpy array (``a.ctypes.data`` is the same number
-    at 1.6x the cost)."""
+    """The data address of a C-contiguous numpy array.
+
+    Through the buffer protocol (``ctypes.c_char.from_buffer``: ~0.5 us) when the array is
+    writable and not empty, else ``__array_interface__`` (~3 us; ``a.ctypes.data`` is the same
+    number at about the same cost). The caller keeps ``a`` alive for as long as it uses the
+    address.
+    """
+    if a.flags.writeable:
+        try:
+            return ctypes.addressof(ctypes.c_char.from_buffer(a))
+        except (TypeError, ValueError, BufferError):  # empty, or not contiguous
+            pass
     return int(a.__array_interface__["data"][0])

@@ -34,7 +34,7 @@ from toolkit.tracking.imm import (
 
 __all__ = ["IMMBank"]
 
-_POS, _VEL, _ACC = [0, 3], [1, 4], [2, 5]
+_VEL, _ACC = [1, 4], [2, 5]  # (the positions are [0, 3], sliced as 0::3)
 _ACC_OF = np.array([2, 2, 2, 5, 5, 5])  # the acceleration component driving each state entry
 
 
@@ -205,13 +205,15 @@ class IMMBank(TrackerBank):
         assert state is not None
         # The combined mean as combine() computes it; the covariance when first read.
         mean = (state.probabilities[..., None, :] @ state.modes.mean)[..., 0, :]
-        pos = mean[..., _POS].copy()
-        vel = mean[..., _VEL].copy()
-        acc = mean[..., _ACC].copy()
+        # Basic slices (0::3 is _POS, 1::3 _VEL, 2::3 _ACC): the same copies, without the
+        # index arrays' fancy indexing.
+        pos = mean[..., 0::3].copy()
+        vel = mean[..., 1::3].copy()
+        acc = mean[..., 2::3].copy()
         _readonly(pos, vel, acc)
 
         def position_cov() -> np.ndarray:
-            pcov = state.combined().cov[..., _POS, :][..., :, _POS].copy()
+            pcov = state.combined().cov[..., 0::3, 0::3].copy()
             pcov.setflags(write=False)
             return pcov
 
@@ -259,7 +261,7 @@ class IMMBank(TrackerBank):
         if n >= 1:
             self._horizon = (self.state, self.sigma2, h)
         means = h.mean()
-        pos = means[..., _POS].copy()
+        pos = means[..., 0::3].copy()
         _readonly(pos, means)
 
         def covs() -> np.ndarray:
@@ -268,7 +270,7 @@ class IMMBank(TrackerBank):
             return c
 
         def position_cov() -> np.ndarray:
-            pcov = covs()[..., _POS, :][..., :, _POS].copy()
+            pcov = covs()[..., 0::3, 0::3].copy()
             pcov.setflags(write=False)
             return pcov
 
