@@ -90,6 +90,7 @@ def run_pinned(task: Task) -> Result:
 #: worker would otherwise import again on its first episode (the lazily imported parts too:
 #: the run spec and the readings, the scenario families, the IMM bank, numpy's generators).
 PRELOAD = (
+    "concurrent.futures.process",  # the pool worker's own loop (with multiprocessing's queues)
     "studies.sweep.executors",
     "studies.sweep.tasks",
     "studies.episodes",
@@ -112,18 +113,22 @@ PRELOAD = (
 #: the compiled evaluator (~0.5 CPU-s a worker on its first episode; a study of TAPF alone
 #: never imports them).
 PRELOAD_SOLVERS = ("solvers", "solvers._compiled", "casadi")
+#: Last in every preload list: parses the built-in scenarios and loads the step kernels in the
+#: server, which each worker would otherwise do on its first episode (see the module).
+SERVER_WARM = "studies.sweep.server_warm"
 
 
 def preload_for(tasks: Sequence[Task]) -> tuple[str, ...]:
     """:data:`PRELOAD`, the modules of the tasks' planners and, if a task names a solver,
-    :data:`PRELOAD_SOLVERS`. (A forkserver keeps the list it started with: a later pool of
-    this process whose tasks need more imports them in each worker.)"""
+    :data:`PRELOAD_SOLVERS`, then :data:`SERVER_WARM`. (A forkserver keeps the list it started
+    with: a later pool of this process whose tasks need more imports them in each worker.)"""
     from studies.factory import PLANNERS
 
     planners = tuple(
         dict.fromkeys(PLANNERS[t.planner].module for t in tasks if t.planner in PLANNERS)
     )
-    return PRELOAD + planners + (PRELOAD_SOLVERS if any(t.solver for t in tasks) else ())
+    solvers = PRELOAD_SOLVERS if any(t.solver for t in tasks) else ()
+    return (*PRELOAD, *planners, *solvers, SERVER_WARM)
 
 
 def _context(multiprocessing: Any, preload: Sequence[str] = PRELOAD) -> Any:
