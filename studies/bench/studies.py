@@ -23,6 +23,8 @@
   loaded during each trial (``solvers.build_counts()``; where that counter is absent, the
   kernel libraries loaded, ``solvers.kernels``), so a trial that recompiles because its
   weights changed shows up as builds after the first trial.
+* ``tune-trial-overhead.default-suite``: the same on ``auvoa tune``'s default suite
+  (``paper``, eight episodes a trial), no target.
 """
 
 from __future__ import annotations
@@ -184,7 +186,7 @@ def _builds_per_trial(out: list[int]) -> Iterator[None]:
         objective.evaluate = real
 
 
-def bench_tune_overhead(quick: bool) -> dict[str, Any]:
+def bench_tune_overhead(quick: bool, suite: Any = None) -> dict[str, Any]:
     """Optuna's per-trial overhead on an SCD-SAPF objective that tunes the cost weights, and
     the compiled-cost builds of each trial.
 
@@ -217,7 +219,7 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
             overrides={
                 "planner": "scd-sapf",
                 "solver": "sa",
-                "suite": {"scenarios": list(TUNE_SCENARIOS), "seeds": [0]},
+                "suite": suite or {"scenarios": list(TUNE_SCENARIOS), "seeds": [0]},
                 "trials": trials,
                 "study": "bench",
                 "storage": str(Path(tmp) / "bench.optuna.log"),
@@ -233,6 +235,7 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
             res.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)),
             key=lambda t: t.datetime_complete,
         )
+    episodes = len(cfg.episodes)
     ends = [t.datetime_complete.timestamp() for t in done]
     evals = [float((trial_result(t) or {})["eval_s"]) for t in done]
     steady = len(done) - 1
@@ -252,7 +255,7 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
     tpe_trial = sum(o + e for o, e in tpe) / len(tpe) if tpe else None
     return {
         "ours_ms": 1e3 * overhead,
-        "peer": f"objective (SCD-SAPF + SA, {len(TUNE_SCENARIOS)} episodes)",
+        "peer": f"objective (SCD-SAPF + SA, {episodes} episodes)",
         "peer_ms": 1e3 * objective / steady,
         "speedup": (objective / steady) / overhead if overhead > 0 else None,
         "target": round((1 - OVERHEAD_TARGET) / OVERHEAD_TARGET, 6),
@@ -275,7 +278,20 @@ def bench_tune_overhead(quick: bool) -> dict[str, Any]:
     }
 
 
+def bench_tune_overhead_default_suite(quick: bool) -> dict[str, Any]:
+    """``tune-trial-overhead`` on the default suite of ``auvoa tune`` (``paper``: eight
+    episodes a trial) instead of the two episodes of the headline benchmark: the same
+    measurement, space, storage and trial count, with a trial of the size a tuning run has by
+    default. No target: ``tune-trial-overhead`` carries the issue's (added in issue 28 after
+    the headline fell short of it because the objective got faster; the headline and its
+    verdict are unchanged)."""
+    r = bench_tune_overhead(quick, suite="paper")
+    r["target"] = None
+    return r
+
+
 BENCHMARKS = {
     "sweep-process-vs-serial": bench_sweep,
     "tune-trial-overhead": bench_tune_overhead,
+    "tune-trial-overhead.default-suite": bench_tune_overhead_default_suite,
 }
