@@ -7,8 +7,10 @@ on the same model and data, so that the shared machine's drift hits both alike.
 
 - ``fuzzy``: one lambda evaluation (Table 2 engine) vs ``ControlSystemSimulation.compute()``
   on the same rules and memberships, fresh inputs every call. Primary: centroid vs
-  centroid (skfuzzy's method); the paper's weighted average, which skfuzzy lacks, and the
-  per-input cost of a batched call are extra fields.
+  centroid (skfuzzy's method), ours through the compiled centroid when there is a compiler
+  (``centroid_path``; the numpy path of the same engine is ``ours_centroid_numpy_ms``, timed
+  in the same rounds); the paper's weighted average, which skfuzzy lacks, and the per-input
+  cost of a batched call are extra fields.
 - ``kalman``: one 2D Singer filter step (``predict()`` then Joseph ``update()``) for one
   object vs filterpy's ``KalmanFilter`` on the same 6-state model; extra: the fused
   ``predict_update()`` cycle and the whole ``TrackerBank.step`` of a one-object Singer bank
@@ -107,6 +109,7 @@ def bench_fuzzy(quick: bool) -> dict[str, Any]:
         sim.compute()
 
     centroid = FuzzyLambda(cfg.model_copy(update={"defuzzification": "centroid"}))
+    centroid_numpy = FuzzyLambda(centroid.config, compiled=False)
     weighted = FuzzyLambda(cfg)
     k = [0]
 
@@ -115,6 +118,11 @@ def bench_fuzzy(quick: bool) -> dict[str, Any]:
         k[0] += 1
         centroid(a, r)
 
+    def ours_centroid_numpy() -> None:
+        a, r = inputs[k[0] % 4096]
+        k[0] += 1
+        centroid_numpy(a, r)
+
     def ours_weighted() -> None:
         a, r = inputs[k[0] % 4096]
         k[0] += 1
@@ -122,15 +130,17 @@ def bench_fuzzy(quick: bool) -> dict[str, Any]:
 
     batch = inputs[:1000]
     rounds = 2 if quick else 5
-    peer_r, cen_r, wav_r = [], [], []
+    peer_r, cen_r, cnp_r, wav_r = [], [], [], []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # skfuzzy 0.5 on numpy 2
         for _ in range(rounds):  # interleaved, so that load drift hits both alike
             peer_r.append(median_ms(peer, repeats=10 if quick else 30, warmup=3))
             cen_r.append(median_ms(ours_centroid, repeats=100 if quick else 600, warmup=50))
+            cnp_r.append(median_ms(ours_centroid_numpy, repeats=100 if quick else 600, warmup=50))
             wav_r.append(median_ms(ours_weighted, repeats=100 if quick else 600, warmup=50))
     peer_ms = statistics.median(peer_r)
     ours_c, ours_w = statistics.median(cen_r), statistics.median(wav_r)
+    ours_np = statistics.median(cnp_r)
     batch_w = median_ms(
         lambda: weighted(batch[:, 0], batch[:, 1]), repeats=20 if quick else 100, warmup=5
     )
@@ -143,6 +153,9 @@ def bench_fuzzy(quick: bool) -> dict[str, Any]:
         peer_ms,
         500.0,
         defuzzification="centroid (like for like)",
+        centroid_path="compiled" if centroid._centroid_kernel is not None else "numpy",
+        ours_centroid_numpy_ms=ours_np,
+        speedup_centroid_numpy=peer_ms / ours_np,
         ours_weighted_average_ms=ours_w,
         speedup_weighted_average=peer_ms / ours_w,
         ours_batch1000_per_input_us_weighted=1e3 * batch_w / 1000,

@@ -29,6 +29,8 @@ and output level is a parameter of :class:`FuzzyConfig` (tuned later by Optuna).
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import itertools
 from functools import cached_property
 from typing import Any, Literal
@@ -157,6 +159,19 @@ def normalise_inputs(
 _VERTICAL_SLOPE = 1e12
 
 
+_CENTROID_SIGNATURES = (
+    ("auvoa_fuzzy_centroid", (ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                              ctypes.c_void_p)),
+)  # fmt: skip
+
+
+@functools.cache
+def _centroid_text() -> str:
+    from importlib import resources
+
+    return resources.files("toolkit.tracking").joinpath("_fuzzy_kernel.c").read_text()
+
+
 def _edge_coefficients(terms: tuple[Trapezoid, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Slopes and offsets ``(3, 5)`` of the rising edge, falling edge and plateau (``y = 1``)
     of five trapezoids: ``membership = max(0, min_e(s_e x + t_e))``."""
@@ -177,6 +192,13 @@ class FuzzyLambda:
     Parameters
     ----------
     config : FuzzyConfig
+    compiled : bool, optional
+        With the centroid defuzzification, compute ``lambda`` in the compiled kernel
+        (``toolkit/tracking/_fuzzy_kernel.c``: the same arithmetic, one call for any batch;
+        equal to the numpy path to rounding). Default (None): when it is available (not with
+        ``AUVOA_COMPILE=0`` or without a C compiler); False: always numpy; True: raise
+        ``toolkit.native.CompileUnavailable`` if it is not. The weighted average (the
+        paper's) always runs in numpy. :meth:`activations` is numpy in every case.
 
     Examples
     --------
@@ -185,8 +207,9 @@ class FuzzyLambda:
     0.07
     """
 
-    def __init__(self, config: FuzzyConfig | None = None) -> None:
+    def __init__(self, config: FuzzyConfig | None = None, *, compiled: bool | None = None) -> None:
         self.config = config if config is not None else FuzzyConfig()
+        self._compiled = compiled
         cfg = self.config
         sa, ta = _edge_coefficients(cfg.acceleration_terms)
         sr, tr = _edge_coefficients(cfg.innovation_terms)
@@ -204,6 +227,11 @@ class FuzzyLambda:
         self._levels = np.asarray(cfg.output_levels, dtype=float)
         self._ones = np.ones(5)
         self._centroid = cfg.defuzzification == "centroid"
+
+    def __getstate__(self) -> dict[str, Any]:  # the loaded kernel stays in its process
+        state = dict(self.__dict__)
+        state.pop("_centroid_kernel", None)
+        return state
 
     def activations(self, a_n: Any, r_n: Any) -> np.ndarray:
         """Output-term activations ``W_c``, shape ``broadcast(a_n, r_n).shape + (5,)``.
@@ -246,6 +274,8 @@ class FuzzyLambda:
 
     def __call__(self, a_n: Any, r_n: Any) -> np.ndarray:
         """``lambda`` for normalised inputs, shape ``broadcast(a_n, r_n).shape``."""
+        if self._centroid and (kernel := self._centroid_kernel) is not None:
+            return self._centroid_compiled(kernel, a_n, r_n)
         act = self.activations(a_n, r_n)
         if self._centroid:
             return self._centroid_of(act)
@@ -281,6 +311,51 @@ class FuzzyLambda:
             "s_edges": np.stack([1.0 / w, -1.0 / w])[:, :, None],  # (edge, term, 1)
             "t_edges": np.stack([-(lv - w) / w, (lv + w) / w])[:, :, None],
         }
+
+    @cached_property
+    def _centroid_kernel(self) -> tuple[Any, np.ndarray, int] | None:
+        """``(function, constants, their address)`` of the compiled centroid, or None."""
+        if self._compiled is False:
+            return None
+        from toolkit.native import CompileUnavailable
+        from toolkit.native._build import functions, pointer
+
+        try:
+            fn = functions("fuzzy centroid", _centroid_text(), _CENTROID_SIGNATURES)[0]
+        except CompileUnavailable as exc:
+            if self._compiled:
+                msg = f"FuzzyLambda(compiled=True): the fuzzy centroid kernel is unavailable: {exc}"
+                if "fuzzy centroid" in str(exc):
+                    msg = f"FuzzyLambda(compiled=True): {exc}"
+                raise CompileUnavailable(msg) from None
+            return None
+        k = self._centroid_constants
+        index = {name: i for i, name in enumerate(TERMS)}
+        consequent = [index[c] for row in self.config.rules for c in row]
+        cst = np.concatenate([
+            self._slope.ravel(), self._offset.ravel(), np.asarray(consequent, dtype=float),
+            [self.config.fallback, k["fixed"].size], k["inv_s"], k["t_over_s"],
+            k["s_edges"].ravel(), k["t_edges"].ravel(), k["fixed"],
+        ])  # fmt: skip
+        return fn, cst, pointer(cst)
+
+    def _centroid_compiled(
+        self, kernel: tuple[Any, np.ndarray, int], a_n: Any, r_n: Any
+    ) -> np.ndarray:
+        from toolkit.native._build import pointer
+
+        fn, _, cst_p = kernel  # the tuple keeps the constants alive
+        if isinstance(a_n, float | int) and isinstance(r_n, float | int):  # np.float64 too
+            buf = np.array((a_n, r_n, 0.0))
+            p = pointer(buf)
+            fn(1, cst_p, p, p + 8, p + 16)
+            return buf[2:].reshape(())
+        a, r = np.broadcast_arrays(np.asarray(a_n, dtype=float), np.asarray(r_n, dtype=float))
+        a, r = np.ascontiguousarray(a), np.ascontiguousarray(r)
+        out = np.empty(a.shape)
+        if out.size:
+            fn(out.size, cst_p, pointer(a), pointer(r), pointer(out))
+        return out
 
     @cached_property
     def _centroid_one_constants(self) -> tuple[np.ndarray, ...]:
