@@ -53,3 +53,16 @@ def test_the_forkserver_warms_last_and_survives_a_disabled_compiler(tmp_path) ->
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
     assert int(out.stdout) > 0 and out.stderr == ""
+
+
+def test_every_c_kernel_is_package_data() -> None:
+    # A non-editable install reads each kernel's C text from the package: one missing from
+    # package-data compiles in a checkout and is silently absent (numpy path) when installed.
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    data = tomllib.loads((root / "pyproject.toml").read_text())
+    listed = set(data["tool"]["setuptools"]["package-data"]["toolkit"])
+    sources = {p.relative_to(root / "toolkit").as_posix() for p in (root / "toolkit").rglob("*.c")}
+    assert sources and sources <= listed, sorted(sources - listed)
