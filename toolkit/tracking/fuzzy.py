@@ -217,6 +217,7 @@ class FuzzyLambda:
         self._offset = np.stack([ta, tr])
         index = {name: i for i, name in enumerate(TERMS)}
         consequent = np.array([[index[c] for c in row] for row in cfg.rules]).reshape(25)
+        self._consequent = consequent  # output term of each rule, row-major (i * 5 + j)
         # mask[r, c] = 1 if rule r concludes output term c.
         self._mask = (consequent[:, None] == np.arange(5)[None, :]).astype(float)
         # Rules sorted by consequent and the start of each term's run, for maximum.reduceat.
@@ -330,10 +331,8 @@ class FuzzyLambda:
                 raise CompileUnavailable(msg) from None
             return None
         k = self._centroid_constants
-        index = {name: i for i, name in enumerate(TERMS)}
-        consequent = [index[c] for row in self.config.rules for c in row]
         cst = np.concatenate([
-            self._slope.ravel(), self._offset.ravel(), np.asarray(consequent, dtype=float),
+            self._slope.ravel(), self._offset.ravel(), self._consequent.astype(float),
             [self.config.fallback, k["fixed"].size], k["inv_s"], k["t_over_s"],
             k["s_edges"].ravel(), k["t_edges"].ravel(), k["fixed"],
         ])  # fmt: skip
